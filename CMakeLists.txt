@@ -1,0 +1,39 @@
+# One extension module, celhair._core, built from the C++ beside the Python it serves:
+# celhair/cpp (module entry, shared helpers), procedurals/cpp, render/cpp, sim/cpp, tracking/cpp.
+cmake_minimum_required(VERSION 3.18...3.31)
+project(celhair LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
+find_package(Threads REQUIRED)
+
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+find_package(nanobind CONFIG REQUIRED)
+
+find_package(embree 3 CONFIG QUIET)
+if(NOT embree_FOUND)
+  message(FATAL_ERROR
+    "celhair needs Embree 3: install Debian's package with `apt-get install libembree-dev`, "
+    "or point CMake at another Embree 3 with -Ccmake.define.embree_DIR=/path/to/lib/cmake/embree-3.x")
+endif()
+
+file(GLOB CELHAIR_SOURCES CONFIGURE_DEPENDS
+  "${CMAKE_SOURCE_DIR}/celhair/cpp/*.cpp"
+  "${CMAKE_SOURCE_DIR}/procedurals/cpp/*.cpp"
+  "${CMAKE_SOURCE_DIR}/render/cpp/*.cpp"
+  "${CMAKE_SOURCE_DIR}/sim/cpp/*.cpp"
+  "${CMAKE_SOURCE_DIR}/tracking/cpp/*.cpp")
+
+nanobind_add_module(_core NB_STATIC ${CELHAIR_SOURCES})
+target_include_directories(_core PRIVATE "${CMAKE_SOURCE_DIR}")
+target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
+target_link_libraries(_core PRIVATE embree Threads::Threads)
+
+install(TARGETS _core LIBRARY DESTINATION celhair)

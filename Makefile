@@ -1,0 +1,64 @@
+# celhair: `make demo` runs the main job, `make test` the tests. Each sets up what it
+# needs (Debian's libembree-dev, a .venv in the checkout, an editable install) and is
+# quick when that is already done.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+CELHAIR := $(VENV)/bin/celhair
+OUT := out
+# The editable install is redone when the build inputs change; C++ edits rebuild
+# incrementally in build/<wheel tag>.
+BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
+STAMP := $(VENV)/.celhair-installed
+
+.PHONY: all demo test bench build embree schema clean help
+
+all: test
+
+help:
+	@echo "make demo    write the example stages to $(OUT)/ and validate them"
+	@echo "make test    run the test suite"
+	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
+	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
+
+embree:
+	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing libembree-dev (Embree 3) with apt-get"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libembree-dev >/dev/null; \
+	  else \
+	    echo "celhair needs Embree 3; run: sudo apt-get install libembree-dev"; exit 1; \
+	  fi; \
+	fi
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(BUILD_INPUTS) | $(PY) embree
+	$(PY) -m pip install -q --disable-pip-version-check scikit-build-core nanobind
+	flock build.lock $(PY) -m pip install -q --disable-pip-version-check --no-build-isolation -e '.[dev]'
+	@touch $(STAMP)
+
+build: embree $(STAMP)
+
+demo: build
+	$(CELHAIR) example side-tail -o $(OUT)/side-tail
+	$(CELHAIR) example split-merge -o $(OUT)/split-merge
+	$(CELHAIR) validate $(OUT)/side-tail/groom.usda $(OUT)/side-tail/shot.usda \
+	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
+	$(CELHAIR) info $(OUT)/side-tail/shot.usda
+	$(CELHAIR) info $(OUT)/split-merge/shot.usda
+	@echo "demo: stages written under $(OUT)/"
+
+test: build
+	$(PY) -m pytest -q
+
+bench: build
+	$(PY) -m benchmarks
+
+schema: build
+	$(PY) -m celhair.schemas.generate
+
+clean:
+	rm -rf build $(OUT) $(VENV) benchmarks/results

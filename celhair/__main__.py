@@ -1,0 +1,5 @@
+"""``python -m celhair`` is the ``celhair`` command."""
+
+from celhair.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""The ``celhair`` command: one subcommand per job.
+
+Each area registers its subcommands from a ``cli`` module of its own (see
+``COMMAND_MODULES``); every subcommand has ``--help`` with its flags, defaults
+and an example. Errors are one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from celhair.errors import CelHairError
+
+# Modules that define ``register(subparsers)``; areas add theirs here.
+COMMAND_MODULES = (
+    "celhair.examples.cli",
+    "celhair.schemas.cli",
+)
+
+EPILOG = """examples:
+  celhair example side-tail -o out/side-tail
+  celhair validate out/side-tail/shot.usda
+  celhair info out/side-tail/shot.usda
+  eval "export $(celhair env)"   # then: usdview out/side-tail/shot.usda
+"""
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Keeps example blocks as written and shows every flag's default."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="celhair",
+        description="Anime-style hair for USD: skeleton-based blobby wisps that split and merge.",
+        epilog=EPILOG,
+        formatter_class=_Formatter,
+    )
+    from celhair import __version__
+
+    parser.add_argument("--version", action="version", version=f"celhair {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers, _Formatter)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 ok, 1 findings, 2 bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except CelHairError as exc:
+        print(f"celhair {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"celhair {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,148 @@
+"""The parts every example shares: a groom layer (a character with a head Xform,
+a head sphere and a hair scope) and a shot layer that sublayers it and adds a
+camera, a distant light, render settings and a left-right sway of the head.
+
+Both are Z-up and in metres (``metersPerUnit = 1``). The head sways over 2 s at
+24 fps: frames 1..49, translate x = A sin(2 pi t / 1 s) with a small roll.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, UsdGeom, Vt
+
+from celhair.schemas.skeleton import define_prim_spec
+
+CHARACTER = "/Character"
+HEAD = "/Character/Head"
+SKULL = "/Character/Head/Skull"
+HAIR = "/Character/Head/Hair"
+CAMERA = "/Cameras/Main"
+LIGHT = "/Lights/Key"
+RENDER_SETTINGS = "/Render/Settings"
+
+HEAD_CENTRE = (0.0, 0.0, 1.55)  # metres, a standing character
+HEAD_RADIUS = 0.1
+FPS = 24.0
+FIRST_FRAME, LAST_FRAME = 1, 49  # 2 s
+SWAY_AMPLITUDE = 0.06  # metres
+SWAY_PERIOD = 1.0  # seconds
+ROLL_DEGREES = 6.0
+
+
+def _attr(spec: Sdf.PrimSpec, name: str, type_name: Sdf.ValueTypeName, value, *, uniform: bool = False):
+    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+    attr = Sdf.AttributeSpec(spec, name, type_name, variability)
+    if value is not None:
+        attr.default = value
+    return attr
+
+
+def _xform_ops(spec: Sdf.PrimSpec, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> None:
+    _attr(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*translate))
+    _attr(spec, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, Gf.Vec3f(*rotate))
+    _attr(
+        spec,
+        "xformOpOrder",
+        Sdf.ValueTypeNames.TokenArray,
+        Vt.TokenArray(["xformOp:translate", "xformOp:rotateXYZ"]),
+        uniform=True,
+    )
+
+
+def _stage_metadata(layer: Sdf.Layer, doc: str) -> None:
+    layer.documentation = doc
+    layer.defaultPrim = CHARACTER.lstrip("/")
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.Tokens.z)
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, 1.0)
+
+
+def new_groom_layer(identifier: str, doc: str) -> Sdf.Layer:
+    """An anonymous groom layer with the character, head, skull sphere and hair Xform."""
+    layer = Sdf.Layer.CreateAnonymous(identifier)
+    _stage_metadata(layer, doc)
+    with Sdf.ChangeBlock():
+        character = define_prim_spec(layer, CHARACTER, "Xform")
+        character.kind = "component"
+        head = define_prim_spec(layer, HEAD, "Xform")
+        _xform_ops(head, translate=HEAD_CENTRE)
+        skull = define_prim_spec(layer, SKULL, "Sphere")
+        _attr(skull, "radius", Sdf.ValueTypeNames.Double, HEAD_RADIUS)
+        r = HEAD_RADIUS
+        _attr(skull, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)]))
+        _attr(skull, "primvars:displayColor", Sdf.ValueTypeNames.Color3fArray, Vt.Vec3fArray([(0.98, 0.85, 0.76)]))
+        define_prim_spec(layer, HAIR, "Xform")
+    return layer
+
+
+def sway(time_code: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Head (translate, rotateXYZ degrees) at a time code of the example shots."""
+    t = (time_code - FIRST_FRAME) / FPS
+    phase = math.sin(2.0 * math.pi * t / SWAY_PERIOD)
+    x, y, z = HEAD_CENTRE
+    return (x + SWAY_AMPLITUDE * phase, y, z), (0.0, -ROLL_DEGREES * phase, 0.0)
+
+
+def _look_at_rotation(eye: np.ndarray, target: np.ndarray) -> Gf.Vec3f:
+    """rotateXYZ angles (degrees) that point a camera's -Z from eye at target, Z up."""
+    forward = target - eye
+    forward = forward / np.linalg.norm(forward)
+    # A USD camera looks down -Z with +Y up; rotateX(90) turns that into looking
+    # along +Y with +Z up, then yaw about Z and pitch about X aim it.
+    yaw = math.degrees(math.atan2(-forward[0], forward[1]))
+    pitch = math.degrees(math.asin(max(-1.0, min(1.0, forward[2]))))
+    return Gf.Vec3f(90.0 + pitch, 0.0, yaw)
+
+
+def new_shot_layer(identifier: str, groom_file: str, doc: str, eye, target, resolution=(960, 540)) -> Sdf.Layer:
+    """A shot layer sublayering ``groom_file`` with camera, light, settings and sway."""
+    layer = Sdf.Layer.CreateAnonymous(identifier)
+    _stage_metadata(layer, doc)
+    layer.subLayerPaths.append(groom_file)
+    layer.startTimeCode = FIRST_FRAME
+    layer.endTimeCode = LAST_FRAME
+    layer.timeCodesPerSecond = FPS
+    layer.framesPerSecond = FPS
+    layer.pseudoRoot.SetInfo("renderSettingsPrimPath", RENDER_SETTINGS)
+    eye = np.asarray(eye, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    with Sdf.ChangeBlock():
+        define_prim_spec(layer, "/Cameras", "Scope")
+        camera = define_prim_spec(layer, CAMERA, "Camera")
+        _xform_ops(camera, translate=tuple(eye), rotate=tuple(_look_at_rotation(eye, target)))
+        _attr(camera, "focalLength", Sdf.ValueTypeNames.Float, 50.0)
+        _attr(camera, "horizontalAperture", Sdf.ValueTypeNames.Float, 36.0)
+        _attr(camera, "verticalAperture", Sdf.ValueTypeNames.Float, 36.0 * resolution[1] / resolution[0])
+        _attr(camera, "clippingRange", Sdf.ValueTypeNames.Float2, Gf.Vec2f(0.05, 100.0))
+        _attr(camera, "projection", Sdf.ValueTypeNames.Token, "perspective", uniform=True)
+
+        define_prim_spec(layer, "/Lights", "Scope")
+        light = define_prim_spec(layer, LIGHT, "DistantLight")
+        # A key light from the front, above and to the camera's right.
+        _xform_ops(light, rotate=(55.0, 0.0, 25.0))
+        _attr(light, "inputs:intensity", Sdf.ValueTypeNames.Float, 1.0)
+        _attr(light, "inputs:angle", Sdf.ValueTypeNames.Float, 0.53)
+
+        define_prim_spec(layer, "/Render", "Scope")
+        settings = define_prim_spec(layer, RENDER_SETTINGS, "RenderSettings")
+        _attr(settings, "resolution", Sdf.ValueTypeNames.Int2, Gf.Vec2i(*resolution), uniform=True)
+        _attr(settings, "pixelAspectRatio", Sdf.ValueTypeNames.Float, 1.0, uniform=True)
+        rel = Sdf.RelationshipSpec(settings, "camera", custom=False, variability=Sdf.VariabilityUniform)
+        rel.targetPathList.Prepend(Sdf.Path(CAMERA))
+
+        head = Sdf.CreatePrimInLayer(layer, Sdf.Path(HEAD))  # an over of the groom's head
+        translate = _attr(head, "xformOp:translate", Sdf.ValueTypeNames.Double3, None)
+        rotate = _attr(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, None)
+        for frame in range(FIRST_FRAME, LAST_FRAME + 1):
+            tr, rot = sway(frame)
+            layer.SetTimeSample(translate.path, float(frame), Gf.Vec3d(*tr))
+            layer.SetTimeSample(rotate.path, float(frame), Gf.Vec3f(*rot))
+    return layer
+
+
+def relative(path: Path, start: Path) -> str:
+    """A sublayer path as written into a layer: relative, with forward slashes."""
+    return Path(path).relative_to(start).as_posix() if Path(path).is_relative_to(start) else str(path)

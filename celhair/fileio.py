@@ -1,0 +1,81 @@
+"""Safe file handling: open stages with one-line errors, and write every output to
+a temporary file beside its target, renamed into place only when complete, so a
+failed run never leaves a half-written file."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from pxr import Sdf, Tf, Usd
+
+from celhair.errors import CelHairError
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    for line in text.splitlines():
+        line = line.strip()
+        if line and not line.startswith(("Error in", "Traceback")):
+            return line.removeprefix("- ")
+    return text or type(exc).__name__
+
+
+def open_stage(path: str | os.PathLike[str], *, load: Usd.Stage.InitialLoadSet = Usd.Stage.LoadAll) -> Usd.Stage:
+    """Open a USD stage, turning a missing or unreadable file into a CelHairError."""
+    path = Path(path)
+    if not path.exists():
+        raise CelHairError("no such file", file=path, fix="check the path")
+    if path.is_dir():
+        raise CelHairError("is a folder, not a USD file", file=path, fix="pass a .usda, .usdc or .usd file")
+    try:
+        stage = Usd.Stage.Open(str(path), load)
+    except Tf.ErrorException as exc:
+        raise CelHairError(
+            f"not a USD file usd-core can read ({_first_line(exc)})",
+            file=path,
+            fix="pass a valid .usda, .usdc or .usd file",
+        ) from None
+    if stage is None:
+        raise CelHairError("not a USD file usd-core can read", file=path, fix="pass a valid USD file")
+    return stage
+
+
+def _temp_beside(target: Path) -> Path:
+    """A fresh temporary name in the target's folder that keeps its extension (USD
+    picks the file format from it)."""
+    fd, name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    os.close(fd)
+    return Path(name)
+
+
+@contextlib.contextmanager
+def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; rename it onto ``target`` when the
+    block completes, delete it when the block raises."""
+    target = Path(target)
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise CelHairError("output folder does not exist", file=folder, fix="create it or choose another -o path")
+    if not os.access(folder, os.W_OK):
+        raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
+    temp = _temp_beside(target)
+    try:
+        yield temp
+        os.replace(temp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            temp.unlink()
+        raise
+
+
+def export_layer(layer: Sdf.Layer, target: str | os.PathLike[str]) -> Path:
+    """Write ``layer`` to ``target`` atomically (format from the target's extension)."""
+    target = Path(target)
+    with atomic_output(target) as temp:
+        if not layer.Export(str(temp)):
+            raise CelHairError("could not write the layer", file=target, fix="check free disk space")
+    return target

@@ -1,0 +1,193 @@
+#include "procedurals/cpp/span_boxes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "celhair/cpp/embree_device.hpp"
+
+namespace celhair {
+namespace {
+
+// Context passed through rtcIntersect1 so the intersect callback can record every
+// overlap; RTCIntersectContext must be the first member.
+struct CollectContext {
+  RTCIntersectContext context;
+  const SpanBoxScene* scene;
+  float inv_dir[3];
+  std::vector<BoxHit>* hits;
+};
+
+struct PointContext {
+  const SpanBoxScene* scene;
+  std::vector<uint32_t>* ids;
+};
+
+// ---- user geometry: span boxes --------------------------------------------------
+
+void span_box_bounds(const RTCBoundsFunctionArguments* args) {
+  const auto* self = static_cast<const SpanBoxScene*>(args->geometryUserPtr);
+  const Box& b = self->box(args->primID);
+  // Embree drops rays that only touch a box, so grow each bound a little; the
+  // callback below still clips against the exact box.
+  auto pad = [](float v) { return SpanBoxScene::kBoundsPad * (1.0f + std::fabs(v)); };
+  RTCBounds* out = args->bounds_o;
+  out->lower_x = b.lo[0] - pad(b.lo[0]);
+  out->lower_y = b.lo[1] - pad(b.lo[1]);
+  out->lower_z = b.lo[2] - pad(b.lo[2]);
+  out->upper_x = b.hi[0] + pad(b.hi[0]);
+  out->upper_y = b.hi[1] + pad(b.hi[1]);
+  out->upper_z = b.hi[2] + pad(b.hi[2]);
+}
+
+void span_box_intersect(const RTCIntersectFunctionNArguments* args) {
+  auto* ctx = reinterpret_cast<CollectContext*>(args->context);
+  RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (!args->valid[i]) continue;
+    const float origin[3] = {RTCRayN_org_x(rays, args->N, i), RTCRayN_org_y(rays, args->N, i),
+                             RTCRayN_org_z(rays, args->N, i)};
+    float t0, t1;
+    if (ctx->scene->clip_ray(args->primID, origin, ctx->inv_dir, RTCRayN_tnear(rays, args->N, i),
+                             RTCRayN_tfar(rays, args->N, i), t0, t1)) {
+      ctx->hits->push_back({args->primID, t0, t1});
+    }
+    // No hit is committed: tfar stays as it is, so traversal visits every box.
+  }
+}
+
+void span_box_occluded(const RTCOccludedFunctionNArguments* args) {
+  // Overlap queries never use occlusion rays; leave every ray unoccluded.
+}
+
+bool span_box_point_query(RTCPointQueryFunctionArguments* args) {
+  auto* ctx = static_cast<PointContext*>(args->userPtr);
+  const Box& b = ctx->scene->box(args->primID);
+  const RTCPointQuery* q = args->query;
+  const float p[3] = {q->x, q->y, q->z};
+  bool inside = true;
+  for (int k = 0; k < 3; ++k) {
+    float pad = SpanBoxScene::kBoundsPad * (1.0f + std::fabs(p[k]));
+    inside = inside && p[k] >= b.lo[k] - pad && p[k] <= b.hi[k] + pad;
+  }
+  if (inside) ctx->ids->push_back(args->primID);
+  return false;  // the query radius never shrinks
+}
+
+RTCScene create_span_box_scene(SpanBoxScene* self, size_t count) {
+  RTCDevice device = embree_device();
+  RTCScene scene = rtcNewScene(device);
+  rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_USER);
+  rtcSetGeometryUserPrimitiveCount(geom, static_cast<unsigned>(count));
+  rtcSetGeometryUserData(geom, self);
+  rtcSetGeometryBoundsFunction(geom, span_box_bounds, self);
+  rtcSetGeometryIntersectFunction(geom, span_box_intersect);
+  rtcSetGeometryOccludedFunction(geom, span_box_occluded);
+  rtcSetGeometryPointQueryFunction(geom, span_box_point_query);
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(scene, geom);
+  rtcReleaseGeometry(geom);
+  rtcCommitScene(scene);
+  RTCError err = rtcGetDeviceError(device);
+  if (err != RTC_ERROR_NONE) {
+    rtcReleaseScene(scene);
+    throw std::runtime_error("Embree failed to build the span box scene (error " +
+                             std::to_string(static_cast<int>(err)) + ")");
+  }
+  return scene;
+}
+
+}  // namespace
+
+SpanBoxScene::SpanBoxScene(const float* boxes, size_t count) : boxes_(count) {
+  if (count > std::numeric_limits<unsigned>::max()) throw std::invalid_argument("too many span boxes");
+  for (size_t i = 0; i < count; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      float lo = boxes[6 * i + k], hi = boxes[6 * i + 3 + k];
+      if (!std::isfinite(lo) || !std::isfinite(hi) || lo > hi) {
+        throw std::invalid_argument("span box " + std::to_string(i) + " is not finite or has min > max");
+      }
+      boxes_[i].lo[k] = lo;
+      boxes_[i].hi[k] = hi;
+    }
+  }
+  scene_ = create_span_box_scene(this, count);
+}
+
+SpanBoxScene::~SpanBoxScene() {
+  if (scene_) rtcReleaseScene(scene_);
+}
+
+bool SpanBoxScene::clip_ray(uint32_t id, const float origin[3], const float inv_dir[3], float tnear,
+                            float tfar, float& t_enter, float& t_exit) const {
+  const Box& b = boxes_[id];
+  float t0 = tnear, t1 = tfar;
+  for (int k = 0; k < 3; ++k) {
+    if (std::isinf(inv_dir[k])) {  // ray parallel to this slab
+      if (origin[k] < b.lo[k] || origin[k] > b.hi[k]) return false;
+      continue;
+    }
+    float ta = (b.lo[k] - origin[k]) * inv_dir[k];
+    float tb = (b.hi[k] - origin[k]) * inv_dir[k];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return false;
+  }
+  t_enter = t0;
+  t_exit = t1;
+  return true;
+}
+
+void SpanBoxScene::query_ray(const float origin[3], const float dir[3], float tnear, float tfar,
+                             std::vector<BoxHit>& out) const {
+  out.clear();
+  if (boxes_.empty()) return;
+  CollectContext ctx;
+  rtcInitIntersectContext(&ctx.context);
+  ctx.scene = this;
+  ctx.hits = &out;
+  for (int k = 0; k < 3; ++k) ctx.inv_dir[k] = 1.0f / dir[k];  // +-inf for an axis-parallel ray
+
+  RTCRayHit rh;
+  rh.ray.org_x = origin[0];
+  rh.ray.org_y = origin[1];
+  rh.ray.org_z = origin[2];
+  rh.ray.dir_x = dir[0];
+  rh.ray.dir_y = dir[1];
+  rh.ray.dir_z = dir[2];
+  rh.ray.tnear = tnear;
+  rh.ray.tfar = tfar;
+  rh.ray.time = 0.0f;
+  rh.ray.mask = 0xFFFFFFFFu;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene_, &ctx.context, &rh);
+
+  std::sort(out.begin(), out.end(), [](const BoxHit& a, const BoxHit& b) {
+    return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
+  });
+}
+
+void SpanBoxScene::query_point(const float p[3], std::vector<uint32_t>& out) const {
+  out.clear();
+  if (boxes_.empty()) return;
+  RTCPointQuery query;
+  query.x = p[0];
+  query.y = p[1];
+  query.z = p[2];
+  query.radius = 0.0f;
+  query.time = 0.0f;
+  RTCPointQueryContext qctx;
+  rtcInitPointQueryContext(&qctx);
+  PointContext ctx{this, &out};
+  rtcPointQuery(scene_, &query, &qctx, nullptr, &ctx);
+  std::sort(out.begin(), out.end());
+}
+
+}  // namespace celhair

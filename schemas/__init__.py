@@ -1,0 +1,51 @@
+"""The celHair USD schema: tokens, plugin registration and validators.
+
+``import celhair`` calls :func:`register_plugin`, so Python users need no
+environment variable. Other USD sessions (usdview, DCCs) find the plugin through
+the line ``celhair env`` prints::
+
+    PXR_PLUGINPATH_NAME=/path/to/celhair/schemas
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pxr import Plug
+
+PLUGIN_DIR = Path(__file__).resolve().parent
+
+# Schema and property names, as written in schema.usda.
+BLOBBY_API = "CelHairBlobbyAPI"
+RADIUS = "primvars:celhair:radius"
+WEIGHT = "primvars:celhair:weight"
+THRESHOLD = "celhair:threshold"
+KERNEL = "celhair:kernel"
+SPLINE = "celhair:spline"
+
+KERNELS = ("piecewiseQuadratic",)
+SPLINES = ("naturalCubic", "catmullRom", "linear")
+DEFAULT_THRESHOLD = 0.5
+
+_registered = False
+
+
+def register_plugin() -> None:
+    """Register the schema plugin with USD's plugin registry (idempotent).
+
+    Must run before the first stage is opened in the process: USD builds its
+    schema registry once, on first use.
+    """
+    global _registered
+    if _registered:
+        return
+    Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
+    from celhair.schemas import validators
+
+    validators.register()
+    _registered = True
+
+
+def plugin_path_line() -> str:
+    """The environment line that makes other USD sessions load this plugin."""
+    return f"PXR_PLUGINPATH_NAME={PLUGIN_DIR}"

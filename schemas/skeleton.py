@@ -1,0 +1,405 @@
+"""Hair skeletons as numpy arrays, read from and written to USD.
+
+A :class:`Skeletons` is one ``BasisCurves`` prim with ``CelHairBlobbyAPI``: each
+curve is one skeleton (one thin wisp), each vertex a node with a blobby radius
+and weight. Reading goes through UsdGeom at a time code; writing goes through
+Sdf specs inside one ``Sdf.ChangeBlock``, which is what makes authoring tens of
+thousands of curves fast (``UsdStage.DefinePrim`` is slow in bulk and fails
+inside a change block).
+
+Minimal USD written for one skeleton of three nodes::
+
+    def BasisCurves "Wisp" (prepend apiSchemas = ["CelHairBlobbyAPI"]) {
+        uniform token type = "cubic"
+        uniform token basis = "catmullRom"
+        uniform token wrap = "pinned"
+        int[] curveVertexCounts = [3]
+        point3f[] points = [(0, 0, 0), (0, 0, -0.1), (0, 0, -0.2)]
+        float3[] extent = [(-0.01, -0.01, -0.21), (0.01, 0.01, 0.01)]
+        float[] widths = [0.02, 0.02, 0.02] (interpolation = "vertex")
+        float[] primvars:celhair:radius = [0.01, 0.01, 0.01] (interpolation = "vertex")
+        float[] primvars:celhair:weight = [1, 1, 1] (interpolation = "vertex")
+        uniform float celhair:threshold = 0.5
+        uniform token celhair:kernel = "piecewiseQuadratic"
+        uniform token celhair:spline = "naturalCubic"
+    }
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+from celhair.errors import CelHairError
+from celhair.schemas import (
+    BLOBBY_API,
+    DEFAULT_THRESHOLD,
+    KERNEL,
+    KERNELS,
+    RADIUS,
+    SPLINE,
+    SPLINES,
+    THRESHOLD,
+    WEIGHT,
+)
+
+# (what is wrong, how to fix it)
+Problem = tuple[str, str]
+
+
+@dataclasses.dataclass
+class Skeletons:
+    """The skeletons of one BasisCurves prim, as numpy arrays in prim-local space.
+
+    Attributes
+    ----------
+    path : str
+        Prim path.
+    points : ndarray (N, 3) float64
+        Node positions, all curves concatenated.
+    counts : ndarray (C,) int64
+        Nodes per curve (``curveVertexCounts``); sums to N.
+    radius, weight : ndarray (N,) float64
+        Per-node blobby distribution radius r_e (stage units) and weight w_e.
+    threshold : float
+        The groom's iso-value r_threshold.
+    spline, kernel : str
+        Interpolation and density kernel tokens (see ``schemas/schema.usda``).
+    local_to_world : ndarray (4, 4) float64
+        The prim's local-to-world matrix at the time read, in USD's row-vector
+        convention (``world = [p, 1] @ local_to_world``).
+    """
+
+    path: str
+    points: np.ndarray
+    counts: np.ndarray
+    radius: np.ndarray
+    weight: np.ndarray
+    threshold: float = DEFAULT_THRESHOLD
+    spline: str = "naturalCubic"
+    kernel: str = "piecewiseQuadratic"
+    local_to_world: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self) -> None:
+        self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        self.counts = np.asarray(self.counts, dtype=np.int64).reshape(-1)
+        self.radius = np.asarray(self.radius, dtype=np.float64).reshape(-1)
+        self.weight = np.asarray(self.weight, dtype=np.float64).reshape(-1)
+        self.threshold = float(self.threshold)
+        self.local_to_world = np.asarray(self.local_to_world, dtype=np.float64).reshape(4, 4)
+
+    @property
+    def curve_count(self) -> int:
+        return int(self.counts.size)
+
+    @property
+    def node_count(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Start index of each curve's nodes, plus the total at the end: (C + 1,)."""
+        return np.concatenate([[0], np.cumsum(self.counts)])
+
+    def curve(self, i: int) -> slice:
+        """The node slice of curve ``i``."""
+        off = self.offsets
+        return slice(int(off[i]), int(off[i + 1]))
+
+    def world_points(self) -> np.ndarray:
+        """Node positions in world space, (N, 3) float64."""
+        m = self.local_to_world
+        return self.points @ m[:3, :3] + m[3, :3]
+
+    def extent(self) -> np.ndarray:
+        """Local bounds of the nodes grown by their radius: (2, 3) float64."""
+        return points_extent(self.points, self.radius)
+
+    def problems(self) -> list[Problem]:
+        """Everything wrong with these arrays, as (what, fix) pairs; empty when valid."""
+        return skeleton_problems(
+            self.points, self.counts, self.radius, self.weight, self.threshold, self.spline, self.kernel
+        )
+
+    def check(self, file: str | None = None) -> Skeletons:
+        """Raise a CelHairError for the first problem found; return self when valid."""
+        found = self.problems()
+        if found:
+            what, fix = found[0]
+            raise CelHairError(what, file=file, prim=self.path, fix=fix)
+        return self
+
+
+def points_extent(points: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Bounds of the nodes grown by their radius, (2, 3); zeros when there are none."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if points.shape[0] == 0:
+        return np.zeros((2, 3))
+    r = np.abs(np.asarray(radius, dtype=np.float64).reshape(-1, 1))
+    if r.shape[0] != points.shape[0]:
+        r = np.full((points.shape[0], 1), float(r.max()) if r.size else 0.0)
+    return np.stack([(points - r).min(axis=0), (points + r).max(axis=0)])
+
+
+def skeleton_problems(
+    points: np.ndarray,
+    counts: np.ndarray,
+    radius: np.ndarray | None,
+    weight: np.ndarray | None,
+    threshold: float | None,
+    spline: str | None = "naturalCubic",
+    kernel: str | None = "piecewiseQuadratic",
+) -> list[Problem]:
+    """Check skeleton arrays; shared by :meth:`Skeletons.check` and the validator."""
+    out: list[Problem] = []
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    n = points.shape[0]
+    if counts.size and counts.min() < 1:
+        out.append((f"curveVertexCounts has a curve of {int(counts.min())} nodes", "every curve needs at least one node"))
+    if int(counts.sum()) != n:
+        out.append(
+            (
+                f"curveVertexCounts sums to {int(counts.sum())} but there are {n} points",
+                "author one count per curve that adds up to the number of points",
+            )
+        )
+    if not np.isfinite(points).all():
+        bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+        out.append((f"point {bad} is not finite (NaN or infinity)", "fix or remove that node"))
+    for name, values in ((RADIUS, radius), (WEIGHT, weight)):
+        if values is None:
+            out.append((f"{name} is not authored", f"author {name} with one value per curve vertex"))
+            continue
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        if values.size != n:
+            out.append(
+                (
+                    f"{name} has {values.size} values for {n} points",
+                    "author one value per curve vertex (vertex interpolation)",
+                )
+            )
+            continue
+        if not np.isfinite(values).all():
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            out.append((f"{name}[{bad}] is not finite", "author finite values"))
+        elif name == RADIUS and n and values.min() <= 0:
+            bad = int(np.argmin(values))
+            out.append((f"{name}[{bad}] = {values[bad]:g} is not positive", "author a radius greater than zero"))
+    if threshold is None or not np.isfinite(threshold) or threshold <= 0:
+        out.append((f"{THRESHOLD} = {threshold} is not a positive number", f"author {THRESHOLD} greater than zero"))
+    if spline is not None and spline not in SPLINES:
+        out.append((f"{SPLINE} = {spline!r} is not one of {', '.join(SPLINES)}", "pick an allowed token"))
+    if kernel is not None and kernel not in KERNELS:
+        out.append((f"{KERNEL} = {kernel!r} is not one of {', '.join(KERNELS)}", "pick an allowed token"))
+    return out
+
+
+# ---- reading ------------------------------------------------------------------
+
+
+def has_blobby_api(prim: Usd.Prim) -> bool:
+    """Whether the prim has CelHairBlobbyAPI applied (authored in its apiSchemas)."""
+    return BLOBBY_API in prim.GetAppliedSchemas()
+
+
+def skeleton_prims(stage: Usd.Stage) -> list[Usd.Prim]:
+    """Every active, defined prim with CelHairBlobbyAPI, in traversal order."""
+    return [prim for prim in stage.Traverse() if has_blobby_api(prim)]
+
+
+def _primvar_values(prim: Usd.Prim, name: str, time: Usd.TimeCode) -> np.ndarray | None:
+    primvar = UsdGeom.Primvar(prim.GetAttribute(name))
+    if not primvar or not primvar.HasValue():
+        return None
+    value = primvar.ComputeFlattened(time)
+    return None if value is None else np.asarray(value, dtype=np.float64)
+
+
+def read_prim(
+    prim: Usd.Prim,
+    time: Usd.TimeCode | float = Usd.TimeCode.Default(),
+    *,
+    check: bool = True,
+    file: str | None = None,
+    xform_cache: UsdGeom.XformCache | None = None,
+) -> Skeletons:
+    """Read one skeleton prim at ``time``; with ``check``, raise on bad data."""
+    time = Usd.TimeCode(time)
+    path = str(prim.GetPath())
+    curves = UsdGeom.BasisCurves(prim)
+    if not curves:
+        raise CelHairError(
+            f"has {BLOBBY_API} but is a {prim.GetTypeName() or 'typeless prim'}, not BasisCurves",
+            file=file,
+            prim=path,
+            fix=f"apply {BLOBBY_API} only to BasisCurves prims",
+        )
+    points = curves.GetPointsAttr().Get(time)
+    counts = curves.GetCurveVertexCountsAttr().Get(time)
+    radius = _primvar_values(prim, RADIUS, time)
+    weight = _primvar_values(prim, WEIGHT, time)
+    threshold = prim.GetAttribute(THRESHOLD).Get()
+    spline = prim.GetAttribute(SPLINE).Get()
+    kernel = prim.GetAttribute(KERNEL).Get()
+    points = np.zeros((0, 3)) if points is None else np.asarray(points, dtype=np.float64)
+    counts = np.zeros(0, dtype=np.int64) if counts is None else np.asarray(counts, dtype=np.int64)
+    if check:
+        found = skeleton_problems(points, counts, radius, weight, threshold, spline, kernel)
+        for what, fix in found:
+            raise CelHairError(what, file=file, prim=path, fix=fix)
+        for name in (RADIUS, WEIGHT):
+            interp = UsdGeom.Primvar(prim.GetAttribute(name)).GetInterpolation()
+            if interp != UsdGeom.Tokens.vertex:
+                raise CelHairError(
+                    f"{name} has {interp} interpolation", file=file, prim=path, fix="author interpolation = vertex"
+                )
+    cache = xform_cache if xform_cache is not None else UsdGeom.XformCache(time)
+    matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+    n = points.shape[0]
+    return Skeletons(
+        path=path,
+        points=points,
+        counts=counts,
+        radius=radius if radius is not None else np.zeros(n),
+        weight=weight if weight is not None else np.zeros(n),
+        threshold=DEFAULT_THRESHOLD if threshold is None else float(threshold),
+        spline=spline or "naturalCubic",
+        kernel=kernel or "piecewiseQuadratic",
+        local_to_world=matrix,
+    )
+
+
+def read_skeletons(
+    stage: Usd.Stage,
+    time: Usd.TimeCode | float = Usd.TimeCode.Default(),
+    *,
+    check: bool = True,
+) -> list[Skeletons]:
+    """Read every skeleton prim of the stage at ``time`` (the strongest layer's values,
+    a simulation layer's time samples included)."""
+    time = Usd.TimeCode(time)
+    file = stage.GetRootLayer().identifier
+    cache = UsdGeom.XformCache(time)
+    return [read_prim(p, time, check=check, file=file, xform_cache=cache) for p in skeleton_prims(stage)]
+
+
+# ---- writing ------------------------------------------------------------------
+
+
+def _preview_topology(spline: str) -> tuple[str, str, str]:
+    """(type, basis, wrap) of the BasisCurves preview that best matches a spline:
+    an interpolating cubic through every node, reaching both ends."""
+    if spline == "linear":
+        return "linear", "bezier", "nonperiodic"
+    return "cubic", "catmullRom", "pinned"
+
+
+def define_prim_spec(layer: Sdf.Layer, path: str | Sdf.Path, type_name: str = "") -> Sdf.PrimSpec:
+    """A ``def`` prim spec at path (ancestors created as ``over`` where missing)."""
+    spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+    spec.specifier = Sdf.SpecifierDef
+    if type_name:
+        spec.typeName = type_name
+    return spec
+
+
+def _attr(
+    prim_spec: Sdf.PrimSpec,
+    name: str,
+    type_name: Sdf.ValueTypeName,
+    value,
+    *,
+    uniform: bool = False,
+    interpolation: str | None = None,
+) -> Sdf.AttributeSpec:
+    attr = prim_spec.attributes.get(name)
+    if attr is None:
+        variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+        attr = Sdf.AttributeSpec(prim_spec, name, type_name, variability)
+    if value is not None:
+        attr.default = value
+    if interpolation is not None:
+        attr.SetInfo("interpolation", interpolation)
+    return attr
+
+
+def _vec3f(array: np.ndarray) -> Vt.Vec3fArray:
+    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(array, dtype=np.float32).reshape(-1, 3))
+
+
+def _floats(array: np.ndarray) -> Vt.FloatArray:
+    return Vt.FloatArray.FromNumpy(np.ascontiguousarray(array, dtype=np.float32).reshape(-1))
+
+
+def _author(layer: Sdf.Layer, sk: Skeletons) -> None:
+    spec = define_prim_spec(layer, sk.path, "BasisCurves")
+    api = Sdf.TokenListOp()
+    api.prependedItems = [BLOBBY_API]
+    spec.SetInfo("apiSchemas", api)
+    curve_type, basis, wrap = _preview_topology(sk.spline)
+    _attr(spec, "type", Sdf.ValueTypeNames.Token, curve_type, uniform=True)
+    _attr(spec, "basis", Sdf.ValueTypeNames.Token, basis, uniform=True)
+    _attr(spec, "wrap", Sdf.ValueTypeNames.Token, wrap, uniform=True)
+    _attr(spec, "curveVertexCounts", Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)))
+    _attr(spec, "points", Sdf.ValueTypeNames.Point3fArray, _vec3f(sk.points))
+    _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, _vec3f(sk.extent()))
+    _attr(spec, "widths", Sdf.ValueTypeNames.FloatArray, _floats(2.0 * sk.radius), interpolation="vertex")
+    _attr(spec, RADIUS, Sdf.ValueTypeNames.FloatArray, _floats(sk.radius), interpolation="vertex")
+    _attr(spec, WEIGHT, Sdf.ValueTypeNames.FloatArray, _floats(sk.weight), interpolation="vertex")
+    _attr(spec, THRESHOLD, Sdf.ValueTypeNames.Float, sk.threshold, uniform=True)
+    _attr(spec, KERNEL, Sdf.ValueTypeNames.Token, sk.kernel, uniform=True)
+    _attr(spec, SPLINE, Sdf.ValueTypeNames.Token, sk.spline, uniform=True)
+
+
+def write_skeletons(layer: Sdf.Layer, skeletons: Iterable[Skeletons], *, check: bool = True) -> None:
+    """Author skeleton prims into ``layer`` with Sdf specs, in one change block.
+
+    Every property is written explicitly (curve type, basis, wrap, primvar
+    interpolation, ``widths`` = 2 * radius, ``extent``), so stock tools without
+    the plugin read the same values. Parent prims that do not exist yet are
+    created as ``over``; define them first (:func:`define_prim_spec`) to give them
+    a type. With ``check``, bad arrays raise before anything is authored.
+    """
+    skeletons = list(skeletons)
+    if check:
+        for sk in skeletons:
+            sk.check(file=layer.identifier)
+    with Sdf.ChangeBlock():
+        for sk in skeletons:
+            _author(layer, sk)
+
+
+def write_point_samples(
+    layer: Sdf.Layer,
+    path: str | Sdf.Path,
+    times: Sequence[float],
+    points: np.ndarray,
+    radius: np.ndarray,
+) -> None:
+    """Author time-sampled ``points`` and ``extent`` for one skeleton prim.
+
+    ``points`` is (T, N, 3) for the T ``times``; ``radius`` (N,) grows the extent.
+    The prim spec is created as an ``over`` when the layer lacks it (a
+    simulation layer over the groom).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 3 or points.shape[0] != len(times) or points.shape[2] != 3:
+        raise ValueError(f"points must be (T, N, 3) for {len(times)} times, got {points.shape}")
+    if not np.isfinite(points).all():
+        raise CelHairError("time-sampled points are not finite", file=layer.identifier, prim=str(path))
+    with Sdf.ChangeBlock():
+        spec = layer.GetPrimAtPath(Sdf.Path(path)) or Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+        points_attr = _attr(spec, "points", Sdf.ValueTypeNames.Point3fArray, None)
+        extent_attr = _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, None)
+        for time, frame in zip(times, points, strict=True):
+            layer.SetTimeSample(points_attr.path, float(time), _vec3f(frame))
+            layer.SetTimeSample(extent_attr.path, float(time), _vec3f(points_extent(frame, radius)))
+
+
+def gf_matrix(m: np.ndarray) -> Gf.Matrix4d:
+    """A numpy (4, 4) matrix as Gf.Matrix4d (same row-vector convention)."""
+    return Gf.Matrix4d(*[float(v) for v in np.asarray(m, dtype=np.float64).reshape(16)])

@@ -1,0 +1,86 @@
+"""Shared fixtures: paths to the real data in ../shared/data, example stages written
+once per session, an in-process CLI runner, and a stage-validity assertion."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import shutil
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+
+import celhair  # noqa: F401  (registers the schema plugin before any stage opens)
+from celhair.cli import main as cli_main
+from celhair.examples import write_example
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+@dataclasses.dataclass
+class CliResult:
+    code: int
+    out: str
+    err: str
+
+
+def run_cli(*args: str) -> CliResult:
+    """Run ``celhair ARGS`` in-process and capture its exit status and output."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = cli_main([str(a) for a in args])
+        except SystemExit as exc:  # argparse errors and --help
+            code = int(exc.code or 0)
+    return CliResult(code, out.getvalue(), err.getvalue())
+
+
+def assert_stage_valid(path: str | Path) -> None:
+    """Every registered USD validator plus celhair's finds no error in the stage."""
+    from celhair.fileio import open_stage
+    from celhair.schemas.validators import validate_stage
+
+    errors = [f.line(str(path)) for f in validate_stage(open_stage(path)) if f.severity == "error"]
+    assert not errors, "\n".join(errors)
+
+
+def assert_time_sampled(path: str | Path, attr_path: str, start: float, end: float) -> None:
+    """The attribute has a time sample at every integer frame of [start, end]."""
+    from celhair.fileio import open_stage
+
+    stage = open_stage(path)
+    attr = stage.GetAttributeAtPath(attr_path)
+    assert attr, f"{attr_path} missing in {path}"
+    samples = set(attr.GetTimeSamples())
+    missing = [f for f in range(int(start), int(end) + 1) if float(f) not in samples]
+    assert not missing, f"{attr_path} lacks samples at frames {missing[:10]}"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real test data not found at {SHARED_DATA}")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def examples_dir(tmp_path_factory) -> Path:
+    """Both example stages, written once: <dir>/side-tail/{groom,shot}.usda, <dir>/split-merge/..."""
+    out = tmp_path_factory.mktemp("examples")
+    for name in ("side-tail", "split-merge"):
+        write_example(name, out / name)
+    return out
+
+
+@pytest.fixture
+def example_copy(examples_dir, tmp_path):
+    """A private copy of one example folder that a test may modify: example_copy('side-tail')."""
+
+    def copy(name: str) -> Path:
+        dest = tmp_path / name
+        shutil.copytree(examples_dir / name, dest)
+        return dest
+
+    return copy

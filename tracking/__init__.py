@@ -1,0 +1,1 @@
+"""Depth-camera fingertip tracking and HID devices that author new skeleton curves."""
