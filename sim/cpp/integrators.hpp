@@ -1,0 +1,372 @@
+// Time integrators for one component of the mass-spring system.
+//
+// rk4: the paper's classical 4th-order Runge-Kutta (section 8.1), explicit, dt = 1e-4 s in paper
+//   mode. Kinematic (rooted) masses take the root track's position and velocity at every stage.
+// implicit Euler: one linearised backward-Euler step per substep (Baraff & Witkin 1998),
+//   (M + h c I - h^2 K) dv = h (f + h K v), solved by Jacobi-preconditioned conjugate gradients,
+//   with the kinematic masses' dv prescribed (filtered CG). K is the spring Jacobian with the
+//   transverse term clamped at zero under compression, so the matrix stays positive definite and
+//   the step is stable at frame-rate substeps. An equilibrium (f = 0, v = 0) is a fixed point,
+//   so a balanced groom stays still exactly as under RK4.
+//
+// After each substep every free main mass found inside a collider is moved onto its surface and
+// its velocity into it removed (colliders.hpp).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "sim/cpp/colliders.hpp"
+#include "sim/cpp/mass_spring.hpp"
+#include "sim/cpp/track.hpp"
+
+namespace celhair::sim {
+
+enum class Method : int { rk4 = 0, implicit_euler = 1 };
+
+struct Scene {
+  const Track* roots = nullptr;
+  const Track* colliders = nullptr;  // channels: spheres (4 each) then capsules (7 each)
+  int64_t spheres = 0, capsules = 0;
+};
+
+struct Stats {
+  int64_t steps = 0;
+  int64_t cg_iterations = 0;
+  int64_t cg_max_iterations = 0;
+  int64_t contacts = 0;
+};
+
+// Coordinates of n masses as three rows.
+struct Rows {
+  std::vector<double> a;
+  int64_t n = 0;
+  void resize(int64_t count) {
+    n = count;
+    a.assign(3 * count, 0.0);
+  }
+  double* x() { return a.data(); }
+  double* y() { return a.data() + n; }
+  double* z() { return a.data() + 2 * n; }
+  double* row(int c) { return a.data() + c * n; }
+};
+
+class ComponentStepper {
+ public:
+  ComponentStepper(const Component& c, const Params& p, const Scene& scene) : c_(c), p_(p), scene_(scene) {
+    const int64_t n = c.n, S = static_cast<int64_t>(c.k.size());
+    for (Rows* r : {&x0_, &v0_, &xs_, &vs_, &acc_, &sumx_, &sumv_, &f_}) r->resize(n);
+    for (Rows* r : {&rhs_, &res_, &dir_p_, &ap_, &sol_, &pre_, &prescribed_}) r->resize(n);
+    sf_.resize(S);
+    dir_.resize(S);
+    ja_.assign(S, 0.0);
+    jd_.assign(S, 0.0);
+    for (int64_t q = 0; q < n; ++q) {
+      if (c.kin[q] >= 0) kin_.push_back(static_cast<int32_t>(q));
+      else if (c.main[q]) main_free_.push_back(static_cast<int32_t>(q));
+    }
+    if (scene.colliders) {
+      shape_value_.resize(scene.colliders->D);
+      shape_rate_.resize(scene.colliders->D);
+    }
+  }
+
+  // Positions/velocities of the kinematic masses at time t.
+  void set_kinematic(double t, double* x[3], double* v[3]) const {
+    if (!scene_.roots || scene_.roots->empty() || kin_.empty()) return;
+    const Track::Seg seg = scene_.roots->locate(t);
+    for (int32_t q : kin_) {
+      const int64_t ch = 3 * static_cast<int64_t>(c_.kin[q]);
+      for (int d = 0; d < 3; ++d) scene_.roots->eval(seg, ch + d, x[d][q], v[d][q]);
+    }
+  }
+
+  // Accelerations f / m (zero for kinematic masses, whose inverse mass is zero).
+  void accelerations(double* x[3], double* v[3], double* a[3]) {
+    spring_forces(c_, x[0], x[1], x[2], sf_.x(), sf_.y(), sf_.z());
+    gather_forces(c_, p_, sf_.x(), sf_.y(), sf_.z(), v[0], v[1], v[2], a[0], a[1], a[2]);
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < c_.n; ++q) a[d][q] *= c_.inv_mass[q];
+  }
+
+  int64_t collide(double t, double* x[3], double* v[3]) {
+    if (!scene_.colliders || scene_.colliders->empty() || main_free_.empty()) return 0;
+    const Track& tr = *scene_.colliders;
+    const Track::Seg seg = tr.locate(t);
+    for (int64_t ch = 0; ch < tr.D; ++ch) tr.eval(seg, ch, shape_value_[ch], shape_rate_[ch]);
+    int64_t contacts = 0;
+    double n[3];
+    for (int32_t q : main_free_) {
+      for (int64_t s = 0; s < scene_.spheres; ++s) {
+        const double* sv = &shape_value_[4 * s];
+        const double* sr = &shape_rate_[4 * s];
+        const double p[3] = {x[0][q], x[1][q], x[2][q]};
+        const double dist = sphere_distance(p, sv, sv[3], 0.0, n);
+        contacts += resolve_contact(x[0][q], x[1][q], x[2][q], v[0][q], v[1][q], v[2][q], dist, n, sr);
+      }
+      for (int64_t s = 0; s < scene_.capsules; ++s) {
+        const int64_t base = 4 * scene_.spheres + 7 * s;
+        const double* cv = &shape_value_[base];
+        const double* cr = &shape_rate_[base];
+        const double p[3] = {x[0][q], x[1][q], x[2][q]};
+        double u = 0.0;
+        const double dist = capsule_distance(p, cv, cv + 3, cv[6], 0.0, n, u);
+        const double vs[3] = {cr[0] + u * (cr[3] - cr[0]), cr[1] + u * (cr[4] - cr[1]), cr[2] + u * (cr[5] - cr[2])};
+        contacts += resolve_contact(x[0][q], x[1][q], x[2][q], v[0][q], v[1][q], v[2][q], dist, n, vs);
+      }
+    }
+    return contacts;
+  }
+
+  void rk4_step(double t, double h, Rows& X, Rows& V) {
+    const int64_t n = c_.n;
+    double* x[3] = {X.x(), X.y(), X.z()};
+    double* v[3] = {V.x(), V.y(), V.z()};
+    double* x0[3] = {x0_.x(), x0_.y(), x0_.z()};
+    double* v0[3] = {v0_.x(), v0_.y(), v0_.z()};
+    double* xs[3] = {xs_.x(), xs_.y(), xs_.z()};
+    double* vs[3] = {vs_.x(), vs_.y(), vs_.z()};
+    double* a[3] = {acc_.x(), acc_.y(), acc_.z()};
+    double* sx[3] = {sumx_.x(), sumx_.y(), sumx_.z()};
+    double* sv[3] = {sumv_.x(), sumv_.y(), sumv_.z()};
+    x0_.a = X.a;
+    v0_.a = V.a;
+    accelerations(x, v, a);  // k1 (the kinematic masses already sit at time t)
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        sx[d][q] = v[d][q];
+        sv[d][q] = a[d][q];
+        xs[d][q] = x0[d][q] + 0.5 * h * v[d][q];
+        vs[d][q] = v0[d][q] + 0.5 * h * a[d][q];
+      }
+    set_kinematic(t + 0.5 * h, xs, vs);
+    accelerations(xs, vs, a);  // k2
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        sx[d][q] += 2.0 * vs[d][q];
+        sv[d][q] += 2.0 * a[d][q];
+        xs[d][q] = x0[d][q] + 0.5 * h * vs[d][q];
+        vs[d][q] = v0[d][q] + 0.5 * h * a[d][q];
+      }
+    set_kinematic(t + 0.5 * h, xs, vs);
+    accelerations(xs, vs, a);  // k3
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        sx[d][q] += 2.0 * vs[d][q];
+        sv[d][q] += 2.0 * a[d][q];
+        xs[d][q] = x0[d][q] + h * vs[d][q];
+        vs[d][q] = v0[d][q] + h * a[d][q];
+      }
+    set_kinematic(t + h, xs, vs);
+    accelerations(xs, vs, a);  // k4
+    const double w = h / 6.0;
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        x[d][q] = x0[d][q] + w * (sx[d][q] + vs[d][q]);
+        v[d][q] = v0[d][q] + w * (sv[d][q] + a[d][q]);
+      }
+    set_kinematic(t + h, x, v);
+  }
+
+  // ---- implicit Euler -----------------------------------------------------------------------
+
+  // Per spring: unit direction and the two coefficients of its PSD Jacobian block
+  // J = ja I + jd d d^T, from the current positions.
+  void spring_jacobians(double* x[3]) {
+    const int64_t S = static_cast<int64_t>(c_.k.size());
+    for (int64_t s = 0; s < S; ++s) {
+      const int32_t i = c_.si[s], j = c_.sj[s];
+      const double dx = x[0][j] - x[0][i], dy = x[1][j] - x[1][i], dz = x[2][j] - x[2][i];
+      const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+      if (l > 0.0) {
+        dir_.x()[s] = dx / l, dir_.y()[s] = dy / l, dir_.z()[s] = dz / l;
+        const double transverse = std::max(0.0, 1.0 - c_.rest[s] / l);
+        ja_[s] = c_.k[s] * transverse;
+        jd_[s] = c_.k[s] * (1.0 - transverse);
+      } else {
+        dir_.x()[s] = dir_.y()[s] = dir_.z()[s] = 0.0;
+        ja_[s] = c_.k[s];
+      }
+    }
+  }
+
+  // out_q = sum over springs of J_s (y_q - y_other): the stiffness operator -K applied to y.
+  void stiffness_apply(double* y[3], double* out[3]) {
+    const int64_t S = static_cast<int64_t>(c_.k.size());
+    double* tx = sf_.x();
+    double* ty = sf_.y();
+    double* tz = sf_.z();
+    const double* d0 = dir_.x();
+    const double* d1 = dir_.y();
+    const double* d2 = dir_.z();
+    for (int64_t s = 0; s < S; ++s) {
+      const int32_t i = c_.si[s], j = c_.sj[s];
+      const double ex = y[0][i] - y[0][j], ey = y[1][i] - y[1][j], ez = y[2][i] - y[2][j];
+      const double proj = jd_[s] * (d0[s] * ex + d1[s] * ey + d2[s] * ez);
+      tx[s] = ja_[s] * ex + proj * d0[s];
+      ty[s] = ja_[s] * ey + proj * d1[s];
+      tz[s] = ja_[s] * ez + proj * d2[s];
+    }
+    for (int64_t q = 0; q < c_.n; ++q) {
+      double ax = 0.0, ay = 0.0, az = 0.0;
+      for (int64_t e = c_.inc_off[q]; e < c_.inc_off[q + 1]; ++e) {
+        const int32_t code = c_.inc[e];
+        const int32_t s = code > 0 ? code - 1 : -code - 1;
+        const double sign = code > 0 ? 1.0 : -1.0;
+        ax += sign * tx[s];
+        ay += sign * ty[s];
+        az += sign * tz[s];
+      }
+      out[0][q] = ax, out[1][q] = ay, out[2][q] = az;
+    }
+  }
+
+  // A y = (m + h c) y + h^2 (-K) y, with the kinematic rows zeroed (filtered CG).
+  void system_apply(double h, double* y[3], double* out[3]) {
+    stiffness_apply(y, out);
+    const double h2 = h * h;
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < c_.n; ++q)
+        out[d][q] = c_.inv_mass[q] == 0.0 ? 0.0 : (c_.mass[q] + h * p_.damping) * y[d][q] + h2 * out[d][q];
+  }
+
+  int64_t implicit_step(double t, double h, Rows& X, Rows& V, double cg_tol, int64_t cg_max) {
+    const int64_t n = c_.n;
+    const int64_t S = static_cast<int64_t>(c_.k.size());
+    double* x[3] = {X.x(), X.y(), X.z()};
+    double* v[3] = {V.x(), V.y(), V.z()};
+    double* f[3] = {f_.x(), f_.y(), f_.z()};
+    double* b[3] = {rhs_.x(), rhs_.y(), rhs_.z()};
+    double* r[3] = {res_.x(), res_.y(), res_.z()};
+    double* pd[3] = {dir_p_.x(), dir_p_.y(), dir_p_.z()};
+    double* ap[3] = {ap_.x(), ap_.y(), ap_.z()};
+    double* y[3] = {sol_.x(), sol_.y(), sol_.z()};
+    double* pre[3] = {pre_.x(), pre_.y(), pre_.z()};
+    double* z[3] = {prescribed_.x(), prescribed_.y(), prescribed_.z()};
+    const double h2 = h * h;
+
+    spring_forces(c_, x[0], x[1], x[2], sf_.x(), sf_.y(), sf_.z());
+    gather_forces(c_, p_, sf_.x(), sf_.y(), sf_.z(), v[0], v[1], v[2], f[0], f[1], f[2]);
+    spring_jacobians(x);
+    // b = h f - h^2 (-K) v
+    stiffness_apply(v, b);
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) b[d][q] = h * f[d][q] - h2 * b[d][q];
+    // Prescribed velocity change of the kinematic masses: land exactly on the track at t + h.
+    std::fill(prescribed_.a.begin(), prescribed_.a.end(), 0.0);
+    if (scene_.roots && !scene_.roots->empty() && !kin_.empty()) {
+      const Track::Seg seg = scene_.roots->locate(t + h);
+      for (int32_t q : kin_) {
+        const int64_t ch = 3 * static_cast<int64_t>(c_.kin[q]);
+        for (int d = 0; d < 3; ++d) {
+          double target, rate;
+          scene_.roots->eval(seg, ch + d, target, rate);
+          z[d][q] = (target - x[d][q]) / h - v[d][q];
+        }
+      }
+    }
+    // r = b - A z on the free rows (A z with the mass term only on free rows: rows of kinematic
+    // masses are not solved for).
+    stiffness_apply(z, ap);
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        const bool free = c_.inv_mass[q] != 0.0;
+        r[d][q] = free ? b[d][q] - h2 * ap[d][q] : 0.0;  // z is zero on free rows
+        y[d][q] = 0.0;
+      }
+    // Jacobi preconditioner: the diagonal of A.
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) pre[d][q] = c_.mass[q] + h * p_.damping;
+    for (int64_t s = 0; s < S; ++s) {
+      const double dd[3] = {dir_.x()[s], dir_.y()[s], dir_.z()[s]};
+      for (int d = 0; d < 3; ++d) {
+        const double diag = h2 * (ja_[s] + jd_[s] * dd[d] * dd[d]);
+        pre[d][c_.si[s]] += diag;
+        pre[d][c_.sj[s]] += diag;
+      }
+    }
+    auto dot = [&](double* a[3], double* bb[3]) {
+      double acc = 0.0;
+      for (int d = 0; d < 3; ++d)
+        for (int64_t q = 0; q < n; ++q) acc += a[d][q] * bb[d][q];
+      return acc;
+    };
+    // Preconditioned residual into pd, then CG.
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) pd[d][q] = r[d][q] / pre[d][q];
+    double rz = dot(r, pd);
+    const double r0 = std::sqrt(dot(r, r));
+    int64_t it = 0;
+    if (r0 > 1e-300) {
+      const double stop = cg_tol * r0;
+      for (; it < cg_max; ++it) {
+        system_apply(h, pd, ap);
+        const double pap = dot(pd, ap);
+        if (!(pap > 0.0)) break;
+        const double alpha = rz / pap;
+        for (int d = 0; d < 3; ++d)
+          for (int64_t q = 0; q < n; ++q) {
+            y[d][q] += alpha * pd[d][q];
+            r[d][q] -= alpha * ap[d][q];
+          }
+        if (std::sqrt(dot(r, r)) <= stop) {
+          ++it;
+          break;
+        }
+        // new preconditioned residual, reusing ap as its storage
+        for (int d = 0; d < 3; ++d)
+          for (int64_t q = 0; q < n; ++q) ap[d][q] = r[d][q] / pre[d][q];
+        const double rz_new = dot(r, ap);
+        const double beta = rz_new / rz;
+        rz = rz_new;
+        for (int d = 0; d < 3; ++d)
+          for (int64_t q = 0; q < n; ++q) pd[d][q] = ap[d][q] + beta * pd[d][q];
+      }
+    }
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        v[d][q] += y[d][q] + z[d][q];
+        x[d][q] += h * v[d][q];
+      }
+    // Kinematic masses: exactly on the track, with its velocity.
+    set_kinematic(t + h, x, v);
+    return it;
+  }
+
+  Stats advance(double t0, double t1, double dt, Method method, double cg_tol, int64_t cg_max, Rows& X, Rows& V) {
+    Stats st;
+    if (!(t1 > t0)) return st;
+    const int64_t steps = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((t1 - t0) / dt - 1e-9)));
+    const double h = (t1 - t0) / static_cast<double>(steps);
+    double* x[3] = {X.x(), X.y(), X.z()};
+    double* v[3] = {V.x(), V.y(), V.z()};
+    for (int64_t k = 0; k < steps; ++k) {
+      const double t = t0 + h * static_cast<double>(k);
+      const double t_next = (k + 1 == steps) ? t1 : t0 + h * static_cast<double>(k + 1);
+      if (method == Method::rk4) {
+        set_kinematic(t, x, v);
+        rk4_step(t, t_next - t, X, V);
+      } else {
+        const int64_t it = implicit_step(t, t_next - t, X, V, cg_tol, cg_max);
+        st.cg_iterations += it;
+        st.cg_max_iterations = std::max(st.cg_max_iterations, it);
+      }
+      st.contacts += collide(t_next, x, v);
+    }
+    st.steps = steps;
+    return st;
+  }
+
+ private:
+  const Component& c_;
+  const Params& p_;
+  const Scene& scene_;
+  std::vector<int32_t> kin_, main_free_;
+  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, sf_;
+  Rows dir_, rhs_, res_, dir_p_, ap_, sol_, pre_, prescribed_;
+  std::vector<double> ja_, jd_, shape_value_, shape_rate_;
+};
+
+}  // namespace celhair::sim

@@ -1,0 +1,103 @@
+// The mass-spring hair model of the paper's section 8.1 (eq. 27), structure of arrays.
+//
+// A system is a set of independent components (one per skeleton, or one per prim when wisp
+// springs join its skeletons). Each component keeps its own contiguous copy of its masses and
+// springs with component-local indices, so a component's whole frame of substeps runs in one
+// thread on data that stays in cache. Positions and velocities travel as (3, P) arrays: one row
+// per coordinate (x row, y row, z row).
+//
+// Force on mass p (eq. 27), SI units:
+//   f_p = sum_s k_s (l_s - l_s,natural) d_s,p + m_p g - c v_p
+// where d_s,p is the unit vector from p to the other end of spring s. As in the paper, a
+// spring-plus-gravity force smaller than `force_epsilon` (N) is treated as zero, so the tiny
+// residual of the rest-length balance (eq. 28) does not make a still head's hair creep.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace celhair::sim {
+
+struct Component {
+  int64_t m0 = 0;  // first global mass index
+  int64_t n = 0;   // masses
+  std::vector<int32_t> si, sj;  // spring ends, component-local
+  std::vector<double> k, rest;  // N/m, m
+  std::vector<double> mass, inv_mass;  // kg, 1/kg
+  std::vector<int32_t> kin;  // root-track channel of a kinematic mass (3 channels from 3*kin), or -1
+  std::vector<uint8_t> main;  // 1 for a node's main mass (the visible skeleton)
+  std::vector<int64_t> inc_off;  // incidence CSR: springs touching mass p
+  std::vector<int32_t> inc;  // spring index, + (s + 1) when p is end i, -(s + 1) when end j
+};
+
+struct Params {
+  double g[3] = {0.0, 0.0, -9.80665};  // m/s^2
+  double damping = 0.0;  // c_damp, kg/s (N s/m)
+  double force_epsilon = 0.0;  // N; spring + gravity forces below this are zero
+};
+
+// Per-spring force on end i (toward j when stretched), into sx/sy/sz.
+inline void spring_forces(const Component& c, const double* x, const double* y, const double* z, double* sx,
+                          double* sy, double* sz) {
+  const int64_t S = static_cast<int64_t>(c.k.size());
+  for (int64_t s = 0; s < S; ++s) {
+    const int32_t i = c.si[s], j = c.sj[s];
+    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
+    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const double coef = l > 0.0 ? c.k[s] * (l - c.rest[s]) / l : 0.0;
+    sx[s] = coef * dx;
+    sy[s] = coef * dy;
+    sz[s] = coef * dz;
+  }
+}
+
+// Eq. 27 for every mass of the component, from per-spring forces already computed.
+inline void gather_forces(const Component& c, const Params& p, const double* sx, const double* sy, const double* sz,
+                          const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
+  const double eps2 = p.force_epsilon * p.force_epsilon;
+  for (int64_t q = 0; q < c.n; ++q) {
+    const double m = c.mass[q];
+    double ax = m * p.g[0], ay = m * p.g[1], az = m * p.g[2];
+    for (int64_t e = c.inc_off[q]; e < c.inc_off[q + 1]; ++e) {
+      const int32_t code = c.inc[e];
+      if (code > 0) {
+        const int32_t s = code - 1;
+        ax += sx[s];
+        ay += sy[s];
+        az += sz[s];
+      } else {
+        const int32_t s = -code - 1;
+        ax -= sx[s];
+        ay -= sy[s];
+        az -= sz[s];
+      }
+    }
+    if (ax * ax + ay * ay + az * az < eps2) ax = ay = az = 0.0;
+    fx[q] = ax - p.damping * vx[q];
+    fy[q] = ay - p.damping * vy[q];
+    fz[q] = az - p.damping * vz[q];
+  }
+}
+
+// Kinetic, gravitational and spring energy of the component (J).
+inline void component_energy(const Component& c, const Params& p, const double* x, const double* y, const double* z,
+                             const double* vx, const double* vy, const double* vz, double out[3]) {
+  double kinetic = 0.0, gravity = 0.0, spring = 0.0;
+  for (int64_t q = 0; q < c.n; ++q) {
+    kinetic += 0.5 * c.mass[q] * (vx[q] * vx[q] + vy[q] * vy[q] + vz[q] * vz[q]);
+    gravity -= c.mass[q] * (p.g[0] * x[q] + p.g[1] * y[q] + p.g[2] * z[q]);
+  }
+  const int64_t S = static_cast<int64_t>(c.k.size());
+  for (int64_t s = 0; s < S; ++s) {
+    const int32_t i = c.si[s], j = c.sj[s];
+    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
+    const double stretch = std::sqrt(dx * dx + dy * dy + dz * dz) - c.rest[s];
+    spring += 0.5 * c.k[s] * stretch * stretch;
+  }
+  out[0] += kinetic;
+  out[1] += gravity;
+  out[2] += spring;
+}
+
+}  // namespace celhair::sim
