@@ -12,7 +12,7 @@ OUT := out
 BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
 STAMP := $(VENV)/.celhair-installed
 
-.PHONY: all demo test bench build embree schema clean help
+.PHONY: all demo test bench build embree schema lint clean help
 
 all: test
 
@@ -21,6 +21,7 @@ help:
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
+	@echo "make lint    ruff check and ruff format --check"
 
 embree:
 	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
@@ -59,6 +60,10 @@ bench: build
 
 schema: build
 	$(PY) -m celhair.schemas.generate
+
+lint: build
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 clean:
 	rm -rf build $(OUT) $(VENV) benchmarks/results

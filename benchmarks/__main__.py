@@ -15,7 +15,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def main(argv: list[str]) -> int:
     names = argv or sorted(
-        m.name.removeprefix("bench_") for m in pkgutil.iter_modules([str(Path(__file__).parent)])
+        m.name.removeprefix("bench_")
+        for m in pkgutil.iter_modules([str(Path(__file__).parent)])
         if m.name.startswith("bench_")
     )
     RESULTS.mkdir(exist_ok=True)

@@ -24,7 +24,9 @@ def _first_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
-def open_stage(path: str | os.PathLike[str], *, load: Usd.Stage.InitialLoadSet = Usd.Stage.LoadAll) -> Usd.Stage:
+def open_stage(
+    path: str | os.PathLike[str], *, load: Usd.Stage.InitialLoadSet = Usd.Stage.LoadAll
+) -> Usd.Stage:
     """Open a USD stage, turning a missing or unreadable file into a CelHairError."""
     path = Path(path)
     if not path.exists():
@@ -59,7 +61,9 @@ def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
     target = Path(target)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
-        raise CelHairError("output folder does not exist", file=folder, fix="create it or choose another -o path")
+        raise CelHairError(
+            "output folder does not exist", file=folder, fix="create it or choose another -o path"
+        )
     if not os.access(folder, os.W_OK):
         raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
     temp = _temp_beside(target)

@@ -129,7 +129,9 @@ def register(subparsers, formatter) -> None:
         formatter_class=formatter,
     )
     p.add_argument("stage", metavar="STAGE", help="USD file to inspect")
-    p.add_argument("--time", type=_finite_time, default=None, help="time code to read (default: the default value)")
+    p.add_argument(
+        "--time", type=_finite_time, default=None, help="time code to read (default: the default value)"
+    )
     p.add_argument("--json", metavar="OUT", default=None, help="also write the summary as JSON to OUT")
     p.set_defaults(run=_run_info)
 

@@ -46,12 +46,18 @@ def generate(out_dir: Path) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--check", action="store_true", help="compare instead of writing; exit 1 when stale")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         texts = generate(Path(tmp))
-    stale = [name for name, text in texts.items() if (SCHEMA_DIR / name).read_text() != text] if args.check else []
+    stale = (
+        [name for name, text in texts.items() if (SCHEMA_DIR / name).read_text() != text]
+        if args.check
+        else []
+    )
     if args.check:
         for name in stale:
             print(f"{SCHEMA_DIR / name}: stale; run `python -m celhair.schemas.generate`", file=sys.stderr)

@@ -48,6 +48,7 @@ from celhair.schemas import (
 
 # (what is wrong, how to fix it)
 Problem = tuple[str, str]
+DEFAULT_TIME = Usd.TimeCode.Default()
 
 
 @dataclasses.dataclass
@@ -159,7 +160,12 @@ def skeleton_problems(
     counts = np.asarray(counts, dtype=np.int64).reshape(-1)
     n = points.shape[0]
     if counts.size and counts.min() < 1:
-        out.append((f"curveVertexCounts has a curve of {int(counts.min())} nodes", "every curve needs at least one node"))
+        out.append(
+            (
+                f"curveVertexCounts has a curve of {int(counts.min())} nodes",
+                "every curve needs at least one node",
+            )
+        )
     if int(counts.sum()) != n:
         out.append(
             (
@@ -188,9 +194,13 @@ def skeleton_problems(
             out.append((f"{name}[{bad}] is not finite", "author finite values"))
         elif name == RADIUS and n and values.min() <= 0:
             bad = int(np.argmin(values))
-            out.append((f"{name}[{bad}] = {values[bad]:g} is not positive", "author a radius greater than zero"))
+            out.append(
+                (f"{name}[{bad}] = {values[bad]:g} is not positive", "author a radius greater than zero")
+            )
     if threshold is None or not np.isfinite(threshold) or threshold <= 0:
-        out.append((f"{THRESHOLD} = {threshold} is not a positive number", f"author {THRESHOLD} greater than zero"))
+        out.append(
+            (f"{THRESHOLD} = {threshold} is not a positive number", f"author {THRESHOLD} greater than zero")
+        )
     if spline is not None and spline not in SPLINES:
         out.append((f"{SPLINE} = {spline!r} is not one of {', '.join(SPLINES)}", "pick an allowed token"))
     if kernel is not None and kernel not in KERNELS:
@@ -221,7 +231,7 @@ def _primvar_values(prim: Usd.Prim, name: str, time: Usd.TimeCode) -> np.ndarray
 
 def read_prim(
     prim: Usd.Prim,
-    time: Usd.TimeCode | float = Usd.TimeCode.Default(),
+    time: Usd.TimeCode | float = DEFAULT_TIME,
     *,
     check: bool = True,
     file: str | None = None,
@@ -255,7 +265,10 @@ def read_prim(
             interp = UsdGeom.Primvar(prim.GetAttribute(name)).GetInterpolation()
             if interp != UsdGeom.Tokens.vertex:
                 raise CelHairError(
-                    f"{name} has {interp} interpolation", file=file, prim=path, fix="author interpolation = vertex"
+                    f"{name} has {interp} interpolation",
+                    file=file,
+                    prim=path,
+                    fix="author interpolation = vertex",
                 )
     cache = xform_cache if xform_cache is not None else UsdGeom.XformCache(time)
     matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
@@ -275,7 +288,7 @@ def read_prim(
 
 def read_skeletons(
     stage: Usd.Stage,
-    time: Usd.TimeCode | float = Usd.TimeCode.Default(),
+    time: Usd.TimeCode | float = DEFAULT_TIME,
     *,
     check: bool = True,
 ) -> list[Skeletons]:
@@ -335,24 +348,59 @@ def _floats(array: np.ndarray) -> Vt.FloatArray:
     return Vt.FloatArray.FromNumpy(np.ascontiguousarray(array, dtype=np.float32).reshape(-1))
 
 
+_ARRAY_PROPERTIES = (
+    ("curveVertexCounts", Sdf.ValueTypeNames.IntArray, None),
+    ("points", Sdf.ValueTypeNames.Point3fArray, None),
+    ("extent", Sdf.ValueTypeNames.Float3Array, None),
+    ("widths", Sdf.ValueTypeNames.FloatArray, "vertex"),
+    (RADIUS, Sdf.ValueTypeNames.FloatArray, "vertex"),
+    (WEIGHT, Sdf.ValueTypeNames.FloatArray, "vertex"),
+)
+_templates: dict[tuple[str, str], Sdf.Layer] = {}
+
+
+def _template(spline: str, kernel: str) -> Sdf.Layer:
+    """A layer holding one fully specified skeleton prim at /T without array values.
+
+    Each prim written is a copy of it (one C++ ``Sdf.CopySpec`` call) with its
+    arrays set afterwards: several times faster than creating a dozen attribute
+    specs per prim from Python.
+    """
+    key = (spline, kernel)
+    if key not in _templates:
+        layer = Sdf.Layer.CreateAnonymous("celhair-skeleton-template")
+        spec = define_prim_spec(layer, "/T", "BasisCurves")
+        spec.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=[BLOBBY_API]))
+        curve_type, basis, wrap = _preview_topology(spline)
+        _attr(spec, "type", Sdf.ValueTypeNames.Token, curve_type, uniform=True)
+        _attr(spec, "basis", Sdf.ValueTypeNames.Token, basis, uniform=True)
+        _attr(spec, "wrap", Sdf.ValueTypeNames.Token, wrap, uniform=True)
+        for name, type_name, interpolation in _ARRAY_PROPERTIES:
+            _attr(spec, name, type_name, None, interpolation=interpolation)
+        _attr(spec, THRESHOLD, Sdf.ValueTypeNames.Float, DEFAULT_THRESHOLD, uniform=True)
+        _attr(spec, KERNEL, Sdf.ValueTypeNames.Token, kernel, uniform=True)
+        _attr(spec, SPLINE, Sdf.ValueTypeNames.Token, spline, uniform=True)
+        _templates[key] = layer
+    return _templates[key]
+
+
 def _author(layer: Sdf.Layer, sk: Skeletons) -> None:
-    spec = define_prim_spec(layer, sk.path, "BasisCurves")
-    api = Sdf.TokenListOp()
-    api.prependedItems = [BLOBBY_API]
-    spec.SetInfo("apiSchemas", api)
-    curve_type, basis, wrap = _preview_topology(sk.spline)
-    _attr(spec, "type", Sdf.ValueTypeNames.Token, curve_type, uniform=True)
-    _attr(spec, "basis", Sdf.ValueTypeNames.Token, basis, uniform=True)
-    _attr(spec, "wrap", Sdf.ValueTypeNames.Token, wrap, uniform=True)
-    _attr(spec, "curveVertexCounts", Sdf.ValueTypeNames.IntArray, Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)))
-    _attr(spec, "points", Sdf.ValueTypeNames.Point3fArray, _vec3f(sk.points))
-    _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, _vec3f(sk.extent()))
-    _attr(spec, "widths", Sdf.ValueTypeNames.FloatArray, _floats(2.0 * sk.radius), interpolation="vertex")
-    _attr(spec, RADIUS, Sdf.ValueTypeNames.FloatArray, _floats(sk.radius), interpolation="vertex")
-    _attr(spec, WEIGHT, Sdf.ValueTypeNames.FloatArray, _floats(sk.weight), interpolation="vertex")
-    _attr(spec, THRESHOLD, Sdf.ValueTypeNames.Float, sk.threshold, uniform=True)
-    _attr(spec, KERNEL, Sdf.ValueTypeNames.Token, sk.kernel, uniform=True)
-    _attr(spec, SPLINE, Sdf.ValueTypeNames.Token, sk.spline, uniform=True)
+    path = Sdf.Path(sk.path)
+    if not layer.GetPrimAtPath(path.GetParentPath()):
+        Sdf.CreatePrimInLayer(layer, path.GetParentPath())
+    if not Sdf.CopySpec(_template(sk.spline, sk.kernel), "/T", layer, path):
+        raise CelHairError("could not author the skeleton prim", file=layer.identifier, prim=sk.path)
+    values = (
+        Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)),
+        _vec3f(sk.points),
+        _vec3f(sk.extent()),
+        _floats(2.0 * sk.radius),
+        _floats(sk.radius),
+        _floats(sk.weight),
+    )
+    for (name, _, _), value in zip(_ARRAY_PROPERTIES, values, strict=True):
+        layer.GetAttributeAtPath(path.AppendProperty(name)).default = value
+    layer.GetAttributeAtPath(path.AppendProperty(THRESHOLD)).default = sk.threshold
 
 
 def write_skeletons(layer: Sdf.Layer, skeletons: Iterable[Skeletons], *, check: bool = True) -> None:

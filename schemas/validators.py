@@ -38,7 +38,9 @@ class Finding:
 def _values(attr: Usd.Attribute, time: Usd.TimeCode) -> np.ndarray | None:
     if not attr or not attr.HasAuthoredValue():
         return None
-    value = UsdGeom.Primvar(attr).ComputeFlattened(time) if UsdGeom.Primvar.IsPrimvar(attr) else attr.Get(time)
+    value = (
+        UsdGeom.Primvar(attr).ComputeFlattened(time) if UsdGeom.Primvar.IsPrimvar(attr) else attr.Get(time)
+    )
     return None if value is None else np.asarray(value, dtype=np.float64)
 
 
@@ -52,7 +54,10 @@ def skeleton_findings(prim: Usd.Prim) -> list[str]:
     from celhair.schemas.skeleton import skeleton_problems
 
     if not UsdGeom.BasisCurves(prim):
-        return [f"{BLOBBY_API} is applied to a {prim.GetTypeName() or 'typeless prim'}; it only applies to BasisCurves"]
+        return [
+            f"{BLOBBY_API} is applied to a {prim.GetTypeName() or 'typeless prim'}; "
+            "it only applies to BasisCurves"
+        ]
     out: list[str] = []
     curves = UsdGeom.BasisCurves(prim)
     points_attr = curves.GetPointsAttr()

@@ -60,10 +60,15 @@ def write_example(name: str, out_dir: str | Path) -> list[Path]:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise CelHairError(f"cannot create the output folder ({exc.strerror})", file=out_dir,
-                           fix="choose a writable -o folder") from None
+        raise CelHairError(
+            f"cannot create the output folder ({exc.strerror})",
+            file=out_dir,
+            fix="choose a writable -o folder",
+        ) from None
     build_groom, eye, target, doc = EXAMPLES[name]
     groom = build_groom()
-    shot = new_shot_layer(f"{name}-shot.usda", "./groom.usda", doc.replace("example", "example shot", 1), eye, target)
+    shot = new_shot_layer(
+        f"{name}-shot.usda", "./groom.usda", doc.replace("example", "example shot", 1), eye, target
+    )
     written = [export_layer(groom, out_dir / "groom.usda"), export_layer(shot, out_dir / "shot.usda")]
     return written

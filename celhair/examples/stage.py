@@ -73,7 +73,12 @@ def new_groom_layer(identifier: str, doc: str) -> Sdf.Layer:
         _attr(skull, "radius", Sdf.ValueTypeNames.Double, HEAD_RADIUS)
         r = HEAD_RADIUS
         _attr(skull, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)]))
-        _attr(skull, "primvars:displayColor", Sdf.ValueTypeNames.Color3fArray, Vt.Vec3fArray([(0.98, 0.85, 0.76)]))
+        _attr(
+            skull,
+            "primvars:displayColor",
+            Sdf.ValueTypeNames.Color3fArray,
+            Vt.Vec3fArray([(0.98, 0.85, 0.76)]),
+        )
         define_prim_spec(layer, HAIR, "Xform")
     return layer
 
@@ -97,7 +102,9 @@ def _look_at_rotation(eye: np.ndarray, target: np.ndarray) -> Gf.Vec3f:
     return Gf.Vec3f(90.0 + pitch, 0.0, yaw)
 
 
-def new_shot_layer(identifier: str, groom_file: str, doc: str, eye, target, resolution=(960, 540)) -> Sdf.Layer:
+def new_shot_layer(
+    identifier: str, groom_file: str, doc: str, eye, target, resolution=(960, 540)
+) -> Sdf.Layer:
     """A shot layer sublayering ``groom_file`` with camera, light, settings and sway."""
     layer = Sdf.Layer.CreateAnonymous(identifier)
     _stage_metadata(layer, doc)

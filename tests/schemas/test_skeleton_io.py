@@ -1,0 +1,92 @@
+"""Skeleton arrays round-trip through USD files, at time codes and in world space."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom
+
+from celhair.errors import CelHairError
+from celhair.schemas.skeleton import (
+    Skeletons,
+    define_prim_spec,
+    read_skeletons,
+    write_point_samples,
+    write_skeletons,
+)
+
+
+def _random_skeletons(rng: np.random.Generator, path: str, curves: int) -> Skeletons:
+    counts = rng.integers(2, 15, size=curves)
+    n = int(counts.sum())
+    return Skeletons(
+        path=path,
+        points=rng.normal(size=(n, 3)),
+        counts=counts,
+        radius=rng.uniform(0.001, 0.05, n),
+        weight=rng.uniform(0.2, 2.0, n),
+        threshold=float(rng.uniform(0.1, 0.9)),
+        spline=str(rng.choice(["naturalCubic", "catmullRom", "linear"])),
+    )
+
+
+def _groom_layer() -> Sdf.Layer:
+    layer = Sdf.Layer.CreateAnonymous("groom.usda")
+    layer.defaultPrim = "Groom"
+    define_prim_spec(layer, "/Groom", "Xform")
+    return layer
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_arrays_round_trip_through_a_file(tmp_path, seed):
+    rng = np.random.default_rng(seed)
+    originals = [_random_skeletons(rng, f"/Groom/Wisp{i}", int(rng.integers(1, 30))) for i in range(3)]
+    layer = _groom_layer()
+    write_skeletons(layer, originals)
+    path = tmp_path / f"groom{seed}.{'usdc' if seed % 2 else 'usda'}"
+    layer.Export(str(path))
+    read = read_skeletons(Usd.Stage.Open(str(path)))
+    assert [s.path for s in read] == [s.path for s in originals]
+    for got, want in zip(read, originals, strict=True):
+        np.testing.assert_array_equal(got.counts, want.counts)
+        np.testing.assert_allclose(got.points, want.points.astype(np.float32), rtol=0, atol=0)
+        np.testing.assert_allclose(got.radius, want.radius.astype(np.float32), rtol=0, atol=0)
+        np.testing.assert_allclose(got.weight, want.weight.astype(np.float32), rtol=0, atol=0)
+        assert got.threshold == pytest.approx(want.threshold, rel=1e-7)
+        assert got.spline == want.spline
+        stage = Usd.Stage.Open(str(path))
+        prim = stage.GetPrimAtPath(want.path)
+        np.testing.assert_allclose(np.array(prim.GetAttribute("widths").Get()), 2 * got.radius, rtol=1e-6)
+        extent = np.array(prim.GetAttribute("extent").Get())
+        assert (extent[0] <= got.points.min(axis=0)).all() and (extent[1] >= got.points.max(axis=0)).all()
+
+
+def test_time_samples_and_world_transform(tmp_path):
+    layer = _groom_layer()
+    spec = layer.GetPrimAtPath("/Groom")
+    op = Sdf.AttributeSpec(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3)
+    op.default = Gf.Vec3d(1.0, 2.0, 3.0)
+    order = Sdf.AttributeSpec(spec, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+    order.default = ["xformOp:translate"]
+    rest = Skeletons("/Groom/Wisp", [[0, 0, 0], [0, 0, -1], [0, 0, -2]], [3], [0.1] * 3, [1] * 3)
+    write_skeletons(layer, [rest])
+    frames = np.stack([rest.points + [0.1 * t, 0, 0] for t in range(3)])
+    write_point_samples(layer, "/Groom/Wisp", [1.0, 2.0, 3.0], frames, rest.radius)
+    layer.Export(str(tmp_path / "g.usdc"))
+    stage = Usd.Stage.Open(str(tmp_path / "g.usdc"))
+    for t in range(3):
+        (sk,) = read_skeletons(stage, 1.0 + t)
+        np.testing.assert_allclose(sk.points, frames[t], atol=1e-6)
+        np.testing.assert_allclose(sk.world_points(), frames[t] + [1, 2, 3], atol=1e-6)
+        extent = np.array(
+            UsdGeom.BasisCurves(stage.GetPrimAtPath("/Groom/Wisp")).GetExtentAttr().Get(1.0 + t)
+        )
+        np.testing.assert_allclose(extent[0], frames[t].min(axis=0) - 0.1, atol=1e-6)
+
+
+def test_bad_arrays_are_refused_before_anything_is_written():
+    layer = _groom_layer()
+    bad = Skeletons("/Groom/Bad", [[0, 0, 0], [0, 0, 1]], [2], [0.1, -0.1], [1, 1])
+    with pytest.raises(CelHairError, match="is not positive"):
+        write_skeletons(layer, [bad])
+    assert not layer.GetPrimAtPath("/Groom/Bad")
