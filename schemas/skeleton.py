@@ -384,7 +384,7 @@ def _template(spline: str, kernel: str) -> Sdf.Layer:
     return _templates[key]
 
 
-def _author(layer: Sdf.Layer, sk: Skeletons) -> None:
+def _author(layer: Sdf.Layer, sk: Skeletons, extent: np.ndarray) -> None:
     path = Sdf.Path(sk.path)
     if not layer.GetPrimAtPath(path.GetParentPath()):
         Sdf.CreatePrimInLayer(layer, path.GetParentPath())
@@ -393,7 +393,7 @@ def _author(layer: Sdf.Layer, sk: Skeletons) -> None:
     values = (
         Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)),
         _vec3f(sk.points),
-        _vec3f(sk.extent()),
+        _vec3f(extent),
         _floats(2.0 * sk.radius),
         _floats(sk.radius),
         _floats(sk.weight),
@@ -413,12 +413,54 @@ def write_skeletons(layer: Sdf.Layer, skeletons: Iterable[Skeletons], *, check: 
     a type. With ``check``, bad arrays raise before anything is authored.
     """
     skeletons = list(skeletons)
-    if check:
-        for sk in skeletons:
+    if check and not _all_valid(skeletons):
+        for sk in skeletons:  # find and report the first bad prim
             sk.check(file=layer.identifier)
+    extents = _extents(skeletons)
     with Sdf.ChangeBlock():
-        for sk in skeletons:
-            _author(layer, sk)
+        for sk, extent in zip(skeletons, extents, strict=True):
+            _author(layer, sk, extent)
+
+
+def _concat(skeletons: list[Skeletons], field: str) -> np.ndarray:
+    return np.concatenate([getattr(sk, field) for sk in skeletons]) if skeletons else np.zeros(0)
+
+
+def _all_valid(skeletons: list[Skeletons]) -> bool:
+    """One vectorised pass over every prim's arrays: True when all of them are valid.
+    Writing many small prims stays fast; the slow per-prim check runs only to name
+    the culprit."""
+    if not skeletons:
+        return True
+    points, radius, weight = (_concat(skeletons, f) for f in ("points", "radius", "weight"))
+    sizes = np.array(
+        [(sk.points.shape[0], sk.radius.size, sk.weight.size, sk.counts.sum()) for sk in skeletons]
+    )
+    counts = _concat(skeletons, "counts")
+    return bool(
+        (sizes == sizes[:, :1]).all()
+        and (counts.size == 0 or counts.min() >= 1)
+        and np.isfinite(points).all()
+        and np.isfinite(weight).all()
+        and np.isfinite(radius).all()
+        and (radius.size == 0 or radius.min() > 0)
+        and all(sk.threshold > 0 and sk.spline in SPLINES and sk.kernel in KERNELS for sk in skeletons)
+    )
+
+
+def _extents(skeletons: list[Skeletons]) -> np.ndarray:
+    """points_extent of every prim at once: (prims, 2, 3)."""
+    if not skeletons:
+        return np.zeros((0, 2, 3))
+    sizes = np.array([sk.points.shape[0] for sk in skeletons])
+    points, radius = _concat(skeletons, "points").reshape(-1, 3), _concat(skeletons, "radius")
+    if (sizes == 0).any() or radius.size != points.shape[0]:
+        return np.stack([sk.extent() for sk in skeletons])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    r = np.abs(radius)[:, None]
+    lo = np.minimum.reduceat(points - r, starts, axis=0)
+    hi = np.maximum.reduceat(points + r, starts, axis=0)
+    return np.stack([lo, hi], axis=1)
 
 
 def write_point_samples(

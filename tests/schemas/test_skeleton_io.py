@@ -90,3 +90,23 @@ def test_bad_arrays_are_refused_before_anything_is_written():
     with pytest.raises(CelHairError, match="is not positive"):
         write_skeletons(layer, [bad])
     assert not layer.GetPrimAtPath("/Groom/Bad")
+
+
+def test_the_bad_prim_among_many_is_named():
+    layer = _groom_layer()
+    rng = np.random.default_rng(3)
+    many = [_random_skeletons(rng, f"/Groom/W{i}", 2) for i in range(50)]
+    many[31].weight[0] = np.nan
+    with pytest.raises(CelHairError, match="/Groom/W31.*weight\\[0\\] is not finite"):
+        write_skeletons(layer, many)
+    assert not layer.GetPrimAtPath("/Groom/W0")
+
+
+def test_bulk_extents_match_per_prim_extents():
+    rng = np.random.default_rng(4)
+    many = [_random_skeletons(rng, f"/Groom/W{i}", int(rng.integers(1, 5))) for i in range(20)]
+    layer = _groom_layer()
+    write_skeletons(layer, many)
+    for sk in many:
+        got = np.array(layer.GetAttributeAtPath(f"{sk.path}.extent").default)
+        np.testing.assert_allclose(got, sk.extent(), rtol=1e-6)
