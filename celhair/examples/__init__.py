@@ -22,6 +22,7 @@ from celhair.schemas.skeleton import write_skeletons
 def _side_tail_groom() -> Sdf.Layer:
     layer = new_groom_layer("side-tail-groom.usda", side_tail.DOC)
     write_skeletons(layer, [side_tail.skeletons()])
+    side_tail.author_dynamics(layer)
     return layer
 
 

@@ -2,15 +2,19 @@
 
 48 skeletons of 12 nodes, gathered into one thick wisp tied at the side of the
 head: narrow at the tie, fuller in the middle, drawn together at the tip. The
-shot sways the head left and right for the simulator.
+shot sways the head left and right for the simulator. The tail carries
+``CelHairDynamicsAPI`` (its first two nodes sit in the tie, inside the head, so
+they are rooted) and the head sphere is a collider (``PhysicsCollisionAPI``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from pxr import Sdf
+
 from celhair.examples.bundle import bundle, sunflower_disc
-from celhair.examples.stage import HAIR, HEAD_RADIUS
+from celhair.examples.stage import HAIR, HEAD_RADIUS, SKULL
 from celhair.schemas.skeleton import Skeletons
 
 SKELETONS = 48
@@ -19,6 +23,9 @@ LENGTH = 0.40  # metres, tie to tip
 THRESHOLD = 0.35
 PRIM = f"{HAIR}/SideTail"
 DOC = "celhair example side-tail: a side tail of 48 skeletons gathered into one thick wisp (paper fig. 15)."
+
+# CelHairDynamicsAPI values authored on the tail (the rest are the schema's fallbacks).
+DYNAMICS = {"celhair:dynamics:rootedNodes": (Sdf.ValueTypeNames.Int, 2)}
 
 CAMERA_EYE = (0.0, -1.6, 1.40)
 CAMERA_TARGET = (0.12, 0.0, 1.38)
@@ -49,3 +56,22 @@ def skeletons() -> Skeletons:
         weight=np.ones(SKELETONS * NODES),
         threshold=THRESHOLD,
     )
+
+
+def _prepend_api(spec: Sdf.PrimSpec, name: str) -> None:
+    api = spec.GetInfo("apiSchemas") if spec.HasInfo("apiSchemas") else Sdf.TokenListOp()
+    items = list(api.prependedItems)
+    if name not in items:
+        api.prependedItems = [*items, name]
+    spec.SetInfo("apiSchemas", api)
+
+
+def author_dynamics(layer: Sdf.Layer) -> None:
+    """Apply CelHairDynamicsAPI to the tail and make the head sphere a collider."""
+    with Sdf.ChangeBlock():
+        tail = layer.GetPrimAtPath(PRIM)
+        _prepend_api(tail, "CelHairDynamicsAPI")
+        for name, (type_name, value) in DYNAMICS.items():
+            attr = Sdf.AttributeSpec(tail, name, type_name, Sdf.VariabilityUniform)
+            attr.default = value
+        _prepend_api(layer.GetPrimAtPath(SKULL), "PhysicsCollisionAPI")

@@ -187,7 +187,9 @@ class System {
     sim::Method m;
     if (method == "rk4") m = sim::Method::rk4;
     else if (method == "implicitEuler") m = sim::Method::implicit_euler;
-    else throw nb::value_error("method must be 'rk4' or 'implicitEuler'");
+    else if (method == "bdf2") m = sim::Method::bdf2;
+    else throw nb::value_error("method must be 'rk4', 'implicitEuler' or 'bdf2'");
+    if (history_.size() != comps_.size()) history_.resize(comps_.size());
     sim::Scene scene{&roots_, &colliders_, spheres_, capsules_};
     sim::Stats total;
     std::mutex lock;
@@ -201,7 +203,7 @@ class System {
           sim::Rows X, V;
           load(c, xd, X), load(c, vd, V);
           sim::ComponentStepper stepper(c, params_, scene);
-          const sim::Stats st = stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V);
+          const sim::Stats st = stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V, &history_[ci]);
           store(c, X, xd), store(c, V, vd);
           std::lock_guard<std::mutex> guard(lock);
           total.steps = std::max(total.steps, st.steps);
@@ -218,6 +220,8 @@ class System {
     out["contacts"] = total.contacts;
     return out;
   }
+
+  void forget_history() { history_.clear(); }
 
   int64_t masses() const { return P_; }
   int64_t springs() const {
@@ -257,6 +261,7 @@ class System {
   sim::Params params_;
   std::vector<sim::Component> comps_;
   sim::Track roots_, colliders_;
+  std::vector<sim::ComponentStepper::History> history_;  // BDF2's previous step, per component
   int64_t spheres_ = 0, capsules_ = 0;
 };
 
@@ -301,6 +306,8 @@ void bind_sim(nb::module_& m) {
            nb::arg("method"), nb::arg("cg_tolerance") = 1e-6, nb::arg("cg_max_iterations") = 200,
            nb::arg("threads") = 0,
            "Integrate x, v (in place) from t0 to t1 in equal substeps of at most dt seconds.")
+      .def("forget_history", &System::forget_history,
+           "Drop BDF2's remembered previous step (after changing x or v between advance calls).")
       .def_prop_ro("masses", &System::masses)
       .def_prop_ro("springs", &System::springs)
       .def_prop_ro("components", &System::components);

@@ -24,7 +24,7 @@
 
 namespace celhair::sim {
 
-enum class Method : int { rk4 = 0, implicit_euler = 1 };
+enum class Method : int { rk4 = 0, implicit_euler = 1, bdf2 = 2 };
 
 struct Scene {
   const Track* roots = nullptr;
@@ -58,7 +58,7 @@ class ComponentStepper {
   ComponentStepper(const Component& c, const Params& p, const Scene& scene) : c_(c), p_(p), scene_(scene) {
     const int64_t n = c.n, S = static_cast<int64_t>(c.k.size());
     for (Rows* r : {&x0_, &v0_, &xs_, &vs_, &acc_, &sumx_, &sumv_, &f_}) r->resize(n);
-    for (Rows* r : {&rhs_, &res_, &dir_p_, &ap_, &sol_, &pre_, &prescribed_}) r->resize(n);
+    for (Rows* r : {&rhs_, &res_, &dir_p_, &ap_, &sol_, &pre_, &prescribed_, &xhat_}) r->resize(n);
     sf_.resize(S);
     dir_.resize(S);
     ja_.assign(S, 0.0);
@@ -232,7 +232,20 @@ class ComponentStepper {
         out[d][q] = c_.inv_mass[q] == 0.0 ? 0.0 : (c_.mass[q] + h * p_.damping) * y[d][q] + h2 * out[d][q];
   }
 
-  int64_t implicit_step(double t, double h, Rows& X, Rows& V, double cg_tol, int64_t cg_max) {
+  // A y on the free rows without filtering the input (kinematic entries of y act through springs).
+  void system_apply_full(double h, double* y[3], double* out[3]) {
+    stiffness_apply(y, out);
+    const double h2 = h * h;
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < c_.n; ++q) out[d][q] = (c_.mass[q] + h * p_.damping) * y[d][q] + h2 * out[d][q];
+  }
+
+  // One step of backward Euler (xp == nullptr) or of BDF2 from the previous state (xp, vp) one
+  // step of the same length back. With beta = h (Euler) or 2h/3 (BDF2), x^ = x or (4x - xp)/3,
+  // v^ = v or (4v - vp)/3:  x' = x^ + beta v',  M v' = M v^ + beta f(x', v'), linearised at (x, v):
+  //   (M + beta c + beta^2 (-K)) dv = M (v^ - v) + beta f - beta (-K) (x^ - x + beta v).
+  int64_t implicit_step(double t, double h, Rows& X, Rows& V, double cg_tol, int64_t cg_max,
+                        const Rows* xp = nullptr, const Rows* vp = nullptr) {
     const int64_t n = c_.n;
     const int64_t S = static_cast<int64_t>(c_.k.size());
     double* x[3] = {X.x(), X.y(), X.z()};
@@ -245,36 +258,49 @@ class ComponentStepper {
     double* y[3] = {sol_.x(), sol_.y(), sol_.z()};
     double* pre[3] = {pre_.x(), pre_.y(), pre_.z()};
     double* z[3] = {prescribed_.x(), prescribed_.y(), prescribed_.z()};
+    const double t_end = t + h;
+    const bool bdf2 = xp != nullptr && vp != nullptr;
+    if (bdf2) h = 2.0 * h / 3.0;  // from here on h is beta
     const double h2 = h * h;
+    double* xh[3] = {xhat_.x(), xhat_.y(), xhat_.z()};
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) xh[d][q] = bdf2 ? (4.0 * x[d][q] - xp->a[d * n + q]) / 3.0 : x[d][q];
 
     spring_forces(c_, x[0], x[1], x[2], sf_.x(), sf_.y(), sf_.z());
     gather_forces(c_, p_, sf_.x(), sf_.y(), sf_.z(), v[0], v[1], v[2], f[0], f[1], f[2]);
     spring_jacobians(x);
-    // b = h f - h^2 (-K) v
-    stiffness_apply(v, b);
+    // b = M (v^ - v) + h f - h (-K) (x^ - x + h v)
     for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < n; ++q) b[d][q] = h * f[d][q] - h2 * b[d][q];
+      for (int64_t q = 0; q < n; ++q) ap[d][q] = xh[d][q] - x[d][q] + h * v[d][q];
+    stiffness_apply(ap, b);
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) {
+        const double dvhat = bdf2 ? (v[d][q] - vp->a[d * n + q]) / 3.0 : 0.0;  // v^ - v
+        b[d][q] = c_.mass[q] * dvhat + h * f[d][q] - h * b[d][q];
+      }
     // Prescribed velocity change of the kinematic masses: land exactly on the track at t + h.
     std::fill(prescribed_.a.begin(), prescribed_.a.end(), 0.0);
     if (scene_.roots && !scene_.roots->empty() && !kin_.empty()) {
-      const Track::Seg seg = scene_.roots->locate(t + h);
+      const Track::Seg seg = scene_.roots->locate(t_end);
       for (int32_t q : kin_) {
         const int64_t ch = 3 * static_cast<int64_t>(c_.kin[q]);
         for (int d = 0; d < 3; ++d) {
           double target, rate;
           scene_.roots->eval(seg, ch + d, target, rate);
-          z[d][q] = (target - x[d][q]) / h - v[d][q];
+          z[d][q] = (target - xh[d][q]) / h - v[d][q];
         }
       }
     }
-    // r = b - A z on the free rows (A z with the mass term only on free rows: rows of kinematic
-    // masses are not solved for).
-    stiffness_apply(z, ap);
+    // r = b - A (z + y0) on the free rows; the rows of kinematic masses are not solved for.
+    // y0, the previous substep's solution, is a good first guess: dv changes smoothly.
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q) ap[d][q] = z[d][q] + (c_.inv_mass[q] != 0.0 ? y[d][q] : 0.0);
+    system_apply_full(h, ap, r);
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < n; ++q) {
         const bool free = c_.inv_mass[q] != 0.0;
-        r[d][q] = free ? b[d][q] - h2 * ap[d][q] : 0.0;  // z is zero on free rows
-        y[d][q] = 0.0;
+        r[d][q] = free ? b[d][q] - r[d][q] : 0.0;
+        if (!free) y[d][q] = 0.0;
       }
     // Jacobi preconditioner: the diagonal of A.
     for (int d = 0; d < 3; ++d)
@@ -297,10 +323,13 @@ class ComponentStepper {
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < n; ++q) pd[d][q] = r[d][q] / pre[d][q];
     double rz = dot(r, pd);
-    const double r0 = std::sqrt(dot(r, r));
+    double bnorm = 0.0;
+    for (int d = 0; d < 3; ++d)
+      for (int64_t q = 0; q < n; ++q)
+        if (c_.inv_mass[q] != 0.0) bnorm += b[d][q] * b[d][q];
+    const double stop = cg_tol * std::sqrt(bnorm);
     int64_t it = 0;
-    if (r0 > 1e-300) {
-      const double stop = cg_tol * r0;
+    if (std::sqrt(dot(r, r)) > stop && stop > 1e-300) {
       for (; it < cg_max; ++it) {
         system_apply(h, pd, ap);
         const double pap = dot(pd, ap);
@@ -328,14 +357,22 @@ class ComponentStepper {
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < n; ++q) {
         v[d][q] += y[d][q] + z[d][q];
-        x[d][q] += h * v[d][q];
+        x[d][q] = xh[d][q] + h * v[d][q];
       }
     // Kinematic masses: exactly on the track, with its velocity.
-    set_kinematic(t + h, x, v);
+    set_kinematic(t_end, x, v);
     return it;
   }
 
-  Stats advance(double t0, double t1, double dt, Method method, double cg_tol, int64_t cg_max, Rows& X, Rows& V) {
+  // The state one BDF2 step back, carried from one advance() call (frame) to the next.
+  struct History {
+    Rows x, v;
+    double h = 0.0, t_end = 0.0;
+    bool valid = false;
+  };
+
+  Stats advance(double t0, double t1, double dt, Method method, double cg_tol, int64_t cg_max, Rows& X, Rows& V,
+                History* history = nullptr) {
     Stats st;
     if (!(t1 > t0)) return st;
     const int64_t steps = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((t1 - t0) / dt - 1e-9)));
@@ -348,6 +385,18 @@ class ComponentStepper {
       if (method == Method::rk4) {
         set_kinematic(t, x, v);
         rk4_step(t, t_next - t, X, V);
+      } else if (method == Method::bdf2 && history) {
+        const double hk = t_next - t;
+        const bool continues = history->valid && std::abs(history->h - hk) <= 1e-9 * hk &&
+                               std::abs(history->t_end - t) <= 1e-9 * std::max(1.0, std::abs(t));
+        saved_x_.a = X.a, saved_v_.a = V.a;
+        const int64_t it = continues ? implicit_step(t, hk, X, V, cg_tol, cg_max, &history->x, &history->v)
+                                     : implicit_step(t, hk, X, V, cg_tol, cg_max);
+        history->x.a.swap(saved_x_.a), history->v.a.swap(saved_v_.a);
+        history->x.n = history->v.n = c_.n;
+        history->h = hk, history->t_end = t_next, history->valid = true;
+        st.cg_iterations += it;
+        st.cg_max_iterations = std::max(st.cg_max_iterations, it);
       } else {
         const int64_t it = implicit_step(t, t_next - t, X, V, cg_tol, cg_max);
         st.cg_iterations += it;
@@ -364,8 +413,8 @@ class ComponentStepper {
   const Params& p_;
   const Scene& scene_;
   std::vector<int32_t> kin_, main_free_;
-  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, sf_;
-  Rows dir_, rhs_, res_, dir_p_, ap_, sol_, pre_, prescribed_;
+  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, sf_, saved_x_, saved_v_;
+  Rows dir_, rhs_, res_, dir_p_, ap_, sol_, pre_, prescribed_, xhat_;
   std::vector<double> ja_, jd_, shape_value_, shape_rate_;
 };
 

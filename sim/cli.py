@@ -1,0 +1,120 @@
+"""``celhair sim``: simulate a shot's hair into a layer of time-sampled points."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import time
+
+from tqdm import tqdm
+
+from celhair.errors import CelHairError
+from celhair.fileio import open_stage
+from celhair.sim.params import INTEGRATORS, INTERPOLATIONS
+from celhair.sim.sim_layer import shot_path_for, write_sim_layers
+from celhair.sim.simulation import Simulation
+
+EPILOG = """example:
+  celhair sim out/side-tail/shot.usda --frames 1-49 -o out/side-tail/sim.usdc
+  celhair render out/side-tail/sim.shot.usda ...       # the shot with the motion
+  celhair sim shot.usda --frames 1-49 -o paper.usdc --integrator rk4   # paper mode (slow)
+"""
+
+
+def _frames(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"\s*(-?\d+)\s*-\s*(-?\d+)\s*", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a frame range like 1-49")
+    first, last = int(match.group(1)), int(match.group(2))
+    if last < first:
+        raise argparse.ArgumentTypeError(f"{text!r}: the last frame comes before the first")
+    return first, last
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError("must be greater than zero")
+    return value
+
+
+def _run(args: argparse.Namespace) -> int:
+    if not args.output.endswith(".usdc"):
+        raise CelHairError("the sim layer must be a .usdc file", file=args.output, fix="name the output OUT.usdc")
+    stage = open_stage(args.shot)
+    first, last = args.frames if args.frames else (int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode()))
+    overrides = {}
+    if args.integrator:
+        overrides["integrator"] = args.integrator
+    if args.time_step:
+        overrides["time_step"] = args.time_step
+    if args.interpolation:
+        overrides["root_interpolation"] = args.interpolation
+    if args.no_balance:
+        overrides["balance_rest_lengths"] = False
+    if args.no_two_ring:
+        overrides["two_ring_springs"] = False
+    if args.wisp_stiffness is not None:
+        overrides["wisp_stiffness"] = args.wisp_stiffness
+    start = time.perf_counter()
+    sim = Simulation(stage, first, last, overrides=overrides, file=args.shot, threads=args.threads)
+    for ps in sim.prims:
+        if ps.balance is not None and not args.quiet:
+            print(
+                f"{ps.path}: rest lengths balanced (eq. 28), residual {ps.balance.residual:.3g} N "
+                f"({ps.balance.relative_residual:.3g} of a mass's weight)"
+            )
+    total = (len(sim.frames) - 1) * len(sim.prims)
+    with tqdm(total=total, desc="celhair sim", unit="frame", disable=args.quiet or total == 0) as bar:
+        result = sim.run(progress=bar.update)
+    integrators = sorted({ps.params.integrator for ps in sim.prims})
+    doc = f"celhair sim of {args.shot}, frames {first}-{last} ({', '.join(integrators)})"
+    samples, over = write_sim_layers(stage, args.shot, result, args.output, doc)
+    if not args.quiet:
+        seconds = (last - first) / sim.tcps
+        wall = time.perf_counter() - start
+        print(f"simulated {seconds:.3g} s in {wall:.3g} s wall ({result.steps} substeps, {result.contacts} contacts)")
+        print(f"wrote {samples}")
+        print(f"wrote {over}")
+    return 0
+
+
+def register(subparsers, formatter) -> None:
+    parser = subparsers.add_parser(
+        "sim",
+        help="simulate a shot's hair into a layer of time-sampled points",
+        description="Simulate every skeleton prim of SHOT with the paper's mass-spring model (1 main + 8\n"
+        "auxiliary masses per node, six spring kinds, eq. 27; rest lengths balanced against gravity,\n"
+        "eq. 28). The rooted nodes follow the prim's transform (the head). Parameters come from each\n"
+        "prim's CelHairDynamicsAPI (schema fallbacks otherwise); the flags below override them.\n"
+        f"Writes OUT.usdc (time-sampled points + extent per frame) and OUT.shot.usda, which sublayers\n"
+        "OUT.usdc over SHOT. SHOT and its layers are never modified.",
+        epilog=EPILOG,
+        formatter_class=formatter,
+    )
+    parser.add_argument("shot", metavar="SHOT", help="the shot to simulate (.usda/.usdc/.usd)")
+    parser.add_argument(
+        "--frames", type=_frames, default=None, metavar="A-B", help="frame range (default: the shot's time range)"
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.usdc", help="the sim layer to write")
+    parser.add_argument(
+        "--integrator",
+        choices=INTEGRATORS,
+        default=None,
+        help="override celhair:dynamics:integrator (rk4 = paper mode; default: each prim's value)",
+    )
+    parser.add_argument("--time-step", type=_positive, default=None, metavar="S", help="override the step limit (s)")
+    parser.add_argument(
+        "--interpolation", choices=INTERPOLATIONS, default=None, help="override how roots move between frames"
+    )
+    parser.add_argument("--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)")
+    parser.add_argument("--no-two-ring", action="store_true", help="drop the two-ring springs (paper fig. 16)")
+    parser.add_argument(
+        "--wisp-stiffness", type=float, default=None, metavar="N_PER_M", help="override wisp springs (0 = off)"
+    )
+    parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    parser.set_defaults(run=_run)
+
+
+__all__ = ["register", "shot_path_for"]

@@ -1,0 +1,241 @@
+"""A shot's hair simulation: skeleton prims -> mass-spring systems -> time-sampled points.
+
+For every skeleton prim of the stage the authored pose at the first frame is
+turned into the mass-spring model (``hair_model``), its rest lengths balanced
+against gravity (``balance``), and integrated frame by frame in C++
+(``celhair._core.sim``). The rooted nodes follow the prim's own transform (the
+head Xform above it), sampled at every frame and interpolated between frames
+linearly (the paper) or by cubic Hermite; colliders move the same way. Stage
+lengths are converted to metres through ``metersPerUnit`` and back.
+
+The hair starts at its authored pose moving rigidly with the head. A guard stops
+the run at the first frame where a prim's state is not finite or its kinetic
+energy per kilogram exceeds ``BLOWUP_FACTOR`` times what the head's motion and
+gravity could give it; nothing is written then.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from pxr import Usd, UsdGeom
+
+from celhair._core import sim as _core
+from celhair.errors import CelHairError
+from celhair.schemas.skeleton import read_prim, skeleton_prims
+from celhair.sim.balance import BalanceReport, balance_rest_lengths
+from celhair.sim.colliders import ColliderTracks, collider_tracks
+from celhair.sim.hair_model import PER_NODE, HairModel, build_model
+from celhair.sim.params import DynamicsParams, read_params
+
+BLOWUP_FACTOR = 100.0
+CG_TOLERANCE = 1e-5
+CG_MAX_ITERATIONS = 100
+_INTERP_CODE = {"linear": 0, "cubicHermite": 1}
+
+
+def up_vector(stage: Usd.Stage) -> np.ndarray:
+    return np.array([0.0, 1.0, 0.0]) if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y else np.array([0.0, 0.0, 1.0])
+
+
+def _transform(points: np.ndarray, m: np.ndarray) -> np.ndarray:
+    return points @ m[:3, :3] + m[3, :3]
+
+
+def _untransform(points: np.ndarray, m: np.ndarray) -> np.ndarray:
+    return np.linalg.solve(m[:3, :3].T, (points - m[3, :3]).T).T
+
+
+def make_system(model: HairModel, params: DynamicsParams, gravity: np.ndarray) -> _core.System:
+    """The C++ system of a model (kinematic masses numbered in mass order)."""
+    channel = np.full(model.mass.size, -1, dtype=np.int32)
+    channel[model.kinematic] = np.arange(int(model.kinematic.sum()), dtype=np.int32)
+    return _core.System(
+        model.mass,
+        channel,
+        model.main.astype(np.uint8),
+        np.ascontiguousarray(model.springs[:, 0], dtype=np.int32),
+        np.ascontiguousarray(model.springs[:, 1], dtype=np.int32),
+        np.ascontiguousarray(model.stiffness),
+        np.ascontiguousarray(model.rest),
+        np.ascontiguousarray(model.components, dtype=np.int64),
+        tuple(float(g) for g in gravity),
+        params.damping,
+        params.force_epsilon,
+    )
+
+
+@dataclasses.dataclass
+class PrimSimulation:
+    """One skeleton prim's system and what is needed to map it back to the prim."""
+
+    path: str
+    params: DynamicsParams
+    model: HairModel
+    system: _core.System
+    matrices: np.ndarray  # (F, 4, 4) local-to-world at each track frame
+    radius: np.ndarray  # (N,) stage units, for the extent
+    balance: BalanceReport | None
+    x: np.ndarray  # (3, P) metres
+    v: np.ndarray  # (3, P) m/s
+    energy_limit: float  # J/kg
+
+
+@dataclasses.dataclass
+class SimResult:
+    """Simulated main-mass positions per prim, prim-local stage units, at every frame."""
+
+    frames: list[int]
+    points: dict[str, np.ndarray]  # path -> (T, N, 3)
+    radius: dict[str, np.ndarray]  # path -> (N,)
+    balance: dict[str, BalanceReport | None]
+    steps: int = 0
+    cg_iterations: int = 0
+    contacts: int = 0
+
+
+class Simulation:
+    """Set up every skeleton prim of a stage for frames ``first..last``.
+
+    Parameters
+    ----------
+    stage : the shot.
+    first, last : the frame range (time codes); ``first`` is the authored pose.
+    overrides : DynamicsParams fields replacing the prims' values (CLI flags).
+    file : the shot's file name, for errors.
+    threads : C++ threads (0: all cores).
+    """
+
+    def __init__(
+        self,
+        stage: Usd.Stage,
+        first: int,
+        last: int,
+        *,
+        overrides: dict | None = None,
+        file: str | None = None,
+        threads: int = 0,
+    ) -> None:
+        if last < first:
+            raise CelHairError(f"frame range {first}-{last} is empty", file=file, fix="give --frames A-B with A <= B")
+        self.file = file or stage.GetRootLayer().identifier
+        self.frames = list(range(first, last + 1))
+        self.threads = threads
+        self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
+        self.up = up_vector(stage)
+        self.tcps = float(stage.GetTimeCodesPerSecond())
+        track_frames = list(range(first - 1, last + 2))  # one beyond each end for Hermite tangents
+        self.times = np.array(track_frames, dtype=np.float64) / self.tcps
+        codes = [Usd.TimeCode(f) for f in track_frames]
+        caches = [UsdGeom.XformCache(c) for c in codes]
+        prims = skeleton_prims(stage)
+        if not prims:
+            raise CelHairError(
+                "has no skeleton prims to simulate", file=self.file, fix="apply CelHairBlobbyAPI to BasisCurves prims"
+            )
+        self.colliders = collider_tracks(stage, caches, codes, self.meters_per_unit)
+        self.prims = [self._setup(prim, caches, overrides or {}) for prim in prims]
+
+    def _setup(self, prim: Usd.Prim, caches: list[UsdGeom.XformCache], overrides: dict) -> PrimSimulation:
+        path = str(prim.GetPath())
+        params = read_params(prim, self.file)
+        if overrides:
+            params = params.replace(**overrides)
+            for what, fix in params.problems():
+                raise CelHairError(what, file=self.file, prim=path, fix=fix)
+        start = 1  # index of the first frame in the track
+        sk = read_prim(prim, Usd.TimeCode(self.frames[0]), file=self.file, xform_cache=caches[start])
+        matrices = np.stack([np.array(c.GetLocalToWorldTransform(prim), dtype=np.float64) for c in caches])
+        mpu = self.meters_per_unit
+        m0 = matrices[start]
+        scale = float(abs(np.linalg.det(m0[:3, :3])) ** (1.0 / 3.0)) * mpu
+        gravity = -params.gravity * self.up
+        model = build_model(
+            _transform(sk.points, m0) * mpu,
+            sk.counts,
+            sk.radius * scale,
+            params,
+            self.up,
+            wisp_reach=params.wisp_reach * scale,
+        )
+        report = None
+        if params.balance_rest_lengths:
+            report = balance_rest_lengths(model, gravity, prim=path, file=self.file)
+        system = make_system(model, params, gravity)
+        # Every mass in prim-local stage units, moved rigidly by each track frame's matrix.
+        local = _untransform(model.positions / mpu, m0)
+        kin = model.kinematic
+        track = np.stack([_transform(local[kin], m) * mpu for m in matrices])  # (F, K, 3)
+        interp = _INTERP_CODE[params.root_interpolation]
+        system.set_root_track(self.times, np.ascontiguousarray(track.reshape(len(matrices), -1)), interp)
+        if params.collisions and not self.colliders.empty:
+            system.set_collider_track(
+                self.times, np.ascontiguousarray(self.colliders.spheres), np.ascontiguousarray(self.colliders.capsules), interp
+            )
+        x = np.ascontiguousarray(model.positions.T)
+        # Start moving rigidly with the head: the root interpolant's velocity at the first frame.
+        ahead = _transform(local, matrices[start + 1]) * mpu
+        if interp == _INTERP_CODE["linear"]:
+            velocity = (ahead - model.positions) / (self.times[start + 1] - self.times[start])
+        else:
+            behind = _transform(local, matrices[start - 1]) * mpu
+            velocity = (ahead - behind) / (self.times[start + 1] - self.times[start - 1])
+        v = np.ascontiguousarray(velocity.T)
+        root_speed = float(np.abs(np.diff(track, axis=0)).max(initial=0.0) / np.diff(self.times).min()) * np.sqrt(3)
+        size = float(np.ptp(model.positions, axis=0).max(initial=0.0))
+        energy_limit = BLOWUP_FACTOR * (0.5 * root_speed**2 + params.gravity * size + 0.5)
+        return PrimSimulation(path, params, model, system, matrices, sk.radius.copy(), report, x, v, energy_limit)
+
+    def _check(self, ps: PrimSimulation, frame: int) -> None:
+        """The guard: stop on a non-finite state or an energy blow-up."""
+        if not (np.isfinite(ps.x).all() and np.isfinite(ps.v).all()):
+            raise CelHairError(
+                f"the simulation blew up at frame {frame} (positions not finite)",
+                file=self.file,
+                prim=ps.path,
+                fix="use celhair:dynamics:integrator = implicitEuler, a smaller timeStep, or softer springs",
+            )
+        free = ~ps.model.kinematic
+        m = ps.model.mass[free]
+        per_kg = 0.5 * float((m * (ps.v[:, free] ** 2).sum(axis=0)).sum() / m.sum()) if m.size else 0.0
+        if per_kg > ps.energy_limit:
+            raise CelHairError(
+                f"the simulation blew up at frame {frame} (kinetic energy {per_kg:.3g} J/kg, limit "
+                f"{ps.energy_limit:.3g})",
+                file=self.file,
+                prim=ps.path,
+                fix="use celhair:dynamics:integrator = implicitEuler, a smaller timeStep, or softer springs",
+            )
+
+    def main_points(self, ps: PrimSimulation, track_index: int) -> np.ndarray:
+        """Main masses in prim-local stage units at a track frame, (N, 3)."""
+        world = ps.x[:, ps.model.main].T / self.meters_per_unit
+        return _untransform(world, ps.matrices[track_index])
+
+    def run(self, progress: Callable[[int], None] | None = None) -> SimResult:
+        """Integrate all frames; ``progress(n)`` is called after each prim-frame."""
+        T = len(self.frames)
+        result = SimResult(
+            frames=self.frames,
+            points={ps.path: np.empty((T, ps.model.node_count, 3)) for ps in self.prims},
+            radius={ps.path: ps.radius for ps in self.prims},
+            balance={ps.path: ps.balance for ps in self.prims},
+        )
+        for ps in self.prims:
+            result.points[ps.path][0] = self.main_points(ps, 1)
+        for k in range(1, T):
+            t0, t1 = self.frames[k - 1] / self.tcps, self.frames[k] / self.tcps
+            for ps in self.prims:
+                stats = ps.system.advance(
+                    ps.x, ps.v, t0, t1, ps.params.dt, ps.params.integrator, CG_TOLERANCE, CG_MAX_ITERATIONS, self.threads
+                )
+                result.steps += stats["steps"]
+                result.cg_iterations += stats["cg_iterations"]
+                result.contacts += stats["contacts"]
+                self._check(ps, self.frames[k])
+                result.points[ps.path][k] = self.main_points(ps, k + 1)
+                if progress:
+                    progress(1)
+        return result
