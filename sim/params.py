@@ -24,7 +24,7 @@ from celhair.errors import CelHairError
 
 DYNAMICS_API = "CelHairDynamicsAPI"
 PREFIX = "celhair:dynamics:"
-INTEGRATORS = ("implicitEuler", "bdf2", "rk4")
+INTEGRATORS = ("bdf2", "implicitEuler", "rk4")
 INTERPOLATIONS = ("linear", "cubicHermite")
 SPRING_KINDS = ("mainAux", "auxRing", "mainMain", "mainAuxNeighbor", "auxNeighbor", "twoRing")
 DEFAULT_TIME_STEP = {"rk4": 1e-4, "implicitEuler": 1.0 / 1200.0, "bdf2": 1.0 / 600.0}
@@ -59,7 +59,7 @@ def _fallback(name: str):
 class DynamicsParams:
     """The simulation parameters of one skeleton prim (see ``CelHairDynamicsAPI``)."""
 
-    integrator: str = "implicitEuler"
+    integrator: str = "bdf2"
     time_step: float = 0.0  # s; 0 = the integrator's default
     mass_per_node: float = 3e-4  # kg
     damping: float = 4e-4  # kg/s

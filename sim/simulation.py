@@ -31,7 +31,7 @@ from celhair.sim.hair_model import PER_NODE, HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
 
 BLOWUP_FACTOR = 100.0
-CG_TOLERANCE = 1e-5
+CG_TOLERANCE = 1e-4
 CG_MAX_ITERATIONS = 100
 _INTERP_CODE = {"linear": 0, "cubicHermite": 1}
 
