@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import re
 import time
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -41,6 +42,9 @@ def _positive(text: str) -> float:
 def _run(args: argparse.Namespace) -> int:
     if not args.output.endswith(".usdc"):
         raise CelHairError("the sim layer must be a .usdc file", file=args.output, fix="name the output OUT.usdc")
+    folder = Path(args.output).parent
+    if not folder.is_dir():  # before minutes of simulation, not after
+        raise CelHairError("output folder does not exist", file=folder, fix="create it or choose another -o path")
     stage = open_stage(args.shot)
     first, last = args.frames if args.frames else (int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode()))
     overrides = {}
@@ -87,7 +91,7 @@ def register(subparsers, formatter) -> None:
         "auxiliary masses per node, six spring kinds, eq. 27; rest lengths balanced against gravity,\n"
         "eq. 28). The rooted nodes follow the prim's transform (the head). Parameters come from each\n"
         "prim's CelHairDynamicsAPI (schema fallbacks otherwise); the flags below override them.\n"
-        f"Writes OUT.usdc (time-sampled points + extent per frame) and OUT.shot.usda, which sublayers\n"
+        "Writes OUT.usdc (time-sampled points + extent per frame) and OUT.shot.usda, which sublayers\n"
         "OUT.usdc over SHOT. SHOT and its layers are never modified.",
         epilog=EPILOG,
         formatter_class=formatter,

@@ -62,7 +62,7 @@ class DynamicsParams:
     integrator: str = "bdf2"
     time_step: float = 0.0  # s; 0 = the integrator's default
     mass_per_node: float = 3e-4  # kg
-    damping: float = 4e-4  # kg/s
+    damping: float = 1.6e-4  # kg/s
     rooted_nodes: int = 1
     stiffness: dict[str, float] = dataclasses.field(default_factory=dict)  # kind -> N/m
     two_ring_springs: bool = True

@@ -102,21 +102,6 @@ class System {
       cc.k.push_back(k.data()[s]);
       cc.rest.push_back(rest.data()[s]);
     }
-    for (sim::Component& cc : comps_) {
-      std::vector<int64_t> count(cc.n + 1, 0);
-      for (size_t s = 0; s < cc.k.size(); ++s) {
-        ++count[cc.si[s] + 1];
-        ++count[cc.sj[s] + 1];
-      }
-      for (int64_t q = 0; q < cc.n; ++q) count[q + 1] += count[q];
-      cc.inc_off = count;
-      cc.inc.assign(count[cc.n], 0);
-      std::vector<int64_t> fill(count.begin(), count.end() - 1);
-      for (size_t s = 0; s < cc.k.size(); ++s) {
-        cc.inc[fill[cc.si[s]]++] = static_cast<int32_t>(s + 1);
-        cc.inc[fill[cc.sj[s]]++] = -static_cast<int32_t>(s + 1);
-      }
-    }
   }
 
   void set_root_track(Vec<double> times, Table values, int interp) {
@@ -155,11 +140,9 @@ class System {
     {
       nb::gil_scoped_release release;
       for_components(0, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
-        sim::Rows sf, F;
-        sf.resize(static_cast<int64_t>(c.k.size()));
+        sim::Rows F;
         F.resize(c.n);
-        sim::spring_forces(c, X.x(), X.y(), X.z(), sf.x(), sf.y(), sf.z());
-        sim::gather_forces(c, params_, sf.x(), sf.y(), sf.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z());
+        sim::eq27_forces(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z());
         for (int d = 0; d < 3; ++d)
           for (int64_t q = 0; q < c.n; ++q) out[d * P_ + c.m0 + q] = F.row(d)[q];
       }, x.data(), v.data());

@@ -59,7 +59,6 @@ class ComponentStepper {
     const int64_t n = c.n, S = static_cast<int64_t>(c.k.size());
     for (Rows* r : {&x0_, &v0_, &xs_, &vs_, &acc_, &sumx_, &sumv_, &f_}) r->resize(n);
     for (Rows* r : {&rhs_, &res_, &dir_p_, &ap_, &sol_, &pre_, &prescribed_, &xhat_}) r->resize(n);
-    sf_.resize(S);
     dir_.resize(S);
     ja_.assign(S, 0.0);
     jd_.assign(S, 0.0);
@@ -85,8 +84,7 @@ class ComponentStepper {
 
   // Accelerations f / m (zero for kinematic masses, whose inverse mass is zero).
   void accelerations(double* x[3], double* v[3], double* a[3]) {
-    spring_forces(c_, x[0], x[1], x[2], sf_.x(), sf_.y(), sf_.z());
-    gather_forces(c_, p_, sf_.x(), sf_.y(), sf_.z(), v[0], v[1], v[2], a[0], a[1], a[2]);
+    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], a[0], a[1], a[2]);
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < c_.n; ++q) a[d][q] *= c_.inv_mass[q];
   }
@@ -195,31 +193,19 @@ class ComponentStepper {
   // out_q = sum over springs of J_s (y_q - y_other): the stiffness operator -K applied to y.
   void stiffness_apply(double* y[3], double* out[3]) {
     const int64_t S = static_cast<int64_t>(c_.k.size());
-    double* tx = sf_.x();
-    double* ty = sf_.y();
-    double* tz = sf_.z();
     const double* d0 = dir_.x();
     const double* d1 = dir_.y();
     const double* d2 = dir_.z();
+    for (int d = 0; d < 3; ++d) std::fill(out[d], out[d] + c_.n, 0.0);
     for (int64_t s = 0; s < S; ++s) {
       const int32_t i = c_.si[s], j = c_.sj[s];
       const double ex = y[0][i] - y[0][j], ey = y[1][i] - y[1][j], ez = y[2][i] - y[2][j];
       const double proj = jd_[s] * (d0[s] * ex + d1[s] * ey + d2[s] * ez);
-      tx[s] = ja_[s] * ex + proj * d0[s];
-      ty[s] = ja_[s] * ey + proj * d1[s];
-      tz[s] = ja_[s] * ez + proj * d2[s];
-    }
-    for (int64_t q = 0; q < c_.n; ++q) {
-      double ax = 0.0, ay = 0.0, az = 0.0;
-      for (int64_t e = c_.inc_off[q]; e < c_.inc_off[q + 1]; ++e) {
-        const int32_t code = c_.inc[e];
-        const int32_t s = code > 0 ? code - 1 : -code - 1;
-        const double sign = code > 0 ? 1.0 : -1.0;
-        ax += sign * tx[s];
-        ay += sign * ty[s];
-        az += sign * tz[s];
-      }
-      out[0][q] = ax, out[1][q] = ay, out[2][q] = az;
+      const double tx = ja_[s] * ex + proj * d0[s];
+      const double ty = ja_[s] * ey + proj * d1[s];
+      const double tz = ja_[s] * ez + proj * d2[s];
+      out[0][i] += tx, out[1][i] += ty, out[2][i] += tz;
+      out[0][j] -= tx, out[1][j] -= ty, out[2][j] -= tz;
     }
   }
 
@@ -266,8 +252,7 @@ class ComponentStepper {
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < n; ++q) xh[d][q] = bdf2 ? (4.0 * x[d][q] - xp->a[d * n + q]) / 3.0 : x[d][q];
 
-    spring_forces(c_, x[0], x[1], x[2], sf_.x(), sf_.y(), sf_.z());
-    gather_forces(c_, p_, sf_.x(), sf_.y(), sf_.z(), v[0], v[1], v[2], f[0], f[1], f[2]);
+    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], f[0], f[1], f[2]);
     spring_jacobians(x);
     // b = M (v^ - v) + h f - h (-K) (x^ - x + h v)
     for (int d = 0; d < 3; ++d)
@@ -413,7 +398,7 @@ class ComponentStepper {
   const Params& p_;
   const Scene& scene_;
   std::vector<int32_t> kin_, main_free_;
-  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, sf_, saved_x_, saved_v_;
+  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, saved_x_, saved_v_;
   Rows dir_, rhs_, res_, dir_p_, ap_, sol_, pre_, prescribed_, xhat_;
   std::vector<double> ja_, jd_, shape_value_, shape_rate_;
 };

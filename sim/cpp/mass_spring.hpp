@@ -27,8 +27,6 @@ struct Component {
   std::vector<double> mass, inv_mass;  // kg, 1/kg
   std::vector<int32_t> kin;  // root-track channel of a kinematic mass (3 channels from 3*kin), or -1
   std::vector<uint8_t> main;  // 1 for a node's main mass (the visible skeleton)
-  std::vector<int64_t> inc_off;  // incidence CSR: springs touching mass p
-  std::vector<int32_t> inc;  // spring index, + (s + 1) when p is end i, -(s + 1) when end j
 };
 
 struct Params {
@@ -37,46 +35,34 @@ struct Params {
   double force_epsilon = 0.0;  // N; spring + gravity forces below this are zero
 };
 
-// Per-spring force on end i (toward j when stretched), into sx/sy/sz.
-inline void spring_forces(const Component& c, const double* x, const double* y, const double* z, double* sx,
-                          double* sy, double* sz) {
-  const int64_t S = static_cast<int64_t>(c.k.size());
-  for (int64_t s = 0; s < S; ++s) {
-    const int32_t i = c.si[s], j = c.sj[s];
-    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
-    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
-    const double coef = l > 0.0 ? c.k[s] * (l - c.rest[s]) / l : 0.0;
-    sx[s] = coef * dx;
-    sy[s] = coef * dy;
-    sz[s] = coef * dz;
-  }
-}
-
-// Eq. 27 for every mass of the component, from per-spring forces already computed.
-inline void gather_forces(const Component& c, const Params& p, const double* sx, const double* sy, const double* sz,
-                          const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
-  const double eps2 = p.force_epsilon * p.force_epsilon;
+// Eq. 27 for every mass of the component. One thread owns a component, so each spring adds
+// its force straight into both ends (no per-spring buffer, no incidence lists).
+inline void eq27_forces(const Component& c, const Params& p, const double* x, const double* y, const double* z,
+                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
   for (int64_t q = 0; q < c.n; ++q) {
     const double m = c.mass[q];
-    double ax = m * p.g[0], ay = m * p.g[1], az = m * p.g[2];
-    for (int64_t e = c.inc_off[q]; e < c.inc_off[q + 1]; ++e) {
-      const int32_t code = c.inc[e];
-      if (code > 0) {
-        const int32_t s = code - 1;
-        ax += sx[s];
-        ay += sy[s];
-        az += sz[s];
-      } else {
-        const int32_t s = -code - 1;
-        ax -= sx[s];
-        ay -= sy[s];
-        az -= sz[s];
-      }
-    }
-    if (ax * ax + ay * ay + az * az < eps2) ax = ay = az = 0.0;
-    fx[q] = ax - p.damping * vx[q];
-    fy[q] = ay - p.damping * vy[q];
-    fz[q] = az - p.damping * vz[q];
+    fx[q] = m * p.g[0], fy[q] = m * p.g[1], fz[q] = m * p.g[2];
+  }
+  const int64_t S = static_cast<int64_t>(c.k.size());
+  const int32_t* si = c.si.data();
+  const int32_t* sj = c.sj.data();
+  const double* k = c.k.data();
+  const double* rest = c.rest.data();
+  for (int64_t s = 0; s < S; ++s) {
+    const int32_t i = si[s], j = sj[s];
+    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
+    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const double coef = l > 0.0 ? k[s] * (l - rest[s]) / l : 0.0;  // |f| / l, toward j
+    const double ax = coef * dx, ay = coef * dy, az = coef * dz;
+    fx[i] += ax, fy[i] += ay, fz[i] += az;
+    fx[j] -= ax, fy[j] -= ay, fz[j] -= az;
+  }
+  const double eps2 = p.force_epsilon * p.force_epsilon;
+  for (int64_t q = 0; q < c.n; ++q) {
+    if (fx[q] * fx[q] + fy[q] * fy[q] + fz[q] * fz[q] < eps2) fx[q] = fy[q] = fz[q] = 0.0;
+    fx[q] -= p.damping * vx[q];
+    fy[q] -= p.damping * vy[q];
+    fz[q] -= p.damping * vz[q];
   }
 }
 

@@ -44,12 +44,14 @@ def make_shot(
     head: Callable[[float], tuple] = still,
     dynamics: dict | None = None,
     spheres: dict[str, float] | None = None,
+    world_spheres: dict[str, tuple] | None = None,
     meters_per_unit: float = 1.0,
 ) -> Usd.Stage:
     """A shot with frames 0..last_frame at ``fps`` (time code f is f / fps seconds).
 
     ``dynamics`` maps CelHairDynamicsAPI names (without the prefix) to values;
-    ``spheres`` maps head-relative sphere prim names to radii (colliders).
+    ``spheres`` maps head-relative sphere prim names to radii (colliders);
+    ``world_spheres`` maps names to (centre, radius) of colliders under /Character.
     """
     layer = Sdf.Layer.CreateAnonymous("test-shot.usda")
     layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.Tokens.z)
@@ -69,10 +71,17 @@ def make_shot(
             layer.SetTimeSample(translate.path, float(frame), Gf.Vec3d(*[v / meters_per_unit for v in tr]))
             layer.SetTimeSample(rotate.path, float(frame), Gf.Vec3f(*rot))
         define_prim_spec(layer, f"{HEAD}/Hair", "Xform")
-        for name, radius in (spheres or {}).items():
-            sphere = define_prim_spec(layer, f"{HEAD}/{name}", "Sphere")
+        colliders = [(f"{HEAD}/{name}", None, r) for name, r in (spheres or {}).items()]
+        colliders += [(f"/Character/{name}", c, r) for name, (c, r) in (world_spheres or {}).items()]
+        for path, centre, radius in colliders:
+            sphere = define_prim_spec(layer, path, "Sphere")
             attr = Sdf.AttributeSpec(sphere, "radius", Sdf.ValueTypeNames.Double)
             attr.default = radius / meters_per_unit
+            if centre is not None:
+                op = Sdf.AttributeSpec(sphere, "xformOp:translate", Sdf.ValueTypeNames.Double3)
+                op.default = Gf.Vec3d(*[v / meters_per_unit for v in centre])
+                ops = Sdf.AttributeSpec(sphere, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+                ops.default = Vt.TokenArray(["xformOp:translate"])
             api = Sdf.TokenListOp()
             api.prependedItems = ["PhysicsCollisionAPI"]
             sphere.SetInfo("apiSchemas", api)

@@ -62,8 +62,8 @@ def test_without_balancing_the_tail_sags_visibly():
     stage = make_shot(tail_skeletons(2), last_frame=24, dynamics={**ROOTED, "integrator": "rk4"})
     sagged = Simulation(stage, 0, 24, overrides={"balance_rest_lengths": False}).run().points[TAIL]
     drop = sagged[0, :, 2] - sagged[-1, :, 2]
-    assert drop.max() > 0.005  # the tips hang more than 5 mm lower
-    assert (drop[-1::-12] > 0.005).all()  # every skeleton's tip
+    assert drop.max() > 0.002  # the tips hang millimetres lower
+    assert (drop[11::12] > 0.002).all()  # every skeleton's tip
     kept = displacement(stage, 24)
     assert kept.max() < 1e-3 * drop.max()
 

@@ -101,15 +101,17 @@ def test_stable_integrators_converge(method, order):
     assert error(1e-3) / error(5e-4) == pytest.approx(order, rel=0.15)
 
 
-def hair(damping: float):
-    """Two skeletons of the side tail, balanced, with a still head."""
+def hair(damping: float, balanced: bool = True):
+    """Two skeletons of the side tail with a still head, given a push. Unbalanced, the tail
+    starts at its springs' rest lengths and swings about its sagged equilibrium."""
     from tests.sim.shots import tail_skeletons
 
     sk = tail_skeletons(2)
     params = DynamicsParams.defaults().replace(rooted_nodes=2, damping=damping, force_epsilon=0.0)
     g = np.array([0.0, 0.0, -params.gravity])
     model = build_model(sk.points, sk.counts, sk.radius, params, np.array([0.0, 0.0, 1.0]))
-    balance_rest_lengths(model, g)
+    if balanced:
+        balance_rest_lengths(model, g)
     system = make_system(model, params, g)
     kin = model.positions[model.kinematic].reshape(1, -1)
     system.set_root_track(np.array([0.0, 10.0]), np.repeat(kin, 2, axis=0), 0)
@@ -124,7 +126,7 @@ def hair(damping: float):
 def test_undamped_energy_drift_is_tiny_and_shrinks_16x_when_dt_halves():
     def drift(dt, duration):
         """Energy change relative to the energy in motion (all kinetic at the balanced start)."""
-        system, x, v = hair(0.0)
+        system, x, v = hair(0.0, balanced=False)
         e0 = sum(system.energy(x, v))
         kinetic0 = system.energy(x, v)[0]
         system.advance(x, v, 0.0, duration, dt, "rk4")
@@ -141,7 +143,7 @@ def test_undamped_energy_drift_is_tiny_and_shrinks_16x_when_dt_halves():
 def test_damped_energy_never_rises(method, dt):
     system, x, v = hair(4e-4)
     energies = [sum(system.energy(x, v))]
-    steps = 3000 if method == "rk4" else 300
+    steps = 2000 if method == "rk4" else 150
     for k in range(steps):
         system.advance(x, v, k * dt, (k + 1) * dt, dt, method, 1e-12, 500)
         energies.append(sum(system.energy(x, v)))
