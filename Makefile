@@ -17,7 +17,7 @@ STAMP := $(VENV)/.celhair-installed
 all: test
 
 help:
-	@echo "make demo    write the example stages to $(OUT)/ and validate them"
+	@echo "make demo    write the example stages to $(OUT)/, simulate the side tail, validate them"
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
@@ -46,7 +46,9 @@ build: embree $(STAMP)
 demo: build
 	$(CELHAIR) example side-tail -o $(OUT)/side-tail
 	$(CELHAIR) example split-merge -o $(OUT)/split-merge
+	$(CELHAIR) sim $(OUT)/side-tail/shot.usda --frames 1-49 -o $(OUT)/side-tail/sim.usdc
 	$(CELHAIR) validate $(OUT)/side-tail/groom.usda $(OUT)/side-tail/shot.usda \
+	  $(OUT)/side-tail/sim.usdc $(OUT)/side-tail/sim.shot.usda \
 	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
 	$(CELHAIR) info $(OUT)/side-tail/shot.usda
 	$(CELHAIR) info $(OUT)/split-merge/shot.usda

@@ -41,7 +41,11 @@ def run() -> dict:
     oracle.rk4_advance(x, v, model, -ps.params.gravity * sim.up, ps.params.damping, 1e-4, ORACLE_STEPS)
     numpy_per_sim_second = (time.perf_counter() - start) / (ORACLE_STEPS * 1e-4)
     return {
-        "system": {"masses": int(model.mass.size), "springs": int(model.springs.shape[0]), "simulated_s": 2.0},
+        "system": {
+            "masses": int(model.mass.size),
+            "springs": int(model.springs.shape[0]),
+            "simulated_s": 2.0,
+        },
         "wall_s_per_simulated_s": {
             "numpy_oracle_rk4": numpy_per_sim_second,
             "rk4_paper": rk4,

@@ -61,7 +61,9 @@ def _skeleton_system(model: HairModel, g: np.ndarray, masses: np.ndarray, spring
     return A, b
 
 
-def balance_rest_lengths(model: HairModel, gravity: np.ndarray, *, prim: str = "", file: str | None = None) -> BalanceReport:
+def balance_rest_lengths(
+    model: HairModel, gravity: np.ndarray, *, prim: str = "", file: str | None = None
+) -> BalanceReport:
     """Solve eq. 28 per skeleton and set ``model.rest`` to the natural lengths.
 
     Raises CelHairError when a spring would need a rest length of zero or less.
@@ -95,8 +97,8 @@ def balance_rest_lengths(model: HairModel, gravity: np.ndarray, *, prim: str = "
             f"{KIND_NAMES[model.kind[s]]} spring of skeleton {curve}",
             file=file,
             prim=prim,
-            fix="raise the spring constants (celhair:dynamics:stiffness:*), lower celhair:dynamics:massPerNode, "
-            "or set celhair:dynamics:balanceRestLengths = false",
+            fix="raise the spring constants (celhair:dynamics:stiffness:*), lower "
+            "celhair:dynamics:massPerNode, or set celhair:dynamics:balanceRestLengths = false",
         )
     model.rest = rest
     weight = float(model.mass.max(initial=0.0) * np.linalg.norm(g))

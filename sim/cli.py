@@ -41,10 +41,14 @@ def _positive(text: str) -> float:
 
 def _run(args: argparse.Namespace) -> int:
     if not args.output.endswith(".usdc"):
-        raise CelHairError("the sim layer must be a .usdc file", file=args.output, fix="name the output OUT.usdc")
+        raise CelHairError(
+            "the sim layer must be a .usdc file", file=args.output, fix="name the output OUT.usdc"
+        )
     folder = Path(args.output).parent
     if not folder.is_dir():  # before minutes of simulation, not after
-        raise CelHairError("output folder does not exist", file=folder, fix="create it or choose another -o path")
+        raise CelHairError(
+            "output folder does not exist", file=folder, fix="create it or choose another -o path"
+        )
     stage = open_stage(args.shot)
     first, last = args.frames if args.frames else (int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode()))
     overrides = {}
@@ -77,7 +81,8 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         seconds = (last - first) / sim.tcps
         wall = time.perf_counter() - start
-        print(f"simulated {seconds:.3g} s in {wall:.3g} s wall ({result.steps} substeps, {result.contacts} contacts)")
+        counts = f"{result.steps} substeps, {result.contacts} contacts"
+        print(f"simulated {seconds:.3g} s in {wall:.3g} s wall ({counts})")
         print(f"wrote {samples}")
         print(f"wrote {over}")
     return 0
@@ -98,7 +103,11 @@ def register(subparsers, formatter) -> None:
     )
     parser.add_argument("shot", metavar="SHOT", help="the shot to simulate (.usda/.usdc/.usd)")
     parser.add_argument(
-        "--frames", type=_frames, default=None, metavar="A-B", help="frame range (default: the shot's time range)"
+        "--frames",
+        type=_frames,
+        default=None,
+        metavar="A-B",
+        help="frame range (default: the shot's time range)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.usdc", help="the sim layer to write")
     parser.add_argument(
@@ -107,14 +116,24 @@ def register(subparsers, formatter) -> None:
         default=None,
         help="override celhair:dynamics:integrator (rk4 = paper mode; default: each prim's value)",
     )
-    parser.add_argument("--time-step", type=_positive, default=None, metavar="S", help="override the step limit (s)")
+    parser.add_argument(
+        "--time-step", type=_positive, default=None, metavar="S", help="override the step limit (s)"
+    )
     parser.add_argument(
         "--interpolation", choices=INTERPOLATIONS, default=None, help="override how roots move between frames"
     )
-    parser.add_argument("--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)")
-    parser.add_argument("--no-two-ring", action="store_true", help="drop the two-ring springs (paper fig. 16)")
     parser.add_argument(
-        "--wisp-stiffness", type=float, default=None, metavar="N_PER_M", help="override wisp springs (0 = off)"
+        "--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)"
+    )
+    parser.add_argument(
+        "--no-two-ring", action="store_true", help="drop the two-ring springs (paper fig. 16)"
+    )
+    parser.add_argument(
+        "--wisp-stiffness",
+        type=float,
+        default=None,
+        metavar="N_PER_M",
+        help="override wisp springs (0 = off)",
     )
     parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")

@@ -79,7 +79,9 @@ def _uniform_scale(m: np.ndarray) -> float:
     return float(abs(np.linalg.det(m[:3, :3])) ** (1.0 / 3.0))
 
 
-def collider_tracks(stage: Usd.Stage, caches: list[UsdGeom.XformCache], times: list[Usd.TimeCode], meters_per_unit: float) -> ColliderTracks:
+def collider_tracks(
+    stage: Usd.Stage, caches: list[UsdGeom.XformCache], times: list[Usd.TimeCode], meters_per_unit: float
+) -> ColliderTracks:
     """Every collider's world shape at each of the times (one XformCache per time)."""
     spheres, capsules = collider_prims(stage)
     F = len(times)

@@ -79,7 +79,9 @@ class HairModel:
         return int(self.node_curve.size)
 
 
-def ring_frames(points: np.ndarray, counts: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ring_frames(
+    points: np.ndarray, counts: np.ndarray, up: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit tangent, normal and binormal at every node, (N, 3) each.
 
     Tangents are central differences (one-sided at the ends); the normal is carried
@@ -110,7 +112,11 @@ def ring_frames(points: np.ndarray, counts: np.ndarray, up: np.ndarray) -> tuple
         p = p - t * np.sum(p * t, axis=1, keepdims=True)
         norm = np.linalg.norm(p, axis=1, keepdims=True)
         fallback = np.cross(t, np.where(np.abs(t @ up)[:, None] < 0.9, up, np.array([1.0, 0.0, 0.0])))
-        p = np.where(norm > 1e-12, p / np.where(norm > 1e-12, norm, 1.0), fallback / np.linalg.norm(fallback, axis=1, keepdims=True))
+        p = np.where(
+            norm > 1e-12,
+            p / np.where(norm > 1e-12, norm, 1.0),
+            fallback / np.linalg.norm(fallback, axis=1, keepdims=True),
+        )
         normal[idx] = p
         prev[alive] = p
     binormal = np.cross(tangent, normal)
@@ -152,7 +158,10 @@ def build_model(
 
     _, normal, binormal = ring_frames(points, counts, up)
     theta = 2.0 * np.pi * np.arange(AUX) / AUX
-    ring = np.cos(theta)[None, :, None] * normal[:, None, :] + np.sin(theta)[None, :, None] * binormal[:, None, :]
+    ring = (
+        np.cos(theta)[None, :, None] * normal[:, None, :]
+        + np.sin(theta)[None, :, None] * binormal[:, None, :]
+    )
     positions = np.empty((n, PER_NODE, 3))
     positions[:, 0] = points
     positions[:, 1:] = points[:, None, :] + radius[:, None, None] * ring
@@ -215,7 +224,9 @@ def build_model(
     return model
 
 
-def _wisp_pairs(points: np.ndarray, curve: np.ndarray, local: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+def _wisp_pairs(
+    points: np.ndarray, curve: np.ndarray, local: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Node pairs (i < j) with the same node index on different skeletons, closer than reach."""
     out_i, out_j = [], []
     for k in np.unique(local):  # one small all-pairs distance matrix per node index

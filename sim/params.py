@@ -87,7 +87,15 @@ class DynamicsParams:
         return self.time_step if self.time_step > 0 else DEFAULT_TIME_STEP[self.integrator]
 
     def _normalised(self) -> DynamicsParams:
-        for name in ("time_step", "mass_per_node", "damping", "force_epsilon", "gravity", "wisp_stiffness", "wisp_reach"):
+        for name in (
+            "time_step",
+            "mass_per_node",
+            "damping",
+            "force_epsilon",
+            "gravity",
+            "wisp_stiffness",
+            "wisp_reach",
+        ):
             setattr(self, name, float(getattr(self, name)))
         self.rooted_nodes = int(self.rooted_nodes)
         self.stiffness = {k: float(v) for k, v in self.stiffness.items()}

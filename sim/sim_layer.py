@@ -62,7 +62,9 @@ def _relative(target: Path, start: Path) -> str:
     return rel if rel.startswith("../") else f"./{rel}"
 
 
-def write_sim_layers(stage: Usd.Stage, shot: str | os.PathLike[str], result: SimResult, out: str | os.PathLike[str], doc: str) -> tuple[Path, Path]:
+def write_sim_layers(
+    stage: Usd.Stage, shot: str | os.PathLike[str], result: SimResult, out: str | os.PathLike[str], doc: str
+) -> tuple[Path, Path]:
     """Write ``out`` (.usdc, the samples) and ``OUT.shot.usda``; return both paths."""
     out = Path(out)
     if out.suffix != ".usdc":
@@ -70,7 +72,9 @@ def write_sim_layers(stage: Usd.Stage, shot: str | os.PathLike[str], result: Sim
     shot = Path(shot)
     shot_out = shot_path_for(out)
     if shot_out.resolve() == shot.resolve() or out.resolve() == shot.resolve():
-        raise CelHairError("the output would overwrite the input shot", file=out, fix="choose another -o path")
+        raise CelHairError(
+            "the output would overwrite the input shot", file=out, fix="choose another -o path"
+        )
     first, last = result.frames[0], result.frames[-1]
     samples = Sdf.Layer.CreateAnonymous("sim.usdc")
     _copy_metadata(stage, samples, first, last, doc)

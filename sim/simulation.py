@@ -26,8 +26,8 @@ from celhair._core import sim as _core
 from celhair.errors import CelHairError
 from celhair.schemas.skeleton import read_prim, skeleton_prims
 from celhair.sim.balance import BalanceReport, balance_rest_lengths
-from celhair.sim.colliders import ColliderTracks, collider_tracks
-from celhair.sim.hair_model import PER_NODE, HairModel, build_model
+from celhair.sim.colliders import collider_tracks
+from celhair.sim.hair_model import HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
 
 BLOWUP_FACTOR = 100.0
@@ -37,7 +37,11 @@ _INTERP_CODE = {"linear": 0, "cubicHermite": 1}
 
 
 def up_vector(stage: Usd.Stage) -> np.ndarray:
-    return np.array([0.0, 1.0, 0.0]) if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y else np.array([0.0, 0.0, 1.0])
+    return (
+        np.array([0.0, 1.0, 0.0])
+        if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+        else np.array([0.0, 0.0, 1.0])
+    )
 
 
 def _transform(points: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -119,7 +123,9 @@ class Simulation:
         threads: int = 0,
     ) -> None:
         if last < first:
-            raise CelHairError(f"frame range {first}-{last} is empty", file=file, fix="give --frames A-B with A <= B")
+            raise CelHairError(
+                f"frame range {first}-{last} is empty", file=file, fix="give --frames A-B with A <= B"
+            )
         self.file = file or stage.GetRootLayer().identifier
         self.frames = list(range(first, last + 1))
         self.threads = threads
@@ -133,7 +139,9 @@ class Simulation:
         prims = skeleton_prims(stage)
         if not prims:
             raise CelHairError(
-                "has no skeleton prims to simulate", file=self.file, fix="apply CelHairBlobbyAPI to BasisCurves prims"
+                "has no skeleton prims to simulate",
+                file=self.file,
+                fix="apply CelHairBlobbyAPI to BasisCurves prims",
             )
         self.colliders = collider_tracks(stage, caches, codes, self.meters_per_unit)
         self.prims = [self._setup(prim, caches, overrides or {}) for prim in prims]
@@ -172,7 +180,10 @@ class Simulation:
         system.set_root_track(self.times, np.ascontiguousarray(track.reshape(len(matrices), -1)), interp)
         if params.collisions and not self.colliders.empty:
             system.set_collider_track(
-                self.times, np.ascontiguousarray(self.colliders.spheres), np.ascontiguousarray(self.colliders.capsules), interp
+                self.times,
+                np.ascontiguousarray(self.colliders.spheres),
+                np.ascontiguousarray(self.colliders.capsules),
+                interp,
             )
         x = np.ascontiguousarray(model.positions.T)
         # Start moving rigidly with the head: the root interpolant's velocity at the first frame.
@@ -183,10 +194,14 @@ class Simulation:
             behind = _transform(local, matrices[start - 1]) * mpu
             velocity = (ahead - behind) / (self.times[start + 1] - self.times[start - 1])
         v = np.ascontiguousarray(velocity.T)
-        root_speed = float(np.abs(np.diff(track, axis=0)).max(initial=0.0) / np.diff(self.times).min()) * np.sqrt(3)
+        root_speed = float(
+            np.abs(np.diff(track, axis=0)).max(initial=0.0) / np.diff(self.times).min()
+        ) * np.sqrt(3)
         size = float(np.ptp(model.positions, axis=0).max(initial=0.0))
         energy_limit = BLOWUP_FACTOR * (0.5 * root_speed**2 + params.gravity * size + 0.5)
-        return PrimSimulation(path, params, model, system, matrices, sk.radius.copy(), report, x, v, energy_limit)
+        return PrimSimulation(
+            path, params, model, system, matrices, sk.radius.copy(), report, x, v, energy_limit
+        )
 
     def _check(self, ps: PrimSimulation, frame: int) -> None:
         """The guard: stop on a non-finite state or an energy blow-up."""
@@ -229,7 +244,15 @@ class Simulation:
             t0, t1 = self.frames[k - 1] / self.tcps, self.frames[k] / self.tcps
             for ps in self.prims:
                 stats = ps.system.advance(
-                    ps.x, ps.v, t0, t1, ps.params.dt, ps.params.integrator, CG_TOLERANCE, CG_MAX_ITERATIONS, self.threads
+                    ps.x,
+                    ps.v,
+                    t0,
+                    t1,
+                    ps.params.dt,
+                    ps.params.integrator,
+                    CG_TOLERANCE,
+                    CG_MAX_ITERATIONS,
+                    self.threads,
                 )
                 result.steps += stats["steps"]
                 result.cg_iterations += stats["cg_iterations"]

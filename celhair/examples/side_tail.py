@@ -10,7 +10,6 @@ they are rooted) and the head sphere is a collider (``PhysicsCollisionAPI``).
 from __future__ import annotations
 
 import numpy as np
-
 from pxr import Sdf
 
 from celhair.examples.bundle import bundle, sunflower_disc

@@ -44,7 +44,9 @@ def rk4_advance(x, v, model, gravity, damping, dt, steps, force_epsilon=0.0):
     inv_mass = np.where(free, 1.0 / model.mass, 0.0)[:, None]
 
     def accel(xs, vs):
-        f = forces(xs, vs, model.springs, model.stiffness, model.rest, model.mass, gravity, damping, force_epsilon)
+        f = forces(
+            xs, vs, model.springs, model.stiffness, model.rest, model.mass, gravity, damping, force_epsilon
+        )
         return f * inv_mass
 
     vfree = free[:, None]

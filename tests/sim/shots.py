@@ -14,8 +14,12 @@ from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeleton
 HEAD = "/Character/Head"
 TAIL = "/Character/Head/Hair/Tail"
 
-_TYPES = {bool: Sdf.ValueTypeNames.Bool, int: Sdf.ValueTypeNames.Int, float: Sdf.ValueTypeNames.Double,
-          str: Sdf.ValueTypeNames.Token}
+_TYPES = {
+    bool: Sdf.ValueTypeNames.Bool,
+    int: Sdf.ValueTypeNames.Int,
+    float: Sdf.ValueTypeNames.Double,
+    str: Sdf.ValueTypeNames.Token,
+}
 
 
 def still(t: float):
@@ -80,7 +84,9 @@ def make_shot(
             if centre is not None:
                 op = Sdf.AttributeSpec(sphere, "xformOp:translate", Sdf.ValueTypeNames.Double3)
                 op.default = Gf.Vec3d(*[v / meters_per_unit for v in centre])
-                ops = Sdf.AttributeSpec(sphere, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+                ops = Sdf.AttributeSpec(
+                    sphere, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform
+                )
                 ops.default = Vt.TokenArray(["xformOp:translate"])
             api = Sdf.TokenListOp()
             api.prependedItems = ["PhysicsCollisionAPI"]
@@ -99,6 +105,8 @@ def make_shot(
     api.prependedItems = ["CelHairBlobbyAPI", "CelHairDynamicsAPI"]
     spec.SetInfo("apiSchemas", api)
     for name, value in (dynamics or {}).items():
-        attr = Sdf.AttributeSpec(spec, f"celhair:dynamics:{name}", _TYPES[type(value)], Sdf.VariabilityUniform)
+        attr = Sdf.AttributeSpec(
+            spec, f"celhair:dynamics:{name}", _TYPES[type(value)], Sdf.VariabilityUniform
+        )
         attr.default = value
     return Usd.Stage.Open(layer)

@@ -48,9 +48,13 @@ def test_balanced_rest_lengths_satisfy_eq_28():
     params = DynamicsParams.defaults().replace(rooted_nodes=2)
     g = np.array([0.0, 0.0, -params.gravity])
     model = build_model(sk.points, sk.counts, sk.radius, params, np.array([0.0, 0.0, 1.0]))
-    f_before = oracle.forces(model.positions, 0 * model.positions, model.springs, model.stiffness, model.rest, model.mass, g, 0.0)
+    f_before = oracle.forces(
+        model.positions, 0 * model.positions, model.springs, model.stiffness, model.rest, model.mass, g, 0.0
+    )
     balance_rest_lengths(model, g)
-    f = oracle.forces(model.positions, 0 * model.positions, model.springs, model.stiffness, model.rest, model.mass, g, 0.0)
+    f = oracle.forces(
+        model.positions, 0 * model.positions, model.springs, model.stiffness, model.rest, model.mass, g, 0.0
+    )
     free = ~model.kinematic
     weight = model.mass[0] * params.gravity
     assert np.abs(f_before[free]).max() == pytest.approx(weight)  # unbalanced: gravity alone

@@ -21,7 +21,9 @@ def random_model(rng: np.random.Generator, **changes):
     points = np.concatenate([np.cumsum(s, axis=0) for s in np.split(steps, np.cumsum(counts)[:-1])])
     radius = rng.uniform(0.004, 0.02, size=points.shape[0])
     stiffness = {k: float(rng.uniform(1.0, 100.0)) for k in DynamicsParams.defaults().stiffness}
-    params = DynamicsParams.defaults().replace(stiffness=stiffness, damping=float(rng.uniform(0, 0.01)), **changes)
+    params = DynamicsParams.defaults().replace(
+        stiffness=stiffness, damping=float(rng.uniform(0, 0.01)), **changes
+    )
     return build_model(points, counts, radius, params, UP), params
 
 
@@ -53,7 +55,9 @@ def test_forces_below_epsilon_are_zero_but_damping_stays():
     v = rng.normal(0.0, 0.1, size=x.shape)
     got = system.forces(np.ascontiguousarray(x.T), np.ascontiguousarray(v.T)).T
     np.testing.assert_allclose(got, -params.damping * v, rtol=0, atol=1e-15)
-    want = oracle.forces(x, v, model.springs, model.stiffness, model.rest, model.mass, np.zeros(3), params.damping, 1e-6)
+    want = oracle.forces(
+        x, v, model.springs, model.stiffness, model.rest, model.mass, np.zeros(3), params.damping, 1e-6
+    )
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
 
 

@@ -27,7 +27,9 @@ def test_two_ring_springs_keep_the_tail_closer_to_its_rest_shape():
     from celhair.sim.params import DynamicsParams
 
     stiff = {k: 25 * v for k, v in DynamicsParams.defaults().stiffness.items()}
-    stage = make_shot(tail_skeletons(4), last_frame=24, head=sway(0.08, 0.8), dynamics={**ROOTED, "integrator": "rk4"})
+    stage = make_shot(
+        tail_skeletons(4), last_frame=24, head=sway(0.08, 0.8), dynamics={**ROOTED, "integrator": "rk4"}
+    )
     deviation = {}
     for two_ring in (True, False):
         points = run(stage, 24, two_ring_springs=two_ring, stiffness=stiff)

@@ -87,8 +87,21 @@ def test_side_tail_example_carries_the_dynamics_api_and_a_collider(simulated):
 def test_help_lists_every_flag_with_an_example():
     result = run_cli("sim", "--help")
     assert result.code == 0
-    for flag in ("--frames", "-o", "--integrator", "--time-step", "--interpolation", "--no-balance",
-                 "--no-two-ring", "--wisp-stiffness", "--threads", "example:", "rk4", "bdf2", "implicitEuler"):
+    for flag in (
+        "--frames",
+        "-o",
+        "--integrator",
+        "--time-step",
+        "--interpolation",
+        "--no-balance",
+        "--no-two-ring",
+        "--wisp-stiffness",
+        "--threads",
+        "example:",
+        "rk4",
+        "bdf2",
+        "implicitEuler",
+    ):
         assert flag in result.out, flag
 
 
@@ -98,8 +111,10 @@ def test_help_lists_every_flag_with_an_example():
         (["missing.usda", "--frames", "1-2", "-o", "{d}/a.usdc"], ["no such file"]),
         (["{shot}", "--frames", "1-2", "-o", "{d}/a.usda"], [".usdc"]),
         (["{shot}", "--frames", "1-2", "-o", "{d}/nofolder/a.usdc"], ["output folder does not exist"]),
-        (["{shot}", "--frames", "1-3", "-o", "{d}/a.usdc", "--integrator", "rk4", "--time-step", "0.004"],
-         ["blew up at frame", PRIM]),
+        (
+            ["{shot}", "--frames", "1-3", "-o", "{d}/a.usdc", "--integrator", "rk4", "--time-step", "0.004"],
+            ["blew up at frame", PRIM],
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(example_copy, args, words):
