@@ -9,7 +9,8 @@ linear system A t = -m g, three rows per free mass and one column per spring.
 There are more springs than equations, so, as in the paper, the least-norm
 solution is taken through the SVD pseudo-inverse; then
 l_s,natural = l_s,initial - t_s / k_s. Skeletons are independent, so each is
-solved on its own (a few hundred unknowns). Wisp springs join skeletons and keep their
+solved on its own (a few hundred unknowns); skeletons of one size share a stacked
+SVD. Wisp springs join skeletons and keep their
 authored length (no tension at rest).
 
 A pose that needs a rest length <= 0 cannot be balanced by springs and is
@@ -61,6 +62,16 @@ def _skeleton_system(model: HairModel, g: np.ndarray, masses: np.ndarray, spring
     return A, b
 
 
+def pseudo_inverse_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = A^+ b for stacked A (..., m, n), b (..., m) through the thin SVD: the least-norm
+    least-squares solution, singular values below RCOND times the largest dropped."""
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    keep = s > RCOND * s.max(axis=-1, keepdims=True)
+    inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+    coeff = np.einsum("...ji,...j->...i", u, b) * inv
+    return np.einsum("...ji,...j->...i", vt, coeff)
+
+
 def balance_rest_lengths(
     model: HairModel, gravity: np.ndarray, *, prim: str = "", file: str | None = None
 ) -> BalanceReport:
@@ -73,19 +84,23 @@ def balance_rest_lengths(
     spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
     internal = model.kind != WISP
     mass_curve = np.repeat(model.node_curve, PER_NODE)
-    tension = np.zeros(model.springs.shape[0])
-    residual = 0.0
+    groups: dict[tuple[int, int], list] = {}
     for curve in range(int(model.node_curve.max(initial=-1)) + 1):  # one small system per skeleton
         masses = np.flatnonzero(mass_curve == curve)
         springs = np.flatnonzero(internal & (spring_curve == curve))
         A, b = _skeleton_system(model, g, masses, springs)
-        if A.size == 0:
-            continue
-        # LAPACK gelsd: the SVD pseudo-inverse solution, least-norm among all exact ones.
-        t = np.linalg.lstsq(A, b, rcond=RCOND)[0]
-        r = A @ t - b
-        residual = max(residual, float(np.linalg.norm(r.reshape(-1, 3), axis=1).max()))
-        tension[springs] = t
+        if A.size:
+            groups.setdefault(A.shape, []).append((springs, A, b))
+    tension = np.zeros(model.springs.shape[0])
+    residual = 0.0
+    for group in groups.values():  # skeletons of one size: one stacked SVD
+        A = np.stack([item[1] for item in group])
+        b = np.stack([item[2] for item in group])
+        t = pseudo_inverse_solve(A, b)
+        r = np.einsum("cij,cj->ci", A, t) - b
+        residual = max(residual, float(np.linalg.norm(r.reshape(r.shape[0], -1, 3), axis=2).max()))
+        for (springs, _, _), ts in zip(group, t, strict=True):
+            tension[springs] = ts
     rest = lengths - tension / np.where(model.stiffness > 0, model.stiffness, 1.0)
     ratio = rest / np.where(lengths > 0, lengths, 1.0)
     bad = np.flatnonzero(rest <= 0)

@@ -140,9 +140,10 @@ class System {
     {
       nb::gil_scoped_release release;
       for_components(0, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
-        sim::Rows F;
+        sim::Rows F, scratch;
         F.resize(c.n);
-        sim::eq27_forces(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z());
+        scratch.resize(static_cast<int64_t>(c.k.size()));
+        sim::eq27_forces(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z(), scratch.a.data());
         for (int d = 0; d < 3; ++d)
           for (int64_t q = 0; q < c.n; ++q) out[d * P_ + c.m0 + q] = F.row(d)[q];
       }, x.data(), v.data());

@@ -60,6 +60,7 @@ class ComponentStepper {
     for (Rows* r : {&x0_, &v0_, &xs_, &vs_, &acc_, &sumx_, &sumv_, &f_}) r->resize(n);
     for (Rows* r : {&rhs_, &res_, &dir_p_, &ap_, &sol_, &pre_, &prescribed_, &xhat_}) r->resize(n);
     dir_.resize(S);
+    scratch_.resize(S);
     ja_.assign(S, 0.0);
     jd_.assign(S, 0.0);
     for (int64_t q = 0; q < n; ++q) {
@@ -84,7 +85,7 @@ class ComponentStepper {
 
   // Accelerations f / m (zero for kinematic masses, whose inverse mass is zero).
   void accelerations(double* x[3], double* v[3], double* a[3]) {
-    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], a[0], a[1], a[2]);
+    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], a[0], a[1], a[2], scratch_.a.data());
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < c_.n; ++q) a[d][q] *= c_.inv_mass[q];
   }
@@ -252,7 +253,7 @@ class ComponentStepper {
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < n; ++q) xh[d][q] = bdf2 ? (4.0 * x[d][q] - xp->a[d * n + q]) / 3.0 : x[d][q];
 
-    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], f[0], f[1], f[2]);
+    eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], f[0], f[1], f[2], scratch_.a.data());
     spring_jacobians(x);
     // b = M (v^ - v) + h f - h (-K) (x^ - x + h v)
     for (int d = 0; d < 3; ++d)
@@ -398,7 +399,7 @@ class ComponentStepper {
   const Params& p_;
   const Scene& scene_;
   std::vector<int32_t> kin_, main_free_;
-  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, saved_x_, saved_v_;
+  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_, f_, saved_x_, saved_v_, scratch_;
   Rows dir_, rhs_, res_, dir_p_, ap_, sol_, pre_, prescribed_, xhat_;
   std::vector<double> ja_, jd_, shape_value_, shape_rate_;
 };

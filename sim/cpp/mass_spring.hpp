@@ -13,6 +13,7 @@
 // residual of the rest-length balance (eq. 28) does not make a still head's hair creep.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -35,27 +36,53 @@ struct Params {
   double force_epsilon = 0.0;  // N; spring + gravity forces below this are zero
 };
 
-// Eq. 27 for every mass of the component. One thread owns a component, so each spring adds
-// its force straight into both ends (no per-spring buffer, no incidence lists).
+// Where the CPU has AVX2 the hot loops run in a build for it, picked at load time (GCC's
+// target_clones); elsewhere in the baseline build. Same arithmetic either way.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define CELHAIR_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define CELHAIR_SIMD_CLONES
+#endif
+
+// Per-spring force on end i (toward j when stretched): written branch-free so the loop
+// vectorises (gathered loads, packed sqrt and divide).
+CELHAIR_SIMD_CLONES
+inline void spring_forces(int64_t S, const int32_t* __restrict si, const int32_t* __restrict sj,
+                          const double* __restrict k, const double* __restrict rest, const double* __restrict x,
+                          const double* __restrict y, const double* __restrict z, double* __restrict sx,
+                          double* __restrict sy, double* __restrict sz) {
+  for (int64_t s = 0; s < S; ++s) {
+    const int32_t i = si[s], j = sj[s];
+    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
+    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
+    // l = 0 gives dx = dy = dz = 0 and a finite coef, so no force
+    const double coef = k[s] * (l - rest[s]) / std::max(l, 1e-150);
+    sx[s] = coef * dx;
+    sy[s] = coef * dy;
+    sz[s] = coef * dz;
+  }
+}
+
+// Eq. 27 for every mass of the component; `scratch` holds 3 S doubles (per-spring forces).
+// One thread owns a component, so the springs' forces are added straight into both ends.
 inline void eq27_forces(const Component& c, const Params& p, const double* x, const double* y, const double* z,
-                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
+                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz,
+                        double* scratch) {
   for (int64_t q = 0; q < c.n; ++q) {
     const double m = c.mass[q];
     fx[q] = m * p.g[0], fy[q] = m * p.g[1], fz[q] = m * p.g[2];
   }
   const int64_t S = static_cast<int64_t>(c.k.size());
+  double* sx = scratch;
+  double* sy = scratch + S;
+  double* sz = scratch + 2 * S;
+  spring_forces(S, c.si.data(), c.sj.data(), c.k.data(), c.rest.data(), x, y, z, sx, sy, sz);
   const int32_t* si = c.si.data();
   const int32_t* sj = c.sj.data();
-  const double* k = c.k.data();
-  const double* rest = c.rest.data();
   for (int64_t s = 0; s < S; ++s) {
     const int32_t i = si[s], j = sj[s];
-    const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
-    const double l = std::sqrt(dx * dx + dy * dy + dz * dz);
-    const double coef = l > 0.0 ? k[s] * (l - rest[s]) / l : 0.0;  // |f| / l, toward j
-    const double ax = coef * dx, ay = coef * dy, az = coef * dz;
-    fx[i] += ax, fy[i] += ay, fz[i] += az;
-    fx[j] -= ax, fy[j] -= ay, fz[j] -= az;
+    fx[i] += sx[s], fy[i] += sy[s], fz[i] += sz[s];
+    fx[j] -= sx[s], fy[j] -= sy[s], fz[j] -= sz[s];
   }
   const double eps2 = p.force_epsilon * p.force_epsilon;
   for (int64_t q = 0; q < c.n; ++q) {
