@@ -77,10 +77,11 @@ def test_the_same_head_path_at_24_30_and_60_fps_gives_the_same_tip_paths(interpo
 
 
 def test_stage_units_are_converted_to_si_and_back():
-    """The same shot authored in centimetres moves exactly like the one in metres."""
+    """The same shot authored in centimetres moves like the one in metres (to a micrometre:
+    the points are authored as float32, whose rounding differs between the two)."""
     results = {}
     for mpu in (1.0, 0.01):
         stage = make_shot(tail_skeletons(1), last_frame=6, head=sway(), dynamics=ROOTED, meters_per_unit=mpu)
         results[mpu] = run(stage, 6) * mpu
     assert np.linalg.norm(results[1.0] - results[1.0][0], axis=2).max() > 0.005
-    np.testing.assert_allclose(results[0.01], results[1.0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(results[0.01], results[1.0], rtol=0, atol=1e-6)
