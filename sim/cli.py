@@ -107,20 +107,27 @@ def register(subparsers, formatter) -> None:
         type=_frames,
         default=None,
         metavar="A-B",
-        help="frame range (default: the shot's time range)",
+        help="frame range, inclusive (None: the shot's time range)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.usdc", help="the sim layer to write")
     parser.add_argument(
         "--integrator",
         choices=INTEGRATORS,
         default=None,
-        help="override celhair:dynamics:integrator (rk4 = paper mode; default: each prim's value)",
+        help="override celhair:dynamics:integrator; rk4 is paper mode (None: each prim's value)",
     )
     parser.add_argument(
-        "--time-step", type=_positive, default=None, metavar="S", help="override the step limit (s)"
+        "--time-step",
+        type=_positive,
+        default=None,
+        metavar="S",
+        help="override celhair:dynamics:timeStep, seconds (None: each prim's value)",
     )
     parser.add_argument(
-        "--interpolation", choices=INTERPOLATIONS, default=None, help="override how roots move between frames"
+        "--interpolation",
+        choices=INTERPOLATIONS,
+        default=None,
+        help="override how roots and colliders move between frames (None: each prim's value)",
     )
     parser.add_argument(
         "--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)"
@@ -133,7 +140,7 @@ def register(subparsers, formatter) -> None:
         type=float,
         default=None,
         metavar="N_PER_M",
-        help="override wisp springs (0 = off)",
+        help="override celhair:dynamics:wispStiffness; 0 = off (None: each prim's value)",
     )
     parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
