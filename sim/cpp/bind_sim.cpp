@@ -102,6 +102,23 @@ class System {
       cc.k.push_back(k.data()[s]);
       cc.rest.push_back(rest.data()[s]);
     }
+    for (sim::Component& cc : comps_) interleave_springs(cc);
+  }
+
+  // Springs arrive grouped (the 8 main-aux springs of a node one after another), so
+  // consecutive force additions hit the same mass and wait on each other. Taking every
+  // 16th spring in turn spreads them over different nodes.
+  static void interleave_springs(sim::Component& c) {
+    const size_t S = c.k.size(), stride = 16;
+    std::vector<size_t> order;
+    order.reserve(S);
+    for (size_t start = 0; start < stride; ++start)
+      for (size_t s = start; s < S; s += stride) order.push_back(s);
+    auto permute = [&](auto& values) {
+      auto copy = values;
+      for (size_t s = 0; s < S; ++s) values[s] = copy[order[s]];
+    };
+    permute(c.si), permute(c.sj), permute(c.k), permute(c.rest);
   }
 
   void set_root_track(Vec<double> times, Table values, int interp) {

@@ -86,8 +86,11 @@ class ComponentStepper {
   // Accelerations f / m (zero for kinematic masses, whose inverse mass is zero).
   void accelerations(double* x[3], double* v[3], double* a[3]) {
     eq27_forces(c_, p_, x[0], x[1], x[2], v[0], v[1], v[2], a[0], a[1], a[2], scratch_.a.data());
-    for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < c_.n; ++q) a[d][q] *= c_.inv_mass[q];
+    const double* __restrict inv = c_.inv_mass.data();
+    for (int d = 0; d < 3; ++d) {
+      double* __restrict ad = a[d];
+      for (int64_t q = 0; q < c_.n; ++q) ad[q] *= inv[q];
+    }
   }
 
   int64_t collide(double t, double* x[3], double* v[3]) {
@@ -119,53 +122,52 @@ class ComponentStepper {
     return contacts;
   }
 
+  // The RK4 stage updates run over the flat 3n arrays (rows x, y, z back to back).
+  static void stage(int64_t m, double h, double weight, const double* __restrict x0, const double* __restrict v0,
+                    double* __restrict xs, double* __restrict vs, const double* __restrict a,
+                    double* __restrict sx, double* __restrict sv, bool first) {
+    for (int64_t q = 0; q < m; ++q) {
+      const double vq = vs[q];
+      sx[q] = first ? vq : sx[q] + 2.0 * vq;
+      sv[q] = first ? a[q] : sv[q] + 2.0 * a[q];
+      xs[q] = x0[q] + weight * h * vq;
+      vs[q] = v0[q] + weight * h * a[q];
+    }
+  }
+
   void rk4_step(double t, double h, Rows& X, Rows& V) {
-    const int64_t n = c_.n;
+    const int64_t m = 3 * c_.n;
     double* x[3] = {X.x(), X.y(), X.z()};
     double* v[3] = {V.x(), V.y(), V.z()};
-    double* x0[3] = {x0_.x(), x0_.y(), x0_.z()};
-    double* v0[3] = {v0_.x(), v0_.y(), v0_.z()};
     double* xs[3] = {xs_.x(), xs_.y(), xs_.z()};
     double* vs[3] = {vs_.x(), vs_.y(), vs_.z()};
     double* a[3] = {acc_.x(), acc_.y(), acc_.z()};
-    double* sx[3] = {sumx_.x(), sumx_.y(), sumx_.z()};
-    double* sv[3] = {sumv_.x(), sumv_.y(), sumv_.z()};
     x0_.a = X.a;
     v0_.a = V.a;
+    vs_.a = V.a;
+    const double* x0 = x0_.a.data();
+    const double* v0 = v0_.a.data();
     accelerations(x, v, a);  // k1 (the kinematic masses already sit at time t)
-    for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < n; ++q) {
-        sx[d][q] = v[d][q];
-        sv[d][q] = a[d][q];
-        xs[d][q] = x0[d][q] + 0.5 * h * v[d][q];
-        vs[d][q] = v0[d][q] + 0.5 * h * a[d][q];
-      }
+    stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), true);
     set_kinematic(t + 0.5 * h, xs, vs);
     accelerations(xs, vs, a);  // k2
-    for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < n; ++q) {
-        sx[d][q] += 2.0 * vs[d][q];
-        sv[d][q] += 2.0 * a[d][q];
-        xs[d][q] = x0[d][q] + 0.5 * h * vs[d][q];
-        vs[d][q] = v0[d][q] + 0.5 * h * a[d][q];
-      }
+    stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), false);
     set_kinematic(t + 0.5 * h, xs, vs);
     accelerations(xs, vs, a);  // k3
-    for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < n; ++q) {
-        sx[d][q] += 2.0 * vs[d][q];
-        sv[d][q] += 2.0 * a[d][q];
-        xs[d][q] = x0[d][q] + h * vs[d][q];
-        vs[d][q] = v0[d][q] + h * a[d][q];
-      }
+    stage(m, h, 1.0, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), false);
     set_kinematic(t + h, xs, vs);
     accelerations(xs, vs, a);  // k4
     const double w = h / 6.0;
-    for (int d = 0; d < 3; ++d)
-      for (int64_t q = 0; q < n; ++q) {
-        x[d][q] = x0[d][q] + w * (sx[d][q] + vs[d][q]);
-        v[d][q] = v0[d][q] + w * (sv[d][q] + a[d][q]);
-      }
+    double* __restrict xo = X.a.data();
+    double* __restrict vo = V.a.data();
+    const double* __restrict sx = sumx_.a.data();
+    const double* __restrict sv = sumv_.a.data();
+    const double* __restrict v4 = vs_.a.data();
+    const double* __restrict a4 = acc_.a.data();
+    for (int64_t q = 0; q < m; ++q) {
+      xo[q] = x0[q] + w * (sx[q] + v4[q]);
+      vo[q] = v0[q] + w * (sv[q] + a4[q]);
+    }
     set_kinematic(t + h, x, v);
   }
 

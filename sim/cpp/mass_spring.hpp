@@ -36,10 +36,10 @@ struct Params {
   double force_epsilon = 0.0;  // N; spring + gravity forces below this are zero
 };
 
-// Where the CPU has AVX2 the hot loops run in a build for it, picked at load time (GCC's
+// Where the CPU has AVX-512 or AVX2 the hot loops run in a build for it, picked at load time (GCC's
 // target_clones); elsewhere in the baseline build. Same arithmetic either way.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define CELHAIR_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define CELHAIR_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define CELHAIR_SIMD_CLONES
 #endif
