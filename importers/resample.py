@@ -5,7 +5,8 @@ simplification to a distance tolerance. Both run over every strand at once
 - :func:`resample_count`: N nodes per strand at equal arc-length steps, root and
   tip kept; per-point attributes are interpolated linearly with the positions.
   The polyline through the nodes is a chord approximation, so its length is at
-  most the strand's (within 1 % once the nodes are denser than the curvature).
+  most the strand's: a circle of n chords keeps sin(pi/n) / (pi/n) of its
+  length, so 13 or more nodes per full turn of a curl keep it within 1 %.
 - :func:`resample_tolerance`: keeps a subset of the strand's own points,
   refining every span whose farthest point lies more than the tolerance from the
   span's chord (Douglas-Peucker, every span of every strand in one step per

@@ -1,12 +1,12 @@
 """Default node radius from strand spacing, so the imported skeletons close into
 one surface.
 
-Model: two parallel skeletons a distance d apart, weight w, threshold T. The
-field midway between them is 2 w f(d / 2r) with the paper's kernel f (eq. 10:
-1 - 3x^2 for x <= 1/3, 1.5 (1 - x)^2 for x <= 1). The surface is closed there
-when that exceeds T; celhair asks for a margin, 2 w f(d / 2r) = 1.5 T, which
-for w = 1, T = 0.5 gives r = d. Neighbours up to 1.18 d apart then still merge,
-and the centre of a triangle of neighbours gets 0.8 > T.
+Model: parallel skeletons a distance d apart, weight w, threshold T, with the
+paper's kernel f (eq. 10: 1 - 3x^2 for x <= 1/3, 1.5 (1 - x)^2 for x <= 1).
+The widest gaps are midway between two neighbours (field 2 w f(d / 2r)) and at
+the centre of a square of four (field 4 w f(d / (sqrt(2) r))). celhair picks
+the smallest r that gives both at least MARGIN * T = 1.5 T; for w = 1, T = 0.5
+that is r = 1.094 d (the square binds), for w = 2 it is r = 0.943 d.
 
 d is measured, not assumed: each strand is sampled at 5 arc-length fractions
 (root, quarter, middle, three quarters, tip); at each fraction d is the median,
@@ -42,9 +42,12 @@ def kernel_inverse(y: float) -> float:
 
 
 def radius_per_spacing(weight: float, threshold: float) -> float:
-    """r / d such that two skeletons d apart give MARGIN * threshold midway."""
-    x = kernel_inverse(MARGIN * threshold / (2.0 * weight))
-    return 1.0 / (2.0 * max(x, 1e-3))
+    """r / d such that both the midpoint of two skeletons d apart and the centre
+    of a square of four get a field of MARGIN * threshold."""
+    target = MARGIN * threshold / weight
+    pair = 1.0 / (2.0 * max(kernel_inverse(target / 2.0), 1e-3))
+    square = 1.0 / (np.sqrt(2.0) * max(kernel_inverse(target / 4.0), 1e-3))
+    return float(max(pair, square))
 
 
 def nearest_spacing(samples: np.ndarray, seed: int = 0) -> float:
