@@ -29,6 +29,11 @@ EPILOG = """examples:
 """
 
 
+# "%(default).0s" prints nothing but tells the formatter the help already states
+# its default, so options whose default is "not given" do not read "(default: None)".
+NO_DEFAULT = "%(default).0s"
+
+
 def _axis(text: str) -> str:
     value = text.lower()
     if value not in ("y", "z"):
@@ -74,28 +79,32 @@ def register(subparsers, formatter) -> None:
         formatter_class=formatter,
     )
     p.add_argument("file", metavar="FILE", help="the file to import (.hair, .data, .vrm/.glb/.gltf, USD)")
-    p.add_argument("-o", "--output", required=True, help="the groom to write (.usda, .usdc or .usd)")
+    p.add_argument(
+        "-o", "--output", required=True, help="the groom to write (.usda, .usdc or .usd)" + NO_DEFAULT
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--nodes",
         type=int,
         default=None,
         metavar="N",
-        help="resample every strand to N nodes evenly spaced by arc length (default: keep points)",
+        help="resample every strand to N nodes evenly spaced by arc length (default: keep the points)"
+        + NO_DEFAULT,
     )
     group.add_argument(
         "--tolerance",
         type=float,
         default=None,
         metavar="D",
-        help="keep the fewest points that stay within D (stage units) of each strand",
+        help="keep the fewest points that stay within D (stage units) of each strand" + NO_DEFAULT,
     )
     p.add_argument(
         "--wisps",
         type=int,
         default=None,
         metavar="M",
-        help="gather strands into M wisps (k-means on root and direction); default: no clustering",
+        help="gather strands into M wisps (k-means on root and direction) (default: no clustering)"
+        + NO_DEFAULT,
     )
     p.add_argument(
         "--per-wisp", type=int, default=7, metavar="K", help="representative strands kept per wisp"
@@ -106,16 +115,21 @@ def register(subparsers, formatter) -> None:
         type=float,
         default=None,
         metavar="R",
-        help="node radius in stage units for every node (default: from the source, else spacing)",
+        help="node radius in stage units for every node (default: from the source, else from strand spacing)"
+        + NO_DEFAULT,
     )
     p.add_argument("--weight", type=float, default=1.0, metavar="W", help="node weight for every node")
     p.add_argument("--threshold", type=float, default=0.5, help="the groom's iso threshold")
-    p.add_argument("--up", type=_axis, default="z", help="up axis of the groom written (y or z)")
+    p.add_argument(
+        "--up", type=_axis, metavar="{y,z}", default="z", help="up axis of the groom written (y or z)"
+    )
     p.add_argument(
         "--source-up",
         type=_axis,
+        metavar="{y,z}",
         default=None,
-        help="up axis of a .hair/.data/USD source (default: z for .hair, y for .data, the stage's)",
+        help="up axis of a .hair/.data/USD source (default: z for .hair, y for .data, the stage's)"
+        + NO_DEFAULT,
     )
     p.add_argument(
         "--scale",
@@ -123,6 +137,6 @@ def register(subparsers, formatter) -> None:
         default=None,
         metavar="S",
         help="metres per source unit, written as metersPerUnit (default: 0.01 .hair, 1 .data and "
-        "VRM, the stage's for USD)",
+        "VRM, the stage's for USD)" + NO_DEFAULT,
     )
     p.set_defaults(run=_run)

@@ -10,8 +10,8 @@ that is r = 1.094 d (the square binds), for w = 2 it is r = 0.943 d.
 
 d is measured, not assumed: each strand is sampled at 5 arc-length fractions
 (root, quarter, middle, three quarters, tip); at each fraction d is the median,
-over strands, of the distance to the nearest other strand (exact up to 2,048
-strands, from 2,048 seeded sample strands against all beyond that, in chunks),
+over strands, of the distance to the nearest other strand (exact up to 512
+strands, from 512 seeded sample strands against all beyond that, in chunks),
 and each node takes d interpolated at its own arc-length fraction, so radii grow
 where strands fan out towards the tips. A lone strand gets 5 % of its length.
 """
@@ -24,7 +24,7 @@ from celhair.importers.resample import resample_count
 from celhair.importers.strands import Strands, segment_lengths
 
 FRACTIONS = 5
-EXACT_UP_TO = 2048
+EXACT_UP_TO = 512
 MARGIN = 1.5
 LONE_STRAND_RADIUS = 0.05  # of the strand length
 
