@@ -86,16 +86,6 @@ class Strands:
             names=[self.names[i] for i in strands] if self.names else [],
         )
 
-    def transformed(self, matrix: np.ndarray) -> Strands:
-        """Points mapped by a 3x3 linear map (row vectors: ``p @ matrix``); direction
-        attributes (``gravityDir``) turn with them."""
-        matrix = np.asarray(matrix, dtype=np.float64)
-        attributes = dict(self.attributes)
-        for name, values in attributes.items():
-            if name.endswith("Dir"):
-                attributes[name] = values @ matrix
-        return Strands(self.points @ matrix, self.counts, attributes, list(self.names))
-
 
 def segment_lengths(strands: Strands) -> np.ndarray:
     """Length of the segment ending at each point (0 at every strand's first point), (P,)."""

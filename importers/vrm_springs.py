@@ -66,7 +66,6 @@ from celhair.importers.gltf import NodeTree
 from celhair.importers.strands import Strands
 
 SPRING_PARAMETERS = ("stiffness", "dragForce", "gravityPower", "hitRadius")
-VECTOR_PARAMETERS = ("gravityDir",)
 # VRM 1.0 defaults (VRMC_springBone-1.0 schema).
 DEFAULTS = {
     "stiffness": 1.0,
