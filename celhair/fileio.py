@@ -57,13 +57,16 @@ def _temp_beside(target: Path) -> Path:
 @contextlib.contextmanager
 def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` when the
-    block completes, delete it when the block raises."""
+    block completes, delete it when the block raises. Missing folders on the way to
+    the target are created, as users expect of ``-o out/new/file``."""
     target = Path(target)
     folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
         raise CelHairError(
-            "output folder does not exist", file=folder, fix="create it or choose another -o path"
-        )
+            f"cannot create the output folder ({exc.strerror})", file=folder, fix="choose a writable -o path"
+        ) from None
     if not os.access(folder, os.W_OK):
         raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
     temp = _temp_beside(target)

@@ -50,11 +50,19 @@ def test_unknown_and_missing_files(tmp_path):
     assert not (tmp_path / "groom.usda").exists()
 
 
-def test_missing_output_folder_writes_nothing(tmp_path):
+def test_missing_output_folders_are_created(tmp_path):
     points, counts = synthetic_strands(5, 6)
     src = write_hair(tmp_path / "a.hair", points, counts)
-    result = run_cli("import", src, "-o", tmp_path / "nowhere" / "groom.usda")
-    assert result.code == 2 and "output folder does not exist" in result.err
+    result = run_cli("import", src, "-o", tmp_path / "new" / "folder" / "groom.usda")
+    assert result.code == 0, result.err
+    assert (tmp_path / "new" / "folder" / "groom.usda").is_file()
+
+
+def test_uncreatable_output_folder_writes_nothing(tmp_path):
+    points, counts = synthetic_strands(5, 6)
+    src = write_hair(tmp_path / "a.hair", points, counts)
+    result = run_cli("import", src, "-o", "/proc/celhair-nowhere/groom.usda")  # refused even to root
+    assert result.code == 2 and "cannot create the output folder" in result.err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.hair"]
 
 
