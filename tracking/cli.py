@@ -54,6 +54,7 @@ def _params(args: argparse.Namespace):
         tips = FingertipParams(
             threshold=args.threshold, rise_tolerance=args.rise_tolerance, min_pixels=args.min_pixels,
             min_depth=args.min_depth, max_depth=args.max_depth, max_extent=args.max_extent, border=args.border,
+            separate=not args.no_separate,
         )  # fmt: skip
         smoothing = SmoothingParams(window=args.window, rule=args.outlier_rule, k=args.outlier_k)
     if args.window < 1 or args.spacing <= 0 or args.lost_frames < 1:
@@ -228,12 +229,13 @@ def register(subparsers, formatter) -> None:
     g.add_argument("--min-pixels", type=int, default=20, help="smaller regions are speckle")
     g.add_argument("--max-extent", type=float, default=0.04, help="wider regions are no fingertip")
     g.add_argument("--border", type=int, default=16, help="regions this near the image edge are rejected (pixels)")
+    g.add_argument("--no-separate", action="store_true", help="keep regions that border fingertip 1's")
     g.add_argument("--min-depth", type=float, default=0.1, help="nearest valid depth")
     g.add_argument("--max-depth", type=float, default=1.5, help="farthest valid depth (0: none)")
     g = p.add_argument_group("smoothing and strokes")
     g.add_argument("--window", type=int, default=5, help="frames averaged per fingertip")
     g.add_argument("--outlier-rule", choices=("mad", "sigma"), default="mad", help="how far samples are dropped")
-    g.add_argument("--outlier-k", type=float, default=3.0, help="the rule's factor")
+    g.add_argument("--outlier-k", type=float, default=4.0, help="the rule's factor")
     g.add_argument("--spacing", type=float, default=0.01, help="metres the midpoint moves between nodes")
     g.add_argument("--lost-frames", type=int, default=3, help="headless: frames without two tips that end a stroke")
     g.add_argument("--weight", type=float, default=1.0, help="blobby weight of every node")

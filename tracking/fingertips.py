@@ -23,9 +23,10 @@ name                  default  paper mode  meaning
 ``max_depth``         1.5      0 (none)
 ``max_extent``        0.04     0 (none)    a region wider than this is no fingertip (a wall, a palm)
 ``border``            16       0 (none)    a region within this many pixels of the edge is not seen whole
+``separate``          True     False       a region bordering fingertip 1's is the rest of the same bump
 ====================  =======  ==========  ================================================
 
-A rejected region (speckle, too wide, at the border) is masked like a found one
+A rejected region (speckle, too wide, at the border, bordering fingertip 1) is masked like a found one
 and the search goes on from the next nearest pixel, at most ``max_seeds`` times.
 
 The region growing runs in C++ (``celhair._core.tracking.fingertip_regions``);
@@ -59,6 +60,7 @@ class FingertipParams:
     max_depth: float = 1.5
     max_extent: float = 0.04
     border: int = 16
+    separate: bool = True
     count: int = 2
     max_seeds: int = 64
 
@@ -67,7 +69,7 @@ class FingertipParams:
         """The paper's procedure with nothing added: no tolerance, speckle or range checks."""
         return cls(
             threshold=threshold, rise_tolerance=0.0, min_pixels=1, min_depth=0.0, max_depth=0.0, max_extent=0.0,
-            border=0,
+            border=0, separate=False,
         )  # fmt: skip
 
     def check(self) -> FingertipParams:
@@ -153,6 +155,7 @@ def detect_fingertips(frame: DepthFrame, params: FingertipParams | None = None) 
         float(params.max_extent),
         float(focal_length(frame.intrinsics)),
         int(params.border),
+        bool(params.separate),
         int(params.count),
         int(params.max_seeds),
     )

@@ -71,7 +71,12 @@ def fingertip_regions_numpy(
         too_wide = params.max_extent > 0 and extent > np.float32(params.max_extent)
         b = params.border
         on_border = b > 0 and (us.min() < b or vs.min() < b or us.max() >= w - b or vs.max() >= h - b)
-        if speckle or too_wide or on_border:
+        grown = region.copy()
+        for dv, du in _STEPS:
+            grown |= _shift(region, dv, du, False)
+        near = labels[grown & ~region]
+        joined = params.separate and bool(((near > 0) & (near < REJECTED_LABEL)).any())
+        if speckle or too_wide or on_border or joined:
             labels[region] = REJECTED_LABEL
             continue
         labels[region] = found + 1

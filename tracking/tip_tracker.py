@@ -8,9 +8,10 @@ tips with the previous ones and keeping the one with the smaller summed distance
 so a frame where detection failed and a tip jumped does not drag the position.
 
 Parameters: ``window`` 5 frames; ``rule`` ``"mad"`` (default: drop samples
-farther from the mean than ``k`` = 3 times the median distance) or ``"sigma"``
-(paper mode: farther than ``k`` = 2 root-mean-square distances); ``floor`` 5 mm:
-samples this close are always kept (noise is not an outlier).
+farther from the per-axis median than ``k`` = 4 median distances, then average)
+or ``"sigma"`` (paper mode: drop samples farther from the mean than ``k`` = 2
+root-mean-square distances, then average again); ``floor`` 5 mm: samples this
+close are always kept (noise is not an outlier).
 """
 
 from __future__ import annotations
@@ -47,13 +48,19 @@ def pair_labels(previous: dict[int, np.ndarray | None], tips: list[np.ndarray]) 
     return {k: tip}
 
 
-def robust_mean(samples: np.ndarray, rule: str = "mad", k: float = 3.0, floor: float = 0.005) -> np.ndarray:
-    """Mean of (n, 3) samples after dropping those far from the first mean."""
+def robust_mean(samples: np.ndarray, rule: str = "mad", k: float = 4.0, floor: float = 0.005) -> np.ndarray:
+    """Mean of (n, 3) samples after dropping those far from a first centre.
+
+    ``"sigma"`` (the paper): centre = the mean, drop beyond ``k`` RMS distances.
+    ``"mad"``: centre = the per-axis median, drop beyond ``k`` median distances --
+    still right when two of five samples are bad, where one mean is already off.
+    """
     samples = np.asarray(samples, dtype=np.float64).reshape(-1, 3)
     mean = samples.mean(axis=0)
     if samples.shape[0] < 3:
         return mean
-    d = np.linalg.norm(samples - mean, axis=1)
+    centre = np.median(samples, axis=0) if rule == "mad" else mean
+    d = np.linalg.norm(samples - centre, axis=1)
     scale = np.median(d) if rule == "mad" else np.sqrt(np.mean(d * d))
     keep = d <= max(floor, k * scale)
     return samples[keep].mean(axis=0) if keep.any() else mean
@@ -63,7 +70,7 @@ def robust_mean(samples: np.ndarray, rule: str = "mad", k: float = 3.0, floor: f
 class SmoothingParams:
     window: int = 5
     rule: str = "mad"
-    k: float = 3.0
+    k: float = 4.0
     floor: float = 0.005
 
     @classmethod

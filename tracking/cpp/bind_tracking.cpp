@@ -19,7 +19,7 @@ static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage 
                                                                      float threshold, float rise_tolerance,
                                                                      float min_depth, float max_depth,
                                                                      int min_pixels, float max_extent, float focal,
-                                                                     int border, int count, int max_seeds) {
+                                                                     int border, bool separate, int count, int max_seeds) {
   const int height = static_cast<int>(depth.shape(0)), width = static_cast<int>(depth.shape(1));
   if (labels.shape(0) != depth.shape(0) || labels.shape(1) != depth.shape(1))
     throw nb::value_error("labels must have the depth image's shape");
@@ -34,6 +34,7 @@ static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage 
   p.max_extent = max_extent;
   p.focal = focal;
   p.border = border;
+  p.separate = separate;
   p.count = count;
   p.max_seeds = max_seeds;
   std::vector<RegionStats> stats;
@@ -56,7 +57,7 @@ void bind_tracking(nb::module_& m) {
   m.doc() = "celhair tracking kernels in C++: fingertip region growing (paper section 9.1).";
   m.def("fingertip_regions", &fingertip_regions, nb::arg("depth"), nb::arg("labels"), nb::arg("threshold"),
         nb::arg("rise_tolerance"), nb::arg("min_depth"), nb::arg("max_depth"), nb::arg("min_pixels"),
-        nb::arg("max_extent"), nb::arg("focal"), nb::arg("border"), nb::arg("count"), nb::arg("max_seeds"),
+        nb::arg("max_extent"), nb::arg("focal"), nb::arg("border"), nb::arg("separate"), nb::arg("count"), nb::arg("max_seeds"),
         "Fingertip regions of a float32 depth image in metres (section 9.1); fills the uint8 label image "
         "and returns (count, 11) statistics.");
 }

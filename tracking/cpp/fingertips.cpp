@@ -48,6 +48,7 @@ std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, 
     const float limit = seed_depth + params.threshold;
     // Grow with a provisional label; relabel below once the size is known.
     const uint8_t label = static_cast<uint8_t>(found + 1);
+    bool touches_earlier = false;
     queue.clear();
     queue.push_back(seed);
     labels[seed] = label;
@@ -58,7 +59,11 @@ std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, 
       const long neighbours[4] = {qu > 0 ? q - 1 : -1, qu + 1 < width ? q + 1 : -1, qv > 0 ? q - width : -1,
                                   qv + 1 < height ? q + width : -1};
       for (long p : neighbours) {
-        if (p < 0 || labels[p] != 0) continue;
+        if (p < 0) continue;
+        if (labels[p] != 0) {
+          if (labels[p] < label) touches_earlier = true;
+          continue;
+        }
         const float d = depth[p];
         if (!valid_depth(d, params) || d > limit || d < inner) continue;
         labels[p] = label;
@@ -84,7 +89,8 @@ std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, 
     const bool too_wide = params.max_extent > 0.0f && extent > params.max_extent;
     const int b = params.border;
     const bool on_border = b > 0 && (u0 < b || v0 < b || u1 >= width - b || v1 >= height - b);
-    if (speckle || too_wide || on_border) {
+    const bool joined = params.separate && touches_earlier;
+    if (speckle || too_wide || on_border || joined) {
       for (long p : queue) labels[p] = kRejectedLabel;
       continue;
     }

@@ -6,7 +6,8 @@
 // for the next fingertip. Beyond the paper, a region is rejected -- masked, and the
 // search goes on (at most `max_seeds` seeds in all) -- when it has fewer than
 // `min_pixels` pixels (speckle), is wider than `max_extent` metres (a wall, a
-// palm) or comes within `border` pixels of the image edge (an object not seen whole).
+// palm) comes within `border` pixels of the image edge (an object not seen whole) or, with
+// `separate`, borders an earlier fingertip's region (the rest of the same bump).
 #pragma once
 
 #include <cstdint>
@@ -23,6 +24,7 @@ struct FingertipParams {
   float max_extent = 0.0f;       // metres; wider regions are rejected (0: no bound)
   float focal = 1.0f;            // pixels, converts the region's box to metres
   int border = 0;                // reject regions within this many pixels of the image border
+  bool separate = false;         // reject regions bordering an earlier fingertip's region
   int count = 2;                 // fingertips wanted
   int max_seeds = 64;            // seeds tried in all (speckle included)
 };
