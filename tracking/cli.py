@@ -155,7 +155,7 @@ def _track(args: argparse.Namespace, say) -> int:
                 frame.time = time.monotonic()
             events = feed.until(frame.time)
             if recorder is not None:
-                recorder.add_frame(frame)
+                frame = recorder.add_frame(frame)  # track what is stored, so replays match
                 for event in events:
                     recorder.add_event(event)
             detection = capture.step(frame, events)

@@ -134,12 +134,12 @@ class HidReader(threading.Thread):
         self.clock = clock
         self.timeout_ms = timeout_ms
         self.say = say or (lambda line: print(line, file=sys.stderr))
-        self._stop = threading.Event()
+        self._stopping = threading.Event()
         self.unplugged = False
 
     def run(self) -> None:
         try:
-            while not self._stop.is_set():
+            while not self._stopping.is_set():
                 try:
                     data = self.transport.read(REPORT_SIZE, self.timeout_ms)
                 except OSError:
@@ -156,7 +156,7 @@ class HidReader(threading.Thread):
             self.transport.close()
 
     def stop(self, timeout: float = 1.0) -> None:
-        self._stop.set()
+        self._stopping.set()
         self.join(timeout)
 
 

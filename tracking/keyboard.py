@@ -28,7 +28,7 @@ class KeyboardReader(threading.Thread):
         self.events = events
         self.clock = clock
         self.fd = sys.stdin.fileno() if fd is None else fd
-        self._stop = threading.Event()
+        self._stopping = threading.Event()
         self._saved = None
 
     def run(self) -> None:
@@ -39,7 +39,7 @@ class KeyboardReader(threading.Thread):
             self._saved = termios.tcgetattr(self.fd)
             tty.setcbreak(self.fd)
         try:
-            while not self._stop.is_set():
+            while not self._stopping.is_set():
                 ready, _, _ = select.select([self.fd], [], [], 0.05)
                 if not ready:
                     continue
@@ -55,5 +55,5 @@ class KeyboardReader(threading.Thread):
                 termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
 
     def stop(self, timeout: float = 1.0) -> None:
-        self._stop.set()
+        self._stopping.set()
         self.join(timeout)

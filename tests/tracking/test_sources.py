@@ -105,16 +105,16 @@ def test_session_file_replays_frames_and_events_exactly(tmp_path):
     for name in ("a.session.zip", "b.session.zip"):
         writer = SessionWriter(tmp_path / name, source.intrinsics, source.name)
         writer.add_device("05f3:00ff")
-        for frame in source:
-            writer.add_frame(frame)
+        stored = [writer.add_frame(frame) for frame in source]
         for e in events:
             writer.add_event(e)
         paths.append(writer.close())
     assert paths[0].read_bytes() == paths[1].read_bytes()  # deterministic files
     replay = SessionSource(paths[0])
     assert replay.events == events and replay.devices == ["05f3:00ff"]
-    for a, b in zip(source, replay, strict=True):
+    for original, a, b in zip(source, stored, replay, strict=True):
         np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_allclose(b.depth, original.depth, atol=0.0000625 + 1e-7)  # half a unit
         assert (a.time, a.index) == (b.time, b.index)
     assert not list(tmp_path.glob(".*tmp*"))
 
