@@ -1,5 +1,6 @@
-// Region growing for fingertips (see fingertips.hpp). One pass finds the nearest
-// free valid pixel; a breadth-first queue grows the region. A pixel refused from
+// Region growing for fingertips (see fingertips.hpp). The valid pixels are sorted
+// by depth once per frame (NearestFree) for the nearest-pixel steps; a
+// breadth-first queue grows each region. A pixel refused from
 // one neighbour may still join from another, so the region is the set of pixels
 // reachable from the seed through steps that each satisfy both stopping rules --
 // the same set the ring-by-ring numpy reference computes.
@@ -17,19 +18,65 @@ inline bool valid_depth(float d, const FingertipParams& p) {
   return std::isfinite(d) && d > 0.0f && d >= p.min_depth && (p.max_depth <= 0.0f || d <= p.max_depth);
 }
 
-// Index of the nearest valid unlabelled pixel, or -1 (first in raster order on ties).
-long nearest_free(const float* depth, const uint8_t* labels, long n, const FingertipParams& p) {
-  long best = -1;
-  float best_depth = std::numeric_limits<float>::infinity();
-  for (long i = 0; i < n; ++i) {
-    const float d = depth[i];
-    if (labels[i] == 0 && d < best_depth && valid_depth(d, p)) {
-      best_depth = d;
-      best = i;
+// The valid pixels in order of depth, for step 1 and 5 ("the nearest pixel not yet
+// taken"): a counting sort into bins of kBinWidth metres, raster order within a
+// bin. Each seed is at least as far as the one before (everything nearer was taken),
+// so a cursor walks the bins forward once; inside a bin the exact minimum is found,
+// ties going to the first pixel in raster order (as numpy's argmin does).
+class NearestFree {
+ public:
+  static constexpr float kBinWidth = 0.00025f;
+
+  NearestFree(const float* depth, long n, const FingertipParams& p) : depth_(depth) {
+    std::vector<uint32_t> valid;
+    valid.reserve(static_cast<size_t>(n / 2));
+    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    for (long i = 0; i < n; ++i) {
+      const float d = depth[i];
+      if (!valid_depth(d, p)) continue;
+      valid.push_back(static_cast<uint32_t>(i));
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
     }
+    if (valid.empty()) return;
+    lo_ = lo;
+    const size_t bins = std::min<size_t>(static_cast<size_t>((hi - lo) / kBinWidth) + 1, size_t(1) << 20);
+    scale_ = static_cast<float>(bins - 1) / std::max(hi - lo, 1e-12f);
+    last_bin_ = bins - 1;
+    start_.assign(bins + 1, 0);
+    for (uint32_t i : valid) ++start_[bin_of(depth[i]) + 1];
+    for (size_t b = 0; b < bins; ++b) start_[b + 1] += start_[b];
+    order_.resize(valid.size());
+    std::vector<uint32_t> fill(start_.begin(), start_.end() - 1);
+    for (uint32_t i : valid) order_[fill[bin_of(depth[i])]++] = i;
   }
-  return best;
-}
+
+  long next(const uint8_t* labels) {
+    const size_t bins = start_.empty() ? 0 : start_.size() - 1;
+    for (; bin_ < bins; ++bin_) {
+      long best = -1;
+      float best_depth = std::numeric_limits<float>::infinity();
+      for (uint32_t k = start_[bin_]; k < start_[bin_ + 1]; ++k) {
+        const uint32_t i = order_[k];
+        if (labels[i] == 0 && depth_[i] < best_depth) {
+          best_depth = depth_[i];
+          best = i;
+        }
+      }
+      if (best >= 0) return best;
+    }
+    return -1;
+  }
+
+ private:
+  size_t bin_of(float d) const { return std::min(static_cast<size_t>((d - lo_) * scale_), last_bin_); }
+
+  const float* depth_;
+  float lo_ = 0.0f, scale_ = 1.0f;
+  size_t last_bin_ = 0;
+  std::vector<uint32_t> start_, order_;
+  size_t bin_ = 0;
+};
 
 }  // namespace
 
@@ -41,8 +88,9 @@ std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, 
   std::vector<long> queue;
   queue.reserve(4096);
   int found = 0;
+  NearestFree nearest(depth, n, params);
   for (int attempt = 0; attempt < params.max_seeds && found < params.count; ++attempt) {
-    const long seed = nearest_free(depth, labels, n, params);
+    const long seed = nearest.next(labels);
     if (seed < 0) break;
     const float seed_depth = depth[seed];
     const float limit = seed_depth + params.threshold;
