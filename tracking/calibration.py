@@ -52,8 +52,11 @@ class Calibration:
     def __post_init__(self) -> None:
         self.matrix = np.asarray(self.matrix, dtype=np.float64).reshape(4, 4)
         if not np.isfinite(self.matrix).all() or abs(np.linalg.det(self.matrix[:3, :3])) < 1e-12:
-            raise CelHairError("the calibration matrix is singular or not finite", file=self.origin,
-                               fix="give an invertible 4x4 matrix")  # fmt: skip
+            raise CelHairError(
+                "the calibration matrix is singular or not finite",
+                file=self.origin,
+                fix="give an invertible 4x4 matrix",
+            )
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, dtype=np.float64)
@@ -73,8 +76,9 @@ class Calibration:
         return Calibration(nudge @ self.matrix, self.origin)
 
 
-def default_calibration(parent_to_world: np.ndarray, meters_per_unit: float = 1.0,
-                        working_distance: float = 0.7) -> Calibration:  # fmt: skip
+def default_calibration(
+    parent_to_world: np.ndarray, meters_per_unit: float = 1.0, working_distance: float = 0.7
+) -> Calibration:
     """Optical frame turned Z-up, the working point at the parent's origin, metres to units."""
     m = np.eye(4)
     m[:3, :3] = _OPTICAL_TO_Z_UP / meters_per_unit
@@ -88,10 +92,15 @@ def read_json(path: str | Path) -> Calibration:
         data = json.loads(path.read_text())
         matrix = np.array(data["matrix"], dtype=np.float64)
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise CelHairError(f"not a calibration file ({exc})", file=path,
-                           fix='write {"matrix": [[4 numbers] x 4]} (row-vector convention)') from None  # fmt: skip
+        raise CelHairError(
+            f"not a calibration file ({exc})",
+            file=path,
+            fix='write {"matrix": [[4 numbers] x 4]} (row-vector convention)',
+        ) from None
     if matrix.shape != (4, 4):
-        raise CelHairError(f"matrix is {matrix.shape}, not 4x4", file=path, fix="give four rows of four numbers")
+        raise CelHairError(
+            f"matrix is {matrix.shape}, not 4x4", file=path, fix="give four rows of four numbers"
+        )
     return Calibration(matrix, str(path))
 
 
@@ -107,8 +116,12 @@ def find_tracking_space(stage: Usd.Stage, path: str | None = None) -> Usd.Prim |
     if path:
         prim = stage.GetPrimAtPath(path)
         if not prim:
-            raise CelHairError("no prim at the --tracking-space path", file=stage.GetRootLayer().identifier,
-                               prim=path, fix="author an Xform there or leave the flag out")  # fmt: skip
+            raise CelHairError(
+                "no prim at the --tracking-space path",
+                file=stage.GetRootLayer().identifier,
+                prim=path,
+                fix="author an Xform there or leave the flag out",
+            )
         return prim
     for prim in stage.Traverse():
         if prim.GetName() == TRACKING_SPACE:
@@ -122,7 +135,11 @@ def from_stage(stage: Usd.Stage, time: Usd.TimeCode, path: str | None = None) ->
     if prim is None:
         return None
     if not UsdGeom.Xformable(prim):
-        raise CelHairError("TrackingSpace is not an Xform", file=stage.GetRootLayer().identifier,
-                           prim=str(prim.GetPath()), fix="make it an Xform with xformOp:transform")  # fmt: skip
+        raise CelHairError(
+            "TrackingSpace is not an Xform",
+            file=stage.GetRootLayer().identifier,
+            prim=str(prim.GetPath()),
+            fix="make it an Xform with xformOp:transform",
+        )
     matrix = np.array(UsdGeom.XformCache(time).GetLocalToWorldTransform(prim), dtype=np.float64)
     return Calibration(matrix, str(prim.GetPath()))

@@ -31,7 +31,10 @@ def _list_devices() -> int:
         print("no HID devices found")
     for line in describe_devices(devices):
         print(line)
-    print("known devices: " + "; ".join(f"{m.key.upper()} {m.name} ({m.layout})" for m in KNOWN_DEVICES.values()))
+    print(
+        "known devices: "
+        + "; ".join(f"{m.key.upper()} {m.name} ({m.layout})" for m in KNOWN_DEVICES.values())
+    )
     try:
         import pyrealsense2 as rs  # noqa: F401
 
@@ -52,10 +55,15 @@ def _params(args: argparse.Namespace):
         smoothing = SmoothingParams.paper(args.window)
     else:
         tips = FingertipParams(
-            threshold=args.threshold, rise_tolerance=args.rise_tolerance, min_pixels=args.min_pixels,
-            min_depth=args.min_depth, max_depth=args.max_depth, max_extent=args.max_extent, border=args.border,
+            threshold=args.threshold,
+            rise_tolerance=args.rise_tolerance,
+            min_pixels=args.min_pixels,
+            min_depth=args.min_depth,
+            max_depth=args.max_depth,
+            max_extent=args.max_extent,
+            border=args.border,
             separate=not args.no_separate,
-        )  # fmt: skip
+        )
         smoothing = SmoothingParams(window=args.window, rule=args.outlier_rule, k=args.outlier_k)
     if args.window < 1 or args.spacing <= 0 or args.lost_frames < 1:
         raise CelHairError("--window, --spacing and --lost-frames must be positive", fix="give values > 0")
@@ -96,14 +104,14 @@ def _run(args: argparse.Namespace) -> int:
         print(f"removed {path} from {args.layer}")
         return 0
     if not args.source:
-        raise CelHairError("no --source given", fix="pass --source seq:DIR, realsense, session:FILE or synthetic")
+        raise CelHairError(
+            "no --source given", fix="pass --source seq:DIR, realsense, session:FILE or synthetic"
+        )
     return _track(args, say)
 
 
 def _track(args: argparse.Namespace, say) -> int:
     import numpy as np
-    from tqdm import tqdm
-
     from celhair.tracking import calibration as calib
     from celhair.tracking.capture import Capture, EventFeed, preview_name
     from celhair.tracking.depth_source import open_source
@@ -111,6 +119,7 @@ def _track(args: argparse.Namespace, say) -> int:
     from celhair.tracking.preview import render_preview, write_png
     from celhair.tracking.session_file import SessionSource, SessionWriter
     from celhair.tracking.tracked_layer import TrackedLayer
+    from tqdm import tqdm
 
     params = _params(args)
     tracked = TrackedLayer(args.layer, args.stage, parent=args.parent, time=args.time)
@@ -118,7 +127,9 @@ def _track(args: argparse.Namespace, say) -> int:
     if args.calibration:
         calibration = calib.read_json(args.calibration)
     else:
-        calibration = calib.from_stage(tracked.stage, tracked.time, args.tracking_space) if args.stage else None
+        calibration = (
+            calib.from_stage(tracked.stage, tracked.time, args.tracking_space) if args.stage else None
+        )
         calibration = calibration or calib.default_calibration(parent_to_world, tracked.meters_per_unit)
     source = open_source(args.source, intrinsics_file=args.intrinsics)
     readers, live_events, devices, keyboard = [], None, [], False
@@ -134,8 +145,15 @@ def _track(args: argparse.Namespace, say) -> int:
             readers[-1].start()
             say("celhair track: no pedal or 3D mouse; space starts/ends a stroke, u undoes, q quits")
     feed = EventFeed(source.events, live_events)
-    capture = Capture(calibration, parent_to_world, params, devices=devices, keyboard=keyboard,
-                      meters_per_unit=tracked.meters_per_unit, say=say)  # fmt: skip
+    capture = Capture(
+        calibration,
+        parent_to_world,
+        params,
+        devices=devices,
+        keyboard=keyboard,
+        meters_per_unit=tracked.meters_per_unit,
+        say=say,
+    )
     preview = Path(args.preview) if args.preview else None
     if preview is None and capture.mode == "headless" and not args.no_preview:
         preview = Path(args.layer).with_name(Path(args.layer).stem + "_preview")
@@ -160,7 +178,10 @@ def _track(args: argparse.Namespace, say) -> int:
                     recorder.add_event(event)
             detection = capture.step(frame, events)
             if preview is not None:
-                write_png(render_preview(frame, detection, capture.current_camera_points()), preview_name(preview, frame))
+                write_png(
+                    render_preview(frame, detection, capture.current_camera_points()),
+                    preview_name(preview, frame),
+                )
             frames += 1
             if capture.quit or (args.max_frames and frames >= args.max_frames):
                 break
@@ -188,7 +209,9 @@ def _track(args: argparse.Namespace, say) -> int:
     paths = tracked.add_strokes(skeletons)
     changed = tracked.save(sublayer=not args.no_sublayer)
     nodes = sum(len(s) for s in strokes)
-    print(f"wrote {len(paths)} strokes ({nodes} nodes) from {frames} frames to {args.layer}: {', '.join(paths)}")
+    print(
+        f"wrote {len(paths)} strokes ({nodes} nodes) from {frames} frames to {args.layer}: {', '.join(paths)}"
+    )
     if changed:
         print(f"added {tracked.sublayer_entry()} to the sublayers of {args.stage}")
     return 0
@@ -207,36 +230,62 @@ def register(subparsers, formatter) -> None:
     )
     p.add_argument("--source", help="seq:DIR | realsense | realsense:FILE.bag | session:FILE | synthetic")
     p.add_argument("--stage", help="the shot whose root layer gets the tracked layer as a sublayer")
-    p.add_argument("--layer", default="tracked.usda", help="the layer strokes are written into (created if absent)")
-    p.add_argument("--no-sublayer", action="store_true", help="do not add the layer to the shot's subLayerPaths")
+    p.add_argument(
+        "--layer", default="tracked.usda", help="the layer strokes are written into (created if absent)"
+    )
+    p.add_argument(
+        "--no-sublayer", action="store_true", help="do not add the layer to the shot's subLayerPaths"
+    )
     p.add_argument("--undo", action="store_true", help="remove the last stroke from --layer and exit")
-    p.add_argument("--preview", metavar="DIR", help="write per-frame PNGs (default for headless runs: LAYER_preview/)")
+    p.add_argument(
+        "--preview", metavar="DIR", help="write per-frame PNGs (default for headless runs: LAYER_preview/)"
+    )
     p.add_argument("--no-preview", action="store_true", help="no preview PNGs, even headless")
     p.add_argument("--record", metavar="FILE", help="record frames and HID events to a session file")
-    p.add_argument("--list-devices", action="store_true", help="list HID devices (and RealSense cameras) and exit")
-    p.add_argument("--hid", choices=("auto", "none"), default="auto", help="open known HID devices for live sources")
+    p.add_argument(
+        "--list-devices", action="store_true", help="list HID devices (and RealSense cameras) and exit"
+    )
+    p.add_argument(
+        "--hid", choices=("auto", "none"), default="auto", help="open known HID devices for live sources"
+    )
     p.add_argument("--intrinsics", metavar="JSON", help="sidecar for seq: (depth_unit, fx, fy, cx, cy)")
-    p.add_argument("--calibration", metavar="JSON", help="camera-to-world 4x4 matrix (else the stage's TrackingSpace)")
-    p.add_argument("--tracking-space", metavar="PRIM", help="path of the TrackingSpace Xform (default: found by name)")
+    p.add_argument(
+        "--calibration", metavar="JSON", help="camera-to-world 4x4 matrix (else the stage's TrackingSpace)"
+    )
+    p.add_argument(
+        "--tracking-space", metavar="PRIM", help="path of the TrackingSpace Xform (default: found by name)"
+    )
     p.add_argument("--save-calibration", metavar="JSON", help="write the calibration after 3D mouse nudges")
-    p.add_argument("--parent", metavar="PRIM", help="parent of the stroke prims (default: beside the first skeleton)")
+    p.add_argument(
+        "--parent", metavar="PRIM", help="parent of the stroke prims (default: beside the first skeleton)"
+    )
     p.add_argument("--time", type=float, help="time code of the parent transform (default: the shot's start)")
     p.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0: all)")
     g = p.add_argument_group("fingertips (section 9.1; metres)")
-    g.add_argument("--paper", action="store_true", help="paper mode: no tolerance, speckle, border or range checks")
+    g.add_argument(
+        "--paper", action="store_true", help="paper mode: no tolerance, speckle, border or range checks"
+    )
     g.add_argument("--threshold", type=float, default=0.01, help="depth past the seed where a region stops")
-    g.add_argument("--rise-tolerance", type=float, default=0.001, help="how much nearer an outer pixel may be")
+    g.add_argument(
+        "--rise-tolerance", type=float, default=0.001, help="how much nearer an outer pixel may be"
+    )
     g.add_argument("--min-pixels", type=int, default=20, help="smaller regions are speckle")
     g.add_argument("--max-extent", type=float, default=0.04, help="wider regions are no fingertip")
-    g.add_argument("--border", type=int, default=16, help="regions this near the image edge are rejected (pixels)")
+    g.add_argument(
+        "--border", type=int, default=16, help="regions this near the image edge are rejected (pixels)"
+    )
     g.add_argument("--no-separate", action="store_true", help="keep regions that border fingertip 1's")
     g.add_argument("--min-depth", type=float, default=0.1, help="nearest valid depth")
     g.add_argument("--max-depth", type=float, default=1.5, help="farthest valid depth (0: none)")
     g = p.add_argument_group("smoothing and strokes")
     g.add_argument("--window", type=int, default=5, help="frames averaged per fingertip")
-    g.add_argument("--outlier-rule", choices=("mad", "sigma"), default="mad", help="how far samples are dropped")
+    g.add_argument(
+        "--outlier-rule", choices=("mad", "sigma"), default="mad", help="how far samples are dropped"
+    )
     g.add_argument("--outlier-k", type=float, default=4.0, help="the rule's factor")
     g.add_argument("--spacing", type=float, default=0.01, help="metres the midpoint moves between nodes")
-    g.add_argument("--lost-frames", type=int, default=3, help="headless: frames without two tips that end a stroke")
+    g.add_argument(
+        "--lost-frames", type=int, default=3, help="headless: frames without two tips that end a stroke"
+    )
     g.add_argument("--weight", type=float, default=1.0, help="blobby weight of every node")
     p.set_defaults(run=_run)

@@ -39,14 +39,24 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 REJECTED_LABEL = 255
 STAT_COLUMNS = (
-    "seed_u", "seed_v", "seed_depth", "pixels", "mean_u", "mean_v", "mean_depth", "u_min", "v_min", "u_max", "v_max",
-)  # fmt: skip
+    "seed_u",
+    "seed_v",
+    "seed_depth",
+    "pixels",
+    "mean_u",
+    "mean_v",
+    "mean_depth",
+    "u_min",
+    "v_min",
+    "u_max",
+    "v_max",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,19 +78,31 @@ class FingertipParams:
     def paper(cls, threshold: float = 0.01) -> FingertipParams:
         """The paper's procedure with nothing added: no tolerance, speckle or range checks."""
         return cls(
-            threshold=threshold, rise_tolerance=0.0, min_pixels=1, min_depth=0.0, max_depth=0.0, max_extent=0.0,
-            border=0, separate=False,
-        )  # fmt: skip
+            threshold=threshold,
+            rise_tolerance=0.0,
+            min_pixels=1,
+            min_depth=0.0,
+            max_depth=0.0,
+            max_extent=0.0,
+            border=0,
+            separate=False,
+        )
 
     def check(self) -> FingertipParams:
         for name in ("threshold",):
             if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
-                raise CelHairError(f"fingertip {name} = {getattr(self, name)} is not positive", fix="give metres > 0")
+                raise CelHairError(
+                    f"fingertip {name} = {getattr(self, name)} is not positive", fix="give metres > 0"
+                )
         for name in ("rise_tolerance", "min_depth", "max_depth", "max_extent"):
             if not np.isfinite(getattr(self, name)) or getattr(self, name) < 0:
-                raise CelHairError(f"fingertip {name} = {getattr(self, name)} is negative", fix="give metres >= 0")
+                raise CelHairError(
+                    f"fingertip {name} = {getattr(self, name)} is negative", fix="give metres >= 0"
+                )
         if self.min_pixels < 1 or self.count < 1 or self.max_seeds < self.count or self.border < 0:
-            raise CelHairError("fingertip counts must be positive and the border >= 0", fix="give whole numbers")
+            raise CelHairError(
+                "fingertip counts must be positive and the border >= 0", fix="give whole numbers"
+            )
         return self
 
 

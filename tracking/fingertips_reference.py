@@ -11,7 +11,6 @@ the benchmark times both.
 from __future__ import annotations
 
 import numpy as np
-
 from celhair.tracking.fingertips import REJECTED_LABEL, FingertipParams
 
 # (dv, du) from an inner pixel to the outer one.
@@ -81,8 +80,17 @@ def fingertip_regions_numpy(
             continue
         labels[region] = found + 1
         stats[found] = [
-            seed % w, seed // w, seed_depth, count, us.mean(), vs.mean(), zs.mean(),
-            us.min(), vs.min(), us.max(), vs.max(),
-        ]  # fmt: skip
+            seed % w,
+            seed // w,
+            seed_depth,
+            count,
+            us.mean(),
+            vs.mean(),
+            zs.mean(),
+            us.min(),
+            vs.min(),
+            us.max(),
+            vs.max(),
+        ]
         found += 1
     return labels, stats

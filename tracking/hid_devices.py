@@ -65,7 +65,9 @@ _MODELS = (
     DeviceModel(0x256F, 0xC635, "3Dconnexion SpaceMouse Compact", SPLIT, draw_mask=0b01, undo_mask=0b10),
     DeviceModel(0x256F, 0xC62E, "3Dconnexion SpaceMouse Wireless", COMBINED, draw_mask=0b01, undo_mask=0b10),
     DeviceModel(0x256F, 0xC632, "3Dconnexion SpaceMouse Pro", COMBINED, draw_mask=0b01, undo_mask=0b10),
-    DeviceModel(0x256F, 0xC633, "3Dconnexion SpaceMouse Enterprise", COMBINED, draw_mask=0b01, undo_mask=0b10),
+    DeviceModel(
+        0x256F, 0xC633, "3Dconnexion SpaceMouse Enterprise", COMBINED, draw_mask=0b01, undo_mask=0b10
+    ),
     DeviceModel(0x256F, 0xC652, "3Dconnexion Universal Receiver", COMBINED, draw_mask=0b01, undo_mask=0b10),
 )
 KNOWN_DEVICES: dict[str, DeviceModel] = {m.key: m for m in _MODELS}
@@ -142,4 +144,6 @@ class DeviceState:
 
     def motion(self) -> np.ndarray:
         """(6,) translation and rotation deflection, each in [-1, 1]."""
-        return np.clip(np.array([*self.translation, *self.rotation], dtype=np.float64) / AXIS_RANGE, -1.0, 1.0)
+        return np.clip(
+            np.array([*self.translation, *self.rotation], dtype=np.float64) / AXIS_RANGE, -1.0, 1.0
+        )

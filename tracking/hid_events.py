@@ -33,9 +33,18 @@ class HidEvent:
     unplugged: bool = False
 
     def to_json(self) -> dict:
-        return {"t": self.time, "device": self.device, "report": self.report.hex(), "unplugged": self.unplugged}
+        return {
+            "t": self.time,
+            "device": self.device,
+            "report": self.report.hex(),
+            "unplugged": self.unplugged,
+        }
 
     @classmethod
     def from_json(cls, data: dict) -> HidEvent:
-        return cls(float(data["t"]), str(data["device"]), bytes.fromhex(data.get("report", "")),
-                   bool(data.get("unplugged", False)))  # fmt: skip
+        return cls(
+            float(data["t"]),
+            str(data["device"]),
+            bytes.fromhex(data.get("report", "")),
+            bool(data.get("unplugged", False)),
+        )

@@ -23,9 +23,10 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from celhair.errors import CelHairError
 from celhair.tracking.hid_devices import KNOWN_DEVICES, DeviceModel, device_key
 from celhair.tracking.hid_events import HidEvent
+
+from celhair.errors import CelHairError
 
 REPORT_SIZE = 64
 POLL_TIMEOUT_MS = 50
@@ -78,7 +79,9 @@ class HidapiTransport:
         except OSError as exc:
             raise CelHairError(
                 f"cannot open {model.name} ({exc}); most often a permission problem",
-                file=info["path"].decode(errors="replace") if isinstance(info["path"], bytes) else str(info["path"]),
+                file=info["path"].decode(errors="replace")
+                if isinstance(info["path"], bytes)
+                else str(info["path"]),
                 fix=udev_hint(model),
             ) from None
 

@@ -26,9 +26,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 IMAGE_SUFFIXES = (".png", ".exr", ".tif", ".tiff")
 SIDECAR_NAME = "depth.json"
@@ -70,7 +70,9 @@ def _load_json(path: Path) -> dict:
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise CelHairError(f"not a readable JSON sidecar ({exc})", file=path, fix="write valid JSON") from None
+        raise CelHairError(
+            f"not a readable JSON sidecar ({exc})", file=path, fix="write valid JSON"
+        ) from None
     if not isinstance(data, dict):
         raise CelHairError("the sidecar is not a JSON object", file=path, fix='write {"fx": ..., ...}')
     return data
@@ -82,7 +84,9 @@ def read_depth_image(path: Path, depth_unit: float | None) -> np.ndarray:
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise CelHairError(f"OpenImageIO cannot read it ({oiio.geterror()})", file=path, fix="pass 16-bit PNG or EXR")
+        raise CelHairError(
+            f"OpenImageIO cannot read it ({oiio.geterror()})", file=path, fix="pass 16-bit PNG or EXR"
+        )
     try:
         spec = inp.spec()
         is_float = spec.format.basetype in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
@@ -112,13 +116,21 @@ class ImageSequenceSource:
     def __init__(self, folder: Path, *, sidecar: str | Path | None = None) -> None:
         folder = Path(folder)
         if not folder.is_dir():
-            raise CelHairError("no such folder of depth frames", file=folder, fix="pass seq:DIR with image files")
+            raise CelHairError(
+                "no such folder of depth frames", file=folder, fix="pass seq:DIR with image files"
+            )
         self.files = sorted(
-            (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")),
+            (
+                p
+                for p in folder.iterdir()
+                if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")
+            ),
             key=_natural_key,
         )
         if not self.files:
-            raise CelHairError("the folder holds no PNG or EXR frames", file=folder, fix="point seq: at the frames")
+            raise CelHairError(
+                "the folder holds no PNG or EXR frames", file=folder, fix="point seq: at the frames"
+            )
         if sidecar is not None:
             found = (_load_json(Path(sidecar)), Path(sidecar))
         else:
@@ -127,8 +139,8 @@ class ImageSequenceSource:
             raise CelHairError(
                 f"no {SIDECAR_NAME} sidecar beside the frames",
                 file=folder,
-                fix=f'write {folder / SIDECAR_NAME} with {{"depth_unit": ..., "fx": ..., "fy": ..., "cx": ..., "cy": ...}}'
-                " or pass --intrinsics FILE",
+                fix=f"write {folder / SIDECAR_NAME} with "
+                '{"depth_unit": ..., "fx": ..., "fy": ..., "cx": ..., "cy": ...} or pass --intrinsics FILE',
             )
         data, self.sidecar_path = found
         self.depth_unit = None if data.get("depth_unit") is None else float(data["depth_unit"])

@@ -23,7 +23,9 @@ KEYS = (b" ", b"u", b"q")
 class KeyboardReader(threading.Thread):
     """Puts key events on the queue; ``fd`` is a terminal (or a pipe, in tests)."""
 
-    def __init__(self, events: queue.Queue, clock: Callable[[], float] = time.monotonic, fd: int | None = None) -> None:
+    def __init__(
+        self, events: queue.Queue, clock: Callable[[], float] = time.monotonic, fd: int | None = None
+    ) -> None:
         super().__init__(name="keyboard", daemon=True)
         self.events = events
         self.clock = clock

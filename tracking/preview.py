@@ -8,11 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from celhair.tracking.depth_frame import DepthFrame
+from celhair.tracking.fingertips import REJECTED_LABEL, Detection
 
 from celhair.errors import CelHairError
 from celhair.fileio import atomic_output
-from celhair.tracking.depth_frame import DepthFrame
-from celhair.tracking.fingertips import REJECTED_LABEL, Detection
 
 REGION_COLOURS = {1: (1.0, 0.2, 0.2), 2: (0.2, 0.5, 1.0), REJECTED_LABEL: (0.55, 0.5, 0.1)}
 
@@ -39,8 +39,13 @@ def _draw_polyline(rgb: np.ndarray, pixels: np.ndarray, colour) -> None:
         rgb[p[ok, 1], p[ok, 0]] = colour
 
 
-def render_preview(frame: DepthFrame, detection: Detection, stroke_camera_points: list[np.ndarray] | None = None,
-                   near: float = 0.3, far: float = 1.5) -> np.ndarray:  # fmt: skip
+def render_preview(
+    frame: DepthFrame,
+    detection: Detection,
+    stroke_camera_points: list[np.ndarray] | None = None,
+    near: float = 0.3,
+    far: float = 1.5,
+) -> np.ndarray:
     """(H, W, 3) uint8 preview of one frame."""
     d = frame.depth
     valid = frame.valid()

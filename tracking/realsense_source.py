@@ -13,9 +13,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 INSTALL_FIX = "pip install 'celhair[realsense]' (the pyrealsense2 package)"
 
@@ -24,15 +24,18 @@ def import_pyrealsense2():
     try:
         import pyrealsense2 as rs
     except ImportError:
-        raise CelHairError("pyrealsense2 is not installed, so RealSense cameras cannot be read",
-                           fix=INSTALL_FIX) from None  # fmt: skip
+        raise CelHairError(
+            "pyrealsense2 is not installed, so RealSense cameras cannot be read", fix=INSTALL_FIX
+        ) from None
     return rs
 
 
 class RealSenseSource:
     """A live RealSense camera (``file=None``) or a ``.bag`` recording."""
 
-    def __init__(self, file: str | None = None, *, width: int = 640, height: int = 480, fps: int = 30) -> None:
+    def __init__(
+        self, file: str | None = None, *, width: int = 640, height: int = 480, fps: int = 30
+    ) -> None:
         rs = import_pyrealsense2()
         self.live = file is None
         self.events = []
@@ -43,22 +46,29 @@ class RealSenseSource:
             config.enable_device_from_file(str(file), repeat_playback=False)
         else:
             if len(rs.context().query_devices()) == 0:
-                raise CelHairError("no RealSense camera is attached",
-                                   fix="plug one in (USB 3), or replay a recording: --source realsense:FILE.bag")  # fmt: skip
+                raise CelHairError(
+                    "no RealSense camera is attached",
+                    fix="plug one in (USB 3), or replay a recording: --source realsense:FILE.bag",
+                )
             config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
         self.pipeline = rs.pipeline()
         try:
             profile = self.pipeline.start(config)
         except RuntimeError as exc:
-            raise CelHairError(f"the RealSense pipeline did not start ({exc})", file=file,
-                               fix="check the camera or the recording") from None  # fmt: skip
+            raise CelHairError(
+                f"the RealSense pipeline did not start ({exc})",
+                file=file,
+                fix="check the camera or the recording",
+            ) from None
         device = profile.get_device()
         if file is not None:
             device.as_playback().set_real_time(False)
         self.depth_scale = float(device.first_depth_sensor().get_depth_scale())
         stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
         k = stream.get_intrinsics()
-        self.intrinsics = Intrinsics(int(k.width), int(k.height), float(k.fx), float(k.fy), float(k.ppx), float(k.ppy))
+        self.intrinsics = Intrinsics(
+            int(k.width), int(k.height), float(k.fx), float(k.fy), float(k.ppx), float(k.ppy)
+        )
         self.name = f"realsense:{file}" if file else "realsense"
         self._rs = rs
 

@@ -28,11 +28,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
+from celhair.tracking.hid_events import HidEvent
 
 from celhair.errors import CelHairError
 from celhair.fileio import _temp_beside
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
-from celhair.tracking.hid_events import HidEvent
 
 VERSION = 1
 DEPTH_UNIT = 0.000125  # metres per stored unit
@@ -47,8 +47,15 @@ class SessionWriter:
             raise CelHairError("folder does not exist", file=self.target.parent, fix="create it first")
         self.temp = _temp_beside(self.target)
         self.zip = zipfile.ZipFile(self.temp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1)
-        self.meta = {"version": VERSION, "intrinsics": intrinsics.to_json(), "depth_unit": DEPTH_UNIT,
-                     "frames": [], "events": [], "devices": [], "source": source}  # fmt: skip
+        self.meta = {
+            "version": VERSION,
+            "intrinsics": intrinsics.to_json(),
+            "depth_unit": DEPTH_UNIT,
+            "frames": [],
+            "events": [],
+            "devices": [],
+            "source": source,
+        }
 
     def add_device(self, key: str) -> None:
         if key not in self.meta["devices"]:
@@ -69,7 +76,9 @@ class SessionWriter:
         info.compress_type = zipfile.ZIP_STORED  # deflating noisy depth cannot keep up with 30-90 fps
         self.zip.writestr(info, buffer.getvalue())
         self.meta["frames"].append({"index": int(frame.index), "time": float(frame.time)})
-        return DepthFrame(raw.astype(np.float32) * np.float32(DEPTH_UNIT), frame.time, frame.intrinsics, frame.index)
+        return DepthFrame(
+            raw.astype(np.float32) * np.float32(DEPTH_UNIT), frame.time, frame.intrinsics, frame.index
+        )
 
     def close(self) -> Path:
         info = zipfile.ZipInfo("session.json", date_time=(2000, 1, 1, 0, 0, 0))
@@ -94,7 +103,9 @@ class SessionSource:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         if not self.path.is_file():
-            raise CelHairError("no such session file", file=self.path, fix="pass session:FILE as written by --record")
+            raise CelHairError(
+                "no such session file", file=self.path, fix="pass session:FILE as written by --record"
+            )
         try:
             self.zip = zipfile.ZipFile(self.path)
             meta = json.loads(self.zip.read("session.json"))
@@ -103,8 +114,11 @@ class SessionSource:
                 f"not a celhair session file ({exc})", file=self.path, fix="record one with --record FILE"
             ) from None
         if meta.get("version") != VERSION:
-            raise CelHairError(f"session version {meta.get('version')} is not {VERSION}", file=self.path,
-                               fix="record it again with this celhair")  # fmt: skip
+            raise CelHairError(
+                f"session version {meta.get('version')} is not {VERSION}",
+                file=self.path,
+                fix="record it again with this celhair",
+            )
         self.intrinsics = Intrinsics.from_json(meta["intrinsics"], file=str(self.path))
         self.frame_meta = meta["frames"]
         self.events = [HidEvent.from_json(e) for e in meta["events"]]

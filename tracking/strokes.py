@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-
 from celhair.schemas import DEFAULT_THRESHOLD
 from celhair.schemas.skeleton import Skeletons
 

@@ -1,8 +1,8 @@
 """A synthetic depth source: two fingertips on scripted paths, for tests and demos.
 
-Each finger is a capsule of radius ``finger_radius`` pointing straight at the
-sensor (along the optical axis), so its silhouette is the tip sphere's disc; a
-palm plane sits ``palm_offset`` behind the tips and a wall at ``wall_depth``.
+Each fingertip is a sphere of radius ``finger_radius`` (8 mm; the finger behind it,
+pointing at the sensor, is not drawn); a palm plane sits ``palm_offset`` (7 cm)
+behind the tips and a wall at ``wall_depth`` (1.2 m).
 Depth is exact ray-sphere / ray-plane intersection (vectorised numpy), with
 optional seeded noise and holes.
 
@@ -18,7 +18,6 @@ import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
-
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 SR305_LIKE = Intrinsics(640, 480, 476.007, 476.007, 313.683, 242.755)
@@ -60,8 +59,6 @@ def render_depth(scene: SyntheticScene, intrinsics: Intrinsics) -> np.ndarray:
             hit = disc >= 0
             t = (b - np.sqrt(np.where(hit, disc, 0.0))) / a
             depth = np.where(hit & (t > 0), np.minimum(depth, t), depth)
-            # the finger behind the tip: a cylinder along the optical axis, seen edge-on,
-            # covers the same disc as the sphere's silhouette.
     return depth.astype(np.float32)
 
 

@@ -22,11 +22,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+from celhair.schemas.skeleton import Skeletons, skeleton_prims, write_skeletons
 from pxr import Sdf, Usd, UsdGeom
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
-from celhair.schemas.skeleton import Skeletons, skeleton_prims, write_skeletons
 
 STROKE_NAME = re.compile(r"^Stroke_(\d+)$")
 TRACKED = "Tracked"
@@ -37,8 +37,11 @@ def _open_layer_copy(path: Path) -> Sdf.Layer:
     try:
         layer = Sdf.Layer.OpenAsAnonymous(str(path))
     except Exception as exc:  # Tf.ErrorException
-        raise CelHairError(f"not a USD layer usd-core can read ({exc})".splitlines()[0], file=path,
-                           fix="pass a .usda/.usdc layer written by celhair track, or a new file name") from None  # fmt: skip
+        raise CelHairError(
+            f"not a USD layer usd-core can read ({exc})".splitlines()[0],
+            file=path,
+            fix="pass a .usda/.usdc layer written by celhair track, or a new file name",
+        ) from None
     if layer is None:
         raise CelHairError("not a USD layer usd-core can read", file=path, fix="pass a valid layer")
     return layer
@@ -72,8 +75,11 @@ class TrackedLayer:
         self.layer_path = Path(layer_path).absolute()
         self.shot_path = None if shot_path is None else Path(shot_path).absolute()
         if self.shot_path is not None and self.layer_path == self.shot_path:
-            raise CelHairError("the tracked layer is the shot itself", file=self.layer_path,
-                               fix="pass --layer another file, e.g. tracked.usda")  # fmt: skip
+            raise CelHairError(
+                "the tracked layer is the shot itself",
+                file=self.layer_path,
+                fix="pass --layer another file, e.g. tracked.usda",
+            )
         self.existed = self.layer_path.is_file()
         if self.existed:
             self.layer = _open_layer_copy(self.layer_path)
@@ -97,7 +103,9 @@ class TrackedLayer:
         self.time = Usd.TimeCode(time if time is not None else (self.start_time or Usd.TimeCode.Default()))
         self.parent = Sdf.Path(parent or self._default_parent())
         if not self.parent.IsPrimPath():
-            raise CelHairError("--parent is not a prim path", prim=str(self.parent), fix="give e.g. /Character/Hair/Tracked")
+            raise CelHairError(
+                "--parent is not a prim path", prim=str(self.parent), fix="give e.g. /Character/Hair/Tracked"
+            )
         if not self.existed:
             self._new_layer_metadata()
 
@@ -150,7 +158,9 @@ class TrackedLayer:
     def undo_last_stroke(self) -> str:
         specs = stroke_specs(self.layer)
         if not specs:
-            raise CelHairError("the layer has no stroke to undo", file=self.layer_path, fix="track a stroke first")
+            raise CelHairError(
+                "the layer has no stroke to undo", file=self.layer_path, fix="track a stroke first"
+            )
         _, path = specs[-1]
         parent = self.layer.GetPrimAtPath(path.GetParentPath())
         del parent.nameChildren[path.name]

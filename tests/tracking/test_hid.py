@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from celhair.tracking.calibration import Calibration
 from celhair.tracking.capture import Capture, CaptureParams
 from celhair.tracking.hid_devices import (
@@ -19,7 +18,13 @@ from celhair.tracking.hid_devices import (
     parse_pedal,
 )
 from celhair.tracking.hid_events import HidEvent
-from celhair.tracking.hid_reader import HidReader, ReplayTransport, describe_devices, known_attached, udev_rule
+from celhair.tracking.hid_reader import (
+    HidReader,
+    ReplayTransport,
+    describe_devices,
+    known_attached,
+    udev_rule,
+)
 from celhair.tracking.synthetic_source import SyntheticSource
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -90,8 +95,14 @@ def test_reader_thread_replays_reports_then_reports_unplug():
     reports = [r for _, r in load_fixture("pedal_stroke.hex")]
     transport = ReplayTransport(reports, unplug_after=True)
     clock = iter(np.arange(100) * 0.1)
-    reader = HidReader(transport, KNOWN_DEVICES[PEDAL], events, clock=lambda: float(next(clock)),
-                       timeout_ms=5, say=lines.append)  # fmt: skip
+    reader = HidReader(
+        transport,
+        KNOWN_DEVICES[PEDAL],
+        events,
+        clock=lambda: float(next(clock)),
+        timeout_ms=5,
+        say=lines.append,
+    )
     reader.start()
     reader.join(5)
     assert not reader.is_alive() and reader.unplugged and transport.closed
@@ -142,11 +153,16 @@ def test_unplug_mid_stroke_keeps_the_stroke():
 
 def test_describe_and_known_attached_from_enumeration_dicts():
     devices = [
-        {"vendor_id": 0x05F3, "product_id": 0x00FF, "path": b"/dev/hidraw3", "product_string": "FootPedal",
-         "manufacturer_string": "VEC"},
+        {
+            "vendor_id": 0x05F3,
+            "product_id": 0x00FF,
+            "path": b"/dev/hidraw3",
+            "product_string": "FootPedal",
+            "manufacturer_string": "VEC",
+        },
         {"vendor_id": 0x05F3, "product_id": 0x00FF, "path": b"/dev/hidraw4"},  # a second interface
         {"vendor_id": 0x1234, "product_id": 0x0001, "path": b"/dev/hidraw5"},
-    ]  # fmt: skip
+    ]
     lines = describe_devices(devices)
     assert lines[0].startswith("05F3:00FF") and "Infinity IN-USB-2 foot pedal" in lines[0]
     assert "[" not in lines[2]
@@ -160,9 +176,9 @@ def test_udev_rule_names_the_device():
 
 def test_permission_error_prints_the_udev_rule(monkeypatch):
     import hid
+    from celhair.tracking.hid_reader import HidapiTransport
 
     from celhair.errors import CelHairError
-    from celhair.tracking.hid_reader import HidapiTransport
 
     class Refusing:
         def open_path(self, path):
@@ -179,3 +195,28 @@ def test_list_devices_runs_without_devices():
 
     result = run_cli("track", "--list-devices")
     assert result.code == 0 and "known devices:" in result.out and "05F3:00FF" in result.out
+
+
+def test_keyboard_keys_drive_strokes_through_a_pipe():
+    import os
+
+    from celhair.tracking.keyboard import KeyboardReader
+
+    read_fd, write_fd = os.pipe()
+    events: queue.Queue = queue.Queue()
+    reader = KeyboardReader(events, clock=lambda: 0.0, fd=read_fd)
+    reader.start()
+    os.write(write_fd, b" xU")
+    os.close(write_fd)
+    reader.join(5)
+    os.close(read_fd)
+    got = [events.get_nowait().report for _ in range(events.qsize())]
+    assert got == [b" ", b"u"]  # unknown keys are ignored, case folded
+    capture = Capture(Calibration(np.eye(4)), np.eye(4), CaptureParams(), keyboard=True, say=lambda _: None)
+    assert capture.mode == "keyboard"
+    frames = list(SyntheticSource())
+    for frame in frames[:20]:
+        capture.step(frame, [HidEvent(frame.time, "keyboard", b" ")] if frame.index == 8 else [])
+    for frame in frames[20:40]:
+        capture.step(frame, [HidEvent(frame.time, "keyboard", b" ")] if frame.index == 30 else [])
+    assert len(capture.strokes) == 1 and capture.strokes[0].start_frame == 8

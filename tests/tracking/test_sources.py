@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-
-from celhair.errors import CelHairError
 from celhair.tracking.depth_source import open_source
 from celhair.tracking.hid_events import HidEvent
 from celhair.tracking.image_sequence import ImageSequenceSource
 from celhair.tracking.session_file import SessionSource, SessionWriter
 from celhair.tracking.synthetic_source import SyntheticSource
+
+from celhair.errors import CelHairError
 from tests.conftest import run_cli
 
 SEQUENCES = ("20210326-230536", "20210326-231615")
@@ -99,8 +99,11 @@ def test_missing_sidecar_is_one_clear_error(tmp_path):
 
 def test_session_file_replays_frames_and_events_exactly(tmp_path):
     source = SyntheticSource(frames=4, noise=0.001, seed=2)
-    events = [HidEvent(0.01, "05f3:00ff", bytes([1, 0])), HidEvent(0.09, "05f3:00ff", bytes([0, 0])),
-              HidEvent(0.1, "05f3:00ff", b"", unplugged=True)]  # fmt: skip
+    events = [
+        HidEvent(0.01, "05f3:00ff", bytes([1, 0])),
+        HidEvent(0.09, "05f3:00ff", bytes([0, 0])),
+        HidEvent(0.1, "05f3:00ff", b"", unplugged=True),
+    ]
     paths = []
     for name in ("a.session.zip", "b.session.zip"):
         writer = SessionWriter(tmp_path / name, source.intrinsics, source.name)

@@ -8,13 +8,13 @@ import shutil
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom
-
-from celhair.fileio import open_stage
 from celhair.schemas.skeleton import read_skeletons
 from celhair.tracking.hid_events import HidEvent
 from celhair.tracking.session_file import SessionWriter
 from celhair.tracking.synthetic_source import SyntheticSource
+from pxr import Gf, Sdf, Usd, UsdGeom
+
+from celhair.fileio import open_stage
 from tests.conftest import assert_stage_valid, run_cli
 
 PEDAL = "05f3:00ff"
@@ -60,8 +60,10 @@ def test_tracking_leaves_other_layers_alone(example_copy):
     changed = [
         line for line in shot.read_text().splitlines() if line not in shot_before.decode().splitlines()
     ]
-    assert all("tracked.usda" in line or "subLayers" in line or line.strip() in ("", "]") or ".usda@" in line
-               for line in changed), changed  # fmt: skip
+    assert all(
+        "tracked.usda" in line or "subLayers" in line or line.strip() in ("", "]") or ".usda@" in line
+        for line in changed
+    ), changed
     assert_stage_valid(shot)
     assert_stage_valid(layer)
     curves = _tracked_curves(shot)
@@ -94,7 +96,9 @@ def test_replayed_session_gives_the_same_curves_twice(examples_dir, tmp_path, pe
         folder = tmp_path / f"run{k}"
         shutil.copytree(examples_dir / "side-tail", folder)
         layer = folder / "tracked.usda"
-        result = _track("--source", f"session:{pedal_session}", "--stage", folder / "shot.usda", "--layer", layer)
+        result = _track(
+            "--source", f"session:{pedal_session}", "--stage", folder / "shot.usda", "--layer", layer
+        )
         assert "wrote 2 strokes" in result.out
         layers.append((layer, _tracked_curves(folder / "shot.usda")))
     (a, curves_a), (b, curves_b) = layers
@@ -109,7 +113,9 @@ def test_replayed_session_gives_the_same_curves_twice(examples_dir, tmp_path, pe
 
 def test_replay_with_new_thresholds_and_recording(tmp_path, pedal_session):
     base = _track("--source", f"session:{pedal_session}", "--layer", tmp_path / "a.usda")
-    other = _track("--source", f"session:{pedal_session}", "--layer", tmp_path / "b.usda", "--spacing", "0.02")
+    other = _track(
+        "--source", f"session:{pedal_session}", "--layer", tmp_path / "b.usda", "--spacing", "0.02"
+    )
     assert "wrote 2 strokes" in base.out and "wrote 2 strokes" in other.out
     a = Usd.Stage.Open(str(tmp_path / "a.usda"))
     b = Usd.Stage.Open(str(tmp_path / "b.usda"))
@@ -117,7 +123,9 @@ def test_replay_with_new_thresholds_and_recording(tmp_path, pedal_session):
     nb = len(b.GetPrimAtPath("/Tracked/Stroke_0002").GetAttribute("points").Get())
     assert nb < na
     # a headless synthetic run recorded, then replayed, gives the same layer
-    _track("--source", "synthetic", "--layer", tmp_path / "live.usda", "--record", tmp_path / "rec.session.zip")
+    _track(
+        "--source", "synthetic", "--layer", tmp_path / "live.usda", "--record", tmp_path / "rec.session.zip"
+    )
     _track("--source", f"session:{tmp_path / 'rec.session.zip'}", "--layer", tmp_path / "replay.usda")
     assert (tmp_path / "live.usda").read_bytes() == (tmp_path / "replay.usda").read_bytes()
 
@@ -171,8 +179,16 @@ def test_tracking_space_prim_moves_the_strokes(tmp_path, pedal_session):
     m = Gf.Matrix4d(1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 10.0, -0.7, 0, 1)
     space.AddTransformOp().Set(m)
     stage.GetRootLayer().Save()
-    _track("--source", f"session:{pedal_session}", "--stage", tmp_path / "shot.usda",
-           "--layer", tmp_path / "moved.usda", "--parent", "/World/Tracked")  # fmt: skip
+    _track(
+        "--source",
+        f"session:{pedal_session}",
+        "--stage",
+        tmp_path / "shot.usda",
+        "--layer",
+        tmp_path / "moved.usda",
+        "--parent",
+        "/World/Tracked",
+    )
     plain, moved = Usd.Stage.Open(str(tmp_path / "plain.usda")), open_stage(tmp_path / "shot.usda")
     a = np.array(plain.GetPrimAtPath("/Tracked/Stroke_0001").GetAttribute("points").Get())
     b = np.array(moved.GetPrimAtPath("/World/Tracked/Stroke_0001").GetAttribute("points").Get())
