@@ -220,3 +220,16 @@ def test_keyboard_keys_drive_strokes_through_a_pipe():
     for frame in frames[20:40]:
         capture.step(frame, [HidEvent(frame.time, "keyboard", b" ")] if frame.index == 30 else [])
     assert len(capture.strokes) == 1 and capture.strokes[0].start_frame == 8
+
+
+def test_3d_mouse_motion_nudges_the_calibration():
+    nudged = Calibration(np.eye(4)).nudged(np.array([1.0, 0, 0, 0, 0, 0]), 0.5)
+    np.testing.assert_allclose(nudged.matrix[3, :3], [0.025, 0, 0])  # 0.05 m/s for 0.5 s
+    turned = Calibration(np.eye(4)).nudged(np.array([0, 0, 0, 0, 0, 1.0]), 1.0)
+    assert np.degrees(np.arctan2(turned.matrix[0, 1], turned.matrix[0, 0])) == pytest.approx(np.degrees(0.5))
+    capture = _capture(devices=(WIRELESS,))
+    frames = list(SyntheticSource(frames=11))
+    push = HidEvent(0.0, WIRELESS, bytes.fromhex("01 5e 01 00 00 00 00 00 00 00 00 00 00"))  # tx = +350
+    for frame in frames:
+        capture.step(frame, [push] if frame.index == 0 else [])
+    np.testing.assert_allclose(capture.calibration.matrix[3, :3], [0.05 * 10 / 30, 0, 0], atol=1e-12)
