@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "celhair.examples.cli",
     "celhair.schemas.cli",
     "celhair.importers.cli",
+    "celhair.tracking.cli",
 )
 
 EPILOG = """examples:
