@@ -1,13 +1,18 @@
-// Python bindings of celhair._core.procedurals: the span box scene.
+// Python bindings of celhair._core.procedurals: the span box scene, splines and the
+// blobby field, evaluated in batches with the GIL released across threads.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <vector>
 
 #include "celhair/cpp/parallel.hpp"
+#include "procedurals/cpp/field.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
 
 namespace nb = nanobind;
@@ -15,6 +20,10 @@ namespace nb = nanobind;
 namespace celhair {
 
 using FloatRows3 = nb::ndarray<const float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+using FloatVec = nb::ndarray<const float, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using IntVec = nb::ndarray<const int, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using UIntVec = nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using DoubleVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using FloatRows6 = nb::ndarray<const float, nb::shape<-1, 6>, nb::c_contig, nb::device::cpu>;
 
 template <class T>
@@ -76,8 +85,151 @@ static nb::tuple query_points(const SpanBoxScene& scene, FloatRows3 points, int 
   return nb::make_tuple(to_numpy(std::move(offsets)), to_numpy(std::move(ids)));
 }
 
+
+template <class T>
+nb::ndarray<nb::numpy, T> to_numpy_shaped(std::vector<T>&& values, std::initializer_list<size_t> shape) {
+  auto* owned = new std::vector<T>(std::move(values));
+  nb::capsule deleter(owned, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+  return nb::ndarray<nb::numpy, T>(owned->data(), shape, deleter);
+}
+
+static SplineKind spline_kind(const std::string& name) {
+  if (name == "naturalCubic") return SplineKind::NaturalCubic;
+  if (name == "catmullRom") return SplineKind::CatmullRom;
+  if (name == "linear") return SplineKind::Linear;
+  throw nb::value_error(("unknown spline " + name + "; use naturalCubic, catmullRom or linear").c_str());
+}
+
+static FieldOptions field_options(const std::string& distance, const std::string& primitive) {
+  FieldOptions o;
+  if (distance == "exact") o.distance = DistanceMethod::Exact;
+  else if (distance == "paper") o.distance = DistanceMethod::Paper;
+  else throw nb::value_error(("unknown distance method " + distance + "; use exact or paper").c_str());
+  if (primitive == "curve") o.primitive = Primitive::Curve;
+  else if (primitive == "span") o.primitive = Primitive::Span;
+  else throw nb::value_error(("unknown primitive " + primitive + "; use curve or span").c_str());
+  return o;
+}
+
+static nb::ndarray<nb::numpy, float> field_values(const BlobbyField& field, FloatRows3 points, int threads) {
+  const size_t n = points.shape(0);
+  std::vector<float> out(n);
+  {
+    nb::gil_scoped_release release;
+    const float* p = points.data();
+    parallel_for(n, threads, 512, [&](size_t begin, size_t end) {
+      std::vector<uint32_t> scratch;
+      for (size_t i = begin; i < end; ++i) out[i] = field.eval_point(p + 3 * i, scratch, nullptr);
+    });
+  }
+  return to_numpy(std::move(out));
+}
+
+static nb::tuple field_value_grad(const BlobbyField& field, FloatRows3 points, int threads) {
+  const size_t n = points.shape(0);
+  std::vector<float> values(n), grads(3 * n);
+  {
+    nb::gil_scoped_release release;
+    const float* p = points.data();
+    parallel_for(n, threads, 512, [&](size_t begin, size_t end) {
+      std::vector<uint32_t> scratch;
+      for (size_t i = begin; i < end; ++i) values[i] = field.eval_point(p + 3 * i, scratch, grads.data() + 3 * i);
+    });
+  }
+  return nb::make_tuple(to_numpy(std::move(values)), to_numpy_shaped(std::move(grads), {n, 3}));
+}
+
+// Candidate spans of segment [a, b]: the boxes the segment meets, ascending ids.
+static void segment_spans(const BlobbyField& field, const float* a, const float* b, std::vector<BoxHit>& hits,
+                          std::vector<uint32_t>& ids) {
+  const float dir[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+  if (dir[0] == 0.0f && dir[1] == 0.0f && dir[2] == 0.0f) {
+    field.boxes().query_point(a, ids);
+    return;
+  }
+  field.boxes().query_ray(a, dir, 0.0f, 1.0f, hits);
+  ids.clear();
+  for (const BoxHit& h : hits) ids.push_back(h.id);
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+}
+
+static nb::ndarray<nb::numpy, float> field_lipschitz(const BlobbyField& field, FloatRows3 a, FloatRows3 b,
+                                                     int threads) {
+  const size_t n = a.shape(0);
+  if (b.shape(0) != n) throw nb::value_error("a and b must have the same length");
+  std::vector<float> out(n);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, threads, 256, [&](size_t begin, size_t end) {
+      std::vector<BoxHit> hits;
+      std::vector<uint32_t> ids;
+      for (size_t i = begin; i < end; ++i) {
+        segment_spans(field, a.data() + 3 * i, b.data() + 3 * i, hits, ids);
+        out[i] = field.lipschitz(a.data() + 3 * i, b.data() + 3 * i, ids.data(), ids.size());
+      }
+    });
+  }
+  return to_numpy(std::move(out));
+}
+
+static nb::ndarray<nb::numpy, uint32_t> field_dominant(const BlobbyField& field, FloatRows3 points, int threads) {
+  const size_t n = points.shape(0);
+  std::vector<uint32_t> out(n);
+  {
+    nb::gil_scoped_release release;
+    parallel_for(n, threads, 512, [&](size_t begin, size_t end) {
+      std::vector<uint32_t> ids;
+      for (size_t i = begin; i < end; ++i) {
+        field.boxes().query_point(points.data() + 3 * i, ids);
+        out[i] = field.dominant_curve(points.data() + 3 * i, ids.data(), ids.size());
+      }
+    });
+  }
+  return to_numpy(std::move(out));
+}
+
+// Closest point on span ids[i] to points[i]: (t, distance).
+static nb::tuple field_closest(const BlobbyField& field, FloatRows3 points, UIntVec ids) {
+  const size_t n = points.shape(0);
+  if (ids.shape(0) != n) throw nb::value_error("points and span ids must have the same length");
+  std::vector<double> t(n), d(n);
+  for (size_t i = 0; i < n; ++i) {
+    if (ids.data()[i] >= field.span_count()) throw nb::index_error("span id out of range");
+    const double p[3] = {points.data()[3 * i], points.data()[3 * i + 1], points.data()[3 * i + 2]};
+    const ClosestPoint cp = field.closest(ids.data()[i], p);
+    t[i] = cp.t;
+    d[i] = cp.distance;
+  }
+  return nb::make_tuple(to_numpy(std::move(t)), to_numpy(std::move(d)));
+}
+
+static nb::ndarray<nb::numpy, double> span_table(const BlobbyField& field, bool bezier) {
+  const size_t m = field.span_count();
+  std::vector<double> out(m * kChannels * 4);
+  for (size_t i = 0; i < m; ++i) {
+    const Span& s = field.span(static_cast<uint32_t>(i));
+    for (int ch = 0; ch < kChannels; ++ch)
+      for (int k = 0; k < 4; ++k) out[(i * kChannels + ch) * 4 + k] = bezier ? s.bez[ch][k] : s.coef[ch][k];
+  }
+  return to_numpy_shaped(std::move(out), {m, size_t(kChannels), 4});
+}
+
+static nb::ndarray<nb::numpy, float> span_boxes(const BlobbyField& field) {
+  const size_t m = field.span_count();
+  std::vector<float> out(6 * m);
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = field.boxes().box(i);
+    for (int k = 0; k < 3; ++k) {
+      out[6 * i + k] = b.lo[k];
+      out[6 * i + 3 + k] = b.hi[k];
+    }
+  }
+  return to_numpy_shaped(std::move(out), {m, 6});
+}
+
 void bind_procedurals(nb::module_& m) {
-  m.doc() = "Skeleton procedurals in C++: span boxes in Embree.";
+  m.doc() = "Skeleton procedurals in C++: splines, span boxes in Embree, the blobby field.";
   nb::class_<SpanBoxScene>(m, "SpanBoxScene",
                            "Embree scene of axis-aligned span boxes answering per-ray overlap queries.")
       .def(
@@ -92,6 +244,67 @@ void bind_procedurals(nb::module_& m) {
            "Every box each ray crosses: (offsets, ids, t_enter, t_exit), CSR by ray, sorted by (t_enter, id).")
       .def("query_points", &query_points, nb::arg("points"), nb::arg("threads") = 0,
            "Every box containing each point: (offsets, ids), CSR by point, ids increasing.");
+  m.def(
+      "spline_coefficients",
+      [](DoubleVec values, const std::string& spline) {
+        std::vector<double> c = spline_coefficients(values.data(), values.shape(0), spline_kind(spline));
+        const size_t spans = c.size() / 4;
+        return to_numpy_shaped(std::move(c), {spans, 4});
+      },
+      nb::arg("values"), nb::arg("spline") = "naturalCubic",
+      "Power-form coefficients (a, b, c, d) of every span of one channel of one curve: (spans, 4).");
+
+  nb::class_<BlobbyField>(m, "BlobbyField",
+                          "The blobby field of many skeleton curves (eq. 9) with its gradient and Lipschitz bounds.")
+      .def(
+          "__init__",
+          [](BlobbyField* self, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight, float threshold,
+             const std::string& spline, const std::string& distance, const std::string& primitive) {
+            const size_t n = points.shape(0);
+            if (radius.shape(0) != n || weight.shape(0) != n)
+              throw nb::value_error("radius and weight need one value per point");
+            int64_t total = 0;
+            for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
+            if (total != static_cast<int64_t>(n)) throw nb::value_error("counts must sum to the number of points");
+            const SplineKind kind = spline_kind(spline);
+            const FieldOptions options = field_options(distance, primitive);
+            nb::gil_scoped_release release;
+            new (self) BlobbyField(points.data(), counts.data(), counts.shape(0), radius.data(), weight.data(),
+                                   threshold, kind, options);
+          },
+          nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
+          nb::arg("spline") = "naturalCubic", nb::arg("distance") = "exact", nb::arg("primitive") = "curve",
+          "points float32 (N, 3) world space, counts int32 (C,), radius/weight float32 (N,).")
+      .def_prop_ro("span_count", &BlobbyField::span_count)
+      .def_prop_ro("curve_count", &BlobbyField::curve_count)
+      .def_prop_ro("threshold", &BlobbyField::threshold)
+      .def_prop_ro("boxes", &BlobbyField::boxes, nb::rv_policy::reference_internal,
+                   "The SpanBoxScene of the span boxes (box id == span id).")
+      .def_prop_ro(
+          "span_curves",
+          [](const BlobbyField& f) {
+            std::vector<uint32_t> out(f.span_count());
+            for (size_t i = 0; i < out.size(); ++i) out[i] = f.span_curve(static_cast<uint32_t>(i));
+            return to_numpy(std::move(out));
+          },
+          nb::rv_policy::move, "Global curve index of every span.")
+      .def_prop_ro("span_boxes", &span_boxes, nb::rv_policy::move, "(M, 6) float32 box rows (min xyz, max xyz), grown by the radius.")
+      .def_prop_ro(
+          "span_coefficients", [](const BlobbyField& f) { return span_table(f, false); }, nb::rv_policy::move,
+          "(M, 5, 4) power-form coefficients (a, b, c, d) of x, y, z, radius, weight per span.")
+      .def_prop_ro(
+          "span_bezier", [](const BlobbyField& f) { return span_table(f, true); }, nb::rv_policy::move,
+          "(M, 5, 4) Bezier control points v0..v3 of x, y, z, radius, weight per span.")
+      .def("value", &field_values, nb::arg("points"), nb::arg("threads") = 0,
+           "f at every point (N,), spans found through the Embree box scene.")
+      .def("value_grad", &field_value_grad, nb::arg("points"), nb::arg("threads") = 0,
+           "(f (N,), grad f (N, 3)).")
+      .def("lipschitz", &field_lipschitz, nb::arg("a"), nb::arg("b"), nb::arg("threads") = 0,
+           "Upper bound of |f(x) - f(y)| / |x - y| on each segment [a_i, b_i], (M,).")
+      .def("dominant_curve", &field_dominant, nb::arg("points"), nb::arg("threads") = 0,
+           "Curve with the largest contribution at each point; 2**32 - 1 where none reaches.")
+      .def("closest", &field_closest, nb::arg("points"), nb::arg("spans"),
+           "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64.");
 }
 
 }  // namespace celhair

@@ -1,0 +1,37 @@
+// Closest point on one cubic span to a point p: minimise g(t) = |S(t) - p|^2 over
+// t in [0, 1] (eq. 11, a sextic, no closed form).
+//
+// - closest_point_paper: the paper's section 6.2.1 (after its ref. [16]): quadratic
+//   minimisation from t = {0, 1/2, 1}, 4 iterations (parabola through three
+//   samples, keep the best three of four), then 4 Newton iterations on g'(t) = 0,
+//   clamped to [0, 1], and the span's end points compared; fixed iteration counts
+//   whether converged or not.
+// - closest_point_exact (default): every local minimum is isolated on the quintic
+//   h(t) = (S(t) - p) . S'(t) written in Bernstein form (12 dot products of the
+//   Bezier control points); Descartes' rule of signs on the Bernstein
+//   coefficients proves an interval root-free (0 sign changes) or holding exactly
+//   one root (1 change), else it is halved by de Casteljau (up to depth 40).
+//   Each single root is refined by Newton safeguarded by bisection to
+//   |dt| < 1e-13. Error bound: the returned distance exceeds the true minimum
+//   distance by at most max|S'| * 2^-40 (multiple roots) and otherwise by
+//   max|S'| * 1e-13, in double arithmetic: far below float32 resolution.
+#pragma once
+
+#include "procedurals/cpp/spline.hpp"
+
+namespace celhair {
+
+struct ClosestPoint {
+  double t;         // parameter on the span, [0, 1]
+  double distance;  // |S(t) - p|
+  double foot[3];   // S(t)
+};
+
+ClosestPoint closest_point_paper(const Span& span, const double p[3]);
+ClosestPoint closest_point_exact(const Span& span, const double p[3]);
+
+// Distance from p to the span's control-point box: a lower bound of the distance
+// from p to the span (convex-hull property).
+double box_distance(const Span& span, const double p[3]);
+
+}  // namespace celhair

@@ -1,0 +1,105 @@
+// BlobbyField: the hair surface function of many skeleton curves (paper eq. 9),
+//
+//   f(v) = sum_e f_density(D_e(v) / r_e) * w_e - r_threshold,
+//
+// with the piecewise quadratic kernel of eq. 10 (kernel.hpp), splines of eqs. 4-8
+// (spline.hpp) and closest points by the paper's or an exact method (distance.hpp).
+// Which primitives e are summed:
+// - Primitive::Span (paper mode): every span (edge) is a primitive, eq. 9 read
+//   literally; the two spans meeting at a node both reach a point near it, so an
+//   isolated skeleton bulges at its nodes.
+// - Primitive::Curve (default): each skeleton curve is one primitive: D is the
+//   distance to the whole curve (the minimum over its spans), r and w are taken at
+//   that closest point; an isolated skeleton is a smooth tube of its interpolated
+//   radius, and blending happens between skeletons.
+// Radius values from the spline are floored at 1e-4 of the span's largest radius.
+//
+// Every span has a box (its Bezier control-point box grown by its largest radius,
+// section 6.3) in a SpanBoxScene; box id == span id. Evaluation takes candidate
+// spans (ascending ids), e.g. the boxes containing p; spans that do not reach p
+// contribute 0, so extra candidates are safe. In Curve mode a curve whose best
+// candidate reaches p also checks its other spans, so the value never depends on
+// which reaching spans were listed.
+//
+// Thread-safe: all evaluation methods are const and keep no state.
+//
+// API history: the contract's API, plus the members marked "added".
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "procedurals/cpp/distance.hpp"
+#include "procedurals/cpp/span_boxes.hpp"
+#include "procedurals/cpp/spline.hpp"
+
+namespace celhair {
+
+enum class DistanceMethod { Paper, Exact };  // paper: 4 quadratic-min + 4 Newton (section 6.2.1)
+enum class Primitive { Span, Curve };        // Span: eq. 9 read literally (paper mode);
+                                             // Curve: one primitive per skeleton (default)
+struct FieldOptions {
+  DistanceMethod distance = DistanceMethod::Exact;
+  Primitive primitive = Primitive::Curve;
+};
+
+// One primitive's share of the field at a point (added).
+struct Contribution {
+  uint32_t span;     // span holding the closest point
+  double t;          // parameter of the closest point on that span
+  double distance;   // D
+  double radius;     // r at the closest point (floored)
+  double weight;     // w at the closest point
+  double value;      // f_density(D / r) * w
+};
+
+class BlobbyField {
+ public:
+  BlobbyField(const float* points, /* N*3 */ const int* counts, size_t n_curves, const float* radius,
+              const float* weight, float threshold, SplineKind spline, FieldOptions options);
+
+  const SpanBoxScene& boxes() const { return *boxes_; }  // one box per span; box id == span id
+  size_t span_count() const { return spans_.size(); }
+  uint32_t span_curve(uint32_t span) const { return spans_[span].curve; }  // global curve index of a span
+  float threshold() const { return threshold_; }
+
+  // f(p) over the candidate spans (ascending ids).
+  float value(const float p[3], const uint32_t* spans, size_t n_spans) const;
+  float value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const;
+  // Upper bound L on |f(x) - f(y)| / |x - y| for x, y on segment [a, b], from the
+  // candidate spans (those whose boxes the segment meets).
+  float lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const;
+  // Curve with the largest kernel contribution at p, UINT32_MAX where none reaches.
+  uint32_t dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const;
+
+  // ---- added ----
+  size_t curve_count() const { return n_curves_; }
+  const Span& span(uint32_t id) const { return spans_[id]; }
+  const std::vector<Span>& spans() const { return spans_; }
+  FieldOptions options() const { return options_; }
+  // Closest point on one span by the configured method.
+  ClosestPoint closest(uint32_t span, const double p[3]) const;
+  // Every non-zero primitive contribution at p, appended to `out` (cleared first).
+  void contributions(const double p[3], const uint32_t* spans, size_t n_spans,
+                     std::vector<Contribution>& out) const;
+  // Convenience: f and grad f at p with candidates from boxes().query_point
+  // (scratch must be per thread). grad may be null.
+  float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;
+
+ private:
+  // Closest point on the whole curve holding candidate spans [first, last) of `spans`.
+  bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
+                     Contribution& out) const;
+  Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
+  void add_gradient(const double p[3], const Contribution& c, double grad[3]) const;
+
+  std::vector<Span> spans_;
+  size_t n_curves_ = 0;
+  float threshold_ = 0.5f;
+  FieldOptions options_;
+  std::unique_ptr<SpanBoxScene> boxes_;
+};
+
+}  // namespace celhair

@@ -1,0 +1,172 @@
+#include "procedurals/cpp/spline.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace celhair {
+namespace {
+
+// Natural cubic spline (eqs. 4-8) on knots 0, 1, ..., n-1: node second derivatives
+// M from M[i-1] + 4 M[i] + M[i+1] = 6 (y[i+1] - 2 y[i] + y[i-1]), M[0] = M[n-1] = 0.
+void natural_cubic(const double* y, size_t n, double* out) {
+  std::vector<double> m(n, 0.0);
+  if (n > 2) {
+    const size_t k = n - 2;  // interior unknowns M[1..n-2]
+    std::vector<double> cp(k), dp(k);
+    for (size_t i = 0; i < k; ++i) {
+      const double rhs = 6.0 * (y[i + 2] - 2.0 * y[i + 1] + y[i]);
+      const double denom = 4.0 - (i ? cp[i - 1] : 0.0);
+      cp[i] = 1.0 / denom;
+      dp[i] = (rhs - (i ? dp[i - 1] : 0.0)) / denom;
+    }
+    m[k] = dp[k - 1];
+    for (size_t i = k - 1; i-- > 0;) dp[i] -= cp[i] * dp[i + 1];
+    for (size_t i = 0; i < k; ++i) m[i + 1] = dp[i];
+  }
+  for (size_t j = 0; j + 1 < n; ++j) {
+    out[4 * j + 0] = (m[j + 1] - m[j]) / 6.0;
+    out[4 * j + 1] = m[j] / 2.0;
+    out[4 * j + 2] = (y[j + 1] - y[j]) - (2.0 * m[j] + m[j + 1]) / 6.0;
+    out[4 * j + 3] = y[j];
+  }
+}
+
+void catmull_rom(const double* y, size_t n, double* out) {
+  for (size_t j = 0; j + 1 < n; ++j) {
+    const double p1 = y[j], p2 = y[j + 1];
+    const double p0 = j > 0 ? y[j - 1] : 2.0 * p1 - p2;          // pinned end
+    const double p3 = j + 2 < n ? y[j + 2] : 2.0 * p2 - p1;      // pinned end
+    out[4 * j + 0] = 0.5 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3);
+    out[4 * j + 1] = 0.5 * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3);
+    out[4 * j + 2] = 0.5 * (-p0 + p2);
+    out[4 * j + 3] = p1;
+  }
+}
+
+void linear(const double* y, size_t n, double* out) {
+  for (size_t j = 0; j + 1 < n; ++j) {
+    out[4 * j + 0] = 0.0;
+    out[4 * j + 1] = 0.0;
+    out[4 * j + 2] = y[j + 1] - y[j];
+    out[4 * j + 3] = y[j];
+  }
+}
+
+// Bezier control points of a power-form cubic (the corrected eq. 14).
+void to_bezier(const double k[4], double v[4]) {
+  const double a = k[0], b = k[1], c = k[2], d = k[3];
+  v[0] = d;
+  v[1] = d + c / 3.0;
+  v[2] = d + 2.0 * c / 3.0 + b / 3.0;
+  v[3] = a + b + c + d;
+}
+
+double norm3(double x, double y, double z) { return std::sqrt(x * x + y * y + z * z); }
+
+// Bounds used by the field's Lipschitz bound: radius and weight ranges, their
+// slopes, and |grad t*| within reach. For an interior closest point,
+// grad t* = S' / (|S'|^2 + (S - p).S''), so |grad t*| <= 1 / (s - D a / s) with
+// s = min |S'|, a = max |S''|, D <= r_max. Where that denominator is not positive
+// (a span curled tighter than its radius) a factor 1e3 / max|S'| stands in: the
+// bound is then only a heuristic.
+void span_bounds(Span& s) {
+  for (int k = 0; k < 3; ++k) {
+    s.lo[k] = std::min(std::min(s.bez[k][0], s.bez[k][1]), std::min(s.bez[k][2], s.bez[k][3]));
+    s.hi[k] = std::max(std::max(s.bez[k][0], s.bez[k][1]), std::max(s.bez[k][2], s.bez[k][3]));
+  }
+  const double* rb = s.bez[3];
+  const double* wb = s.bez[4];
+  s.r_max = std::max(std::max(rb[0], rb[1]), std::max(rb[2], rb[3]));
+  double r_lo = std::min(std::min(rb[0], rb[1]), std::min(rb[2], rb[3]));
+  s.r_max = std::max(s.r_max, 0.0);
+  s.r_min = std::max(r_lo, 1e-4 * s.r_max);
+  s.w_abs_max = 0.0;
+  s.r_slope_max = 0.0;
+  s.w_slope_max = 0.0;
+  for (int i = 0; i < 4; ++i) s.w_abs_max = std::max(s.w_abs_max, std::fabs(wb[i]));
+  for (int i = 0; i < 3; ++i) {
+    s.r_slope_max = std::max(s.r_slope_max, 3.0 * std::fabs(rb[i + 1] - rb[i]));
+    s.w_slope_max = std::max(s.w_slope_max, 3.0 * std::fabs(wb[i + 1] - wb[i]));
+  }
+  double d1[3], d2a[3], d2b[3];
+  for (int k = 0; k < 3; ++k) {
+    d1[k] = s.deriv(k, 0.5);
+    d2a[k] = s.deriv2(k, 0.0);
+    d2b[k] = s.deriv2(k, 1.0);
+  }
+  const double accel = std::max(norm3(d2a[0], d2a[1], d2a[2]), norm3(d2b[0], d2b[1], d2b[2]));
+  const double speed_mid = norm3(d1[0], d1[1], d1[2]);
+  const double speed_min = std::max(0.0, speed_mid - 0.5 * accel);
+  const double speed_max = speed_mid + 0.5 * accel;
+  s.is_point = speed_max == 0.0;
+  if (s.r_slope_max == 0.0 && s.w_slope_max == 0.0) {
+    s.t_grad_max = 0.0;  // r and w do not depend on t*: its gradient never matters
+  } else if (speed_min > 0.0 && speed_min - s.r_max * accel / speed_min > 0.0) {
+    s.t_grad_max = 1.0 / (speed_min - s.r_max * accel / speed_min);
+  } else {
+    s.t_grad_max = 1e3 / std::max(speed_max, 1e-12);
+  }
+}
+
+}  // namespace
+
+std::vector<double> spline_coefficients(const double* values, size_t n, SplineKind kind) {
+  if (n == 0) return {};
+  if (n == 1) return {0.0, 0.0, 0.0, values[0]};
+  std::vector<double> out(4 * (n - 1));
+  switch (kind) {
+    case SplineKind::NaturalCubic: natural_cubic(values, n, out.data()); break;
+    case SplineKind::CatmullRom: catmull_rom(values, n, out.data()); break;
+    case SplineKind::Linear: linear(values, n, out.data()); break;
+  }
+  return out;
+}
+
+std::vector<Span> build_spans(const float* points, const int* counts, size_t n_curves, const float* radius,
+                              const float* weight, SplineKind kind) {
+  std::vector<Span> spans;
+  size_t node = 0;
+  std::vector<double> channel;
+  std::vector<std::vector<double>> coefs(kChannels);
+  for (size_t c = 0; c < n_curves; ++c) {
+    if (counts[c] < 1) {
+      throw std::invalid_argument("curve " + std::to_string(c) + " has " + std::to_string(counts[c]) +
+                                  " nodes; every curve needs at least one");
+    }
+    const size_t n = static_cast<size_t>(counts[c]);
+    channel.resize(n);
+    for (int ch = 0; ch < kChannels; ++ch) {
+      for (size_t i = 0; i < n; ++i) {
+        const size_t g = node + i;
+        double v = ch < 3 ? points[3 * g + ch] : ch == 3 ? radius[g] : weight[g];
+        if (!std::isfinite(v)) {
+          static const char* names[] = {"x", "y", "z", "radius", "weight"};
+          throw std::invalid_argument("node " + std::to_string(g) + " of curve " + std::to_string(c) +
+                                      " has a non-finite " + names[ch]);
+        }
+        channel[i] = v;
+      }
+      coefs[ch] = spline_coefficients(channel.data(), n, kind);
+    }
+    const size_t count = n == 1 ? 1 : n - 1;
+    const uint32_t first = static_cast<uint32_t>(spans.size());
+    for (size_t j = 0; j < count; ++j) {
+      Span s{};
+      for (int ch = 0; ch < kChannels; ++ch) {
+        for (int i = 0; i < 4; ++i) s.coef[ch][i] = coefs[ch][4 * j + i];
+        to_bezier(s.coef[ch], s.bez[ch]);
+      }
+      s.curve = static_cast<uint32_t>(c);
+      s.first_span = first;
+      s.span_count = static_cast<uint32_t>(count);
+      span_bounds(s);
+      spans.push_back(s);
+    }
+    node += n;
+  }
+  return spans;
+}
+
+}  // namespace celhair
