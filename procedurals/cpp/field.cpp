@@ -209,6 +209,7 @@ float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t*
   }
   total += curve_max;
   // Round up so float rounding of the bound never makes it too small.
+  if (total == 0.0) return 0.0f;
   return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
 }
 

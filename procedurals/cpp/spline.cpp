@@ -90,21 +90,33 @@ void span_bounds(Span& s) {
     s.r_slope_max = std::max(s.r_slope_max, 3.0 * std::fabs(rb[i + 1] - rb[i]));
     s.w_slope_max = std::max(s.w_slope_max, 3.0 * std::fabs(wb[i + 1] - wb[i]));
   }
-  double d1[3], d2a[3], d2b[3];
-  for (int k = 0; k < 3; ++k) {
-    d1[k] = s.deriv(k, 0.5);
-    d2a[k] = s.deriv2(k, 0.0);
-    d2b[k] = s.deriv2(k, 1.0);
+  // Speed and acceleration bounds on 8 pieces of the span: on [t0, t1] the speed is
+  // at least |S'(mid)| - (t1 - t0) / 2 * max|S''|, and |S''| (linear in t) peaks at
+  // an end of the piece.
+  constexpr int kPieces = 8;
+  double speed_max = 0.0, t_grad = 0.0;
+  bool curled = false;
+  for (int piece = 0; piece < kPieces; ++piece) {
+    const double t0 = double(piece) / kPieces, t1 = double(piece + 1) / kPieces, tm = 0.5 * (t0 + t1);
+    double d1[3], d2a[3], d2b[3];
+    for (int k = 0; k < 3; ++k) {
+      d1[k] = s.deriv(k, tm);
+      d2a[k] = s.deriv2(k, t0);
+      d2b[k] = s.deriv2(k, t1);
+    }
+    const double accel = std::max(norm3(d2a[0], d2a[1], d2a[2]), norm3(d2b[0], d2b[1], d2b[2]));
+    const double speed_mid = norm3(d1[0], d1[1], d1[2]);
+    const double speed_min = speed_mid - 0.5 * (t1 - t0) * accel;
+    speed_max = std::max(speed_max, speed_mid + 0.5 * (t1 - t0) * accel);
+    const double den = speed_min > 0.0 ? speed_min - s.r_max * accel / speed_min : 0.0;
+    if (den > 0.0) t_grad = std::max(t_grad, 1.0 / den);
+    else curled = true;
   }
-  const double accel = std::max(norm3(d2a[0], d2a[1], d2a[2]), norm3(d2b[0], d2b[1], d2b[2]));
-  const double speed_mid = norm3(d1[0], d1[1], d1[2]);
-  const double speed_min = std::max(0.0, speed_mid - 0.5 * accel);
-  const double speed_max = speed_mid + 0.5 * accel;
   s.is_point = speed_max == 0.0;
   if (s.r_slope_max == 0.0 && s.w_slope_max == 0.0) {
     s.t_grad_max = 0.0;  // r and w do not depend on t*: its gradient never matters
-  } else if (speed_min > 0.0 && speed_min - s.r_max * accel / speed_min > 0.0) {
-    s.t_grad_max = 1.0 / (speed_min - s.r_max * accel / speed_min);
+  } else if (!curled) {
+    s.t_grad_max = t_grad;
   } else {
     s.t_grad_max = 1e3 / std::max(speed_max, 1e-12);
   }
