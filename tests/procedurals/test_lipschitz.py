@@ -51,7 +51,7 @@ def test_lipschitz_is_zero_away_from_every_span_and_at_most_2w_over_r():
     sk.radius[:] = 0.02
     sk.weight[:] = 1.0
     field = Field([sk])
-    a = grooms.sample_points(sk, 200, 1)
+    a = sk.points.astype(np.float32)  # on the skeletons
     bound = field.lipschitz(a, a + np.float32(0.01))
     assert np.all(bound <= sk.curve_count * 2.0 / 0.02 * (1 + 1e-5))
-    assert np.all(bound[:150] > 0)  # the first three quarters start within reach of a node
+    assert np.all(bound > 0)
