@@ -243,7 +243,17 @@ void bind_procedurals(nb::module_& m) {
            nb::arg("tfar") = std::numeric_limits<float>::infinity(), nb::arg("threads") = 0,
            "Every box each ray crosses: (offsets, ids, t_enter, t_exit), CSR by ray, sorted by (t_enter, id).")
       .def("query_points", &query_points, nb::arg("points"), nb::arg("threads") = 0,
-           "Every box containing each point: (offsets, ids), CSR by point, ids increasing.");
+           "Every box containing each point: (offsets, ids), CSR by point, ids increasing.")
+      .def(
+          "query_box",
+          [](const SpanBoxScene& scene, std::tuple<float, float, float> lo, std::tuple<float, float, float> hi) {
+            const float l[3] = {std::get<0>(lo), std::get<1>(lo), std::get<2>(lo)};
+            const float h[3] = {std::get<0>(hi), std::get<1>(hi), std::get<2>(hi)};
+            std::vector<uint32_t> ids;
+            scene.query_box(l, h, ids);
+            return to_numpy(std::move(ids));
+          },
+          nb::arg("lo"), nb::arg("hi"), "Ids of every box overlapping the box [lo, hi], increasing.");
   m.def(
       "spline_coefficients",
       [](DoubleVec values, const std::string& spline) {
@@ -303,6 +313,46 @@ void bind_procedurals(nb::module_& m) {
            "Upper bound of |f(x) - f(y)| / |x - y| on each segment [a_i, b_i], (M,).")
       .def("dominant_curve", &field_dominant, nb::arg("points"), nb::arg("threads") = 0,
            "Curve with the largest contribution at each point; 2**32 - 1 where none reaches.")
+      .def(
+          "sample_grid",
+          [](const BlobbyField& f, std::tuple<double, double, double> origin, double spacing,
+             std::tuple<int, int, int> shape, int block, int threads) {
+            const double o[3] = {std::get<0>(origin), std::get<1>(origin), std::get<2>(origin)};
+            const int n[3] = {std::get<0>(shape), std::get<1>(shape), std::get<2>(shape)};
+            if (n[0] < 1 || n[1] < 1 || n[2] < 1) throw nb::value_error("grid shape must be positive");
+            if (!(spacing > 0.0)) throw nb::value_error("spacing must be positive");
+            std::vector<float> out(size_t(n[0]) * n[1] * n[2]);
+            size_t evaluations;
+            {
+              nb::gil_scoped_release release;
+              evaluations = f.sample_grid(o, spacing, n, block, threads, out.data());
+            }
+            return nb::make_tuple(to_numpy_shaped(std::move(out), {size_t(n[0]), size_t(n[1]), size_t(n[2])}),
+                                  evaluations);
+          },
+          nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 8, nb::arg("threads") = 0,
+          "f on the lattice origin + spacing * (i, j, k) for marching cubes: (volume (nx, ny, nz) float32, "
+          "exact evaluations). Blocks that provably hold no surface (Lipschitz bound) carry their centre value.")
+      .def(
+          "lipschitz_boxes",
+          [](const BlobbyField& f, FloatRows3 lo, FloatRows3 hi, int threads) {
+            const size_t n = lo.shape(0);
+            if (hi.shape(0) != n) throw nb::value_error("lo and hi must have the same length");
+            std::vector<float> out(n);
+            {
+              nb::gil_scoped_release release;
+              parallel_for(n, threads, 64, [&](size_t begin, size_t end) {
+                std::vector<uint32_t> ids;
+                for (size_t i = begin; i < end; ++i) {
+                  f.boxes().query_box(lo.data() + 3 * i, hi.data() + 3 * i, ids);
+                  out[i] = f.lipschitz_box(lo.data() + 3 * i, hi.data() + 3 * i, ids.data(), ids.size());
+                }
+              });
+            }
+            return to_numpy(std::move(out));
+          },
+          nb::arg("lo"), nb::arg("hi"), nb::arg("threads") = 0,
+          "Upper bound of |f(x) - f(y)| / |x - y| for x, y in each box [lo_i, hi_i], (M,).")
       .def("closest", &field_closest, nb::arg("points"), nb::arg("spans"),
            "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64.");
 }

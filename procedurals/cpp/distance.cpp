@@ -134,6 +134,10 @@ double box_distance(const Span& span, const double p[3]) {
   return std::sqrt(d2);
 }
 
+double lower_bound_distance(const Span& span, const double p[3]) {
+  return std::max(box_distance(span, p), chord_distance(span, p) - span.hull_offset);
+}
+
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
   if (s.is_point) return make(s, p, 0.0);
   Local L;

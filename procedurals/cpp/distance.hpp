@@ -34,4 +34,33 @@ ClosestPoint closest_point_exact(const Span& span, const double p[3]);
 // from p to the span (convex-hull property).
 double box_distance(const Span& span, const double p[3]);
 
+// A tighter lower bound: the larger of box_distance and the distance to the chord
+// less the hull's offset from it.
+double lower_bound_distance(const Span& span, const double p[3]);
+
+// Whether lower_bound_distance(span, p) < limit, without square roots.
+inline bool may_be_within(const Span& s, const double p[3], double limit) {
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double e = p[k] < s.lo[k] ? s.lo[k] - p[k] : (p[k] > s.hi[k] ? p[k] - s.hi[k] : 0.0);
+    d2 += e * e;
+  }
+  const double lim2 = limit * limit;
+  if (d2 >= lim2) return false;
+  double e[3], along = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    e[k] = p[k] - s.bez[k][0];
+    along += e[k] * s.chord_dir[k];
+  }
+  double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;
+  u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+  double c2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double v = e[k] - u * s.chord_dir[k];
+    c2 += v * v;
+  }
+  const double reach = limit + s.hull_offset;
+  return c2 < reach * reach;
+}
+
 }  // namespace celhair

@@ -1,10 +1,12 @@
 #include "procedurals/cpp/field.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 
+#include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/kernel.hpp"
 
 namespace celhair {
@@ -24,6 +26,8 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
     }
   }
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
+  span_r_max_.resize(spans_.size());
+  for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
 }
 
 ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
@@ -59,24 +63,22 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
   // 1. Candidates that can reach p.
   for (size_t i = first; i < last; ++i) {
     const uint32_t e = spans[i];
-    const double lb = box_distance(spans_[e], p);
-    if (lb < spans_[e].r_max && lb < best) visit(e);
+    if (may_be_within(spans_[e], p, std::min(spans_[e].r_max, best))) visit(e);
   }
   if (!(best < std::numeric_limits<double>::infinity())) return false;
   Contribution c = from_closest(best_span, best_cp);
   // If the best reaching span does not reach p at its closest point, the curve's
   // closest point (reaching or not) gives 0 too.
   if (!(c.distance < c.radius)) return false;
-  // 2. Any other span of the curve that might be closer still.
-  const Span& head = spans_[spans[first]];
-  size_t cand = first;
-  for (uint32_t e = head.first_span; e < head.first_span + head.span_count; ++e) {
-    while (cand < last && spans[cand] < e) ++cand;
-    const bool listed = cand < last && spans[cand] == e;
-    const double lb = box_distance(spans_[e], p);
-    if (lb >= best) continue;
-    if (listed && lb < spans_[e].r_max) continue;  // already visited in step 1
-    visit(e);
+  // 2. A span of the curve that is closer still but was not visited. If its largest
+  // radius were at least the best distance, being closer would put p inside its
+  // box, so it was listed and visited; only thinner spans need a look.
+  const uint32_t first_span = spans_[spans[first]].first_span;
+  const uint32_t end_span = first_span + spans_[spans[first]].span_count;
+  const double reach = best;
+  for (uint32_t e = first_span; e < end_span; ++e) {
+    if (span_r_max_[e] >= reach) continue;
+    if (may_be_within(spans_[e], p, best)) visit(e);
   }
   if (best_span != c.span) c = from_closest(best_span, best_cp);
   if (!(c.distance < c.radius)) return false;
@@ -90,7 +92,7 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
   if (options_.primitive == Primitive::Span) {
     for (size_t i = 0; i < n_spans; ++i) {
       const uint32_t e = spans[i];
-      if (box_distance(spans_[e], p) >= spans_[e].r_max) continue;
+      if (!may_be_within(spans_[e], p, spans_[e].r_max)) continue;
       const Contribution c = from_closest(e, closest(e, p));
       if (c.distance < c.radius) out.push_back(c);
     }
@@ -160,22 +162,44 @@ float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_
 }
 
 float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const {
-  double seg_lo[3], seg_hi[3];
+  double lo[3], hi[3], corners[2][3];
   for (int k = 0; k < 3; ++k) {
-    seg_lo[k] = std::min(a[k], b[k]);
-    seg_hi[k] = std::max(a[k], b[k]);
+    lo[k] = std::min(a[k], b[k]);
+    hi[k] = std::max(a[k], b[k]);
+    corners[0][k] = a[k];
+    corners[1][k] = b[k];
   }
+  return lipschitz_region(lo, hi, corners, 2, spans, n_spans);
+}
+
+float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const {
+  double dlo[3], dhi[3], corners[8][3];
+  for (int k = 0; k < 3; ++k) {
+    dlo[k] = lo[k];
+    dhi[k] = hi[k];
+  }
+  for (int c = 0; c < 8; ++c)
+    for (int k = 0; k < 3; ++k) corners[c][k] = (c >> k) & 1 ? dhi[k] : dlo[k];
+  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans);
+}
+
+// Each span within reach contributes slope * |grad x| + |w'| f_density * |grad t*|
+// with x = D / r (see spline.cpp for the bounds). The region's distance interval to
+// a span: below, the gap between the region's box and the span's control-point
+// box; above, the farthest region corner from one of three span points (distance
+// to a fixed point is convex, so it peaks at a corner). In Curve mode a curve is
+// one primitive whose closest point lies on one span at a time: the largest of its
+// spans' bounds, not their sum.
+float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3],
+                                    int n_corners, const uint32_t* spans, size_t n_spans) const {
   double total = 0.0;
   double curve_max = 0.0;
   uint32_t curve = std::numeric_limits<uint32_t>::max();
   for (size_t i = 0; i < n_spans; ++i) {
     const Span& s = spans_[spans[i]];
-    // Distance interval from the segment to the span: a lower bound from the boxes,
-    // an upper bound from three points of the span (distance to a fixed point is
-    // convex along the segment, so its maximum is at an end).
     double lo2 = 0.0;
     for (int k = 0; k < 3; ++k) {
-      const double gap = std::max(std::max(s.lo[k] - seg_hi[k], 0.0), seg_lo[k] - s.hi[k]);
+      const double gap = std::max(std::max(s.lo[k] - hi[k], 0.0), lo[k] - s.hi[k]);
       lo2 += gap * gap;
     }
     const double d_lo = std::sqrt(lo2);
@@ -183,13 +207,15 @@ float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t*
     if (x_lo >= 1.0) continue;
     double d_hi = std::numeric_limits<double>::infinity();
     for (double t : {0.0, 0.5, 1.0}) {
-      double da = 0.0, db = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        const double v = s.value(k, t);
-        da += (a[k] - v) * (a[k] - v);
-        db += (b[k] - v) * (b[k] - v);
+      double v[3];
+      for (int k = 0; k < 3; ++k) v[k] = s.value(k, t);
+      double far2 = 0.0;
+      for (int c = 0; c < n_corners; ++c) {
+        double d2 = 0.0;
+        for (int k = 0; k < 3; ++k) d2 += (corners[c][k] - v[k]) * (corners[c][k] - v[k]);
+        far2 = std::max(far2, d2);
       }
-      d_hi = std::min(d_hi, std::sqrt(std::max(da, db)));
+      d_hi = std::min(d_hi, std::sqrt(far2));
     }
     const double x_hi = d_hi / s.r_min;
     const double slope = density_max_slope(x_lo, x_hi);
@@ -232,6 +258,127 @@ float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, 
   boxes_->query_point(p, scratch);
   if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
   return value(p, scratch.data(), scratch.size());
+}
+
+size_t BlobbyField::sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
+                                float* out) const {
+  const int nx = shape[0], ny = shape[1], nz = shape[2];
+  if (nx < 1 || ny < 1 || nz < 1 || block < 1 || !(spacing > 0.0)) throw std::invalid_argument("bad grid");
+  const size_t total = size_t(nx) * ny * nz;
+  std::fill(out, out + total, -threshold_);
+  // Blocks of `block` cells per axis: block b spans lattice points [b B, b B + B].
+  const int bx = std::max(1, (nx - 1 + block - 1) / block), by = std::max(1, (ny - 1 + block - 1) / block),
+            bz = std::max(1, (nz - 1 + block - 1) / block);
+  const size_t n_blocks = size_t(bx) * by * bz;
+  enum : uint8_t { kEmpty, kFill, kExact };
+  std::vector<uint8_t> state(n_blocks, kEmpty);
+  std::vector<float> fill(n_blocks, 0.0f);
+  auto block_range = [&](size_t id, int lo[3], int hi[3]) {
+    const int b[3] = {int(id / (size_t(by) * bz)), int((id / bz) % by), int(id % bz)};
+    const int n[3] = {nx, ny, nz};
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = b[k] * block;
+      hi[k] = std::min(lo[k] + block, n[k] - 1);
+    }
+  };
+  auto index = [&](int i, int j, int k) { return (size_t(i) * ny + j) * nz + k; };
+  // 1. Classify every block.
+  parallel_for(n_blocks, threads, 16, [&](size_t begin, size_t end) {
+    std::vector<uint32_t> ids;
+    for (size_t id = begin; id < end; ++id) {
+      int lo[3], hi[3];
+      block_range(id, lo, hi);
+      float flo[3], fhi[3], c[3];
+      double half2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
+        fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
+        c[k] = 0.5f * (flo[k] + fhi[k]);
+        half2 += 0.25 * double(fhi[k] - flo[k]) * double(fhi[k] - flo[k]);
+      }
+      boxes_->query_box(flo, fhi, ids);
+      if (ids.empty()) continue;
+      const float fc = value(c, ids.data(), ids.size());
+      const float l = lipschitz_box(flo, fhi, ids.data(), ids.size());
+      if (std::fabs(fc) > l * std::sqrt(half2) * (1.0 + 1e-5) + 1e-6) {
+        state[id] = kFill;
+        fill[id] = fc;
+      } else {
+        state[id] = kExact;
+      }
+    }
+  });
+  // 2. Fill blocks with their centre value: each lattice point written once, by the
+  // block that owns it (half-open ranges; the last block also owns the far face).
+  parallel_for(n_blocks, threads, 16, [&](size_t begin, size_t end) {
+    for (size_t id = begin; id < end; ++id) {
+      if (state[id] != kFill) continue;
+      int lo[3], hi[3];
+      block_range(id, lo, hi);
+      const int n[3] = {nx, ny, nz};
+      int top[3];
+      for (int k = 0; k < 3; ++k) top[k] = hi[k] == n[k] - 1 ? hi[k] : hi[k] - 1;
+      for (int i = lo[0]; i <= top[0]; ++i)
+        for (int j = lo[1]; j <= top[1]; ++j)
+          for (int k = lo[2]; k <= top[2]; ++k) out[index(i, j, k)] = fill[id];
+    }
+  });
+  // 3. Exact values on every lattice point of an exact block, each written by the
+  // first exact block (in id order) that holds it.
+  auto first_exact_owner = [&](int i, int j, int k) -> size_t {
+    const int p[3] = {i, j, k};
+    const int nb[3] = {bx, by, bz};
+    int cand[3][2], nc[3];
+    for (int a = 0; a < 3; ++a) {
+      nc[a] = 0;
+      const int b = p[a] / block;
+      if (p[a] % block == 0 && b > 0) cand[a][nc[a]++] = b - 1;
+      if (b < nb[a]) cand[a][nc[a]++] = b;
+      if (nc[a] == 0) cand[a][nc[a]++] = nb[a] - 1;
+    }
+    for (int x = 0; x < nc[0]; ++x)
+      for (int y = 0; y < nc[1]; ++y)
+        for (int z = 0; z < nc[2]; ++z) {
+          const size_t id = (size_t(cand[0][x]) * by + cand[1][y]) * bz + cand[2][z];
+          if (state[id] == kExact) return id;
+        }
+    return n_blocks;
+  };
+  std::atomic<size_t> evaluations{0};
+  parallel_for(n_blocks, threads, 4, [&](size_t begin, size_t end) {
+    std::vector<uint32_t> block_ids, ids;
+    size_t count = 0;
+    for (size_t id = begin; id < end; ++id) {
+      if (state[id] != kExact) continue;
+      int lo[3], hi[3];
+      block_range(id, lo, hi);
+      float flo[3], fhi[3];
+      for (int k = 0; k < 3; ++k) {
+        flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
+        fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
+      }
+      boxes_->query_box(flo, fhi, block_ids);
+      for (int i = lo[0]; i <= hi[0]; ++i)
+        for (int j = lo[1]; j <= hi[1]; ++j)
+          for (int k = lo[2]; k <= hi[2]; ++k) {
+            const bool boundary = i == lo[0] || j == lo[1] || k == lo[2];
+            if (boundary && first_exact_owner(i, j, k) != id) continue;
+            const float p[3] = {static_cast<float>(origin[0] + spacing * i), static_cast<float>(origin[1] + spacing * j),
+                                static_cast<float>(origin[2] + spacing * k)};
+            ids.clear();
+            for (uint32_t e : block_ids) {
+              const Box& b = boxes_->box(e);
+              if (p[0] >= b.lo[0] && p[0] <= b.hi[0] && p[1] >= b.lo[1] && p[1] <= b.hi[1] && p[2] >= b.lo[2] &&
+                  p[2] <= b.hi[2])
+                ids.push_back(e);
+            }
+            out[index(i, j, k)] = value(p, ids.data(), ids.size());
+            ++count;
+          }
+    }
+    evaluations += count;
+  });
+  return evaluations.load();
 }
 
 }  // namespace celhair

@@ -84,6 +84,18 @@ class BlobbyField {
   // Every non-zero primitive contribution at p, appended to `out` (cleared first).
   void contributions(const double p[3], const uint32_t* spans, size_t n_spans,
                      std::vector<Contribution>& out) const;
+  // Upper bound L on |f(x) - f(y)| / |x - y| for x, y in the box [lo, hi], from the
+  // candidate spans (those whose boxes overlap it).
+  float lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const;
+  // f on the lattice origin + spacing * (i, j, k), i < shape[0], ..., written to
+  // out[(i * shape[1] + j) * shape[2] + k], for marching cubes. Cells are grouped in
+  // blocks of `block`^3; a block whose centre value |f(c)| exceeds L * half its
+  // diagonal holds no surface and is filled with f(c) (right sign, not exact);
+  // every lattice point of a block that may hold surface is exact, as are blocks
+  // outside every span box (f = -threshold). So each marching cube either has
+  // exact corners or no sign change. Returns the number of exact evaluations.
+  size_t sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
+                     float* out) const;
   // Convenience: f and grad f at p with candidates from boxes().query_point
   // (scratch must be per thread). grad may be null.
   float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;
@@ -92,10 +104,13 @@ class BlobbyField {
   // Closest point on the whole curve holding candidate spans [first, last) of `spans`.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
                      Contribution& out) const;
+  float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
+                         const uint32_t* spans, size_t n_spans) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
   void add_gradient(const double p[3], const Contribution& c, double grad[3]) const;
 
   std::vector<Span> spans_;
+  std::vector<double> span_r_max_;  // spans_[i].r_max, packed for the scan in curve_closest
   size_t n_curves_ = 0;
   float threshold_ = 0.5f;
   FieldOptions options_;

@@ -22,6 +22,8 @@ struct CollectContext {
 struct PointContext {
   const SpanBoxScene* scene;
   std::vector<uint32_t>* ids;
+  const float* box_lo = nullptr;  // set for box queries: report boxes overlapping [box_lo, box_hi]
+  const float* box_hi = nullptr;
 };
 
 // ---- user geometry: span boxes --------------------------------------------------
@@ -67,6 +69,14 @@ bool span_box_point_query(RTCPointQueryFunctionArguments* args) {
   const RTCPointQuery* q = args->query;
   const float p[3] = {q->x, q->y, q->z};
   bool inside = true;
+  if (ctx->box_lo) {
+    for (int k = 0; k < 3; ++k) {
+      float pad = SpanBoxScene::kBoundsPad * (1.0f + std::fabs(p[k]));
+      inside = inside && ctx->box_hi[k] >= b.lo[k] - pad && ctx->box_lo[k] <= b.hi[k] + pad;
+    }
+    if (inside) ctx->ids->push_back(args->primID);
+    return false;
+  }
   for (int k = 0; k < 3; ++k) {
     float pad = SpanBoxScene::kBoundsPad * (1.0f + std::fabs(p[k]));
     inside = inside && p[k] >= b.lo[k] - pad && p[k] <= b.hi[k] + pad;
@@ -188,6 +198,26 @@ void SpanBoxScene::query_point(const float p[3], std::vector<uint32_t>& out) con
   PointContext ctx{this, &out};
   rtcPointQuery(scene_, &query, &qctx, nullptr, &ctx);
   std::sort(out.begin(), out.end());
+}
+
+void SpanBoxScene::query_box(const float lo[3], const float hi[3], std::vector<uint32_t>& out) const {
+  out.clear();
+  if (boxes_.empty()) return;
+  // A sphere around the query box reaches every box that overlaps it; the callback
+  // keeps the ones that really do.
+  RTCPointQuery query;
+  query.x = 0.5f * (lo[0] + hi[0]);
+  query.y = 0.5f * (lo[1] + hi[1]);
+  query.z = 0.5f * (lo[2] + hi[2]);
+  const float ex = hi[0] - lo[0], ey = hi[1] - lo[1], ez = hi[2] - lo[2];
+  query.radius = 0.5f * std::sqrt(ex * ex + ey * ey + ez * ez) * (1.0f + 1e-5f) + 1e-7f;
+  query.time = 0.0f;
+  RTCPointQueryContext qctx;
+  rtcInitPointQueryContext(&qctx);
+  PointContext ctx{this, &out, lo, hi};
+  rtcPointQuery(scene_, &query, &qctx, nullptr, &ctx);
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
 }
 
 }  // namespace celhair

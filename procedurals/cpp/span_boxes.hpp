@@ -47,6 +47,10 @@ class SpanBoxScene {
   // `out` (cleared first), in increasing id order.
   void query_point(const float p[3], std::vector<uint32_t>& out) const;
 
+  // Appends the ids of every box that overlaps the box [lo, hi] (within the bounds
+  // padding) to `out` (cleared first), in increasing id order.
+  void query_box(const float lo[3], const float hi[3], std::vector<uint32_t>& out) const;
+
   // Slab test of one ray against box `id`; returns false when they do not overlap
   // within [tnear, tfar]. Touching counts as overlapping (t_enter == t_exit).
   bool clip_ray(uint32_t id, const float origin[3], const float inv_dir[3], float tnear, float tfar,

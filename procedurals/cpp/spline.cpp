@@ -76,6 +76,19 @@ void span_bounds(Span& s) {
     s.lo[k] = std::min(std::min(s.bez[k][0], s.bez[k][1]), std::min(s.bez[k][2], s.bez[k][3]));
     s.hi[k] = std::max(std::max(s.bez[k][0], s.bez[k][1]), std::max(s.bez[k][2], s.bez[k][3]));
   }
+  // The span lies in the hull of its control points, so within hull_offset of the
+  // chord v0 v3 (distance to a segment is convex; v0 and v3 are on it).
+  s.chord_len2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    s.chord_dir[k] = s.bez[k][3] - s.bez[k][0];
+    s.chord_len2 += s.chord_dir[k] * s.chord_dir[k];
+  }
+  s.hull_offset = 0.0;
+  for (int i = 1; i <= 2; ++i) {
+    double q[3];
+    for (int k = 0; k < 3; ++k) q[k] = s.bez[k][i];
+    s.hull_offset = std::max(s.hull_offset, chord_distance(s, q));
+  }
   const double* rb = s.bez[3];
   const double* wb = s.bez[4];
   s.r_max = std::max(std::max(rb[0], rb[1]), std::max(rb[2], rb[3]));

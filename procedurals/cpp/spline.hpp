@@ -36,6 +36,9 @@ struct Span {
   uint32_t span_count;  // spans of this span's curve
   // Bounds from the Bezier hull (convex-hull property, section 6.3).
   double lo[3], hi[3];  // control-point box (not grown)
+  double chord_dir[3];  // v3 - v0
+  double chord_len2;    // |v3 - v0|^2
+  double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
   double r_min, r_max;  // radius bounds over the span (r_min floored > 0)
   double w_abs_max;     // max |w| over the span
   double r_slope_max;   // max |dr/dt|
@@ -54,6 +57,23 @@ struct Span {
   }
   double deriv2(int ch, double t) const { return 6.0 * coef[ch][0] * t + 2.0 * coef[ch][1]; }
 };
+
+// Distance from q to the span's chord segment v0 v3.
+inline double chord_distance(const Span& s, const double q[3]) {
+  double e[3], along = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    e[k] = q[k] - s.bez[k][0];
+    along += e[k] * s.chord_dir[k];
+  }
+  double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;
+  u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double v = e[k] - u * s.chord_dir[k];
+    d2 += v * v;
+  }
+  return __builtin_sqrt(d2);
+}
 
 // Builds the spans of every curve. points: N*3, radius and weight: N each,
 // counts: nodes per curve (each >= 1). Throws std::invalid_argument on a
