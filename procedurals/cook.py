@@ -120,7 +120,7 @@ def cook_mesh_frame(field: Field, voxel: float, threads: int = 0) -> MeshFrame:
             prim=field.skeletons[0].path,
             fix="give a larger --voxel",
         )
-    volume, _ = field.core.sample_grid(tuple(float(v) for v in origin), float(voxel), shape, 8, threads)
+    volume, _ = field.core.sample_grid(tuple(float(v) for v in origin), float(voxel), shape, 3, threads)
     if volume.max() <= 0.0:
         empty = np.zeros((0, 3), np.float32)
         return MeshFrame(empty, empty, np.zeros((0, 3), np.int32))

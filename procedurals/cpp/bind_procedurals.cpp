@@ -330,7 +330,7 @@ void bind_procedurals(nb::module_& m) {
             return nb::make_tuple(to_numpy_shaped(std::move(out), {size_t(n[0]), size_t(n[1]), size_t(n[2])}),
                                   evaluations);
           },
-          nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 8, nb::arg("threads") = 0,
+          nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 3, nb::arg("threads") = 0,
           "f on the lattice origin + spacing * (i, j, k) for marching cubes: (volume (nx, ny, nz) float32, "
           "exact evaluations). Blocks that provably hold no surface (Lipschitz bound) carry their centre value.")
       .def(

@@ -260,6 +260,70 @@ float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, 
   return value(p, scratch.data(), scratch.size());
 }
 
+namespace {
+
+// Bounds of w * f_density(D / r) for D in [d_lo, d_hi], r in [r_lo, r_hi], w in [w_lo, w_hi].
+void kernel_interval(double d_lo, double d_hi, double r_lo, double r_hi, double w_lo, double w_hi, double& lo,
+                     double& hi) {
+  const double k_hi = density(std::max(d_lo, 0.0) / r_hi);  // f_density falls with x
+  const double k_lo = density(d_hi / r_lo);
+  lo = std::min(w_lo * k_lo, w_lo * k_hi);
+  hi = std::max(w_hi * k_lo, w_hi * k_hi);
+}
+
+}  // namespace
+
+void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
+                               double& hi) const {
+  const double c[3] = {cf[0], cf[1], cf[2]};
+  lo = hi = -static_cast<double>(threshold_);
+  double a, b;
+  if (options_.primitive == Primitive::Span) {
+    for (size_t i = 0; i < n_spans; ++i) {
+      const Span& s = spans_[spans[i]];
+      if (!may_be_within(s, c, s.r_max + h)) continue;
+      const double d = closest(spans[i], c).distance;
+      if (d - h >= s.r_max) continue;
+      kernel_interval(d - h, d + h, s.r_min, s.r_max, s.w_lo, s.w_hi, a, b);
+      lo += a;
+      hi += b;
+    }
+    return;
+  }
+  size_t i = 0;
+  while (i < n_spans) {
+    const Span& head = spans_[spans[i]];
+    size_t j = i + 1;
+    while (j < n_spans && spans_[spans[j]].curve == head.curve) ++j;
+    i = j;
+    // The curve's exact distance at c, over all its spans.
+    const uint32_t first = head.first_span, end = first + head.span_count;
+    double best = std::numeric_limits<double>::infinity();
+    for (uint32_t e = first; e < end; ++e) {
+      if (!may_be_within(spans_[e], c, best)) continue;
+      best = std::min(best, closest(e, c).distance);
+    }
+    // At any p in the ball the closest point lies on a span within best + 2h of c.
+    double r_lo = std::numeric_limits<double>::infinity(), r_hi = 0.0, w_lo = 0.0, w_hi = 0.0;
+    bool any = false;
+    for (uint32_t e = first; e < end; ++e) {
+      const Span& s = spans_[e];
+      if (!may_be_within(s, c, best + 2.0 * h)) continue;
+      r_lo = std::min(r_lo, s.r_min);
+      r_hi = std::max(r_hi, s.r_max);
+      w_lo = any ? std::min(w_lo, s.w_lo) : s.w_lo;
+      w_hi = any ? std::max(w_hi, s.w_hi) : s.w_hi;
+      any = true;
+    }
+    if (!any || best - h >= r_hi) continue;
+    // (A closest span whose box misses the ball gives 0, which the interval holds:
+    // its r_max, hence r_lo, is below the distance.)
+    kernel_interval(best - h, best + h, r_lo, r_hi, w_lo, w_hi, a, b);
+    lo += a;
+    hi += b;
+  }
+}
+
 size_t BlobbyField::sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
                                 float* out) const {
   const int nx = shape[0], ny = shape[1], nz = shape[2];
@@ -282,30 +346,59 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
     }
   };
   auto index = [&](int i, int j, int k) { return (size_t(i) * ny + j) * nz + k; };
-  // 1. Classify every block.
+  // 1. Classify every block: empty (no span box meets it: f = -threshold exactly),
+  // fill (value bounds exclude 0) or exact. Coarse blocks of kCoarse^3 blocks are
+  // classified first, so large empty or deep regions cost one bound each.
+  auto classify = [&](const int lo[3], const int hi[3], std::vector<uint32_t>& ids, float& value_out) -> uint8_t {
+    float flo[3], fhi[3], c[3];
+    double half2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
+      fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
+      c[k] = 0.5f * (flo[k] + fhi[k]);
+      half2 += 0.25 * double(fhi[k] - flo[k]) * double(fhi[k] - flo[k]);
+    }
+    boxes_->query_box(flo, fhi, ids);
+    if (ids.empty()) return kEmpty;
+    double f_lo, f_hi;
+    value_bounds(c, std::sqrt(half2) * (1.0 + 1e-6) + 1e-9, ids.data(), ids.size(), f_lo, f_hi);
+    if (f_lo > 1e-6 || f_hi < -1e-6) {
+      value_out = static_cast<float>(f_lo > 0.0 ? f_lo : f_hi);
+      return kFill;
+    }
+    return kExact;
+  };
+  constexpr int kCoarse = 4;
+  const int cx = (bx + kCoarse - 1) / kCoarse, cy = (by + kCoarse - 1) / kCoarse, cz = (bz + kCoarse - 1) / kCoarse;
+  const size_t n_coarse = size_t(cx) * cy * cz;
+  std::vector<uint8_t> coarse_state(n_coarse, kEmpty);
+  std::vector<float> coarse_fill(n_coarse, 0.0f);
+  parallel_for(n_coarse, threads, 4, [&](size_t begin, size_t end) {
+    std::vector<uint32_t> ids;
+    for (size_t id = begin; id < end; ++id) {
+      const int b[3] = {int(id / (size_t(cy) * cz)), int((id / cz) % cy), int(id % cz)};
+      const int n[3] = {nx, ny, nz};
+      int lo[3], hi[3];
+      for (int k = 0; k < 3; ++k) {
+        lo[k] = b[k] * kCoarse * block;
+        hi[k] = std::min(lo[k] + kCoarse * block, n[k] - 1);
+      }
+      coarse_state[id] = classify(lo, hi, ids, coarse_fill[id]);
+    }
+  });
   parallel_for(n_blocks, threads, 16, [&](size_t begin, size_t end) {
     std::vector<uint32_t> ids;
     for (size_t id = begin; id < end; ++id) {
+      const int b[3] = {int(id / (size_t(by) * bz)), int((id / bz) % by), int(id % bz)};
+      const size_t coarse = (size_t(b[0] / kCoarse) * cy + b[1] / kCoarse) * cz + b[2] / kCoarse;
+      if (coarse_state[coarse] != kExact) {
+        state[id] = coarse_state[coarse];
+        fill[id] = coarse_fill[coarse];
+        continue;
+      }
       int lo[3], hi[3];
       block_range(id, lo, hi);
-      float flo[3], fhi[3], c[3];
-      double half2 = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
-        fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
-        c[k] = 0.5f * (flo[k] + fhi[k]);
-        half2 += 0.25 * double(fhi[k] - flo[k]) * double(fhi[k] - flo[k]);
-      }
-      boxes_->query_box(flo, fhi, ids);
-      if (ids.empty()) continue;
-      const float fc = value(c, ids.data(), ids.size());
-      const float l = lipschitz_box(flo, fhi, ids.data(), ids.size());
-      if (std::fabs(fc) > l * std::sqrt(half2) * (1.0 + 1e-5) + 1e-6) {
-        state[id] = kFill;
-        fill[id] = fc;
-      } else {
-        state[id] = kExact;
-      }
+      state[id] = classify(lo, hi, ids, fill[id]);
     }
   });
   // 2. Fill blocks with their centre value: each lattice point written once, by the

@@ -89,13 +89,20 @@ class BlobbyField {
   float lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const;
   // f on the lattice origin + spacing * (i, j, k), i < shape[0], ..., written to
   // out[(i * shape[1] + j) * shape[2] + k], for marching cubes. Cells are grouped in
-  // blocks of `block`^3; a block whose centre value |f(c)| exceeds L * half its
-  // diagonal holds no surface and is filled with f(c) (right sign, not exact);
+  // blocks of `block`^3; a block whose value bounds (value_bounds over the ball
+  // around it) exclude 0 holds no surface and is filled with a bound (right sign,
+  // not exact);
   // every lattice point of a block that may hold surface is exact, as are blocks
   // outside every span box (f = -threshold). So each marching cube either has
   // exact corners or no sign change. Returns the number of exact evaluations.
   size_t sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
                      float* out) const;
+  // Bounds [lo, hi] of f over the ball of radius h around c, from the candidate
+  // spans (those whose boxes overlap it): distance is 1-Lipschitz, so each
+  // primitive's distance lies within h of its exact distance at c, and its radius
+  // and weight within the bounds of the spans that can be that close.
+  void value_bounds(const float c[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
+                    double& hi) const;
   // Convenience: f and grad f at p with candidates from boxes().query_point
   // (scratch must be per thread). grad may be null.
   float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;

@@ -99,6 +99,8 @@ void span_bounds(Span& s) {
   s.r_slope_max = 0.0;
   s.w_slope_max = 0.0;
   for (int i = 0; i < 4; ++i) s.w_abs_max = std::max(s.w_abs_max, std::fabs(wb[i]));
+  s.w_lo = std::min(std::min(wb[0], wb[1]), std::min(wb[2], wb[3]));
+  s.w_hi = std::max(std::max(wb[0], wb[1]), std::max(wb[2], wb[3]));
   for (int i = 0; i < 3; ++i) {
     s.r_slope_max = std::max(s.r_slope_max, 3.0 * std::fabs(rb[i + 1] - rb[i]));
     s.w_slope_max = std::max(s.w_slope_max, 3.0 * std::fabs(wb[i + 1] - wb[i]));

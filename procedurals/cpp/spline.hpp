@@ -41,6 +41,7 @@ struct Span {
   double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
   double r_min, r_max;  // radius bounds over the span (r_min floored > 0)
   double w_abs_max;     // max |w| over the span
+  double w_lo, w_hi;    // weight bounds over the span
   double r_slope_max;   // max |dr/dt|
   double w_slope_max;   // max |dw/dt|
   double t_grad_max;    // bound on |grad t*| within reach (see field.cpp)
