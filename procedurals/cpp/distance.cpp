@@ -72,7 +72,7 @@ double refine_root(const Span& s, const double p[3], double lo, double hi, doubl
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
     const double step = std::fabs(next - t);
     t = next;
-    if (step < 1e-13 || hi - lo < 1e-13) break;
+    if (step < 1e-10 || hi - lo < 1e-10) break;
   }
   return t;
 }
@@ -157,8 +157,10 @@ ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
       c[i + j] += c3[i] * c2[j] * dot;
     }
   for (int k = 0; k < 6; ++k) c[k] /= c5[k];
-  Isolator iso{s, p, 0.0, sq_distance(s, p, 0.0)};
-  iso.consider(1.0);
+  // The ends are control points v0 and v3.
+  const double d0 = L.q[0][0] * L.q[0][0] + L.q[0][1] * L.q[0][1] + L.q[0][2] * L.q[0][2];
+  const double d1 = L.q[3][0] * L.q[3][0] + L.q[3][1] * L.q[3][1] + L.q[3][2] * L.q[3][2];
+  Isolator iso{s, p, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
   iso.isolate(c, 0.0, 1.0, 0);
   return make(s, p, iso.best_t);
 }

@@ -12,9 +12,11 @@
 //   coefficients proves an interval root-free (0 sign changes) or holding exactly
 //   one root (1 change), else it is halved by de Casteljau (up to depth 40).
 //   Each single root is refined by Newton safeguarded by bisection to
-//   |dt| < 1e-13. Error bound: the returned distance exceeds the true minimum
-//   distance by at most max|S'| * 2^-40 (multiple roots) and otherwise by
-//   max|S'| * 1e-13, in double arithmetic: far below float32 resolution.
+//   |dt| < 1e-10. Error bound: every local minimum is found, and the returned
+//   distance exceeds the true minimum distance by at most max|S'| * 1e-10
+//   (max|S'| * 2^-40 at a multiple root), in double arithmetic: for hair-sized
+//   spans (|S'| ~ 0.1 m) about 1e-11 m, far below float32 resolution of the
+//   inputs and outputs.
 #pragma once
 
 #include "procedurals/cpp/spline.hpp"

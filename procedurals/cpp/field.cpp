@@ -26,8 +26,83 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
     }
   }
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
+  build_cell_grid();
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
+}
+
+void BlobbyField::build_cell_grid() {
+  const size_t m = spans_.size();
+  if (m == 0) return;
+  double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, mean_size = 0.0;
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], double(b.lo[k]));
+      hi[k] = std::max(hi[k], double(b.hi[k]));
+      mean_size += (b.hi[k] - b.lo[k]) / (3.0 * m);
+    }
+  }
+  // Cells about a quarter of a box across, at most 128 a side.
+  double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
+  double cell = std::max(0.25 * mean_size, extent / 128.0);
+  if (!(cell > 0.0)) cell = 1.0;
+  for (int k = 0; k < 3; ++k) {
+    grid_lo_[k] = static_cast<float>(lo[k]);
+    grid_n_[k] = std::max(1, static_cast<int>(std::ceil((hi[k] - lo[k]) / cell)) + 1);
+  }
+  grid_inv_cell_ = static_cast<float>(1.0 / cell);
+  const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
+  std::vector<std::vector<uint32_t>> lists(cells);
+  parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
+    for (size_t c = begin; c < end; ++c) {
+      const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
+                          int(c % grid_n_[2])};
+      float clo[3], chi[3];
+      for (int k = 0; k < 3; ++k) {
+        // Grown a little so a point rounding into this cell still finds its boxes.
+        clo[k] = static_cast<float>(lo[k] + cell * idx[k] - 1e-3 * cell);
+        chi[k] = static_cast<float>(lo[k] + cell * (idx[k] + 1) + 1e-3 * cell);
+      }
+      boxes_->query_box(clo, chi, lists[c]);
+    }
+  });
+  cell_start_.assign(cells + 1, 0);
+  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
+  cell_ids_.resize(cell_start_[cells]);
+  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  // The boxes with the scene's padding, packed for the containment tests.
+  padded_boxes_.resize(6 * m);
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.lo[k]));
+      padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.hi[k]));
+    }
+  }
+}
+
+void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
+  out.clear();
+  if (cell_start_.empty()) return;
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;
+    if (!(u >= 0.0f) || u >= float(grid_n_[k])) {
+      // Outside the grid (or NaN): only the padding can still reach a box.
+      boxes_->query_point(p, out);
+      return;
+    }
+    idx[k] = std::min(static_cast<int>(u), grid_n_[k] - 1);
+  }
+  const size_t c = (size_t(idx[0]) * grid_n_[1] + idx[1]) * grid_n_[2] + idx[2];
+  const float* boxes = padded_boxes_.data();
+  for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i) {
+    const uint32_t e = cell_ids_[i];
+    const float* b = boxes + 6 * e;
+    if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[3]) & (p[1] <= b[4]) & (p[2] <= b[5]))
+      out.push_back(e);
+  }
 }
 
 ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
@@ -255,7 +330,7 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
 }
 
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
-  boxes_->query_point(p, scratch);
+  candidates(p, scratch);
   if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
   return value(p, scratch.data(), scratch.size());
 }

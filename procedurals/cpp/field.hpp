@@ -103,6 +103,10 @@ class BlobbyField {
   // and weight within the bounds of the spans that can be that close.
   void value_bounds(const float c[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
                     double& hi) const;
+  // The spans whose boxes contain p (as boxes().query_point, padding included),
+  // ascending, from a uniform grid of cells whose span lists were gathered by
+  // Embree box queries when the field was built.
+  void candidates(const float p[3], std::vector<uint32_t>& out) const;
   // Convenience: f and grad f at p with candidates from boxes().query_point
   // (scratch must be per thread). grad may be null.
   float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;
@@ -122,6 +126,13 @@ class BlobbyField {
   float threshold_ = 0.5f;
   FieldOptions options_;
   std::unique_ptr<SpanBoxScene> boxes_;
+  // Cell grid over the span boxes: cell (i, j, k) lists cell_ids_[cell_start_[c] .. cell_start_[c + 1]).
+  float grid_lo_[3] = {0, 0, 0};
+  float grid_inv_cell_ = 0.0f;
+  int grid_n_[3] = {0, 0, 0};
+  std::vector<uint32_t> cell_start_, cell_ids_;
+  std::vector<float> padded_boxes_;  // 6 per span
+  void build_cell_grid();
 };
 
 }  // namespace celhair
