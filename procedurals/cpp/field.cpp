@@ -353,13 +353,16 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
   const double c[3] = {cf[0], cf[1], cf[2]};
   lo = hi = -static_cast<double>(threshold_);
   double a, b;
+  // The paper's iteration may stop at a local minimum, so its distance is at least
+  // the exact one but has no upper bound: it bounds f from above only.
+  const bool paper = options_.distance == DistanceMethod::Paper;
   if (options_.primitive == Primitive::Span) {
     for (size_t i = 0; i < n_spans; ++i) {
       const Span& s = spans_[spans[i]];
       if (!may_be_within(s, c, s.r_max + h)) continue;
-      const double d = closest(spans[i], c).distance;
+      const double d = closest_point_exact(s, c).distance;
       if (d - h >= s.r_max) continue;
-      kernel_interval(d - h, d + h, s.r_min, s.r_max, s.w_lo, s.w_hi, a, b);
+      kernel_interval(d - h, paper ? INFINITY : d + h, s.r_min, s.r_max, s.w_lo, s.w_hi, a, b);
       lo += a;
       hi += b;
     }
@@ -376,14 +379,15 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
     double best = std::numeric_limits<double>::infinity();
     for (uint32_t e = first; e < end; ++e) {
       if (!may_be_within(spans_[e], c, best)) continue;
-      best = std::min(best, closest(e, c).distance);
+      best = std::min(best, closest_point_exact(spans_[e], c).distance);
     }
-    // At any p in the ball the closest point lies on a span within best + 2h of c.
+    // At any p in the ball the closest point lies on a span within best + 2h of c
+    // (for the paper's iteration: on any span that reaches the ball).
     double r_lo = std::numeric_limits<double>::infinity(), r_hi = 0.0, w_lo = 0.0, w_hi = 0.0;
     bool any = false;
     for (uint32_t e = first; e < end; ++e) {
       const Span& s = spans_[e];
-      if (!may_be_within(s, c, best + 2.0 * h)) continue;
+      if (!may_be_within(s, c, paper ? s.r_max + h : best + 2.0 * h)) continue;
       r_lo = std::min(r_lo, s.r_min);
       r_hi = std::max(r_hi, s.r_max);
       w_lo = any ? std::min(w_lo, s.w_lo) : s.w_lo;
@@ -393,7 +397,7 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
     if (!any || best - h >= r_hi) continue;
     // (A closest span whose box misses the ball gives 0, which the interval holds:
     // its r_max, hence r_lo, is below the distance.)
-    kernel_interval(best - h, best + h, r_lo, r_hi, w_lo, w_hi, a, b);
+    kernel_interval(best - h, paper ? INFINITY : best + h, r_lo, r_hi, w_lo, w_hi, a, b);
     lo += a;
     hi += b;
   }

@@ -69,7 +69,11 @@ class BlobbyField {
   float value(const float p[3], const uint32_t* spans, size_t n_spans) const;
   float value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const;
   // Upper bound L on |f(x) - f(y)| / |x - y| for x, y on segment [a, b], from the
-  // candidate spans (those whose boxes the segment meets).
+  // candidate spans (those whose boxes the segment meets). Holds for the exact
+  // distance (the paper's iteration may jump between local minima) on spans that
+  // curl less tightly than their radius (else the grad t* factor is a heuristic,
+  // see spline.cpp); in Curve mode also where a closest-point jump between far
+  // parts of one curve changes r or w.
   float lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const;
   // Curve with the largest kernel contribution at p, UINT32_MAX where none reaches.
   uint32_t dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const;
@@ -100,7 +104,9 @@ class BlobbyField {
   // Bounds [lo, hi] of f over the ball of radius h around c, from the candidate
   // spans (those whose boxes overlap it): distance is 1-Lipschitz, so each
   // primitive's distance lies within h of its exact distance at c, and its radius
-  // and weight within the bounds of the spans that can be that close.
+  // and weight within the bounds of the spans that can be that close. With the
+  // paper's distance (never below the exact one, but unbounded above) only the
+  // upper bound is tight; lo then counts no positive kernel.
   void value_bounds(const float c[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
                     double& hi) const;
   // The spans whose boxes contain p (as boxes().query_point, padding included),
