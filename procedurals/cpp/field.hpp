@@ -72,8 +72,8 @@ class BlobbyField {
   // candidate spans (those whose boxes the segment meets). Holds for the exact
   // distance (the paper's iteration may jump between local minima) on spans that
   // curl less tightly than their radius (else the grad t* factor is a heuristic,
-  // see spline.cpp); in Curve mode also where a closest-point jump between far
-  // parts of one curve changes r or w.
+  // see spline.cpp), and in Curve mode away from closest-point jumps between far
+  // parts of one curve whose r or w differ (f itself is discontinuous there).
   float lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const;
   // Curve with the largest kernel contribution at p, UINT32_MAX where none reaches.
   uint32_t dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const;
