@@ -6,11 +6,6 @@
 namespace celhair {
 namespace {
 
-struct Local {
-  double q[4][3];  // Bezier control points minus p
-  double r[3][3];  // Bezier control points of S'
-};
-
 inline void position(const Span& s, double t, double out[3]) {
   for (int k = 0; k < 3; ++k) out[k] = s.value(k, t);
 }
@@ -58,14 +53,64 @@ inline int sign_changes(const double c[6]) {
   return changes;
 }
 
+// The squared distance g(t) = |S(t) - p|^2 (a sextic) and h(t) = g'(t) / 2 =
+// (S - p) . S' (a quintic) in power form. With S = a t^3 + b t^2 + c t + d and
+// e = d - p, only a.e, b.e, c.e and e.e depend on p; the other products are the
+// span's own (Span::dots).
+struct Poly {
+  double g[7];  // g[k] multiplies t^k
+  double h[6];
+
+  Poly(const Span& s, const double p[3]) {
+    double ae = 0.0, be = 0.0, ce = 0.0, ee = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double e = s.coef[k][3] - p[k];
+      ae += s.coef[k][0] * e;
+      be += s.coef[k][1] * e;
+      ce += s.coef[k][2] * e;
+      ee += e * e;
+    }
+    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4], cc = s.dots[5];
+    g[6] = aa;
+    g[5] = 2.0 * ab;
+    g[4] = bb + 2.0 * ac;
+    g[3] = 2.0 * (ae + bc);
+    g[2] = cc + 2.0 * be;
+    g[1] = 2.0 * ce;
+    g[0] = ee;
+    for (int k = 0; k < 6; ++k) h[k] = 0.5 * (k + 1) * g[k + 1];
+  }
+  double sq_distance(double t) const {
+    return ((((((g[6] * t + g[5]) * t + g[4]) * t + g[3]) * t + g[2]) * t + g[1]) * t) + g[0];
+  }
+  void h_and_slope(double t, double& value, double& slope) const {
+    value = h[5];
+    slope = 0.0;
+    for (int k = 4; k >= 0; --k) {
+      slope = slope * t + value;
+      value = value * t + h[k];
+    }
+  }
+  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i.
+  void bernstein(double b[6]) const {
+    const double h1 = h[1] / 5.0, h2 = h[2] / 10.0, h3 = h[3] / 10.0, h4 = h[4] / 5.0;
+    b[0] = h[0];
+    b[1] = h[0] + h1;
+    b[2] = h[0] + 2.0 * h1 + h2;
+    b[3] = h[0] + 3.0 * h1 + 3.0 * h2 + h3;
+    b[4] = h[0] + 4.0 * h1 + 6.0 * h2 + 4.0 * h3 + h4;
+    b[5] = h[0] + h[1] + h[2] + h[3] + h[4] + h[5];
+  }
+};
+
 // The single root of h in (lo, hi), where h(lo) < 0 < h(hi): Newton safeguarded by
 // bisection.
-double refine_root(const Span& s, const double p[3], double lo, double hi, double h_lo, double h_hi) {
+double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
   double t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
   if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
   for (int it = 0; it < 60; ++it) {
     double h, dh;
-    h_and_slope(s, p, t, h, dh);
+    poly.h_and_slope(t, h, dh);
     if (h == 0.0) return t;
     if (h < 0.0) lo = t; else hi = t;
     double next = dh > 0.0 ? t - h / dh : 0.5 * (lo + hi);
@@ -78,13 +123,12 @@ double refine_root(const Span& s, const double p[3], double lo, double hi, doubl
 }
 
 struct Isolator {
-  const Span& s;
-  const double* p;
+  const Poly& poly;
   double best_t;
   double best_d2;
 
   void consider(double t) {
-    const double d2 = sq_distance(s, p, t);
+    const double d2 = poly.sq_distance(t);
     if (d2 < best_d2) {
       best_d2 = d2;
       best_t = t;
@@ -96,12 +140,8 @@ struct Isolator {
     const int v = sign_changes(c);
     if (v == 0) return;
     if (v == 1) {
-      if (c[0] < 0.0 && c[5] > 0.0) consider(refine_root(s, p, lo, hi, c[0], c[5]));
-      else if (c[0] < 0.0 || c[5] > 0.0) {
-        // A zero end coefficient: the root sits at that end, already a candidate
-        // (interval ends are considered by the caller or the parent split).
-        consider(c[0] == 0.0 ? lo : hi);
-      }
+      if (c[0] < 0.0 && c[5] > 0.0) consider(refine_root(poly, lo, hi, c[0], c[5]));
+      else if (c[0] < 0.0 || c[5] > 0.0) consider(c[0] == 0.0 ? lo : hi);  // a root at an end
       return;  // a single + to - change is a maximum of g
     }
     const double mid = 0.5 * (lo + hi);
@@ -140,27 +180,11 @@ double lower_bound_distance(const Span& span, const double p[3]) {
 
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
   if (s.is_point) return make(s, p, 0.0);
-  Local L;
-  for (int i = 0; i < 4; ++i)
-    for (int k = 0; k < 3; ++k) L.q[i][k] = s.bez[k][i] - p[k];
-  for (int j = 0; j < 3; ++j)
-    for (int k = 0; k < 3; ++k) L.r[j][k] = 3.0 * (s.bez[k][j + 1] - s.bez[k][j]);
-  // Bernstein coefficients of h = (S - p) . S' (degree 3 times degree 2):
-  // c_k = sum_{i+j=k} C(3,i) C(2,j) / C(5,k) q_i . r_j.
-  static const double c3[4] = {1, 3, 3, 1};
-  static const double c2[3] = {1, 2, 1};
-  static const double c5[6] = {1, 5, 10, 10, 5, 1};
-  double c[6] = {0, 0, 0, 0, 0, 0};
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 3; ++j) {
-      const double dot = L.q[i][0] * L.r[j][0] + L.q[i][1] * L.r[j][1] + L.q[i][2] * L.r[j][2];
-      c[i + j] += c3[i] * c2[j] * dot;
-    }
-  for (int k = 0; k < 6; ++k) c[k] /= c5[k];
-  // The ends are control points v0 and v3.
-  const double d0 = L.q[0][0] * L.q[0][0] + L.q[0][1] * L.q[0][1] + L.q[0][2] * L.q[0][2];
-  const double d1 = L.q[3][0] * L.q[3][0] + L.q[3][1] * L.q[3][1] + L.q[3][2] * L.q[3][2];
-  Isolator iso{s, p, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
+  const Poly poly(s, p);
+  double c[6];
+  poly.bernstein(c);
+  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
+  Isolator iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
   iso.isolate(c, 0.0, 1.0, 0);
   return make(s, p, iso.best_t);
 }

@@ -65,6 +65,17 @@ void BlobbyField::build_cell_grid() {
         chi[k] = static_cast<float>(lo[k] + cell * (idx[k] + 1) + 1e-3 * cell);
       }
       boxes_->query_box(clo, chi, lists[c]);
+      // Keep only spans whose tube can reach the cell: the others contribute 0 in it.
+      double centre[3], half2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        centre[k] = 0.5 * (double(clo[k]) + double(chi[k]));
+        half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
+      }
+      const double half = std::sqrt(half2) * (1.0 + 1e-6);
+      auto& list = lists[c];
+      list.erase(std::remove_if(list.begin(), list.end(),
+                                [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
+                 list.end());
     }
   });
   cell_start_.assign(cells + 1, 0);

@@ -109,9 +109,10 @@ class BlobbyField {
   // upper bound is tight; lo then counts no positive kernel.
   void value_bounds(const float c[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
                     double& hi) const;
-  // The spans whose boxes contain p (as boxes().query_point, padding included),
-  // ascending, from a uniform grid of cells whose span lists were gathered by
-  // Embree box queries when the field was built.
+  // The spans whose boxes contain p (as boxes().query_point, padding included) and
+  // whose tube may reach p's grid cell, ascending: a uniform grid of cells whose
+  // span lists were gathered by Embree box queries when the field was built, less
+  // the spans provably farther than their radius from the cell (they contribute 0).
   void candidates(const float p[3], std::vector<uint32_t>& out) const;
   // Convenience: f and grad f at p with candidates from boxes().query_point
   // (scratch must be per thread). grad may be null.

@@ -76,6 +76,16 @@ void span_bounds(Span& s) {
     s.lo[k] = std::min(std::min(s.bez[k][0], s.bez[k][1]), std::min(s.bez[k][2], s.bez[k][3]));
     s.hi[k] = std::max(std::max(s.bez[k][0], s.bez[k][1]), std::max(s.bez[k][2], s.bez[k][3]));
   }
+  for (int i = 0; i < 6; ++i) s.dots[i] = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double a = s.coef[k][0], b = s.coef[k][1], c = s.coef[k][2];
+    s.dots[0] += a * a;
+    s.dots[1] += a * b;
+    s.dots[2] += a * c;
+    s.dots[3] += b * b;
+    s.dots[4] += b * c;
+    s.dots[5] += c * c;
+  }
   // The span lies in the hull of its control points, so within hull_offset of the
   // chord v0 v3 (distance to a segment is convex; v0 and v3 are on it).
   s.chord_len2 = 0.0;

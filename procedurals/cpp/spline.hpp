@@ -36,6 +36,7 @@ struct Span {
   uint32_t span_count;  // spans of this span's curve
   // Bounds from the Bezier hull (convex-hull property, section 6.3).
   double lo[3], hi[3];  // control-point box (not grown)
+  double dots[6];       // a.a, a.b, a.c, b.b, b.c, c.c of the position coefficients
   double chord_dir[3];  // v3 - v0
   double chord_len2;    // |v3 - v0|^2
   double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
