@@ -9,11 +9,11 @@ from celhair.errors import CelHairError
 
 
 def _run(args: argparse.Namespace) -> int:
+    from celhair.procedurals.cook import cook, frame_times, parse_frames
+    from celhair.schemas.skeleton import skeleton_prims
     from tqdm import tqdm
 
     from celhair.fileio import open_stage
-    from celhair.procedurals.cook import cook, frame_times, parse_frames
-    from celhair.schemas.skeleton import skeleton_prims
 
     frames = parse_frames(args.frames) if args.frames else None
     if args.samples < 1:
@@ -48,20 +48,26 @@ def register(subparsers, formatter) -> None:
         "The output layer sublayers STAGE and adds, beside each skeleton prim, a\n"
         "GenerativeProcedural <Name>Cooked (proceduralSystem = celhair, rel celhair:sources)\n"
         "holding the geometry, time-sampled at every frame.",
-        epilog="example:\n  celhair cook out/side-tail/shot.usda --to mesh --frames 1-49 --voxel 0.001 "
-        "-o out/side-tail/mesh.usdc\n  celhair cook out/split-merge/groom.usda --to curves -o out/split-merge/curves.usdc",
+        epilog="example:\n"
+        "  celhair cook out/side-tail/shot.usda --to mesh --frames 1-49 --voxel 0.001 \\\n"
+        "      -o out/side-tail/mesh.usdc\n"
+        "  celhair cook out/split-merge/groom.usda --to curves -o out/split-merge/curves.usdc",
         formatter_class=formatter,
     )
     parser.add_argument("stage", help="the USD stage holding the skeletons (groom or shot)")
     parser.add_argument("--to", choices=["mesh", "curves"], required=True, help="what to cook")
     parser.add_argument("-o", "--output", required=True, help="the .usdc (or .usda) layer to write")
     parser.add_argument(
-        "--frames", default=None, help="frame range A-B (default: the stage's time code range, else default time)"
+        "--frames",
+        default=None,
+        help="frame range A-B (default: the stage's time code range, else default time)",
     )
     parser.add_argument("--voxel", type=float, default=0.001, help="mesh lattice spacing, in stage units")
     parser.add_argument(
-        "--mode", choices=["default", "paper"], default="default",
-        help="field evaluation: default (exact distance, one primitive per skeleton) or paper (eq. 9 per span)",
+        "--mode",
+        choices=["default", "paper"],
+        default="default",
+        help="field: default (exact distance, one primitive per skeleton) or paper (eq. 9 per span)",
     )
     parser.add_argument("--samples", type=int, default=4, help="curves: preview points per span")
     parser.add_argument("--threads", type=int, default=0, help="worker threads (0: every core)")

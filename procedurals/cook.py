@@ -46,12 +46,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from celhair.procedurals.field import Field, check_skeletons
+from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
-from celhair.procedurals.field import Field, check_skeletons
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
 
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001
@@ -85,7 +85,9 @@ def parse_frames(text: str) -> tuple[int, int]:
         else:
             raise ValueError
     except ValueError:
-        raise CelHairError(f"--frames {text!r} is not A-B", fix="give whole frames, e.g. --frames 1-49") from None
+        raise CelHairError(
+            f"--frames {text!r} is not A-B", fix="give whole frames, e.g. --frames 1-49"
+        ) from None
     if end < start:
         raise CelHairError(f"--frames {text!r} ends before it starts", fix="give A-B with A <= B")
     return start, end
@@ -162,10 +164,14 @@ def _evaluate(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
 # ---- authoring ------------------------------------------------------------------
 
 
-def _set(layer: Sdf.Layer, spec: Sdf.PrimSpec, name: str, type_name, value, time, *, uniform=False, interp=None):
+def _set(
+    layer: Sdf.Layer, spec: Sdf.PrimSpec, name: str, type_name, value, time, *, uniform=False, interp=None
+):
     attr = spec.attributes.get(name)
     if attr is None:
-        attr = Sdf.AttributeSpec(spec, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying)
+        attr = Sdf.AttributeSpec(
+            spec, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+        )
         if interp:
             attr.SetInfo("interpolation", interp)
     if time is None or uniform:
@@ -194,7 +200,15 @@ def _procedural_spec(layer: Sdf.Layer, skeleton_path: str, to: str, voxel: float
     _set(layer, spec, "primvars:celhair:cook:to", Sdf.ValueTypeNames.Token, to, None, interp=const)
     _set(layer, spec, "primvars:celhair:cook:mode", Sdf.ValueTypeNames.Token, mode, None, interp=const)
     if to == "mesh":
-        _set(layer, spec, "primvars:celhair:cook:voxel", Sdf.ValueTypeNames.Float, float(voxel), None, interp=const)
+        _set(
+            layer,
+            spec,
+            "primvars:celhair:cook:voxel",
+            Sdf.ValueTypeNames.Float,
+            float(voxel),
+            None,
+            interp=const,
+        )
     return spec
 
 
@@ -207,10 +221,20 @@ def _author_mesh(layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: MeshFrame, time)
     _set(layer, spec, "orientation", names.Token, "rightHanded", None, uniform=True)
     _set(layer, spec, "doubleSided", names.Bool, False, None, uniform=True)
     _set(layer, spec, "points", names.Point3fArray, Vt.Vec3fArray.FromNumpy(frame.points), time)
-    _set(layer, spec, "normals", names.Normal3fArray, Vt.Vec3fArray.FromNumpy(frame.normals), time, interp="vertex")
+    _set(
+        layer,
+        spec,
+        "normals",
+        names.Normal3fArray,
+        Vt.Vec3fArray.FromNumpy(frame.normals),
+        time,
+        interp="vertex",
+    )
     counts = np.full(len(frame.faces), 3, np.int32)
     _set(layer, spec, "faceVertexCounts", names.IntArray, Vt.IntArray.FromNumpy(counts), time)
-    _set(layer, spec, "faceVertexIndices", names.IntArray, Vt.IntArray.FromNumpy(frame.faces.reshape(-1)), time)
+    _set(
+        layer, spec, "faceVertexIndices", names.IntArray, Vt.IntArray.FromNumpy(frame.faces.reshape(-1)), time
+    )
     extent = _extent(frame.points)
     _set(layer, spec, "extent", names.Float3Array, extent, time)
     _set(layer, parent, "extent", names.Float3Array, extent, time)
@@ -226,7 +250,9 @@ def _author_curves(layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: CurvesFrame, t
     _set(layer, spec, "wrap", names.Token, "pinned", None, uniform=True)
     _set(layer, spec, "curveVertexCounts", names.IntArray, Vt.IntArray.FromNumpy(frame.counts), time)
     _set(layer, spec, "points", names.Point3fArray, Vt.Vec3fArray.FromNumpy(frame.points), time)
-    _set(layer, spec, "widths", names.FloatArray, Vt.FloatArray.FromNumpy(frame.widths), time, interp="vertex")
+    _set(
+        layer, spec, "widths", names.FloatArray, Vt.FloatArray.FromNumpy(frame.widths), time, interp="vertex"
+    )
     extent = _extent(frame.points, 0.5 * frame.widths)
     _set(layer, spec, "extent", names.Float3Array, extent, time)
     _set(layer, parent, "extent", names.Float3Array, extent, time)
@@ -264,15 +290,21 @@ def cook(
     CelHairError before any work is done, and nothing is written.
     """
     if to not in TARGETS:
-        raise CelHairError(f"--to {to!r} is not one of {', '.join(TARGETS)}", fix="use --to mesh or --to curves")
+        raise CelHairError(
+            f"--to {to!r} is not one of {', '.join(TARGETS)}", fix="use --to mesh or --to curves"
+        )
     if not (voxel > 0 and np.isfinite(voxel)):
-        raise CelHairError(f"--voxel {voxel!r} is not a positive size", fix="give a size in stage units, e.g. 0.001")
+        raise CelHairError(
+            f"--voxel {voxel!r} is not a positive size", fix="give a size in stage units, e.g. 0.001"
+        )
     stage_path, output = Path(stage_path), Path(output)
     stage = open_stage(stage_path)
     file = str(stage_path)
     prims = skeleton_prims(stage)
     if not prims:
-        raise CelHairError("has no skeleton prims (CelHairBlobbyAPI)", file=file, fix="cook a groom or shot stage")
+        raise CelHairError(
+            "has no skeleton prims (CelHairBlobbyAPI)", file=file, fix="cook a groom or shot stage"
+        )
     times = frame_times(stage, frames)
     # 1. Read and check every prim at every frame.
     skeletons: list[list[Skeletons]] = []
@@ -289,7 +321,9 @@ def cook(
         out_row = []
         for sk in row:
             field = Field([sk], mode=mode, threads=threads, file=file)
-            out_row.append(cook_mesh_frame(field, voxel, threads) if to == "mesh" else cook_curves_frame(field, samples))
+            out_row.append(
+                cook_mesh_frame(field, voxel, threads) if to == "mesh" else cook_curves_frame(field, samples)
+            )
             if progress:
                 progress(1)
         results.append(out_row)

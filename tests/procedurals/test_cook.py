@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Sdf, Usd, UsdGeom
-
-from celhair.fileio import open_stage
 from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims, iso_fraction
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
+from pxr import Sdf, Usd, UsdGeom
+
+from celhair.fileio import open_stage
 from tests.conftest import assert_stage_valid, assert_time_sampled, run_cli
 
 SIDE_TAIL = "/Character/Head/Hair/SideTail"
@@ -20,8 +20,19 @@ WISP = "/Character/Head/Hair/Wisp"
 
 def test_cook_mesh_round_trip(examples_dir, tmp_path):
     out = tmp_path / "mesh.usdc"
-    res = run_cli("cook", examples_dir / "side-tail" / "shot.usda", "--to", "mesh", "--frames", "1-2",
-                  "--voxel", "0.003", "-o", out, "--quiet")
+    res = run_cli(
+        "cook",
+        examples_dir / "side-tail" / "shot.usda",
+        "--to",
+        "mesh",
+        "--frames",
+        "1-2",
+        "--voxel",
+        "0.003",
+        "-o",
+        out,
+        "--quiet",
+    )
     assert res.code == 0, res.err
     assert_stage_valid(out)
     stage = open_stage(out)
@@ -41,7 +52,9 @@ def test_cook_mesh_round_trip(examples_dir, tmp_path):
     # and the mesh is wound with its normals.
     src = open_stage(examples_dir / "side-tail" / "shot.usda")
     field = Field.from_stage(src, 1)
-    to_world = np.array(UsdGeom.Xformable(src.GetPrimAtPath("/Character/Head/Hair")).ComputeLocalToWorldTransform(1))
+    to_world = np.array(
+        UsdGeom.Xformable(src.GetPrimAtPath("/Character/Head/Hair")).ComputeLocalToWorldTransform(1)
+    )
     world = points @ to_world[:3, :3] + to_world[3, :3]
     value, grad = field.value_grad(world)
     assert np.median(np.abs(value) / np.linalg.norm(grad, axis=1)) < 0.1 * 0.003
@@ -74,8 +87,14 @@ def test_cook_curves_round_trip(examples_dir, tmp_path):
 
 def test_curves_follow_the_natural_spline_and_iso_width():
     pts = np.array([[0, 0, 0], [0.03, 0, 0.01], [0.05, 0.02, 0.05], [0.06, 0.05, 0.08]])
-    sk = Skeletons(path="/S", points=pts, counts=[4], radius=[0.02, 0.018, 0.015, 0.01], weight=[1, 1.2, 1, 0.9],
-                   threshold=0.35)
+    sk = Skeletons(
+        path="/S",
+        points=pts,
+        counts=[4],
+        radius=[0.02, 0.018, 0.015, 0.01],
+        weight=[1, 1.2, 1, 0.9],
+        threshold=0.35,
+    )
     field = Field([sk])
     frame = cook_curves_frame(field, samples=4)
     assert frame.counts.tolist() == [13]
@@ -91,8 +110,14 @@ def test_curves_follow_the_natural_spline_and_iso_width():
 
 def test_mesh_of_a_straight_tube_has_the_analytic_radius():
     z = np.arange(8) * 0.03
-    sk = Skeletons(path="/S", points=np.stack([np.zeros(8), np.zeros(8), z], 1), counts=[8],
-                   radius=np.full(8, 0.02), weight=np.ones(8), threshold=0.35)
+    sk = Skeletons(
+        path="/S",
+        points=np.stack([np.zeros(8), np.zeros(8), z], 1),
+        counts=[8],
+        radius=np.full(8, 0.02),
+        weight=np.ones(8),
+        threshold=0.35,
+    )
     frame = cook_mesh_frame(Field([sk]), 0.001)
     middle = (frame.points[:, 2] > 0.03) & (frame.points[:, 2] < 0.18)
     radius = np.linalg.norm(frame.points[middle, :2], axis=1)
@@ -107,9 +132,8 @@ def test_split_merge_example_splits_when_spread(examples_dir):
     skeletons leave it as strands of their own when spread (figs. 12-13)."""
     import dataclasses
 
-    from scipy import ndimage
-
     from celhair.schemas.skeleton import read_skeletons
+    from scipy import ndimage
 
     stage = open_stage(examples_dir / "split-merge" / "groom.usda")
     hair = stage.GetPrimAtPath("/Character/Head/Hair")

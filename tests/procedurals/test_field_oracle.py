@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from celhair.procedurals.field import Field
+
 from tests.procedurals import grooms, oracle
 
 CASES = [
@@ -20,7 +20,10 @@ CASES = [
 def _oracle(field: Field, p: np.ndarray):
     a = field.arrays
     coef, curve = oracle.spans(
-        a["points"].astype(np.float64), a["counts"], a["radius"].astype(np.float64), a["weight"].astype(np.float64),
+        a["points"].astype(np.float64),
+        a["counts"],
+        a["radius"].astype(np.float64),
+        a["weight"].astype(np.float64),
         field.spline,
     )
     return oracle.field(

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from celhair.procedurals.field import Field
+
 from tests.procedurals import grooms
 
 
@@ -25,8 +25,12 @@ def test_sample_grid_is_sign_exact_and_exact_where_the_surface_is(mode, block):
     assert evaluations < 0.6 * dense.size  # the culling does cull
     np.testing.assert_array_equal(volume > 0, dense > 0)
     inside = dense > 0
-    corners = [inside[i : i + shape[0] - 1, j : j + shape[1] - 1, k : k + shape[2] - 1]
-               for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    corners = [
+        inside[i : i + shape[0] - 1, j : j + shape[1] - 1, k : k + shape[2] - 1]
+        for i in (0, 1)
+        for j in (0, 1)
+        for k in (0, 1)
+    ]
     crossing = np.logical_or.reduce(corners) & ~np.logical_and.reduce(corners)
     assert crossing.sum() > 1000
     near = np.zeros(shape, bool)

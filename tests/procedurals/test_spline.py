@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from celhair._core import procedurals as core
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
+
 from tests.procedurals import grooms, oracle
 
 
@@ -75,7 +75,13 @@ def test_bezier_control_points_reproduce_the_span_and_bound_it(spline):
 
 def test_one_node_curve_is_a_sphere():
     sk = Skeletons(
-        path="/Ball", points=[[0.1, 0.2, 0.3]], counts=[1], radius=[0.05], weight=[1.0], threshold=0.35, spline="linear"
+        path="/Ball",
+        points=[[0.1, 0.2, 0.3]],
+        counts=[1],
+        radius=[0.05],
+        weight=[1.0],
+        threshold=0.35,
+        spline="linear",
     )
     field = Field([sk])
     assert field.span_count == 1
@@ -86,13 +92,17 @@ def test_one_node_curve_is_a_sphere():
     surface = np.array([0.1, 0.2, 0.3]) + d * 0.05 * x_iso
     np.testing.assert_allclose(field.value(surface), 0.0, atol=2e-6)
     g = field.gradient(surface)
-    np.testing.assert_allclose(g / np.linalg.norm(g, axis=1, keepdims=True), -d, atol=1e-5)  # f falls outwards
+    np.testing.assert_allclose(
+        g / np.linalg.norm(g, axis=1, keepdims=True), -d, atol=1e-5
+    )  # f falls outwards
 
 
 @pytest.mark.parametrize("spline", ["naturalCubic", "catmullRom", "linear"])
 def test_coincident_nodes_give_no_nan(spline):
     pts = np.array([[0, 0, 0], [0, 0, 0.05], [0, 0, 0.05], [0, 0, 0.05], [0, 0, 0.1]])
-    sk = Skeletons(path="/W", points=pts, counts=[5], radius=np.full(5, 0.02), weight=np.ones(5), spline=spline)
+    sk = Skeletons(
+        path="/W", points=pts, counts=[5], radius=np.full(5, 0.02), weight=np.ones(5), spline=spline
+    )
     field = Field([sk])
     assert np.isfinite(field.core.span_coefficients).all() and np.isfinite(field.core.span_boxes).all()
     p = np.array([[0.0, 0.0, 0.05], [0.005, 0, 0.05], [0.01, 0.0, 0.02], [0, 0, 0.11]], np.float32)

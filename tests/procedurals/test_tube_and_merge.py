@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
 
@@ -16,11 +15,20 @@ X_ISO = 1.0 - np.sqrt(T / 1.5)  # 1.5 (1 - x)^2 = T: one primitive's iso radius 
 X_NODE = 1.0 - np.sqrt(T / 3.0)  # two spans at the same distance: 2 * 1.5 (1 - x)^2 = T
 
 
-def _straight(nodes: int = 8, spacing: float = 0.03, spline: str = "naturalCubic", x: float = 0.0) -> Skeletons:
+def _straight(
+    nodes: int = 8, spacing: float = 0.03, spline: str = "naturalCubic", x: float = 0.0
+) -> Skeletons:
     z = np.arange(nodes) * spacing
     pts = np.stack([np.full(nodes, x), np.zeros(nodes), z], axis=1)
-    return Skeletons(path="/S", points=pts, counts=[nodes], radius=np.full(nodes, R), weight=np.ones(nodes),
-                     threshold=T, spline=spline)
+    return Skeletons(
+        path="/S",
+        points=pts,
+        counts=[nodes],
+        radius=np.full(nodes, R),
+        weight=np.ones(nodes),
+        threshold=T,
+        spline=spline,
+    )
 
 
 def iso_radius(field: Field, z: np.ndarray, direction=(1.0, 0.0, 0.0)) -> np.ndarray:
@@ -61,8 +69,14 @@ def test_paper_mode_bulges_at_every_node():
 
 def _pair(half_gap: float) -> Field:
     a, b = _straight(x=-half_gap), _straight(x=half_gap)
-    both = Skeletons(path="/Pair", points=np.concatenate([a.points, b.points]), counts=[8, 8],
-                     radius=np.full(16, R), weight=np.ones(16), threshold=T)
+    both = Skeletons(
+        path="/Pair",
+        points=np.concatenate([a.points, b.points]),
+        counts=[8, 8],
+        radius=np.full(16, R),
+        weight=np.ones(16),
+        threshold=T,
+    )
     return Field([both])
 
 
