@@ -86,3 +86,13 @@ def test_dominant_curve_is_the_nearest_skeleton_on_it():
     off = sk.offsets
     p = np.array([sk.points[off[c] + 2] for c in range(4)], np.float32)
     np.testing.assert_array_equal(field.dominant_curve(p), np.arange(4))
+
+
+def test_batches_are_identical_on_any_thread_count():
+    sk = grooms.random_groom(8)
+    p = grooms.sample_points(sk, 100_000, 1)
+    one = Field([sk], threads=1)
+    two = Field([sk], threads=2)
+    np.testing.assert_array_equal(one.value(p), two.value(p))
+    np.testing.assert_array_equal(one.value_grad(p)[1], two.value_grad(p)[1])
+    np.testing.assert_array_equal(one.dominant_curve(p), two.dominant_curve(p))
