@@ -192,3 +192,53 @@ def test_cook_help_lists_every_flag():
     for flag in ("--to", "--frames", "--voxel", "--mode", "--samples", "--threads", "-o", "example:"):
         assert flag in res.out
     assert run_cli("cook", "missing.usda", "--to", "mesh", "-o", "x.usdc").code == 2
+
+
+def test_one_cooked_mesh_per_skeleton_prim_in_paper_mode(tmp_path):
+    from celhair.schemas.skeleton import define_prim_spec, write_skeletons
+
+    layer = Sdf.Layer.CreateNew(str(tmp_path / "two.usda"))
+    layer.pseudoRoot.SetInfo("upAxis", "Z")
+    layer.pseudoRoot.SetInfo("metersPerUnit", 1.0)
+    layer.defaultPrim = "Hair"
+    define_prim_spec(layer, "/Hair", "Xform")
+    z = np.arange(5) * 0.03
+    line = np.stack([np.zeros(5), np.zeros(5), z], 1)
+    prims = [
+        Skeletons(
+            path=f"/Hair/{name}",
+            points=line + [x, 0, 0],
+            counts=[5],
+            radius=np.full(5, 0.02),
+            weight=np.ones(5),
+            threshold=0.35,
+        )
+        for name, x in (("A", 0.0), ("B", 0.2))
+    ]
+    write_skeletons(layer, prims)
+    layer.Save()
+    out = tmp_path / "two.mesh.usda"
+    res = run_cli(
+        "cook",
+        tmp_path / "two.usda",
+        "--to",
+        "mesh",
+        "--mode",
+        "paper",
+        "--voxel",
+        "0.002",
+        "-o",
+        out,
+        "--quiet",
+    )
+    assert res.code == 0, res.err
+    assert_stage_valid(out)
+    stage = open_stage(out)
+    cooked = cooked_prims(stage)
+    assert [str(p.GetPath()) for p in cooked] == ["/Hair/ACooked", "/Hair/BCooked"]
+    for proc, sk in zip(cooked, prims, strict=True):
+        assert proc.GetRelationship("celhair:sources").GetTargets() == [Sdf.Path(sk.path)]
+        assert proc.GetAttribute("primvars:celhair:cook:mode").Get() == "paper"
+        points = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath(f"{proc.GetPath()}/Mesh")).GetPointsAttr().Get())
+        centre = sk.points[:, 0].mean()
+        assert np.abs(points[:, 0] - centre).max() < 0.02  # each mesh wraps its own skeleton only
