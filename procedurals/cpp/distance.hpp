@@ -51,7 +51,7 @@ inline bool may_be_within(const Span& s, const double p[3], double limit) {
   if (d2 >= lim2) return false;
   double e[3], along = 0.0;
   for (int k = 0; k < 3; ++k) {
-    e[k] = p[k] - s.bez[k][0];
+    e[k] = p[k] - s.v0[k];
     along += e[k] * s.chord_dir[k];
   }
   double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;

@@ -90,6 +90,7 @@ void span_bounds(Span& s) {
   // chord v0 v3 (distance to a segment is convex; v0 and v3 are on it).
   s.chord_len2 = 0.0;
   for (int k = 0; k < 3; ++k) {
+    s.v0[k] = s.bez[k][0];
     s.chord_dir[k] = s.bez[k][3] - s.bez[k][0];
     s.chord_len2 += s.chord_dir[k] * s.chord_dir[k];
   }

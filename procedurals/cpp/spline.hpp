@@ -27,6 +27,15 @@ enum class SplineKind { NaturalCubic, CatmullRom, Linear };
 constexpr int kChannels = 5;
 
 struct Span {
+  // Culling data first, together in two cache lines (read for every candidate).
+  // Bounds from the Bezier hull (convex-hull property, section 6.3).
+  double lo[3], hi[3];  // control-point box (not grown)
+  double v0[3];         // first control point (the span's start)
+  double chord_dir[3];  // v3 - v0
+  double chord_len2;    // |v3 - v0|^2
+  double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
+  double r_min, r_max;  // radius bounds over the span (r_min floored > 0)
+  double dots[6];       // a.a, a.b, a.c, b.b, b.c, c.c of the position coefficients
   // Power-form coefficients per channel: coef[ch] = {a, b, c, d} (eq. 4).
   double coef[kChannels][4];
   // Bezier control points per channel (eq. 12): bez[ch][i] = v_i.
@@ -34,18 +43,11 @@ struct Span {
   uint32_t curve;       // global curve index
   uint32_t first_span;  // first span id of this span's curve
   uint32_t span_count;  // spans of this span's curve
-  // Bounds from the Bezier hull (convex-hull property, section 6.3).
-  double lo[3], hi[3];  // control-point box (not grown)
-  double dots[6];       // a.a, a.b, a.c, b.b, b.c, c.c of the position coefficients
-  double chord_dir[3];  // v3 - v0
-  double chord_len2;    // |v3 - v0|^2
-  double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
-  double r_min, r_max;  // radius bounds over the span (r_min floored > 0)
   double w_abs_max;     // max |w| over the span
   double w_lo, w_hi;    // weight bounds over the span
   double r_slope_max;   // max |dr/dt|
   double w_slope_max;   // max |dw/dt|
-  double t_grad_max;    // bound on |grad t*| within reach (see field.cpp)
+  double t_grad_max;    // bound on |grad t*| within reach (see spline.cpp)
   bool is_point;        // all position coefficients but d are zero
 
   // Channel value and derivatives at t in [0, 1].
@@ -64,7 +66,7 @@ struct Span {
 inline double chord_distance(const Span& s, const double q[3]) {
   double e[3], along = 0.0;
   for (int k = 0; k < 3; ++k) {
-    e[k] = q[k] - s.bez[k][0];
+    e[k] = q[k] - s.v0[k];
     along += e[k] * s.chord_dir[k];
   }
   double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;
