@@ -90,15 +90,17 @@ def _cook(folder: Path) -> dict:
     stage = open_stage(folder / "cook" / "shot.usda")
     frames = [1, 2, 3]
     fields = [Field.from_stage(stage, f, threads=2) for f in frames]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     vertices = [len(cook_mesh_frame(f, 0.001, 2).points) for f in fields]
     per_frame = (time.perf_counter() - start) / len(frames)
+    cpu_per_frame = (time.process_time() - cpu) / len(frames)
     start = time.perf_counter()
     _dense_frame(fields[0], 0.001)
     dense = time.perf_counter() - start
     return {
         "voxel_m": 0.001,
         "seconds_per_frame": per_frame,
+        "cpu_seconds_per_frame": cpu_per_frame,  # both threads summed (a free 2-core machine halves it)
         "vertices_per_frame": int(np.mean(vertices)),
         "dense_lattice_seconds_per_frame": dense,
         "ratio_vs_dense": ratio(dense, per_frame),
