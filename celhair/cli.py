@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "celhair.schemas.cli",
     "celhair.importers.cli",
     "celhair.tracking.cli",
+    "celhair.procedurals.cli",
 )
 
 EPILOG = """examples:

@@ -1,0 +1,233 @@
+#include "procedurals/cpp/distance.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace celhair {
+namespace {
+
+inline void position(const Span& s, double t, double out[3]) {
+  for (int k = 0; k < 3; ++k) out[k] = s.value(k, t);
+}
+
+inline double sq_distance(const Span& s, const double p[3], double t) {
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double d = s.value(k, t) - p[k];
+    d2 += d * d;
+  }
+  return d2;
+}
+
+// h(t) = (S - p) . S' and h'(t) = |S'|^2 + (S - p) . S''  (g' = 2h, g'' = 2h').
+inline void h_and_slope(const Span& s, const double p[3], double t, double& h, double& dh) {
+  h = 0.0;
+  dh = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double e = s.value(k, t) - p[k];
+    const double d1 = s.deriv(k, t);
+    h += e * d1;
+    dh += d1 * d1 + e * s.deriv2(k, t);
+  }
+}
+
+ClosestPoint make(const Span& s, const double p[3], double t) {
+  ClosestPoint cp;
+  cp.t = t;
+  position(s, t, cp.foot);
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) d2 += (cp.foot[k] - p[k]) * (cp.foot[k] - p[k]);
+  cp.distance = std::sqrt(d2);
+  return cp;
+}
+
+inline int sign_changes(const double c[6]) {
+  int changes = 0;
+  int last = 0;
+  for (int i = 0; i < 6; ++i) {
+    const int sg = c[i] > 0.0 ? 1 : c[i] < 0.0 ? -1 : 0;
+    if (sg == 0) continue;
+    if (last != 0 && sg != last) ++changes;
+    last = sg;
+  }
+  return changes;
+}
+
+// The squared distance g(t) = |S(t) - p|^2 (a sextic) and h(t) = g'(t) / 2 =
+// (S - p) . S' (a quintic) in power form. With S = a t^3 + b t^2 + c t + d and
+// e = d - p, only a.e, b.e, c.e and e.e depend on p; the other products are the
+// span's own (Span::dots).
+struct Poly {
+  double g[7];  // g[k] multiplies t^k
+  double h[6];
+
+  Poly(const Span& s, const double p[3]) {
+    double ae = 0.0, be = 0.0, ce = 0.0, ee = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double e = s.coef[k][3] - p[k];
+      ae += s.coef[k][0] * e;
+      be += s.coef[k][1] * e;
+      ce += s.coef[k][2] * e;
+      ee += e * e;
+    }
+    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4], cc = s.dots[5];
+    g[6] = aa;
+    g[5] = 2.0 * ab;
+    g[4] = bb + 2.0 * ac;
+    g[3] = 2.0 * (ae + bc);
+    g[2] = cc + 2.0 * be;
+    g[1] = 2.0 * ce;
+    g[0] = ee;
+    for (int k = 0; k < 6; ++k) h[k] = 0.5 * (k + 1) * g[k + 1];
+  }
+  double sq_distance(double t) const {
+    return ((((((g[6] * t + g[5]) * t + g[4]) * t + g[3]) * t + g[2]) * t + g[1]) * t) + g[0];
+  }
+  void h_and_slope(double t, double& value, double& slope) const {
+    value = h[5];
+    slope = 0.0;
+    for (int k = 4; k >= 0; --k) {
+      slope = slope * t + value;
+      value = value * t + h[k];
+    }
+  }
+  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i.
+  void bernstein(double b[6]) const {
+    const double h1 = h[1] / 5.0, h2 = h[2] / 10.0, h3 = h[3] / 10.0, h4 = h[4] / 5.0;
+    b[0] = h[0];
+    b[1] = h[0] + h1;
+    b[2] = h[0] + 2.0 * h1 + h2;
+    b[3] = h[0] + 3.0 * h1 + 3.0 * h2 + h3;
+    b[4] = h[0] + 4.0 * h1 + 6.0 * h2 + 4.0 * h3 + h4;
+    b[5] = h[0] + h[1] + h[2] + h[3] + h[4] + h[5];
+  }
+};
+
+// The single root of h in (lo, hi), where h(lo) < 0 < h(hi): Newton safeguarded by
+// bisection.
+double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
+  double t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
+  if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
+  for (int it = 0; it < 60; ++it) {
+    double h, dh;
+    poly.h_and_slope(t, h, dh);
+    if (h == 0.0) return t;
+    if (h < 0.0) lo = t; else hi = t;
+    double next = dh > 0.0 ? t - h / dh : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    const double step = std::fabs(next - t);
+    t = next;
+    if (step < 1e-10 || hi - lo < 1e-10) break;
+  }
+  return t;
+}
+
+struct Isolator {
+  const Poly& poly;
+  double best_t;
+  double best_d2;
+
+  void consider(double t) {
+    const double d2 = poly.sq_distance(t);
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_t = t;
+    }
+  }
+
+  // c: Bernstein coefficients of h on [lo, hi].
+  void isolate(const double c[6], double lo, double hi, int depth) {
+    const int v = sign_changes(c);
+    if (v == 0) return;
+    if (v == 1) {
+      if (c[0] < 0.0 && c[5] > 0.0) consider(refine_root(poly, lo, hi, c[0], c[5]));
+      else if (c[0] < 0.0 || c[5] > 0.0) consider(c[0] == 0.0 ? lo : hi);  // a root at an end
+      return;  // a single + to - change is a maximum of g
+    }
+    const double mid = 0.5 * (lo + hi);
+    if (depth >= 40) {
+      consider(mid);
+      return;
+    }
+    // de Casteljau at 1/2.
+    double left[6], right[6], tmp[6];
+    for (int i = 0; i < 6; ++i) tmp[i] = c[i];
+    for (int level = 0; level < 6; ++level) {
+      left[level] = tmp[0];
+      right[5 - level] = tmp[5 - level];
+      for (int i = 0; i < 5 - level; ++i) tmp[i] = 0.5 * (tmp[i] + tmp[i + 1]);
+    }
+    consider(mid);
+    isolate(left, lo, mid, depth + 1);
+    isolate(right, mid, hi, depth + 1);
+  }
+};
+
+}  // namespace
+
+double box_distance(const Span& span, const double p[3]) {
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double e = std::max(std::max(span.lo[k] - p[k], 0.0), p[k] - span.hi[k]);
+    d2 += e * e;
+  }
+  return std::sqrt(d2);
+}
+
+double lower_bound_distance(const Span& span, const double p[3]) {
+  return std::max(box_distance(span, p), chord_distance(span, p) - span.hull_offset);
+}
+
+ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
+  if (s.is_point) return make(s, p, 0.0);
+  const Poly poly(s, p);
+  double c[6];
+  poly.bernstein(c);
+  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
+  Isolator iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
+  iso.isolate(c, 0.0, 1.0, 0);
+  return make(s, p, iso.best_t);
+}
+
+ClosestPoint closest_point_paper(const Span& s, const double p[3]) {
+  // Quadratic minimisation: 4 iterations.
+  double t[3] = {0.0, 0.5, 1.0};
+  double g[3] = {sq_distance(s, p, t[0]), sq_distance(s, p, t[1]), sq_distance(s, p, t[2])};
+  for (int it = 0; it < 4; ++it) {
+    const double num = (t[1] * t[1] - t[2] * t[2]) * g[0] + (t[2] * t[2] - t[0] * t[0]) * g[1] +
+                       (t[0] * t[0] - t[1] * t[1]) * g[2];
+    const double den = (t[1] - t[2]) * g[0] + (t[2] - t[0]) * g[1] + (t[0] - t[1]) * g[2];
+    if (den == 0.0 || !std::isfinite(num / den)) break;
+    const double tn = std::clamp(0.5 * num / den, 0.0, 1.0);
+    const double gn = sq_distance(s, p, tn);
+    int worst = 0;
+    for (int i = 1; i < 3; ++i)
+      if (g[i] > g[worst]) worst = i;
+    if (gn < g[worst]) {
+      t[worst] = tn;
+      g[worst] = gn;
+    }
+  }
+  int best = 0;
+  for (int i = 1; i < 3; ++i)
+    if (g[i] < g[best]) best = i;
+  double tt = t[best];
+  // Newton on g'(t) = 0: 4 iterations.
+  for (int it = 0; it < 4; ++it) {
+    double h, dh;
+    h_and_slope(s, p, tt, h, dh);
+    if (!(dh > 0.0)) break;
+    tt = std::clamp(tt - h / dh, 0.0, 1.0);
+  }
+  double best_t = tt, best_d2 = sq_distance(s, p, tt);
+  for (double end : {0.0, 1.0}) {
+    const double d2 = sq_distance(s, p, end);
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_t = end;
+    }
+  }
+  return make(s, p, best_t);
+}
+
+}  // namespace celhair

@@ -1,0 +1,349 @@
+#include "procedurals/cpp/field.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "celhair/cpp/parallel.hpp"
+#include "procedurals/cpp/kernel.hpp"
+
+namespace celhair {
+
+BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
+                         const float* weight, float threshold, SplineKind spline, FieldOptions options)
+    : n_curves_(n_curves), threshold_(threshold), options_(options) {
+  if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
+  spans_ = build_spans(points, counts, n_curves, radius, weight, spline);
+  std::vector<float> boxes(6 * spans_.size());
+  for (size_t i = 0; i < spans_.size(); ++i) {
+    const Span& s = spans_[i];
+    for (int k = 0; k < 3; ++k) {
+      // Round outwards so the float box still holds the double one.
+      boxes[6 * i + k] = std::nextafter(static_cast<float>(s.lo[k] - s.r_max), -INFINITY);
+      boxes[6 * i + 3 + k] = std::nextafter(static_cast<float>(s.hi[k] + s.r_max), INFINITY);
+    }
+  }
+  boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
+  build_cell_grid();
+  span_r_max_.resize(spans_.size());
+  for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
+}
+
+void BlobbyField::build_cell_grid() {
+  const size_t m = spans_.size();
+  if (m == 0) return;
+  double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, mean_size = 0.0;
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], double(b.lo[k]));
+      hi[k] = std::max(hi[k], double(b.hi[k]));
+      mean_size += (b.hi[k] - b.lo[k]) / (3.0 * m);
+    }
+  }
+  // Cells about a quarter of a box across, at most 128 a side.
+  double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
+  double cell = std::max(0.25 * mean_size, extent / 128.0);
+  if (!(cell > 0.0)) cell = 1.0;
+  for (int k = 0; k < 3; ++k) {
+    grid_lo_[k] = static_cast<float>(lo[k]);
+    grid_n_[k] = std::max(1, static_cast<int>(std::ceil((hi[k] - lo[k]) / cell)) + 1);
+  }
+  grid_inv_cell_ = static_cast<float>(1.0 / cell);
+  const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
+  std::vector<std::vector<uint32_t>> lists(cells);
+  parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
+    for (size_t c = begin; c < end; ++c) {
+      const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
+                          int(c % grid_n_[2])};
+      float clo[3], chi[3];
+      for (int k = 0; k < 3; ++k) {
+        // Grown a little so a point rounding into this cell still finds its boxes.
+        clo[k] = static_cast<float>(lo[k] + cell * idx[k] - 1e-3 * cell);
+        chi[k] = static_cast<float>(lo[k] + cell * (idx[k] + 1) + 1e-3 * cell);
+      }
+      boxes_->query_box(clo, chi, lists[c]);
+      // Keep only spans whose tube can reach the cell: the others contribute 0 in it.
+      double centre[3], half2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        centre[k] = 0.5 * (double(clo[k]) + double(chi[k]));
+        half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
+      }
+      const double half = std::sqrt(half2) * (1.0 + 1e-6);
+      auto& list = lists[c];
+      list.erase(std::remove_if(list.begin(), list.end(),
+                                [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
+                 list.end());
+    }
+  });
+  cell_start_.assign(cells + 1, 0);
+  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
+  cell_ids_.resize(cell_start_[cells]);
+  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  // The boxes with the scene's padding, packed for the containment tests.
+  padded_boxes_.resize(6 * m);
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.lo[k]));
+      padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.hi[k]));
+    }
+  }
+}
+
+void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
+  out.clear();
+  if (cell_start_.empty()) return;
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;
+    if (!(u >= 0.0f) || u >= float(grid_n_[k])) {
+      // Outside the grid (or NaN): only the padding can still reach a box.
+      boxes_->query_point(p, out);
+      return;
+    }
+    idx[k] = std::min(static_cast<int>(u), grid_n_[k] - 1);
+  }
+  const size_t c = (size_t(idx[0]) * grid_n_[1] + idx[1]) * grid_n_[2] + idx[2];
+  const float* boxes = padded_boxes_.data();
+  for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i) {
+    const uint32_t e = cell_ids_[i];
+    const float* b = boxes + 6 * e;
+    if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[3]) & (p[1] <= b[4]) & (p[2] <= b[5]))
+      out.push_back(e);
+  }
+}
+
+ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
+  return options_.distance == DistanceMethod::Exact ? closest_point_exact(spans_[span], p)
+                                                    : closest_point_paper(spans_[span], p);
+}
+
+Contribution BlobbyField::from_closest(uint32_t span, const ClosestPoint& cp) const {
+  const Span& s = spans_[span];
+  Contribution c;
+  c.span = span;
+  c.t = cp.t;
+  c.distance = cp.distance;
+  c.radius = std::max(s.value(3, cp.t), 1e-4 * s.r_max);
+  c.weight = s.value(4, cp.t);
+  c.value = density(c.distance / c.radius) * c.weight;
+  return c;
+}
+
+bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
+                                Contribution& out) const {
+  double best = std::numeric_limits<double>::infinity();
+  uint32_t best_span = 0;
+  ClosestPoint best_cp{};
+  auto visit = [&](uint32_t e) {
+    const ClosestPoint cp = closest(e, p);
+    if (cp.distance < best) {
+      best = cp.distance;
+      best_span = e;
+      best_cp = cp;
+    }
+  };
+  // 1. Candidates that can reach p.
+  for (size_t i = first; i < last; ++i) {
+    const uint32_t e = spans[i];
+    if (may_be_within(spans_[e], p, std::min(spans_[e].r_max, best))) visit(e);
+  }
+  if (!(best < std::numeric_limits<double>::infinity())) return false;
+  Contribution c = from_closest(best_span, best_cp);
+  // If the best reaching span does not reach p at its closest point, the curve's
+  // closest point (reaching or not) gives 0 too.
+  if (!(c.distance < c.radius)) return false;
+  // 2. A span of the curve that is closer still but was not visited. If its largest
+  // radius were at least the best distance, being closer would put p inside its
+  // box, so it was listed and visited; only thinner spans need a look.
+  const uint32_t first_span = spans_[spans[first]].first_span;
+  const uint32_t end_span = first_span + spans_[spans[first]].span_count;
+  const double reach = best;
+  for (uint32_t e = first_span; e < end_span; ++e) {
+    if (span_r_max_[e] >= reach) continue;
+    if (may_be_within(spans_[e], p, best)) visit(e);
+  }
+  if (best_span != c.span) c = from_closest(best_span, best_cp);
+  if (!(c.distance < c.radius)) return false;
+  out = c;
+  return true;
+}
+
+void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t n_spans,
+                                std::vector<Contribution>& out) const {
+  out.clear();
+  if (options_.primitive == Primitive::Span) {
+    for (size_t i = 0; i < n_spans; ++i) {
+      const uint32_t e = spans[i];
+      if (!may_be_within(spans_[e], p, spans_[e].r_max)) continue;
+      const Contribution c = from_closest(e, closest(e, p));
+      if (c.distance < c.radius) out.push_back(c);
+    }
+    return;
+  }
+  size_t i = 0;
+  while (i < n_spans) {
+    const uint32_t curve = spans_[spans[i]].curve;
+    size_t j = i + 1;
+    while (j < n_spans && spans_[spans[j]].curve == curve) ++j;
+    Contribution c;
+    if (curve_closest(p, spans, i, j, c)) out.push_back(c);
+    i = j;
+  }
+}
+
+void BlobbyField::add_gradient(const double p[3], const Contribution& c, double grad[3]) const {
+  const Span& s = spans_[c.span];
+  const double t = c.t;
+  double e[3], d1[3], d2[3];
+  for (int k = 0; k < 3; ++k) {
+    e[k] = p[k] - s.value(k, t);
+    d1[k] = s.deriv(k, t);
+    d2[k] = s.deriv2(k, t);
+  }
+  const double x = c.distance / c.radius;
+  const double kv = density(x);
+  const double ks = density_slope(x);
+  // grad t* (zero at a clamped end of the span).
+  double gt[3] = {0.0, 0.0, 0.0};
+  if (t > 0.0 && t < 1.0) {
+    const double den = (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
+    if (den > 0.0)
+      for (int k = 0; k < 3; ++k) gt[k] = d1[k] / den;
+  }
+  const bool floored = s.value(3, t) < c.radius;
+  const double dr = floored ? 0.0 : s.deriv(3, t);
+  const double dw = s.deriv(4, t);
+  const double inv_d = c.distance > 0.0 ? 1.0 / c.distance : 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double grad_x = e[k] * inv_d / c.radius - c.distance * dr * gt[k] / (c.radius * c.radius);
+    grad[k] += c.weight * ks * grad_x + dw * kv * gt[k];
+  }
+}
+
+float BlobbyField::value(const float p[3], const uint32_t* spans, size_t n_spans) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  double f = -static_cast<double>(threshold_);
+  for (const Contribution& c : found) f += c.value;
+  return static_cast<float>(f);
+}
+
+float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  double f = -static_cast<double>(threshold_);
+  double g[3] = {0.0, 0.0, 0.0};
+  for (const Contribution& c : found) {
+    f += c.value;
+    add_gradient(q, c, g);
+  }
+  for (int k = 0; k < 3; ++k) grad[k] = static_cast<float>(g[k]);
+  return static_cast<float>(f);
+}
+
+float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const {
+  double lo[3], hi[3], corners[2][3];
+  for (int k = 0; k < 3; ++k) {
+    lo[k] = std::min(a[k], b[k]);
+    hi[k] = std::max(a[k], b[k]);
+    corners[0][k] = a[k];
+    corners[1][k] = b[k];
+  }
+  return lipschitz_region(lo, hi, corners, 2, spans, n_spans);
+}
+
+float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const {
+  double dlo[3], dhi[3], corners[8][3];
+  for (int k = 0; k < 3; ++k) {
+    dlo[k] = lo[k];
+    dhi[k] = hi[k];
+  }
+  for (int c = 0; c < 8; ++c)
+    for (int k = 0; k < 3; ++k) corners[c][k] = (c >> k) & 1 ? dhi[k] : dlo[k];
+  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans);
+}
+
+// Each span within reach contributes slope * |grad x| + |w'| f_density * |grad t*|
+// with x = D / r (see spline.cpp for the bounds). The region's distance interval to
+// a span: below, the gap between the region's box and the span's control-point
+// box; above, the farthest region corner from one of three span points (distance
+// to a fixed point is convex, so it peaks at a corner). In Curve mode a curve is
+// one primitive whose closest point lies on one span at a time: the largest of its
+// spans' bounds, not their sum.
+float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3],
+                                    int n_corners, const uint32_t* spans, size_t n_spans) const {
+  double total = 0.0;
+  double curve_max = 0.0;
+  uint32_t curve = std::numeric_limits<uint32_t>::max();
+  for (size_t i = 0; i < n_spans; ++i) {
+    const Span& s = spans_[spans[i]];
+    double lo2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double gap = std::max(std::max(s.lo[k] - hi[k], 0.0), lo[k] - s.hi[k]);
+      lo2 += gap * gap;
+    }
+    const double d_lo = std::sqrt(lo2);
+    const double x_lo = d_lo / s.r_max;
+    if (x_lo >= 1.0) continue;
+    double d_hi = std::numeric_limits<double>::infinity();
+    for (double t : {0.0, 0.5, 1.0}) {
+      double v[3];
+      for (int k = 0; k < 3; ++k) v[k] = s.value(k, t);
+      double far2 = 0.0;
+      for (int c = 0; c < n_corners; ++c) {
+        double d2 = 0.0;
+        for (int k = 0; k < 3; ++k) d2 += (corners[c][k] - v[k]) * (corners[c][k] - v[k]);
+        far2 = std::max(far2, d2);
+      }
+      d_hi = std::min(d_hi, std::sqrt(far2));
+    }
+    const double x_hi = d_hi / s.r_min;
+    const double slope = density_max_slope(x_lo, x_hi);
+    const double d_eff = std::min(d_hi, s.r_max);
+    const double l = slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
+                     s.w_slope_max * density(x_lo) * s.t_grad_max;
+    if (options_.primitive == Primitive::Span) {
+      total += l;
+    } else {
+      if (s.curve != curve) {
+        total += curve_max;
+        curve_max = 0.0;
+        curve = s.curve;
+      }
+      curve_max = std::max(curve_max, l);
+    }
+  }
+  total += curve_max;
+  // Round up so float rounding of the bound never makes it too small.
+  if (total == 0.0) return 0.0f;
+  return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
+}
+
+uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  uint32_t best = std::numeric_limits<uint32_t>::max();
+  double best_value = 0.0;
+  for (const Contribution& c : found) {
+    if (c.value > best_value) {
+      best_value = c.value;
+      best = spans_[c.span].curve;
+    }
+  }
+  return best;
+}
+
+float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
+  candidates(p, scratch);
+  if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
+  return value(p, scratch.data(), scratch.size());
+}
+
+}  // namespace celhair
