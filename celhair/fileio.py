@@ -46,6 +46,13 @@ def open_stage(
     return stage
 
 
+def _new_file_mode() -> int:
+    """The mode a plainly created file gets: 0666 less the process umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def _temp_beside(target: Path) -> Path:
     """A fresh temporary name in the target's folder that keeps its extension (USD
     picks the file format from it)."""
@@ -72,6 +79,7 @@ def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
     temp = _temp_beside(target)
     try:
         yield temp
+        os.chmod(temp, _new_file_mode())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(temp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

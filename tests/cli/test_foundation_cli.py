@@ -168,3 +168,13 @@ def test_failed_write_leaves_no_partial_file(tmp_path, monkeypatch):
     with pytest.raises(Exception, match="could not write"):
         export_layer(layer, tmp_path / "x.usda")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_the_usual_file_mode(tmp_path):
+    old = os.umask(0o022)
+    try:
+        result = run_cli("example", "side-tail", "-o", tmp_path)
+    finally:
+        os.umask(old)
+    assert result.code == 0
+    assert (tmp_path / "groom.usda").stat().st_mode & 0o777 == 0o644
