@@ -18,6 +18,9 @@ from celhair.errors import CelHairError
 COMMAND_MODULES = (
     "celhair.examples.cli",
     "celhair.schemas.cli",
+    "celhair.importers.cli",
+    "celhair.tracking.cli",
+    "celhair.procedurals.cli",
     "celhair.sim.cli",
 )
 

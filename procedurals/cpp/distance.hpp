@@ -1,0 +1,68 @@
+// Closest point on one cubic span to a point p: minimise g(t) = |S(t) - p|^2 over
+// t in [0, 1] (eq. 11, a sextic, no closed form).
+//
+// - closest_point_paper: the paper's section 6.2.1 (after its ref. [16]): quadratic
+//   minimisation from t = {0, 1/2, 1}, 4 iterations (parabola through three
+//   samples, keep the best three of four), then 4 Newton iterations on g'(t) = 0,
+//   clamped to [0, 1], and the span's end points compared; fixed iteration counts
+//   whether converged or not.
+// - closest_point_exact (default): every local minimum is isolated on the quintic
+//   h(t) = (S(t) - p) . S'(t) written in Bernstein form (12 dot products of the
+//   Bezier control points); Descartes' rule of signs on the Bernstein
+//   coefficients proves an interval root-free (0 sign changes) or holding exactly
+//   one root (1 change), else it is halved by de Casteljau (up to depth 40).
+//   Each single root is refined by Newton safeguarded by bisection to
+//   |dt| < 1e-10. Error bound: every local minimum is found, and the returned
+//   distance exceeds the true minimum distance by at most max|S'| * 1e-10
+//   (max|S'| * 2^-40 at a multiple root), in double arithmetic: for hair-sized
+//   spans (|S'| ~ 0.1 m) about 1e-11 m, far below float32 resolution of the
+//   inputs and outputs.
+#pragma once
+
+#include "procedurals/cpp/spline.hpp"
+
+namespace celhair {
+
+struct ClosestPoint {
+  double t;         // parameter on the span, [0, 1]
+  double distance;  // |S(t) - p|
+  double foot[3];   // S(t)
+};
+
+ClosestPoint closest_point_paper(const Span& span, const double p[3]);
+ClosestPoint closest_point_exact(const Span& span, const double p[3]);
+
+// Distance from p to the span's control-point box: a lower bound of the distance
+// from p to the span (convex-hull property).
+double box_distance(const Span& span, const double p[3]);
+
+// A tighter lower bound: the larger of box_distance and the distance to the chord
+// less the hull's offset from it.
+double lower_bound_distance(const Span& span, const double p[3]);
+
+// Whether lower_bound_distance(span, p) < limit, without square roots.
+inline bool may_be_within(const Span& s, const double p[3], double limit) {
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double e = p[k] < s.lo[k] ? s.lo[k] - p[k] : (p[k] > s.hi[k] ? p[k] - s.hi[k] : 0.0);
+    d2 += e * e;
+  }
+  const double lim2 = limit * limit;
+  if (d2 >= lim2) return false;
+  double e[3], along = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    e[k] = p[k] - s.v0[k];
+    along += e[k] * s.chord_dir[k];
+  }
+  double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;
+  u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+  double c2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double v = e[k] - u * s.chord_dir[k];
+    c2 += v * v;
+  }
+  const double reach = limit + s.hull_offset;
+  return c2 < reach * reach;
+}
+
+}  // namespace celhair
