@@ -23,13 +23,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from celhair.procedurals.cook import cook_mesh_frame
-from celhair.procedurals.field import Field
 from pxr import Usd
 
 from benchmarks.common import best_of, ratio
 from celhair.examples import write_example
 from celhair.fileio import open_stage
+from celhair.procedurals.cook import cook_mesh_frame
+from celhair.procedurals.field import Field
 
 POINTS = 1_000_000
 

@@ -15,11 +15,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.common import best_of, ratio
 from celhair.tracking.fingertips import FingertipParams, detect_fingertips, focal_length
 from celhair.tracking.fingertips_reference import fingertip_regions_numpy
 from celhair.tracking.synthetic_source import SyntheticSource
-
-from benchmarks.common import best_of, ratio
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "hand-depth-sr305" / "20210326-230536"
 

@@ -9,11 +9,11 @@ from celhair.errors import CelHairError
 
 
 def _run(args: argparse.Namespace) -> int:
-    from celhair.procedurals.cook import cook, frame_times, parse_frames
-    from celhair.schemas.skeleton import skeleton_prims
     from tqdm import tqdm
 
     from celhair.fileio import open_stage
+    from celhair.procedurals.cook import cook, frame_times, parse_frames
+    from celhair.schemas.skeleton import skeleton_prims
 
     frames = parse_frames(args.frames) if args.frames else None
     if args.samples < 1:

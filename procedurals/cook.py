@@ -46,12 +46,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
-from celhair.procedurals.field import Field, check_skeletons
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
+from celhair.procedurals.field import Field, check_skeletons
+from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
 
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001

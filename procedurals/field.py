@@ -45,11 +45,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from celhair._core import procedurals as _core
-from celhair.schemas.skeleton import Skeletons, read_skeletons
 from pxr import Usd
 
+from celhair._core import procedurals as _core
 from celhair.errors import CelHairError
+from celhair.schemas.skeleton import Skeletons, read_skeletons
 
 MODES = {"default": ("exact", "curve"), "paper": ("paper", "span")}
 

@@ -27,6 +27,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
+
 from celhair.tracking.calibration import Calibration
 from celhair.tracking.depth_frame import DepthFrame
 from celhair.tracking.fingertips import Detection, FingertipParams, detect_fingertips

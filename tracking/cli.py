@@ -112,6 +112,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _track(args: argparse.Namespace, say) -> int:
     import numpy as np
+    from tqdm import tqdm
+
     from celhair.tracking import calibration as calib
     from celhair.tracking.capture import Capture, EventFeed, preview_name
     from celhair.tracking.depth_source import open_source
@@ -119,7 +121,6 @@ def _track(args: argparse.Namespace, say) -> int:
     from celhair.tracking.preview import render_preview, write_png
     from celhair.tracking.session_file import SessionSource, SessionWriter
     from celhair.tracking.tracked_layer import TrackedLayer
-    from tqdm import tqdm
 
     params = _params(args)
     tracked = TrackedLayer(args.layer, args.stage, parent=args.parent, time=args.time)

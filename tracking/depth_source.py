@@ -21,10 +21,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Protocol
 
+from celhair.errors import CelHairError
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 from celhair.tracking.hid_events import HidEvent
-
-from celhair.errors import CelHairError
 
 SOURCE_FORMS = "seq:DIR, realsense, realsense:FILE.bag, session:FILE or synthetic"
 

@@ -39,9 +39,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 REJECTED_LABEL = 255
 STAT_COLUMNS = (

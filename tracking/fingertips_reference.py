@@ -11,6 +11,7 @@ the benchmark times both.
 from __future__ import annotations
 
 import numpy as np
+
 from celhair.tracking.fingertips import REJECTED_LABEL, FingertipParams
 
 # (dv, du) from an inner pixel to the outer one.

@@ -23,10 +23,9 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
+from celhair.errors import CelHairError
 from celhair.tracking.hid_devices import KNOWN_DEVICES, DeviceModel, device_key
 from celhair.tracking.hid_events import HidEvent
-
-from celhair.errors import CelHairError
 
 REPORT_SIZE = 64
 POLL_TIMEOUT_MS = 50

@@ -26,9 +26,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 IMAGE_SUFFIXES = (".png", ".exr", ".tif", ".tiff")
 SIDECAR_NAME = "depth.json"

@@ -8,11 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from celhair.tracking.depth_frame import DepthFrame
-from celhair.tracking.fingertips import REJECTED_LABEL, Detection
 
 from celhair.errors import CelHairError
 from celhair.fileio import atomic_output
+from celhair.tracking.depth_frame import DepthFrame
+from celhair.tracking.fingertips import REJECTED_LABEL, Detection
 
 REGION_COLOURS = {1: (1.0, 0.2, 0.2), 2: (0.2, 0.5, 1.0), REJECTED_LABEL: (0.55, 0.5, 0.1)}
 

@@ -13,9 +13,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 from celhair.errors import CelHairError
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 INSTALL_FIX = "pip install 'celhair[realsense]' (the pyrealsense2 package)"
 

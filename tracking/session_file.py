@@ -28,11 +28,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
-from celhair.tracking.hid_events import HidEvent
 
 from celhair.errors import CelHairError
 from celhair.fileio import _temp_beside
+from celhair.tracking.depth_frame import DepthFrame, Intrinsics
+from celhair.tracking.hid_events import HidEvent
 
 VERSION = 1
 DEPTH_UNIT = 0.000125  # metres per stored unit

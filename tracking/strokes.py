@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
 from celhair.schemas import DEFAULT_THRESHOLD
 from celhair.schemas.skeleton import Skeletons
 

@@ -18,6 +18,7 @@ import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
+
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 
 SR305_LIKE = Intrinsics(640, 480, 476.007, 476.007, 313.683, 242.755)

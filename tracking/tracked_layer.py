@@ -22,11 +22,11 @@ import re
 from pathlib import Path
 
 import numpy as np
-from celhair.schemas.skeleton import Skeletons, skeleton_prims, write_skeletons
 from pxr import Sdf, Usd, UsdGeom
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
+from celhair.schemas.skeleton import Skeletons, skeleton_prims, write_skeletons
 
 STROKE_NAME = re.compile(r"^Stroke_(\d+)$")
 TRACKED = "Tracked"

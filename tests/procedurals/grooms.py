@@ -5,6 +5,7 @@ weight vary smoothly, so no tube folds over itself."""
 from __future__ import annotations
 
 import numpy as np
+
 from celhair.schemas.skeleton import Skeletons
 
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims, iso_fraction
-from celhair.procedurals.field import Field
-from celhair.schemas.skeleton import Skeletons
 from pxr import Sdf, Usd, UsdGeom
 
 from celhair.fileio import open_stage
+from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims, iso_fraction
+from celhair.procedurals.field import Field
+from celhair.schemas.skeleton import Skeletons
 from tests.conftest import assert_stage_valid, assert_time_sampled, run_cli
 
 SIDE_TAIL = "/Character/Head/Hair/SideTail"
@@ -132,8 +132,9 @@ def test_split_merge_example_splits_when_spread(examples_dir):
     skeletons leave it as strands of their own when spread (figs. 12-13)."""
     import dataclasses
 
-    from celhair.schemas.skeleton import read_skeletons
     from scipy import ndimage
+
+    from celhair.schemas.skeleton import read_skeletons
 
     stage = open_stage(examples_dir / "split-merge" / "groom.usda")
     hair = stage.GetPrimAtPath("/Character/Head/Hair")

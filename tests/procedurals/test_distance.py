@@ -4,9 +4,9 @@ section 6.2.1 method against the exact one."""
 from __future__ import annotations
 
 import numpy as np
+
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
-
 from tests.procedurals import oracle
 
 

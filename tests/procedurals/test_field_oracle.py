@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from celhair.procedurals.field import Field
 
+from celhair.procedurals.field import Field
 from tests.procedurals import grooms, oracle
 
 CASES = [

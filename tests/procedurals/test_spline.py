@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from celhair._core import procedurals as core
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
-
 from tests.procedurals import grooms, oracle
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 from celhair.tracking.fingertips import REJECTED_LABEL, FingertipParams, detect_fingertips, focal_length
 from celhair.tracking.fingertips_reference import fingertip_regions_numpy

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from celhair.tracking.calibration import Calibration
 from celhair.tracking.capture import Capture, CaptureParams
 from celhair.tracking.hid_devices import (
@@ -176,9 +177,9 @@ def test_udev_rule_names_the_device():
 
 def test_permission_error_prints_the_udev_rule(monkeypatch):
     import hid
-    from celhair.tracking.hid_reader import HidapiTransport
 
     from celhair.errors import CelHairError
+    from celhair.tracking.hid_reader import HidapiTransport
 
     class Refusing:
         def open_path(self, path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from celhair.tracking.depth_source import open_source
 from celhair.tracking.fingertips import FingertipParams, detect_fingertips, focal_length
 from celhair.tracking.fingertips_reference import fingertip_regions_numpy

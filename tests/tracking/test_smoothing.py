@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from celhair.tracking.tip_tracker import SmoothingParams, TipTracker, pair_labels, robust_mean
 
 

@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+
+from celhair.errors import CelHairError
 from celhair.tracking.depth_source import open_source
 from celhair.tracking.hid_events import HidEvent
 from celhair.tracking.image_sequence import ImageSequenceSource
 from celhair.tracking.session_file import SessionSource, SessionWriter
 from celhair.tracking.synthetic_source import SyntheticSource
-
-from celhair.errors import CelHairError
 from tests.conftest import run_cli
 
 SEQUENCES = ("20210326-230536", "20210326-231615")

@@ -8,13 +8,13 @@ import shutil
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom
+
+from celhair.fileio import open_stage
 from celhair.schemas.skeleton import read_skeletons
 from celhair.tracking.hid_events import HidEvent
 from celhair.tracking.session_file import SessionWriter
 from celhair.tracking.synthetic_source import SyntheticSource
-from pxr import Gf, Sdf, Usd, UsdGeom
-
-from celhair.fileio import open_stage
 from tests.conftest import assert_stage_valid, run_cli
 
 PEDAL = "05f3:00ff"
