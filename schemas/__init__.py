@@ -40,9 +40,10 @@ def register_plugin() -> None:
     if _registered:
         return
     Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
-    from celhair.schemas import validators
+    from celhair.schemas import shader_defs, validators
 
     validators.register()
+    shader_defs.register_shader_definitions()
     _registered = True
 
 

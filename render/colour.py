@@ -1,0 +1,87 @@
+"""Colour management through OpenColorIO.
+
+Authored colours (material inputs, displayColor) are sRGB-encoded; the renderer
+works in the scene-linear space of an OCIO config (role ``scene_linear``) and
+writes that into the EXR. The PNG preview goes back through the config's sRGB
+display with its un-tone-mapped view, so a flat authored colour comes back as
+authored (within 1/255).
+
+The config is ``--ocio`` if given, else ``$OCIO``, else OCIO's built-in
+``ocio://studio-config-latest``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import numpy as np
+import PyOpenColorIO as ocio
+
+from celhair.errors import CelHairError
+
+DEFAULT_CONFIG = "ocio://studio-config-latest"
+SRGB_NAMES = ("sRGB Encoded Rec.709 (sRGB)", "srgb_tx", "sRGB - Texture", "sRGB", "srgb")
+DISPLAY_NAMES = ("sRGB - Display", "sRGB")
+VIEW_NAMES = ("Un-tone-mapped", "Standard", "Raw")
+
+
+def config_name(override: str | None = None) -> str:
+    """The config to use: ``override``, else $OCIO, else the built-in studio config."""
+    return override or os.environ.get("OCIO") or DEFAULT_CONFIG
+
+
+@functools.lru_cache(maxsize=8)
+def _config(name: str) -> ocio.Config:
+    try:
+        return ocio.Config.CreateFromFile(name)
+    except Exception as exc:  # OCIO raises its own Exception type
+        raise CelHairError(f"OpenColorIO cannot load the config ({str(exc).splitlines()[0]})", file=name,
+                           fix="pass a valid config with --ocio or $OCIO, or unset $OCIO") from None
+
+
+class ColourPipeline:
+    """sRGB authored colours -> scene linear, and scene linear -> sRGB display."""
+
+    def __init__(self, name: str | None = None) -> None:
+        self.name = config_name(name)
+        self.config = _config(self.name)
+        self.srgb = self._find_space(SRGB_NAMES, ocio.ROLE_COLOR_PICKING)
+        linear = self.config.getColorSpace(ocio.ROLE_SCENE_LINEAR)
+        if linear is None:
+            raise CelHairError("the OCIO config has no scene_linear role", file=self.name,
+                               fix="use a config that defines the scene_linear role")
+        self.linear = linear.getName()
+        displays = list(self.config.getDisplays())
+        self.display = next((d for d in DISPLAY_NAMES if d in displays), self.config.getDefaultDisplay())
+        views = list(self.config.getViews(self.display))
+        self.view = next((v for v in VIEW_NAMES if v in views), self.config.getDefaultView(self.display))
+        self._to_linear = self.config.getProcessor(self.srgb, self.linear).getDefaultCPUProcessor()
+        transform = ocio.DisplayViewTransform(src=self.linear, display=self.display, view=self.view)
+        self._to_display = self.config.getProcessor(transform).getDefaultCPUProcessor()
+
+    def _find_space(self, names: tuple[str, ...], role: str) -> str:
+        for name in names:
+            space = self.config.getColorSpace(name)
+            if space is not None:
+                return space.getName()
+        space = self.config.getColorSpace(role)
+        if space is None:
+            raise CelHairError("the OCIO config has no sRGB colour space", file=self.name,
+                               fix="use a config with an sRGB texture space or a color_picking role")
+        return space.getName()
+
+    def to_linear(self, rgb) -> np.ndarray:
+        """sRGB-encoded colours (..., 3) -> scene-linear float32 (..., 3)."""
+        arr = np.ascontiguousarray(np.asarray(rgb, dtype=np.float32).reshape(-1, 3))
+        self._to_linear.applyRGB(arr)
+        return arr.reshape(np.shape(rgb))
+
+    def to_display(self, rgb: np.ndarray) -> np.ndarray:
+        """Scene-linear colours (..., 3) -> display-encoded float32 (..., 3), unclipped."""
+        arr = np.ascontiguousarray(np.asarray(rgb, dtype=np.float32).reshape(-1, 3)).copy()
+        self._to_display.applyRGB(arr)
+        return arr.reshape(np.shape(rgb))
+
+    def describe(self) -> str:
+        return f"{self.name} ({self.linear} -> {self.display} / {self.view})"

@@ -1,0 +1,227 @@
+#include "render/cpp/marcher.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace celhair {
+namespace {
+
+struct Ray {
+  const BlobbyField& field;
+  const float* origin;
+  const float* dir;
+  const MarchSettings& settings;
+  MarchStats& stats;
+
+  void at(float t, float p[3]) const {
+    for (int k = 0; k < 3; ++k) p[k] = origin[k] + t * dir[k];
+  }
+  float value(float t, const std::vector<uint32_t>& spans) const {
+    float p[3];
+    at(t, p);
+    ++stats.evaluations;
+    return field.value(p, spans.data(), spans.size());
+  }
+};
+
+// Ids of every box overlapping [ta, tb] along the ray, ascending.
+void spans_over(const std::vector<BoxHit>& hits, float ta, float tb, std::vector<uint32_t>& out) {
+  out.clear();
+  for (const BoxHit& h : hits) {
+    if (h.t_enter <= tb && h.t_exit >= ta) out.push_back(h.id);
+  }
+  std::sort(out.begin(), out.end());
+}
+
+void insert_sorted(std::vector<uint32_t>& v, uint32_t id) {
+  auto it = std::lower_bound(v.begin(), v.end(), id);
+  if (it == v.end() || *it != id) v.insert(it, id);
+}
+
+void erase_sorted(std::vector<uint32_t>& v, uint32_t id) {
+  auto it = std::lower_bound(v.begin(), v.end(), id);
+  if (it != v.end() && *it == id) v.erase(it);
+}
+
+// Paper mode: halve the bracket [ta outside, tb inside] a fixed number of times.
+float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& spans) {
+  for (int i = 0; i < ray.settings.bisection_steps; ++i) {
+    const float tm = 0.5f * (ta + tb);
+    ++ray.stats.steps;
+    if (ray.value(tm, spans) >= 0.0f) {
+      tb = tm;
+    } else {
+      ta = tm;
+    }
+  }
+  return 0.5f * (ta + tb);
+}
+
+// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)].
+float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans) {
+  const float tol = ray.settings.tolerance * std::max(tb, 1e-3f);
+  int side = 0;
+  for (int i = 0; i < 64 && tb - ta > tol; ++i) {
+    float tm = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
+    if (!(tm > ta && tm < tb)) tm = 0.5f * (ta + tb);
+    ++ray.stats.steps;
+    const float fm = ray.value(tm, spans);
+    if (fm >= 0.0f) {
+      tb = tm;
+      fb = fm;
+      if (side == 1) fa *= 0.5f;
+      side = 1;
+    } else {
+      ta = tm;
+      fa = fm;
+      if (side == -1) fb *= 0.5f;
+      side = -1;
+    }
+  }
+  return 0.5f * (ta + tb);
+}
+
+void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHit& out) {
+  float p[3], g[3];
+  ray.at(t, p);
+  if (ray.settings.mode == MarchMode::Paper) {
+    // eq. 17: forward differences
+    const float h = ray.settings.normal_delta;
+    const float f0 = ray.field.value(p, spans.data(), spans.size());
+    for (int k = 0; k < 3; ++k) {
+      float q[3] = {p[0], p[1], p[2]};
+      q[k] += h;
+      g[k] = (ray.field.value(q, spans.data(), spans.size()) - f0) / h;
+    }
+    ray.stats.evaluations += 4;
+  } else {
+    ray.field.value_grad(p, spans.data(), spans.size(), g);
+    ++ray.stats.evaluations;
+  }
+  const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -ray.dir[k];
+  out.t = t;
+  out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
+}
+
+}  // namespace
+
+bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const float origin[3],
+               const float dir[3], float tnear, float tfar, const MarchSettings& settings, MarchScratch& scratch,
+               MarchHit& out, MarchStats& stats) {
+  std::vector<float>& events = scratch.events;
+  events.clear();
+  for (const BoxHit& h : hits) {
+    const float a = std::max(h.t_enter, tnear), b = std::min(h.t_exit, tfar);
+    if (a < b) {
+      events.push_back(a);
+      events.push_back(b);
+    }
+  }
+  if (events.empty()) return false;
+  ++stats.rays;
+  std::sort(events.begin(), events.end());
+  events.erase(std::unique(events.begin(), events.end()), events.end());
+
+  std::vector<uint32_t>& by_exit = scratch.by_exit;
+  by_exit.resize(hits.size());
+  for (uint32_t i = 0; i < hits.size(); ++i) by_exit[i] = i;
+  std::sort(by_exit.begin(), by_exit.end(), [&](uint32_t a, uint32_t b) { return hits[a].t_exit < hits[b].t_exit; });
+
+  const Ray ray{field, origin, dir, settings, stats};
+  std::vector<uint32_t>& active = scratch.active;
+  std::vector<uint32_t>& bracket = scratch.spans;
+  active.clear();
+  size_t next_enter = 0, next_exit = 0;
+  bool have_prev = false;  // a sample known to be outside, at t_prev
+  float t_prev = 0.0f, f_prev = 0.0f;
+  bool in_segment = false;
+  float grid_origin = 0.0f;
+  const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
+
+  auto hit_between = [&](float ta, float fa, float tb, float fb) {
+    spans_over(hits, ta, tb, bracket);
+    float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket) : refine(ray, ta, fa, tb, fb, bracket);
+    spans_over(hits, t, t, bracket);
+    finish(ray, t, bracket, out);
+    return true;
+  };
+  auto hit_at = [&](float t) {
+    spans_over(hits, t, t, bracket);
+    finish(ray, t, bracket, out);
+    return true;
+  };
+
+  for (size_t k = 0; k + 1 < events.size(); ++k) {
+    const float a = events[k], b = events[k + 1];
+    while (next_enter < hits.size() && hits[next_enter].t_enter <= a) {
+      if (hits[next_enter].t_exit > a) insert_sorted(active, hits[next_enter].id);
+      ++next_enter;
+    }
+    while (next_exit < hits.size() && hits[by_exit[next_exit]].t_exit <= a) {
+      erase_sorted(active, hits[by_exit[next_exit]].id);
+      ++next_exit;
+    }
+    if (active.empty()) {  // a gap between boxes: the field is -threshold there
+      in_segment = false;
+      have_prev = false;
+      continue;
+    }
+    if (!in_segment) {
+      in_segment = true;
+      grid_origin = a;
+    }
+
+    if (settings.mode == MarchMode::Paper) {
+      const float step = settings.paper_step;
+      double j = std::ceil((static_cast<double>(a) - grid_origin) / step);
+      for (float t = grid_origin + static_cast<float>(j * step); t < b; j += 1.0, t = grid_origin + static_cast<float>(j * step)) {
+        if (t < a) continue;
+        ++stats.steps;
+        const float f = ray.value(t, active);
+        if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
+        have_prev = true;
+        t_prev = t;
+        f_prev = f;
+        if (stats.steps > step_limit) return false;
+      }
+      continue;
+    }
+
+    // Lipschitz: segment tracing over [a, b] with the spans active there.
+    float t = a;
+    float f = ray.value(t, active);
+    float window = b - a;
+    for (;;) {
+      if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
+      if (t >= b) break;
+      window = std::min(window, b - t);
+      float pa[3], pb[3];
+      ray.at(t, pa);
+      ray.at(t + window, pb);
+      const float lip = field.lipschitz(pa, pb, active.data(), active.size());
+      ++stats.lipschitz;
+      const float safe = lip > 0.0f ? -f / lip : b - t;
+      const float eps = settings.tolerance * std::max(t, 1e-3f);
+      float next;
+      if (safe >= window) {
+        next = t + window;
+        window *= 2.0f;
+      } else {
+        next = t + std::max(safe, eps);
+        window = std::max(2.0f * safe, 2.0f * eps);
+      }
+      next = std::min(next, b);
+      have_prev = true;
+      t_prev = t;
+      f_prev = f;
+      t = next;
+      ++stats.steps;
+      f = ray.value(t, active);
+      if (stats.steps > step_limit) return false;
+    }
+  }
+  return false;
+}
+
+}  // namespace celhair

@@ -1,0 +1,72 @@
+// Ray marching of the blobby hair field along the span-box intervals a ray crosses.
+//
+// The ray's box hits (from PacketBoxScene) are swept in t: between consecutive
+// box entry/exit events the set of active spans is constant, and the field is
+// evaluated over exactly those spans (paper section 6.3: spans whose box does not
+// hold the point contribute 0). Gaps between boxes are skipped. Two modes:
+//
+// - Paper (section 6.1, eq. 17): fixed steps of `paper_step`, bisection
+//   (`bisection_steps` halvings) between the last outside and first inside sample,
+//   and normals by forward differences of step `normal_delta` (eq. 17).
+// - Lipschitz (default): segment tracing. At t, with f(t) < 0 (outside), the
+//   field's Lipschitz bound L over the next window [t, t + s] gives a step
+//   |f(t)| / L that cannot cross the surface; windows grow by 2x while the whole
+//   window is safe. Once f >= 0 the bracket [outside, inside] is refined by the
+//   Illinois variant of regula falsi to `tolerance * t`, and the normal is the
+//   analytic gradient, N = -grad f / |grad f| (f grows inwards).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "procedurals/cpp/field.hpp"
+#include "procedurals/cpp/span_boxes.hpp"
+
+namespace celhair {
+
+enum class MarchMode { Paper = 0, Lipschitz = 1 };
+
+struct MarchSettings {
+  MarchMode mode = MarchMode::Lipschitz;
+  float paper_step = 1e-3f;     // world units, paper mode's fixed step
+  int bisection_steps = 20;     // paper mode
+  float normal_delta = 1e-5f;   // world units, forward differences (paper mode)
+  float tolerance = 1e-5f;      // hit accuracy per unit of ray distance (lipschitz)
+  int max_steps = 1 << 20;      // per ray, a guard against pathological input
+};
+
+struct MarchStats {
+  uint64_t rays = 0;         // rays marched (those that crossed at least one box)
+  uint64_t evaluations = 0;  // field value / gradient evaluations
+  uint64_t lipschitz = 0;    // Lipschitz bound evaluations
+  uint64_t steps = 0;        // marching steps (refinement iterations included)
+  void add(const MarchStats& o) {
+    rays += o.rays;
+    evaluations += o.evaluations;
+    lipschitz += o.lipschitz;
+    steps += o.steps;
+  }
+};
+
+struct MarchHit {
+  float t;
+  float normal[3];  // outward unit normal
+  uint32_t curve;   // dominant curve at the hit (global index within the field)
+};
+
+// Per-thread scratch space, reused across rays.
+struct MarchScratch {
+  std::vector<float> events;
+  std::vector<uint32_t> by_exit;
+  std::vector<uint32_t> active;
+  std::vector<uint32_t> spans;
+};
+
+// Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
+// boxes `hits` (sorted by t_enter). Returns true and fills `out` at the nearest
+// surface crossing.
+bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const float origin[3],
+               const float dir[3], float tnear, float tfar, const MarchSettings& settings, MarchScratch& scratch,
+               MarchHit& out, MarchStats& stats);
+
+}  // namespace celhair

@@ -1,0 +1,104 @@
+#include "render/cpp/packet_boxes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "celhair/cpp/embree_device.hpp"
+
+namespace celhair {
+namespace {
+
+// Passed through rtcIntersect16; RTCIntersectContext must be the first member.
+struct PacketContext {
+  RTCIntersectContext context;
+  const SpanBoxScene* boxes;
+  std::vector<BoxHit>* lanes;
+};
+
+// ---- user geometry: span boxes, packet queries ------------------------------------
+
+void packet_box_bounds(const RTCBoundsFunctionArguments* args) {
+  const auto* boxes = static_cast<const SpanBoxScene*>(args->geometryUserPtr);
+  const Box& b = boxes->box(args->primID);
+  auto pad = [](float v) { return SpanBoxScene::kBoundsPad * (1.0f + std::fabs(v)); };
+  RTCBounds* out = args->bounds_o;
+  out->lower_x = b.lo[0] - pad(b.lo[0]);
+  out->lower_y = b.lo[1] - pad(b.lo[1]);
+  out->lower_z = b.lo[2] - pad(b.lo[2]);
+  out->upper_x = b.hi[0] + pad(b.hi[0]);
+  out->upper_y = b.hi[1] + pad(b.hi[1]);
+  out->upper_z = b.hi[2] + pad(b.hi[2]);
+}
+
+void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
+  auto* ctx = reinterpret_cast<PacketContext*>(args->context);
+  RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
+  const unsigned n = args->N;
+  for (unsigned i = 0; i < n; ++i) {
+    if (!args->valid[i]) continue;
+    const float origin[3] = {RTCRayN_org_x(rays, n, i), RTCRayN_org_y(rays, n, i), RTCRayN_org_z(rays, n, i)};
+    const float inv_dir[3] = {1.0f / RTCRayN_dir_x(rays, n, i), 1.0f / RTCRayN_dir_y(rays, n, i),
+                              1.0f / RTCRayN_dir_z(rays, n, i)};
+    float t0, t1;
+    if (ctx->boxes->clip_ray(args->primID, origin, inv_dir, RTCRayN_tnear(rays, n, i), RTCRayN_tfar(rays, n, i),
+                             t0, t1)) {
+      ctx->lanes[RTCRayN_id(rays, n, i)].push_back({args->primID, t0, t1});
+    }
+    // No hit is committed: tfar stays, so traversal goes on through every box.
+  }
+}
+
+void packet_box_occluded(const RTCOccludedFunctionNArguments*) {}
+
+RTCScene create_packet_box_scene(const SpanBoxScene& boxes) {
+  RTCDevice device = embree_device();
+  RTCScene scene = rtcNewScene(device);
+  rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_USER);
+  rtcSetGeometryUserPrimitiveCount(geom, static_cast<unsigned>(boxes.size()));
+  rtcSetGeometryUserData(geom, const_cast<SpanBoxScene*>(&boxes));
+  rtcSetGeometryBoundsFunction(geom, packet_box_bounds, const_cast<SpanBoxScene*>(&boxes));
+  rtcSetGeometryIntersectFunction(geom, packet_box_intersect);
+  rtcSetGeometryOccludedFunction(geom, packet_box_occluded);
+  rtcCommitGeometry(geom);
+  rtcAttachGeometry(scene, geom);
+  rtcReleaseGeometry(geom);
+  rtcCommitScene(scene);
+  RTCError err = rtcGetDeviceError(device);
+  if (err != RTC_ERROR_NONE) {
+    rtcReleaseScene(scene);
+    throw std::runtime_error("Embree failed to build the packet box scene (error " +
+                             std::to_string(static_cast<int>(err)) + ")");
+  }
+  return scene;
+}
+
+}  // namespace
+
+PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {
+  if (boxes.size() > 0) scene_ = create_packet_box_scene(boxes);
+}
+
+PacketBoxScene::~PacketBoxScene() {
+  if (scene_) rtcReleaseScene(scene_);
+}
+
+void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16]) const {
+  for (int i = 0; i < 16; ++i) lanes[i].clear();
+  if (!scene_) return;
+  PacketContext ctx;
+  rtcInitIntersectContext(&ctx.context);
+  ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  ctx.boxes = &boxes_;
+  ctx.lanes = lanes;
+  rtcIntersect16(valid, scene_, &ctx.context, &rays);
+  for (int i = 0; i < 16; ++i) {
+    std::sort(lanes[i].begin(), lanes[i].end(), [](const BoxHit& a, const BoxHit& b) {
+      return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
+    });
+  }
+}
+
+}  // namespace celhair

@@ -1,0 +1,35 @@
+// PacketBoxScene: the span boxes of a field as an Embree user geometry answering
+// 16-ray packets (rtcIntersect16 over a 4x4 pixel tile). Like SpanBoxScene's
+// single-ray query, the intersect callback records every overlap of every lane
+// without committing a hit, so traversal visits all boxes each lane crosses.
+#pragma once
+
+#include <embree3/rtcore.h>
+
+#include <vector>
+
+#include "procedurals/cpp/span_boxes.hpp"
+
+namespace celhair {
+
+class PacketBoxScene {
+ public:
+  // `boxes` must outlive this scene (the field's SpanBoxScene).
+  explicit PacketBoxScene(const SpanBoxScene& boxes);
+  ~PacketBoxScene();
+  PacketBoxScene(const PacketBoxScene&) = delete;
+  PacketBoxScene& operator=(const PacketBoxScene&) = delete;
+
+  const SpanBoxScene& boxes() const { return boxes_; }
+
+  // For each valid lane (valid[i] == -1) of `rays` (ray.id must be the lane index),
+  // fills lanes[i] with every box it crosses within [tnear, tfar], sorted by
+  // (t_enter, id). Invalid lanes are left empty.
+  void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16]) const;
+
+ private:
+  const SpanBoxScene& boxes_;
+  RTCScene scene_ = nullptr;
+};
+
+}  // namespace celhair

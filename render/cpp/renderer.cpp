@@ -1,0 +1,231 @@
+#include "render/cpp/renderer.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <stdexcept>
+
+#include "celhair/cpp/parallel.hpp"
+
+namespace celhair {
+namespace {
+
+constexpr int kTile = 4;
+
+uint32_t hash32(uint32_t x) {
+  x ^= x >> 16;
+  x *= 0x7feb352dU;
+  x ^= x >> 15;
+  x *= 0x846ca68bU;
+  x ^= x >> 16;
+  return x;
+}
+
+float unit_float(uint32_t x) { return static_cast<float>(hash32(x) >> 8) * (1.0f / 16777216.0f); }
+
+// Sub-pixel position of sample s of pixel (px, py); s < 0 is the pixel centre.
+void sample_offset(const RenderInputs& in, int px, int py, int s, float& sx, float& sy) {
+  if (s < 0 || in.spp == 1) {
+    sx = sy = 0.5f;
+    return;
+  }
+  const int gx = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(in.spp))));
+  const int gy = (in.spp + gx - 1) / gx;
+  const int cx = s % gx, cy = s / gx;
+  const uint32_t key = hash32(in.seed * 0x9E3779B9U ^ hash32(static_cast<uint32_t>(py * in.width + px))) ^
+                       static_cast<uint32_t>(s) * 0x85EBCA6BU;
+  sx = (cx + unit_float(key)) / gx;
+  sy = (cy + unit_float(key ^ 0x68E31DA4U)) / gy;
+}
+
+struct Sample {
+  bool hit = false;
+  float t = std::numeric_limits<float>::infinity();
+  float normal[3] = {0, 0, 0};
+  uint32_t id = 0;
+  int material = -1;
+};
+
+void normalise(float v[3]) {
+  const float len = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (len > 0.0f) {
+    for (int k = 0; k < 3; ++k) v[k] /= len;
+  }
+}
+
+class TileRenderer {
+ public:
+  TileRenderer(const RenderInputs& in, const RenderOutputs& out) : in_(in), out_(out) {}
+
+  void tile(int x0, int y0) {
+    const int aov_pass = in_.spp > 1 ? -1 : 0;
+    for (int s = aov_pass; s < in_.spp; ++s) trace(x0, y0, s);
+  }
+
+  MarchStats stats;
+
+ private:
+  void trace(int x0, int y0, int s) {
+    const Camera& cam = in_.camera;
+    alignas(64) int valid[16];
+    alignas(64) RTCRayHit16 rays;
+    float dirs[16][3];
+    float cosines[16];
+    Sample samples[16];
+    for (int i = 0; i < 16; ++i) {
+      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      valid[i] = (px < in_.width && py < in_.height) ? -1 : 0;
+      float sx = 0.5f, sy = 0.5f;
+      if (valid[i]) sample_offset(in_, px, py, s, sx, sy);
+      const float u = ((px + sx) / in_.width) * 2.0f - 1.0f;
+      const float v = 1.0f - ((py + sy) / in_.height) * 2.0f;
+      const float a = u * cam.tan_x + cam.offset_x, b = v * cam.tan_y + cam.offset_y;
+      float* d = dirs[i];
+      for (int k = 0; k < 3; ++k) d[k] = -cam.back[k] + a * cam.right[k] + b * cam.up[k];
+      normalise(d);
+      cosines[i] = -(d[0] * cam.back[0] + d[1] * cam.back[1] + d[2] * cam.back[2]);
+      rays.ray.org_x[i] = cam.origin[0];
+      rays.ray.org_y[i] = cam.origin[1];
+      rays.ray.org_z[i] = cam.origin[2];
+      rays.ray.dir_x[i] = d[0];
+      rays.ray.dir_y[i] = d[1];
+      rays.ray.dir_z[i] = d[2];
+      rays.ray.tnear[i] = cam.near_clip / cosines[i];
+      rays.ray.tfar[i] = cam.far_clip / cosines[i];
+      rays.ray.time[i] = 0.0f;
+      rays.ray.mask[i] = 0xFFFFFFFFu;
+      rays.ray.id[i] = static_cast<unsigned>(i);
+      rays.ray.flags[i] = 0;
+      rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      rays.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
+      rays.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+    }
+    float tfar[16];
+    for (int i = 0; i < 16; ++i) tfar[i] = rays.ray.tfar[i];
+
+    // Surfaces first, closest hit.
+    if (in_.surfaces && !in_.surfaces->empty()) {
+      in_.surfaces->intersect16(valid, rays);
+      for (int i = 0; i < 16; ++i) {
+        if (!valid[i] || rays.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) continue;
+        Sample& smp = samples[i];
+        smp.hit = true;
+        smp.t = rays.ray.tfar[i];
+        tfar[i] = smp.t;
+        smp.normal[0] = rays.hit.Ng_x[i];
+        smp.normal[1] = rays.hit.Ng_y[i];
+        smp.normal[2] = rays.hit.Ng_z[i];
+        normalise(smp.normal);
+        const float* d = dirs[i];
+        if (smp.normal[0] * d[0] + smp.normal[1] * d[1] + smp.normal[2] * d[2] > 0.0f) {
+          for (int k = 0; k < 3; ++k) smp.normal[k] = -smp.normal[k];
+        }
+        const SurfaceInfo info = in_.surfaces->info(rays.hit.geomID[i], rays.hit.primID[i]);
+        smp.material = info.material;
+        smp.id = info.id;
+      }
+    }
+
+    // Hair: each field marched up to the nearest hit so far.
+    for (const HairLayer* layer : in_.hair) {
+      for (int i = 0; i < 16; ++i) {
+        rays.ray.tfar[i] = tfar[i];
+        rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      }
+      layer->packets->query_packet(valid, rays, lanes_);
+      for (int i = 0; i < 16; ++i) {
+        if (!valid[i] || lanes_[i].empty()) continue;
+        MarchHit hit;
+        if (march_ray(*layer->field, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
+                      scratch_, hit, stats) &&
+            hit.t < tfar[i]) {
+          Sample& smp = samples[i];
+          smp.hit = true;
+          smp.t = hit.t;
+          tfar[i] = hit.t;
+          for (int k = 0; k < 3; ++k) smp.normal[k] = hit.normal[k];
+          smp.id = layer->id_base + hit.curve;
+          smp.material = hit.curve < layer->curve_material.size() ? layer->curve_material[hit.curve] : 0;
+        }
+      }
+    }
+
+    // Shade and write.
+    const size_t nlights = in_.lights.size() / 3;
+    for (int i = 0; i < 16; ++i) {
+      if (!valid[i]) continue;
+      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      const size_t pix = static_cast<size_t>(py) * in_.width + px;
+      const Sample& smp = samples[i];
+      ToonIntensities inten{0, 0, 0, 0};
+      float rgb[3] = {0, 0, 0};
+      if (smp.hit) {
+        const int m = std::clamp(smp.material, 0, static_cast<int>(in_.materials.size()) - 1);
+        if (nlights > 0) {
+          inten = toon_intensities(smp.normal, in_.lights.data(), static_cast<int>(nlights), in_.head);
+        }
+        toon_colour(inten, in_.materials[m], rgb);
+      }
+      if (s >= 0) {
+        const float w = 1.0f / in_.spp;
+        float* b = out_.beauty + 4 * pix;
+        if (smp.hit) {
+          for (int k = 0; k < 3; ++k) b[k] += w * rgb[k];
+          b[3] += w;
+        }
+      }
+      if (s <= 0 && (s < 0 || in_.spp == 1)) {
+        const float* d = dirs[i];
+        if (smp.hit) {
+          for (int k = 0; k < 3; ++k) {
+            out_.normal[3 * pix + k] = smp.normal[k];
+            out_.position[3 * pix + k] = in_.camera.origin[k] + smp.t * d[k];
+          }
+          out_.depth[pix] = smp.t * cosines[i];
+          out_.id[pix] = smp.id;
+          out_.material[pix] = smp.material;
+          out_.intensity[4 * pix + 0] = inten.specular;
+          out_.intensity[4 * pix + 1] = inten.diffuse;
+          out_.intensity[4 * pix + 2] = inten.latitude;
+          out_.intensity[4 * pix + 3] = inten.longitude;
+        } else {
+          for (int k = 0; k < 3; ++k) out_.normal[3 * pix + k] = out_.position[3 * pix + k] = 0.0f;
+          out_.depth[pix] = std::numeric_limits<float>::infinity();
+          out_.id[pix] = 0;
+          out_.material[pix] = -1;
+          for (int k = 0; k < 4; ++k) out_.intensity[4 * pix + k] = 0.0f;
+        }
+      }
+    }
+  }
+
+  const RenderInputs& in_;
+  const RenderOutputs& out_;
+  std::vector<BoxHit> lanes_[16];
+  MarchScratch scratch_;
+};
+
+}  // namespace
+
+MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
+  if (in.width <= 0 || in.height <= 0) throw std::invalid_argument("image size must be positive");
+  if (in.spp < 1) throw std::invalid_argument("samples per pixel must be at least 1");
+  if (in.materials.empty()) throw std::invalid_argument("at least one material is needed");
+  const size_t n = static_cast<size_t>(in.width) * in.height;
+  std::fill(out.beauty, out.beauty + 4 * n, 0.0f);
+  const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
+  MarchStats total;
+  std::mutex total_mutex;
+  parallel_for(static_cast<size_t>(tiles_x) * tiles_y, in.threads, 8, [&](size_t begin, size_t end) {
+    TileRenderer renderer(in, out);
+    for (size_t t = begin; t < end; ++t) {
+      renderer.tile(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+    }
+    std::lock_guard<std::mutex> lock(total_mutex);
+    total.add(renderer.stats);
+  });
+  return total;
+}
+
+}  // namespace celhair

@@ -1,0 +1,69 @@
+// The render loop: 4x4 pixel tiles across threads; per tile and sample one
+// 16-ray packet is traced against the surfaces (closest hit), then against each
+// hair field's span boxes, and each lane is marched (marcher.hpp) up to the
+// nearest surface hit, so hair and meshes composite by depth. Hits are shaded
+// with the paper's toon model (toon_shading.hpp).
+//
+// Samples: spp stratified samples per pixel (a gx x gy grid, gx = ceil(sqrt(spp)),
+// jittered by a hash of (seed, pixel, sample)) are averaged into the beauty; with
+// spp = 1 the one sample is the pixel centre. The AOVs (normal, position, depth,
+// id, intensities, material) are point samples at the pixel centre (an extra ray
+// per pixel when spp > 1), so they stay exact values.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "procedurals/cpp/field.hpp"
+#include "render/cpp/marcher.hpp"
+#include "render/cpp/packet_boxes.hpp"
+#include "render/cpp/surface_scene.hpp"
+#include "render/cpp/toon_shading.hpp"
+
+namespace celhair {
+
+struct Camera {
+  float origin[3];
+  float right[3], up[3], back[3];  // unit camera axes in world space (the camera looks along -back)
+  float tan_x, tan_y;              // half extents of the image plane at distance 1
+  float offset_x, offset_y;        // image plane offset at distance 1 (aperture offsets)
+  float near_clip, far_clip;       // along the view axis
+};
+
+// One blobby field with its packet box scene, the material of each curve and the
+// id of its first curve (curve c has id id_base + c).
+struct HairLayer {
+  std::unique_ptr<BlobbyField> field;
+  std::unique_ptr<PacketBoxScene> packets;
+  std::vector<int> curve_material;
+  uint32_t id_base = 1;
+};
+
+struct RenderInputs {
+  Camera camera;
+  int width = 0, height = 0, spp = 1;
+  uint32_t seed = 0;
+  int threads = 0;
+  MarchSettings march;
+  std::vector<float> lights;  // K * 3 unit vectors towards the lights
+  HeadFrame head;
+  std::vector<ToonMaterial> materials;
+  std::vector<const HairLayer*> hair;
+  const SurfaceScene* surfaces = nullptr;
+};
+
+// Caller-owned buffers, row-major with row 0 at the top of the image.
+struct RenderOutputs {
+  float* beauty;     // H*W*4, scene-linear RGB + alpha (coverage)
+  float* normal;     // H*W*3
+  float* position;   // H*W*3
+  float* depth;      // H*W, camera-space depth (distance along the view axis); +inf where empty
+  uint32_t* id;      // H*W, 0 where empty
+  float* intensity;  // H*W*4: I_specular, I_diffuse, I_latitude, I_longitude
+  int32_t* material; // H*W, -1 where empty
+};
+
+MarchStats render_image(const RenderInputs& in, const RenderOutputs& out);
+
+}  // namespace celhair

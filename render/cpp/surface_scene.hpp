@@ -1,0 +1,54 @@
+// SurfaceScene: the geometry Embree intersects directly, closest hit: triangle
+// meshes (UsdGeom.Mesh and the other gprims, triangulated in Python) and, for the
+// benchmark's physical reference, round Bezier curves (RTC_GEOMETRY_TYPE_ROUND_BEZIER_CURVE).
+// Each primitive carries a material index and an id for the id AOV.
+#pragma once
+
+#include <embree3/rtcore.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace celhair {
+
+struct SurfaceInfo {
+  int material;
+  uint32_t id;
+};
+
+class SurfaceScene {
+ public:
+  SurfaceScene();
+  ~SurfaceScene();
+  SurfaceScene(const SurfaceScene&) = delete;
+  SurfaceScene& operator=(const SurfaceScene&) = delete;
+
+  // vertices: nv*3, triangles: nt*3 vertex indices; one material and id per triangle.
+  void add_triangles(const float* vertices, size_t nv, const uint32_t* triangles, size_t nt, const int* material,
+                     const uint32_t* ids);
+  // control: nc*4 (x, y, z, radius); segments: ns first-control-point indices (each
+  // uses 4 consecutive control points); one material and id per segment.
+  void add_round_bezier(const float* control, size_t nc, const uint32_t* segments, size_t ns, const int* material,
+                        const uint32_t* ids);
+  void commit();
+  bool empty() const { return geometries_.empty(); }
+  size_t primitive_count() const;
+
+  // Closest hits of a 16-ray packet; rays.hit.geomID is RTC_INVALID_GEOMETRY_ID on a miss.
+  void intersect16(const int* valid, RTCRayHit16& rays) const;
+  SurfaceInfo info(unsigned geom, unsigned prim) const {
+    const Geometry& g = geometries_[geom];
+    return {g.material[prim], g.ids[prim]};
+  }
+
+ private:
+  struct Geometry {
+    std::vector<int> material;
+    std::vector<uint32_t> ids;
+  };
+  std::vector<Geometry> geometries_;
+  RTCScene scene_ = nullptr;
+  bool committed_ = false;
+};
+
+}  // namespace celhair

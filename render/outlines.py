@@ -1,0 +1,83 @@
+"""Outlines (beyond the paper): silhouette and wisp-boundary lines drawn where
+neighbouring pixels' centre samples jump in depth, normal or object.
+
+Between two 4-neighbours p, q an edge is found when they show different objects
+(a hair prim, a mesh, or nothing), when their depths differ by more than
+``DEPTH_JUMP`` of the nearer depth, or when their normals part by more than
+``CREASE_DEGREES`` (where two wisps meet in a crease). The line goes on the
+nearer pixel; its material's ``outline_width`` (pixels) and ``outline_color``
+set the line, which is drawn with a coverage that falls off linearly over the
+last pixel (``clip(width / 2 + 0.5 - distance, 0, 1)``) and composited over the
+beauty. A material with ``outline = false`` draws none.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+DEPTH_JUMP = 0.03
+CREASE_DEGREES = 60.0
+
+
+def edge_pixels(depth: np.ndarray, normal: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """Boolean (H, W): pixels on the near side of a depth, normal or object jump."""
+    edges = np.zeros(depth.shape, dtype=bool)
+    cos_crease = math.cos(math.radians(CREASE_DEGREES))
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        a, b = tuple(a), tuple(b)
+        za, zb = depth[a], depth[b]
+        near = np.minimum(za, zb)
+        with np.errstate(invalid="ignore"):
+            jump = obj[a] != obj[b]
+            both = np.isfinite(za) & np.isfinite(zb)
+            jump |= both & (np.abs(za - zb) > DEPTH_JUMP * near)
+            jump |= both & (np.sum(normal[a] * normal[b], axis=-1) < cos_crease)
+        a_near = za <= zb
+        edges[a] |= jump & a_near
+        edges[b] |= jump & ~a_near
+    return edges & np.isfinite(depth)
+
+
+def outline_coverage(edges: np.ndarray, width: float) -> np.ndarray:
+    """Coverage (H, W) of lines of ``width`` pixels centred on the edge pixels."""
+    h, w = edges.shape
+    cover = np.zeros((h, w), dtype=np.float32)
+    reach = int(math.ceil(width / 2.0 + 0.5))
+    for dy in range(-reach, reach + 1):
+        for dx in range(-reach, reach + 1):
+            c = width / 2.0 + 0.5 - math.hypot(dx, dy)
+            if c <= 0.0:
+                continue
+            c = min(c, 1.0)
+            shifted = np.zeros_like(edges)
+            ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+            xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+            shifted[yd, xd] = edges[ys, xs]
+            np.maximum(cover, np.where(shifted, np.float32(c), np.float32(0)), out=cover)
+    return cover
+
+
+def apply_outlines(beauty: np.ndarray, depth: np.ndarray, normal: np.ndarray, obj: np.ndarray,
+                   material: np.ndarray, settings: list[tuple[bool, float, np.ndarray]]) -> np.ndarray:
+    """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
+    coverage (H, W). ``settings[m]`` = (enabled, width px, linear RGB) of material m."""
+    edges = edge_pixels(depth, normal, obj)
+    total = np.zeros(depth.shape, dtype=np.float32)
+    colour = np.zeros(depth.shape + (3,), dtype=np.float32)
+    for m, (enabled, width, rgb) in enumerate(settings):
+        mine = edges & (material == m)
+        if not enabled or not mine.any():
+            continue
+        cover = outline_coverage(mine, width)
+        take = cover > total
+        total[take] = cover[take]
+        colour[take] = rgb
+    c = total[..., None]
+    beauty[..., :3] = beauty[..., :3] * (1.0 - c) + colour * c
+    beauty[..., 3:4] = beauty[..., 3:4] * (1.0 - c) + c
+    return total

@@ -1,0 +1,150 @@
+"""One frame: a RenderScene through the C++ marcher into image buffers.
+
+The marcher (``render/cpp``) traces 4x4-pixel packets with Embree, marches the
+hair field along the span boxes each ray crosses, composites meshes by depth
+and toon-shades every hit; this module sets it up, converts the authored sRGB
+material colours into the OCIO scene-linear space, and draws the outlines.
+
+Marching parameters (world units derive from the scene so results do not depend
+on its scale):
+
+- ``paper`` mode: fixed step = ``PAPER_STEP`` x the thinnest iso radius of the
+  groom (so no tube is stepped over), ``BISECTION_STEPS`` halvings, forward
+  differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
+- ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from celhair.errors import CelHairError
+from celhair.render.colour import ColourPipeline
+from celhair.render.outlines import apply_outlines
+from celhair.render.scene import RenderScene
+
+MODES = ("lipschitz", "paper")
+PAPER_STEP = 0.1
+BISECTION_STEPS = 20
+NORMAL_DELTA = 1e-3
+TOLERANCE_PX = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderOptions:
+    mode: str = "lipschitz"
+    spp: int = 1
+    threads: int = 0  # 0: every core
+    seed: int = 0
+    outlines: bool = True
+
+
+@dataclasses.dataclass
+class FrameImage:
+    """The buffers of one rendered frame (row 0 at the top)."""
+
+    beauty: np.ndarray  # (H, W, 4) premultiplied scene-linear RGBA
+    normal: np.ndarray  # (H, W, 3)
+    position: np.ndarray  # (H, W, 3)
+    depth: np.ndarray  # (H, W), +inf where empty
+    ids: np.ndarray  # (H, W) uint32, 0 where empty
+    intensity: np.ndarray  # (H, W, 4) I_specular, I_diffuse, I_latitude, I_longitude
+    material: np.ndarray  # (H, W) int32, -1 where empty
+    outline: np.ndarray  # (H, W) outline coverage
+    stats: dict
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.beauty[..., 3]
+
+
+def material_table(scene: RenderScene, colour: ColourPipeline) -> np.ndarray:
+    """(M, 11) float32 rows: t_specular, t_diffuse, c_specular, c_diffuse, c_shade (scene linear)."""
+    rows = []
+    for m in scene.materials:
+        lin = colour.to_linear(np.array([m.c_specular, m.c_diffuse, m.c_shade], dtype=np.float32))
+        rows.append([m.t_specular, m.t_diffuse, *lin.reshape(-1)])
+    return np.array(rows, dtype=np.float32)
+
+
+def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
+    """Per pixel, the index of the prim that the id belongs to (-1 where empty)."""
+    firsts = np.array([first for first, _, _ in scene.ids] or [1], dtype=np.int64)
+    obj = np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1
+    return np.where(ids == 0, -1, obj)
+
+
+def build_layers(scene: RenderScene, mode: str):
+    """The C++ hair layers of a scene (one per blended field)."""
+    from celhair._core import render as core
+
+    return [
+        core.HairLayer(h.points, h.counts, h.radius, h.weight, h.threshold, h.spline, mode == "paper",
+                       h.curve_material, h.id_base)
+        for h in scene.hair
+    ]
+
+
+def build_surfaces(scene: RenderScene):
+    from celhair._core import render as core
+
+    if not len(scene.surfaces.triangles):
+        return None
+    surfaces = core.SurfaceScene()
+    s = scene.surfaces
+    surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids)
+    surfaces.commit()
+    return surfaces
+
+
+def march_parameters(scene: RenderScene) -> dict:
+    iso = scene.min_iso_radius()
+    if not math.isfinite(iso):
+        iso = 1e-3
+    pixel = 2.0 * scene.camera.tan_x / scene.width  # pixel footprint per unit distance
+    return dict(paper_step=PAPER_STEP * iso, bisection_steps=BISECTION_STEPS, normal_delta=NORMAL_DELTA * iso,
+                tolerance=TOLERANCE_PX * pixel)
+
+
+def render_frame(scene: RenderScene, options: RenderOptions = RenderOptions(), colour: ColourPipeline | None = None,
+                 *, layers=None, surfaces=None) -> FrameImage:
+    """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
+    prebuilt (build_layers, build_surfaces) to time the marching alone."""
+    from celhair._core import render as core
+
+    if options.mode not in MODES:
+        raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
+    if options.spp < 1:
+        raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
+    colour = colour or ColourPipeline()
+    h, w = scene.height, scene.width
+    beauty = np.zeros((h, w, 4), np.float32)
+    normal = np.zeros((h, w, 3), np.float32)
+    position = np.zeros((h, w, 3), np.float32)
+    depth = np.zeros((h, w), np.float32)
+    ids = np.zeros((h, w), np.uint32)
+    intensity = np.zeros((h, w, 4), np.float32)
+    material = np.zeros((h, w), np.int32)
+    layers = build_layers(scene, options.mode) if layers is None else layers
+    surfaces = build_surfaces(scene) if surfaces is None else surfaces
+    stats = core.render(
+        layers, surfaces, scene.camera.axes(), scene.camera.frustum(), w, h, options.spp, options.mode,
+        lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
+        head=np.ascontiguousarray(scene.head, dtype=np.float32), materials=material_table(scene, colour),
+        beauty=beauty, normal=normal, position=position, depth=depth, ids=ids, intensity=intensity,
+        material=material, threads=options.threads, seed=options.seed, **march_parameters(scene),
+    )
+    outline = np.zeros((h, w), np.float32)
+    if options.outlines:
+        settings = [
+            (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
+            for m in scene.materials
+        ]
+        outline = apply_outlines(beauty, depth, normal, object_ids(scene, ids), material, settings)
+    stats = dict(stats)
+    stats["pixels"] = w * h
+    stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, stats)

@@ -1,0 +1,346 @@
+"""What a render sees of a stage at one time code: camera and resolution, light
+directions, the head-local shading frame, the hair (every CelHairBlobbyAPI prim,
+strongest layer's points, so a simulation layer's samples are used) grouped into
+blobby fields, the meshes and other gprims as triangles, and the materials.
+
+- Camera and resolution: ``--camera`` / ``--res`` if given, else the
+  ``UsdRender.Settings`` prim named by the stage's ``renderSettingsPrimPath``
+  (else the only RenderSettings prim), else the only Camera of the stage.
+- Lights: each visible ``UsdLux.DistantLight``; the light shines along its -Z,
+  so the direction towards it is its +Z axis in world space. With no light the
+  camera is the light (a headlight).
+- Head frame: the local-to-world axes of the hair's nearest ancestor Xform
+  named ``Head`` (the examples' ``/Character/Head``), else the world axes with
+  E_z along the stage's up axis. Shading (eqs. 18-26) happens in this frame.
+- Hair: prims with equal threshold and spline blend into one field (the paper's
+  one threshold per hair model); others become separate fields composited by
+  depth. Radii scale with the prim's transform (cube root of its determinant).
+- Meshes: ``UsdGeom.Mesh`` (polygons fanned into triangles), ``Sphere`` and
+  ``Cube`` (tessellated), visible and of purpose default or render.
+- Ids: hair curves get ids 1.. in prim order, then each surface prim one id.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pxr import Usd, UsdGeom, UsdLux, UsdRender
+
+from celhair.errors import CelHairError
+from celhair.render.camera import PinholeCamera, read_camera
+from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
+from celhair.schemas.skeleton import Skeletons, read_skeletons
+
+SPHERE_SEGMENTS = (96, 48)  # longitude x latitude steps of a tessellated Sphere
+
+
+@dataclasses.dataclass
+class HairField:
+    """Skeletons of one or more prims that blend into one blobby field (world space)."""
+
+    points: np.ndarray  # (N, 3) float32
+    counts: np.ndarray  # (C,) int32
+    radius: np.ndarray  # (N,) float32
+    weight: np.ndarray  # (N,) float32
+    threshold: float
+    spline: str
+    curve_material: np.ndarray  # (C,) int32
+    id_base: int
+    prims: list[str]
+
+
+@dataclasses.dataclass
+class Surfaces:
+    vertices: np.ndarray  # (V, 3) float32
+    triangles: np.ndarray  # (T, 3) uint32
+    material: np.ndarray  # (T,) int32
+    ids: np.ndarray  # (T,) uint32
+
+
+@dataclasses.dataclass
+class RenderScene:
+    file: str
+    time: float
+    camera: PinholeCamera
+    width: int
+    height: int
+    settings_path: str
+    lights: np.ndarray  # (K, 3) unit vectors towards the lights
+    head: np.ndarray  # (3, 3) rows E_x, E_y, E_z
+    head_path: str
+    materials: list[ToonMaterial]
+    hair: list[HairField]
+    surfaces: Surfaces
+    ids: list[tuple[int, int, str]]  # (first id, count, prim path)
+
+    @property
+    def hair_curve_count(self) -> int:
+        return sum(int(h.counts.size) for h in self.hair)
+
+    def min_iso_radius(self) -> float:
+        """The thinnest isolated-skeleton iso radius r * x(w) over every node (world units)."""
+        from celhair._core import render as core
+
+        best = math.inf
+        for h in self.hair:
+            w = np.unique(h.weight)
+            frac = np.array([core.iso_fraction(float(v), h.threshold) for v in w])
+            per_node = h.radius * frac[np.searchsorted(w, h.weight)]
+            per_node = per_node[per_node > 0]
+            if per_node.size:
+                best = min(best, float(per_node.min()))
+        return best
+
+
+def _settings_prim(stage: Usd.Stage) -> Usd.Prim | None:
+    path = stage.GetMetadata("renderSettingsPrimPath") if stage.HasAuthoredMetadata("renderSettingsPrimPath") else ""
+    if path:
+        prim = stage.GetPrimAtPath(path)
+        if prim and prim.IsA(UsdRender.Settings):
+            return prim
+    found = [p for p in stage.Traverse() if p.IsA(UsdRender.Settings)]
+    return found[0] if len(found) == 1 else None
+
+
+def _camera_prim(stage: Usd.Stage, camera_path: str | None, settings: Usd.Prim | None, file: str) -> Usd.Prim:
+    if camera_path:
+        prim = stage.GetPrimAtPath(camera_path) if camera_path.startswith("/") else None
+        if not prim:
+            cameras = [str(p.GetPath()) for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
+            raise CelHairError(f"no prim at --camera {camera_path}", file=file,
+                               fix=f"pass one of: {', '.join(cameras) or 'no cameras in this stage'}")
+        return prim
+    if settings is not None:
+        targets = UsdRender.Settings(settings).GetCameraRel().GetForwardedTargets()
+        if targets:
+            prim = stage.GetPrimAtPath(targets[0])
+            if not prim:
+                raise CelHairError(f"render settings camera {targets[0]} does not exist", file=file,
+                                   prim=str(settings.GetPath()), fix="fix the camera relationship or pass --camera")
+            return prim
+    cameras = [p for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
+    if len(cameras) == 1:
+        return cameras[0]
+    if not cameras:
+        raise CelHairError("the stage has no camera and no render settings camera", file=file,
+                           fix="add a UsdGeom.Camera (and UsdRender.Settings) or pass --camera PATH")
+    raise CelHairError(f"the stage has {len(cameras)} cameras and no render settings camera", file=file,
+                       fix=f"pass --camera with one of: {', '.join(str(c.GetPath()) for c in cameras)}")
+
+
+def _visible(prim: Usd.Prim, time: Usd.TimeCode) -> bool:
+    imageable = UsdGeom.Imageable(prim)
+    if not imageable:
+        return True
+    if imageable.ComputeVisibility(time) == UsdGeom.Tokens.invisible:
+        return False
+    return imageable.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
+
+
+def _lights(stage: Usd.Stage, time: Usd.TimeCode, camera: PinholeCamera) -> np.ndarray:
+    cache = UsdGeom.XformCache(time)
+    directions = []
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdLux.DistantLight) or not _visible(prim, time):
+            continue
+        light = UsdLux.DistantLight(prim)
+        if (light.GetIntensityAttr().Get(time) or 0.0) <= 0.0:
+            continue
+        z = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)[2, :3]
+        if np.linalg.norm(z) > 0:
+            directions.append(z / np.linalg.norm(z))
+    if not directions:
+        directions.append(camera.back.copy())  # a headlight
+    return np.array(directions, dtype=np.float32)
+
+
+def _head_frame(stage: Usd.Stage, hair_prims: list[str], time: Usd.TimeCode) -> tuple[np.ndarray, str]:
+    cache = UsdGeom.XformCache(time)
+    for path in hair_prims:
+        prim = stage.GetPrimAtPath(path).GetParent()
+        while prim and not prim.IsPseudoRoot():
+            if prim.GetName().lower() == "head" and prim.IsA(UsdGeom.Xformable):
+                m = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)[:3, :3]
+                frame = m / np.linalg.norm(m, axis=1, keepdims=True)
+                return frame.astype(np.float32), str(prim.GetPath())
+            prim = prim.GetParent()
+    if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y:
+        return np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float32), ""
+    return np.eye(3, dtype=np.float32), ""
+
+
+def _sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    nu, nv = SPHERE_SEGMENTS
+    theta = np.linspace(0.0, np.pi, nv + 1)
+    phi = np.linspace(0.0, 2.0 * np.pi, nu, endpoint=False)
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    verts = np.stack([st * np.cos(phi), st * np.sin(phi), np.broadcast_to(ct, (nv + 1, nu))], axis=-1)
+    verts = (radius * verts).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nv), np.arange(nu), indexing="ij")
+    a = i * nu + j
+    b = i * nu + (j + 1) % nu
+    c = a + nu
+    d = b + nu
+    tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    return verts, tris
+
+
+def _cube(size: float) -> tuple[np.ndarray, np.ndarray]:
+    h = 0.5 * size
+    verts = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)], dtype=np.float64)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tris = [(q[0], q[1], q[2]) for q in quads] + [(q[0], q[2], q[3]) for q in quads]
+    return verts, np.array(tris)
+
+
+def _mesh_triangles(mesh: UsdGeom.Mesh, time: Usd.TimeCode, file: str) -> tuple[np.ndarray, np.ndarray]:
+    points = mesh.GetPointsAttr().Get(time)
+    counts = mesh.GetFaceVertexCountsAttr().Get(time)
+    indices = mesh.GetFaceVertexIndicesAttr().Get(time)
+    if points is None or counts is None or indices is None:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    points = np.asarray(points, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    if counts.sum() != indices.size or (indices.size and (indices.min() < 0 or indices.max() >= len(points))):
+        raise CelHairError("faceVertexCounts/faceVertexIndices do not match the points", file=file,
+                           prim=str(mesh.GetPath()), fix="fix the mesh topology")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    tris = []
+    for k in range(3, int(counts.max(initial=0)) + 1):  # fan each polygon of k >= 3 corners
+        faces = starts[counts == k]
+        for j in range(1, k - 1):
+            tris.append(np.stack([indices[faces], indices[faces + j], indices[faces + j + 1]], axis=1))
+    tris = np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
+    return points, tris
+
+
+def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    return points @ matrix[:3, :3] + matrix[3, :3]
+
+
+def read_scene(
+    stage: Usd.Stage,
+    time: float,
+    *,
+    file: str,
+    camera_path: str | None = None,
+    resolution: tuple[int, int] | None = None,
+) -> RenderScene:
+    """Everything a render of ``stage`` at time code ``time`` needs (see the module doc)."""
+    tc = Usd.TimeCode(time)
+    settings = _settings_prim(stage)
+    width, height, pixel_aspect = 960, 540, 1.0
+    if settings is not None:
+        s = UsdRender.Settings(settings)
+        res = s.GetResolutionAttr().Get()
+        if res is not None:
+            width, height = int(res[0]), int(res[1])
+        pixel_aspect = float(s.GetPixelAspectRatioAttr().Get() or 1.0)
+    if resolution is not None:
+        width, height = resolution
+    if width <= 0 or height <= 0:
+        raise CelHairError(f"resolution {width}x{height} is not positive", file=file,
+                           prim=str(settings.GetPath()) if settings else None, fix="author or pass --res WxH")
+    camera = read_camera(_camera_prim(stage, camera_path, settings, file), tc, width, height,
+                         pixel_aspect=pixel_aspect, file=file)
+
+    materials: list[ToonMaterial] = []
+    index: dict[object, int] = {}
+
+    def material_index(material: ToonMaterial, key) -> int:
+        if key not in index:
+            index[key] = len(materials)
+            materials.append(material)
+        return index[key]
+
+    skeletons: list[Skeletons] = [
+        sk for sk in read_skeletons(stage, tc) if _visible(stage.GetPrimAtPath(sk.path), tc) and sk.curve_count
+    ]
+    groups: dict[tuple[float, str], list[tuple[Skeletons, int]]] = {}
+    for sk in skeletons:
+        bound = bound_toon_material(stage.GetPrimAtPath(sk.path), file)
+        m = material_index(bound or ToonMaterial(path=""), bound.path if bound else "default-hair")
+        groups.setdefault((sk.threshold, sk.spline), []).append((sk, m))
+
+    hair: list[HairField] = []
+    ids: list[tuple[int, int, str]] = []
+    next_id = 1
+    for (threshold, spline), members in groups.items():
+        first = next_id
+        points, counts, radius, weight, curve_material = [], [], [], [], []
+        for sk, m in members:
+            scale = abs(float(np.linalg.det(sk.local_to_world[:3, :3]))) ** (1.0 / 3.0)
+            points.append(sk.world_points())
+            counts.append(sk.counts)
+            radius.append(sk.radius * scale)
+            weight.append(sk.weight)
+            curve_material.append(np.full(sk.curve_count, m))
+            ids.append((next_id, sk.curve_count, sk.path))
+            next_id += sk.curve_count
+        hair.append(HairField(
+            points=np.ascontiguousarray(np.concatenate(points), dtype=np.float32),
+            counts=np.concatenate(counts).astype(np.int32),
+            radius=np.concatenate(radius).astype(np.float32),
+            weight=np.concatenate(weight).astype(np.float32),
+            threshold=float(threshold),
+            spline=spline,
+            curve_material=np.concatenate(curve_material).astype(np.int32),
+            id_base=first,
+            prims=[sk.path for sk, _ in members],
+        ))
+
+    cache = UsdGeom.XformCache(tc)
+    verts, tris, tri_material, tri_ids = [], [], [], []
+    offset = 0
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Mesh):
+            v, t = _mesh_triangles(UsdGeom.Mesh(prim), tc, file)
+        elif prim.IsA(UsdGeom.Sphere):
+            v, t = _sphere(float(UsdGeom.Sphere(prim).GetRadiusAttr().Get(tc)))
+        elif prim.IsA(UsdGeom.Cube):
+            v, t = _cube(float(UsdGeom.Cube(prim).GetSizeAttr().Get(tc)))
+        else:
+            continue
+        if not len(t) or not _visible(prim, tc):
+            continue
+        bound = bound_toon_material(prim, file)
+        if bound is not None:
+            m = material_index(bound, bound.path)
+        else:
+            m = material_index(ToonMaterial.from_display_color(display_color(prim, tc), str(prim.GetPath())),
+                               str(prim.GetPath()))
+        matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+        verts.append(_transform(v, matrix))
+        tris.append(np.asarray(t) + offset)
+        offset += len(v)
+        tri_material.append(np.full(len(t), m))
+        tri_ids.append(np.full(len(t), next_id))
+        ids.append((next_id, 1, str(prim.GetPath())))
+        next_id += 1
+    surfaces = Surfaces(
+        vertices=np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((0, 3)), dtype=np.float32),
+        triangles=np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((0, 3)), dtype=np.uint32),
+        material=np.concatenate(tri_material).astype(np.int32) if tri_material else np.zeros(0, np.int32),
+        ids=np.concatenate(tri_ids).astype(np.uint32) if tri_ids else np.zeros(0, np.uint32),
+    )
+    if not materials:
+        materials.append(ToonMaterial())
+    head, head_path = _head_frame(stage, [sk.path for sk in skeletons], tc)
+    return RenderScene(
+        file=file,
+        time=float(time),
+        camera=camera,
+        width=width,
+        height=height,
+        settings_path=str(settings.GetPath()) if settings else "",
+        lights=_lights(stage, tc, camera),
+        head=head,
+        head_path=head_path,
+        materials=materials,
+        hair=hair,
+        surfaces=surfaces,
+        ids=ids,
+    )
