@@ -18,6 +18,7 @@ from celhair.errors import CelHairError
 COMMAND_MODULES = (
     "celhair.examples.cli",
     "celhair.schemas.cli",
+    "celhair.render.cli",
 )
 
 EPILOG = """examples:

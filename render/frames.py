@@ -1,0 +1,142 @@
+"""Rendering a frame range of a stage to files.
+
+Each frame is rendered at its time code and written to a temporary name beside
+its target, renamed when complete. Frames whose files already exist are skipped
+unless ``overwrite``; a frame that fails is reported and the rest go on, and the
+run's result says how many failed. Everything that can be checked before the
+first frame (the stage, the output folder, the camera and materials at the
+first frame) is, so bad input stops the run with one CelHairError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import sys
+from pathlib import Path
+
+from celhair import __version__
+from celhair.errors import CelHairError
+from celhair.fileio import open_stage
+from celhair.render.colour import ColourPipeline
+from celhair.render.image import AOVS, write_exr, write_png
+from celhair.render.renderer import RenderOptions, render_frame
+from celhair.render.scene import RenderScene, read_scene
+
+_HASHES = re.compile(r"#+")
+
+
+@dataclasses.dataclass
+class RangeResult:
+    written: list[Path] = dataclasses.field(default_factory=list)
+    skipped: list[float] = dataclasses.field(default_factory=list)
+    failed: list[tuple[float, str]] = dataclasses.field(default_factory=list)
+
+
+def parse_frames(text: str | None, stage) -> list[float]:
+    """``A-B``, ``A`` or None (the stage's start..end time codes, else frame 1)."""
+    if text is None:
+        if stage.HasAuthoredTimeCodeRange():
+            start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+            return [float(f) for f in range(int(start), int(end) + 1)]
+        return [1.0]
+    match = re.fullmatch(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*)?", text)
+    if not match:
+        raise CelHairError(f"--frames {text!r} is not A-B or A", fix="pass e.g. --frames 1-10 or --frames 5")
+    start = int(match.group(1))
+    end = int(match.group(2)) if match.group(2) is not None else start
+    if end < start:
+        raise CelHairError(f"--frames {text!r} ends before it starts", fix="pass A-B with A <= B")
+    return [float(f) for f in range(start, end + 1)]
+
+
+def frame_path(pattern: str, frame: float, count: int) -> Path:
+    """``pattern`` with its run of '#' replaced by the zero-padded frame number."""
+    if not _HASHES.search(pattern):
+        if count > 1:
+            raise CelHairError(f"-o {pattern} has no #### for the frame number but {count} frames are rendered",
+                               fix="put #### in the file name, e.g. -o out/beauty.####.exr")
+        return Path(pattern)
+    return Path(_HASHES.sub(lambda m: f"{int(frame):0{len(m.group(0))}d}", pattern, count=1))
+
+
+def metadata(scene: RenderScene, options: RenderOptions, colour: ColourPipeline, stage_file: str) -> dict:
+    import numpy as np
+
+    world_to_camera = np.linalg.inv(scene.camera.camera_to_world)
+    return {
+        "Software": f"celhair {__version__}",
+        "celhair:version": __version__,
+        "celhair:stage": stage_file,
+        "celhair:frame": float(scene.time),
+        "celhair:camera": scene.camera.path,
+        "celhair:mode": options.mode,
+        "celhair:spp": int(options.spp),
+        "celhair:resolution": f"{scene.width}x{scene.height}",
+        "celhair:renderSettings": scene.settings_path,
+        "celhair:ocio": colour.describe(),
+        "celhair:head": scene.head_path,
+        "celhair:ids": [list(x) for x in scene.ids],
+        "celhair:materials": [dataclasses.asdict(m) for m in scene.materials],
+        "worldToCamera": world_to_camera.astype(np.float32),
+    }
+
+
+def _prepare_folder(path: Path) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CelHairError(f"cannot create the output folder ({exc.strerror})", file=folder,
+                           fix="choose a writable -o path") from None
+    if not os.access(folder, os.W_OK):
+        raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
+
+
+def render_range(
+    stage_path: str,
+    output: str,
+    *,
+    frames: str | None = None,
+    camera: str | None = None,
+    resolution: tuple[int, int] | None = None,
+    options: RenderOptions = RenderOptions(),
+    png: bool = False,
+    aovs: tuple[str, ...] = tuple(AOVS),
+    overwrite: bool = False,
+    ocio_config: str | None = None,
+    progress: bool = True,
+) -> RangeResult:
+    """Render frames of a stage to EXR (and PNG) files; see the module doc."""
+    from tqdm import tqdm
+
+    if not output.lower().endswith(".exr"):
+        raise CelHairError(f"-o {output} is not an .exr path", fix="pass e.g. -o out/beauty.####.exr")
+    stage = open_stage(stage_path)
+    times = parse_frames(frames, stage)
+    targets = [frame_path(output, t, len(times)) for t in times]
+    for target in {t.parent for t in targets}:
+        _prepare_folder(target / "x")
+    colour = ColourPipeline(ocio_config)
+    # Validate camera, resolution and materials at the first frame before any work.
+    read_scene(stage, times[0], file=stage_path, camera_path=camera, resolution=resolution)
+
+    result = RangeResult()
+    bar = tqdm(list(zip(times, targets, strict=True)), desc="render", unit="frame", disable=not progress,
+               file=sys.stderr)
+    for time, target in bar:
+        png_target = target.with_suffix(".png")
+        if not overwrite and target.exists() and (not png or png_target.exists()):
+            result.skipped.append(time)
+            continue
+        try:
+            scene = read_scene(stage, time, file=stage_path, camera_path=camera, resolution=resolution)
+            frame = render_frame(scene, options, colour)
+            result.written.append(write_exr(frame, target, metadata(scene, options, colour, stage_path), aovs))
+            if png:
+                result.written.append(write_png(frame, png_target, colour))
+        except (CelHairError, RuntimeError, ValueError, OSError) as exc:
+            result.failed.append((time, str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
+            bar.write(f"celhair render: frame {time:g} failed: {result.failed[-1][1]}", file=sys.stderr)
+    return result

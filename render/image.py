@@ -1,0 +1,140 @@
+"""Image files through OpenImageIO: the multi-channel EXR of a frame and its PNG
+preview.
+
+EXR channels (half float unless noted), premultiplied scene-linear beauty:
+
+========================================  ============================================
+channels                                  holds
+========================================  ============================================
+R G B A                                   beauty (outlines included), alpha = coverage
+I_specular I_diffuse I_latitude           the shading intensities of eqs. 18-23
+I_longitude                               (figure 7), pixel-centre samples
+N.X N.Y N.Z                               outward unit normal, world space
+P.X P.Y P.Z                               position, world space (float)
+Z                                         camera-space depth (float; +inf where empty)
+id                                        hair curve / surface prim id (float, exact
+                                          integers; 0 where empty)
+outline                                   outline coverage
+========================================  ============================================
+
+Metadata: ``celhair:version``, ``celhair:stage``, ``celhair:frame``,
+``celhair:camera``, ``celhair:mode``, ``celhair:spp``, ``celhair:resolution``,
+``celhair:renderSettings``, ``celhair:ocio``, ``celhair:head``, ``celhair:ids``
+(JSON: first id, count, prim), ``celhair:materials`` (JSON), the standard
+``worldToCamera`` matrix and ``Software``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from celhair.errors import CelHairError
+from celhair.fileio import atomic_output
+
+AOVS = {
+    "specular": (("I_specular",), "half"),
+    "diffuse": (("I_diffuse",), "half"),
+    "latitude": (("I_latitude",), "half"),
+    "longitude": (("I_longitude",), "half"),
+    "N": (("N.X", "N.Y", "N.Z"), "half"),
+    "P": (("P.X", "P.Y", "P.Z"), "float"),
+    "depth": (("Z",), "float"),
+    "id": (("id",), "float"),
+    "outline": (("outline",), "half"),
+}
+
+
+def _aov_data(frame, name: str) -> np.ndarray:
+    return {
+        "specular": lambda: frame.intensity[..., 0:1],
+        "diffuse": lambda: frame.intensity[..., 1:2],
+        "latitude": lambda: frame.intensity[..., 2:3],
+        "longitude": lambda: frame.intensity[..., 3:4],
+        "N": lambda: frame.normal,
+        "P": lambda: frame.position,
+        "depth": lambda: frame.depth[..., None],
+        "id": lambda: frame.ids[..., None].astype(np.float32),
+        "outline": lambda: frame.outline[..., None],
+    }[name]()
+
+
+def _write(buf: oiio.ImageBuf, target: Path, formats: tuple[str, ...]) -> None:
+    buf.set_write_format(tuple(oiio.TypeDesc(f) for f in formats))
+    with atomic_output(target) as temp:
+        # OIIO picks the format from the extension; the temp name keeps it.
+        if not buf.write(str(temp)):
+            raise CelHairError(f"OpenImageIO could not write the image ({buf.geterror()})", file=target,
+                               fix="check the output path and free disk space")
+
+
+def write_exr(frame, target: str | Path, metadata: dict, aovs: tuple[str, ...] = tuple(AOVS)) -> Path:
+    """Write a frame's beauty and the chosen AOVs to a multi-channel EXR, atomically."""
+    target = Path(target)
+    h, w = frame.depth.shape
+    planes = [frame.beauty]
+    names = ["R", "G", "B", "A"]
+    formats = ["half"] * 4
+    for name in aovs:
+        channels, fmt = AOVS[name]
+        planes.append(_aov_data(frame, name).astype(np.float32))
+        names += channels
+        formats += [fmt] * len(channels)
+    pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1), dtype=np.float32)
+    spec = oiio.ImageSpec(w, h, len(names), "float")
+    spec.channelnames = tuple(names)
+    spec.alpha_channel = 3
+    spec.z_channel = names.index("Z") if "Z" in names else -1
+    spec.attribute("compression", "zip")
+    for key, value in metadata.items():
+        if isinstance(value, np.ndarray) and value.shape == (4, 4):
+            spec.attribute(key, oiio.TypeDesc("matrix"), tuple(float(v) for v in value.reshape(-1)))
+        elif isinstance(value, float | np.floating):
+            spec.attribute(key, float(value))
+        elif isinstance(value, int | np.integer):
+            spec.attribute(key, int(value))
+        else:
+            spec.attribute(key, value if isinstance(value, str) else json.dumps(value))
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), pixels)
+    _write(buf, target, tuple(formats))
+    return target
+
+
+def display_pixels(beauty: np.ndarray, colour) -> np.ndarray:
+    """RGBA float (H, W, 4) in the display encoding: un-premultiplied, through OCIO."""
+    alpha = beauty[..., 3:4]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        straight = np.where(alpha > 0, beauty[..., :3] / np.maximum(alpha, 1e-12), 0.0)
+    rgb = colour.to_display(straight.astype(np.float32))
+    return np.clip(np.concatenate([rgb, alpha], axis=-1), 0.0, 1.0).astype(np.float32)
+
+
+def write_png(frame, target: str | Path, colour) -> Path:
+    """Write the beauty as an 8-bit RGBA PNG through the OCIO display view, atomically."""
+    target = Path(target)
+    pixels = np.ascontiguousarray(display_pixels(frame.beauty, colour))
+    h, w = pixels.shape[:2]
+    spec = oiio.ImageSpec(w, h, 4, "uint8")
+    spec.alpha_channel = 3
+    spec.attribute("oiio:ColorSpace", "sRGB")
+    spec.attribute("oiio:UnassociatedAlpha", 1)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), pixels)
+    _write(buf, target, ("uint8",) * 4)
+    return target
+
+
+def read_image(path: str | Path) -> tuple[np.ndarray, oiio.ImageSpec]:
+    """Pixels (H, W, C) float32 and spec of an image, with one-line errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise CelHairError("no such image", file=path, fix="check the path")
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise CelHairError(f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0]})", file=path,
+                           fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)")
+    return buf.get_pixels(oiio.FLOAT), buf.spec()
