@@ -14,7 +14,7 @@ from pxr import Sdf
 
 from celhair.errors import CelHairError
 from celhair.examples import side_tail, split_merge
-from celhair.examples.stage import HAIR, new_groom_layer, new_shot_layer
+from celhair.examples.stage import HAIR, LOOKS, add_hair_material, new_groom_layer, new_shot_layer
 from celhair.fileio import export_layer
 from celhair.schemas.skeleton import write_skeletons
 
@@ -22,6 +22,7 @@ from celhair.schemas.skeleton import write_skeletons
 def _side_tail_groom() -> Sdf.Layer:
     layer = new_groom_layer("side-tail-groom.usda", side_tail.DOC)
     write_skeletons(layer, [side_tail.skeletons()])
+    add_hair_material(layer)
     return layer
 
 
@@ -38,6 +39,7 @@ def _split_merge_groom() -> Sdf.Layer:
         sk = split_merge.skeletons(name)
         sk.path = f"{HAIR}{{{split_merge.VARIANT_SET}={name}}}{split_merge.PRIM_NAME}"
         write_skeletons(layer, [sk])
+    add_hair_material(layer)
     return layer
 
 

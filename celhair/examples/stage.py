@@ -23,6 +23,8 @@ HAIR = "/Character/Head/Hair"
 CAMERA = "/Cameras/Main"
 LIGHT = "/Lights/Key"
 RENDER_SETTINGS = "/Render/Settings"
+LOOKS = "/Character/Looks"
+HAIR_MATERIAL = "/Character/Looks/HairToon"
 
 HEAD_CENTRE = (0.0, 0.0, 1.55)  # metres, a standing character
 HEAD_RADIUS = 0.1
@@ -76,6 +78,16 @@ def new_groom_layer(identifier: str, doc: str) -> Sdf.Layer:
         _attr(skull, "primvars:displayColor", Sdf.ValueTypeNames.Color3fArray, Vt.Vec3fArray([(0.98, 0.85, 0.76)]))
         define_prim_spec(layer, HAIR, "Xform")
     return layer
+
+
+def add_hair_material(layer: Sdf.Layer) -> None:
+    """A CelHairToon material (the paper's toon shading, render/toon.py) bound to the
+    hair Xform, so every skeleton prim under it renders with it."""
+    from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
+
+    define_prim_spec(layer, LOOKS, "Scope")
+    author_toon_material(layer, HAIR_MATERIAL, ToonMaterial(t_specular=0.9, t_diffuse=0.3))
+    author_binding(layer, HAIR, HAIR_MATERIAL)
 
 
 def sway(time_code: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

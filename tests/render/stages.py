@@ -1,0 +1,77 @@
+"""Small stages built for the render tests: straight skeletons seen side-on by a
+camera on -Y looking along +Y, a distant light, render settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
+
+from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
+from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+
+CAMERA_DISTANCE = 1.0
+HALF_HEIGHT = 0.04  # image-plane half extent at distance 1 (vertical aperture / focal / 2)
+
+
+def straight(z: float, radius: float, weight: float, nodes: int = 7, half_length: float = 0.3) -> dict:
+    x = np.linspace(-half_length, half_length, nodes)
+    points = np.stack([x, np.zeros(nodes), np.full(nodes, z)], axis=1)
+    return dict(points=points, radius=np.full(nodes, radius), weight=np.full(nodes, weight))
+
+
+def write_stage(path: Path, curves: list[dict], threshold: float, *, resolution=(64, 64), camera: bool = True,
+                settings: bool = True, material: ToonMaterial | None = None, spline: str = "naturalCubic") -> Path:
+    """A Z-up stage in metres with one skeleton prim /World/Hair holding ``curves``."""
+    layer = Sdf.Layer.CreateAnonymous("render-test.usda")
+    layer.defaultPrim = "World"
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.Tokens.z)
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, 1.0)
+    sk = Skeletons(
+        path="/World/Hair",
+        points=np.concatenate([c["points"] for c in curves]),
+        counts=[len(c["points"]) for c in curves],
+        radius=np.concatenate([c["radius"] for c in curves]),
+        weight=np.concatenate([c["weight"] for c in curves]),
+        threshold=threshold,
+        spline=spline,
+    )
+    write_skeletons(layer, [sk])
+    layer.GetPrimAtPath("/World").typeName = "Xform"
+    if material is not None:
+        define_prim_spec(layer, "/World/Looks", "Scope")
+        author_toon_material(layer, "/World/Looks/Toon", material)
+        author_binding(layer, "/World/Hair", "/World/Looks/Toon")
+    stage = Usd.Stage.Open(layer)
+    if camera:
+        cam = UsdGeom.Camera.Define(stage, "/World/Camera")
+        cam.CreateFocalLengthAttr(50.0)
+        cam.CreateVerticalApertureAttr(2 * HALF_HEIGHT * 50.0)
+        cam.CreateHorizontalApertureAttr(2 * HALF_HEIGHT * 50.0 * resolution[0] / resolution[1])
+        cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 10.0))
+        xf = UsdGeom.Xformable(cam)
+        xf.AddTranslateOp().Set(Gf.Vec3d(0.0, -CAMERA_DISTANCE, 0.0))
+        xf.AddRotateXYZOp().Set(Gf.Vec3f(90.0, 0.0, 0.0))  # look along +Y, Z up
+    light = UsdLux.DistantLight.Define(stage, "/World/Key")
+    UsdGeom.Xformable(light).AddRotateXYZOp().Set(Gf.Vec3f(60.0, 0.0, 20.0))
+    if settings:
+        rs = UsdRender.Settings.Define(stage, "/Render/Settings")
+        rs.CreateResolutionAttr(Gf.Vec2i(*resolution))
+        if camera:
+            rs.CreateCameraRel().SetTargets([Sdf.Path("/World/Camera")])
+        stage.SetMetadata("renderSettingsPrimPath", "/Render/Settings")
+    layer.Export(str(path))
+    return path
+
+
+def pixel_half_width(radius: float, height: int) -> float:
+    """Half the pixel height of a tube of ``radius`` at the camera distance, seen side-on."""
+    d = CAMERA_DISTANCE
+    return radius / np.sqrt(d * d - radius * radius) / HALF_HEIGHT * height / 2.0
+
+
+def bind(stage_path: Path, prim: str, material: str) -> None:
+    stage = Usd.Stage.Open(str(stage_path))
+    UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath(prim)).Bind(UsdShade.Material.Get(stage, material))
+    stage.Save()
