@@ -17,7 +17,7 @@ STAMP := $(VENV)/.celhair-installed
 all: test
 
 help:
-	@echo "make demo    write the example stages to $(OUT)/ and validate them"
+	@echo "make demo    write the example stages to $(OUT)/, validate them, render side-tail frames 1-4"
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
@@ -49,7 +49,9 @@ demo: build
 	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
 	$(CELHAIR) info $(OUT)/side-tail/shot.usda
 	$(CELHAIR) info $(OUT)/split-merge/shot.usda
-	@echo "demo: stages written under $(OUT)/"
+	$(CELHAIR) render $(OUT)/side-tail/shot.usda -o $(OUT)/render/side-tail.####.exr --frames 1-4 \
+	  --res 960x540 --spp 4 --png --overwrite
+	@echo "demo: stages written under $(OUT)/; side-tail frames 1-4 rendered to $(OUT)/render/side-tail.000[1-4].exr and .png"
 
 test: build
 	$(PY) -m pytest -q

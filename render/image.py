@@ -27,6 +27,7 @@ Metadata: ``celhair:version``, ``celhair:stage``, ``celhair:frame``,
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,10 @@ def _write(buf: oiio.ImageBuf, target: Path, formats: tuple[str, ...]) -> None:
         if not buf.write(str(temp)):
             raise CelHairError(f"OpenImageIO could not write the image ({buf.geterror()})", file=target,
                                fix="check the output path and free disk space")
+    # The temporary file was private (mkstemp); give the image the usual permissions.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(target, 0o666 & ~umask)
 
 
 def write_exr(frame, target: str | Path, metadata: dict, aovs: tuple[str, ...] = tuple(AOVS)) -> Path:

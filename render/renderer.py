@@ -9,9 +9,14 @@ Marching parameters (world units derive from the scene so results do not depend
 on its scale):
 
 - ``paper`` mode: fixed step = ``PAPER_STEP`` x the thinnest iso radius of the
-  groom (so no tube is stepped over), ``BISECTION_STEPS`` halvings, forward
+  groom, ``BISECTION_STEPS`` halvings, forward
   differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
 - ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
+
+The paper gives no step size. 0.02 of the thinnest iso radius is the coarsest
+that matches the lipschitz images on the examples (IoU >= 0.999): at 0.05 and
+0.1 rays grazing the thin tips step over them (they cross a tube along a chord
+shorter than the step).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
 
 MODES = ("lipschitz", "paper")
-PAPER_STEP = 0.1
+PAPER_STEP = 0.02
 BISECTION_STEPS = 20
 NORMAL_DELTA = 1e-3
 TOLERANCE_PX = 0.01

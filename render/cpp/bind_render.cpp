@@ -57,6 +57,7 @@ HairLayer* new_hair_layer(In<float, -1, 3> points, In<int32_t, -1> counts, In<fl
     layer->field = std::make_unique<BlobbyField>(points.data(), counts.data(), counts.shape(0), radius.data(),
                                                  weight.data(), threshold, spline_kind(spline), options);
     layer->packets = std::make_unique<PacketBoxScene>(layer->field->boxes());
+    layer->capsules = span_capsules(*layer->field);
   }
   layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
   layer->id_base = id_base;
@@ -176,6 +177,7 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   result["evaluations"] = stats.evaluations;
   result["lipschitz"] = stats.lipschitz;
   result["steps"] = stats.steps;
+  result["span_visits"] = stats.span_visits;
   return result;
 }
 

@@ -20,6 +20,7 @@ struct Ray {
     float p[3];
     at(t, p);
     ++stats.evaluations;
+    stats.span_visits += spans.size();
     return field.value(p, spans.data(), spans.size());
   }
 };

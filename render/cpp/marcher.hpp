@@ -40,7 +40,9 @@ struct MarchStats {
   uint64_t evaluations = 0;  // field value / gradient evaluations
   uint64_t lipschitz = 0;    // Lipschitz bound evaluations
   uint64_t steps = 0;        // marching steps (refinement iterations included)
+  uint64_t span_visits = 0;  // candidate spans handed to the field, summed over evaluations
   void add(const MarchStats& o) {
+    span_visits += o.span_visits;
     rays += o.rays;
     evaluations += o.evaluations;
     lipschitz += o.lipschitz;

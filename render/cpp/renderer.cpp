@@ -136,6 +136,8 @@ class TileRenderer {
       layer->packets->query_packet(valid, rays, lanes_);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
+        clip_hits(layer->capsules, in_.camera.origin, dirs[i], lanes_[i]);
+        if (lanes_[i].empty()) continue;
         MarchHit hit;
         if (march_ray(*layer->field, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
                       scratch_, hit, stats) &&

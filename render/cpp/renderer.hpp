@@ -18,6 +18,7 @@
 #include "procedurals/cpp/field.hpp"
 #include "render/cpp/marcher.hpp"
 #include "render/cpp/packet_boxes.hpp"
+#include "render/cpp/span_capsules.hpp"
 #include "render/cpp/surface_scene.hpp"
 #include "render/cpp/toon_shading.hpp"
 
@@ -36,6 +37,7 @@ struct Camera {
 struct HairLayer {
   std::unique_ptr<BlobbyField> field;
   std::unique_ptr<PacketBoxScene> packets;
+  std::vector<Capsule> capsules;  // one per span
   std::vector<int> curve_material;
   uint32_t id_base = 1;
 };

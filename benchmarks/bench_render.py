@@ -1,0 +1,166 @@
+"""Render benchmark: seconds per frame, rays per second, field evaluations and
+marching steps per ray for ``paper``, ``lipschitz`` and Embree's native
+``RTC_GEOMETRY_TYPE_ROUND_BEZIER_CURVE`` over the same strands (each span one
+round Bezier segment of the isolated-skeleton iso radius, closest hit, no
+blending: the speed of plain tubes) with the same toon shading, at 1920x1080,
+1 sample per pixel, on two grooms:
+
+- ``side-tail``: the example shot (48 skeletons x 12 nodes);
+- ``full-head``: a dense groom generated here, ``HEAD_SKELETONS`` skeletons of
+  ``HEAD_NODES`` nodes rooted over the head sphere's upper half.
+
+Paper mode is too slow to run at 1080p within a benchmark on a small machine:
+it renders the same camera at 1/``PAPER_SCALE`` of the resolution in each axis
+and its seconds per 1080p frame are extrapolated from its rays per second over
+the hair rays of the 1080p frame (marked ``extrapolated``). Figures are ratios
+against paper mode and against the native curves, measured in this run; times
+exclude building the fields (reported separately).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import best_of, ratio
+
+RESOLUTION = (1920, 1080)
+PAPER_SCALE = 8
+HEAD_SKELETONS = 1200
+HEAD_NODES = 12
+
+
+def full_head_groom(path: Path) -> Path:
+    """A dense full-head groom shot: skeletons rooted over the upper head, drooping down."""
+    from celhair.examples.stage import (
+        HAIR, HEAD_RADIUS, add_hair_material, new_groom_layer, new_shot_layer)
+    from celhair.fileio import export_layer
+    from celhair.schemas.skeleton import Skeletons, write_skeletons
+
+    rng = np.random.default_rng(1)
+    n = HEAD_SKELETONS
+    i = np.arange(n) + 0.5
+    z = 1.0 - 0.75 * i / n  # roots over the upper part of the sphere
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    ring = np.sqrt(1.0 - z * z)
+    roots = np.stack([ring * np.cos(phi), ring * np.sin(phi), z], 1) * HEAD_RADIUS * 0.97
+    s = np.linspace(0.0, 1.0, HEAD_NODES)[None, :, None]
+    out = roots / np.linalg.norm(roots, axis=1, keepdims=True)
+    length = rng.uniform(0.16, 0.26, n)[:, None, None]
+    down = np.array([0.0, 0.0, -1.0])
+    # out from the scalp, then falling: a smooth blend of the two directions
+    direction = out[:, None, :] * (1.0 - s) * 0.6 + down * s
+    steps = direction / np.linalg.norm(direction, axis=2, keepdims=True) * (length / (HEAD_NODES - 1))
+    points = roots[:, None, :] + np.cumsum(steps, axis=1) - steps[:, :1, :]
+    points += rng.normal(0.0, 0.002, points.shape) * s
+    radius = np.tile(0.012 * (1.0 - 0.5 * s[0, :, 0]), n)
+    sk = Skeletons(path=f"{HAIR}/FullHead", points=points.reshape(-1, 3), counts=np.full(n, HEAD_NODES),
+                   radius=radius, weight=np.ones(n * HEAD_NODES), threshold=0.35)
+    groom = new_groom_layer("full-head-groom.usda", "celhair benchmark: a dense full-head groom")
+    write_skeletons(groom, [sk])
+    add_hair_material(groom)
+    shot = new_shot_layer("full-head-shot.usda", "./groom.usda", "celhair benchmark shot",
+                          (0.25, -1.0, 1.6), (0.0, 0.0, 1.5), resolution=RESOLUTION)
+    export_layer(groom, path / "groom.usda")
+    export_layer(shot, path / "shot.usda")
+    return path / "shot.usda"
+
+
+def _native_surfaces(scene, layers):
+    """Embree round Bezier curves over the hair spans plus the scene's meshes."""
+    from celhair._core import render as core
+
+    surfaces = core.SurfaceScene()
+    s = scene.surfaces
+    if len(s.triangles):
+        surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids)
+    for field, layer in zip(scene.hair, layers, strict=True):
+        control, segments, curve = layer.round_bezier()
+        surfaces.add_round_bezier(control, segments, field.curve_material[curve].astype(np.int32),
+                                  (field.id_base + curve).astype(np.uint32))
+    surfaces.commit()
+    return surfaces
+
+
+def _measure(scene, mode: str, repeat: int) -> dict:
+    from celhair.render.renderer import RenderOptions, build_layers, build_surfaces, render_frame
+
+    start = time.perf_counter()
+    layers = build_layers(scene, "paper" if mode == "paper" else "lipschitz")
+    if mode == "native":
+        surfaces, hair = _native_surfaces(scene, layers), []
+    else:
+        surfaces, hair = build_surfaces(scene), layers
+    build = time.perf_counter() - start
+    options = RenderOptions(mode="lipschitz" if mode == "native" else mode, outlines=False)
+    frames = []
+    seconds = best_of(lambda: frames.append(render_frame(scene, options, layers=hair, surfaces=surfaces)), repeat)
+    frame = frames[-1]
+    st = frame.stats
+    rays = max(st["rays"], 1)
+    hair_pixels = int(((frame.ids > 0) & (frame.ids <= scene.hair_curve_count)).sum())
+    return {
+        "seconds": seconds,
+        "build_seconds": build,
+        "pixels": st["pixels"],
+        "hair_pixels": hair_pixels,
+        "marched_rays": st["rays"],
+        "camera_rays_per_second": st["samples"] / seconds,
+        "field_evaluations_per_ray": st["evaluations"] / rays,
+        "lipschitz_bounds_per_ray": st["lipschitz"] / rays,
+        "steps_per_ray": st["steps"] / rays,
+        "spans_per_evaluation": st["span_visits"] / max(st["evaluations"], 1),
+        "marched_rays_per_second": st["rays"] / seconds if st["rays"] else None,
+    }
+
+
+def _groom(shot: Path, name: str) -> dict:
+    from celhair.fileio import open_stage
+    from celhair.render.scene import read_scene
+
+    stage = open_stage(shot)
+    full = read_scene(stage, 1.0, file=str(shot), resolution=RESOLUTION)
+    small = read_scene(stage, 1.0, file=str(shot),
+                       resolution=(RESOLUTION[0] // PAPER_SCALE, RESOLUTION[1] // PAPER_SCALE))
+    out = {"skeletons": full.hair_curve_count, "nodes": int(sum(h.points.shape[0] for h in full.hair))}
+    lip = _measure(full, "lipschitz", 2)
+    native = _measure(full, "native", 2)
+    paper_small = _measure(small, "paper", 1)
+    lip_small = _measure(small, "lipschitz", 1)
+    # paper at 1080p, extrapolated from its marched rays per second
+    paper_seconds = lip["marched_rays"] / paper_small["marched_rays_per_second"] + native["seconds"]
+    out["lipschitz"] = lip
+    out["native_round_bezier"] = native
+    out[f"paper_at_1/{PAPER_SCALE}"] = paper_small
+    out[f"lipschitz_at_1/{PAPER_SCALE}"] = lip_small
+    out["paper_seconds_per_1080p_frame_extrapolated"] = paper_seconds
+    out["ratios"] = {
+        "lipschitz_vs_paper_same_resolution": ratio(paper_small["seconds"], lip_small["seconds"]),
+        "lipschitz_vs_paper_marched_rays_per_second": lip["marched_rays_per_second"]
+        / paper_small["marched_rays_per_second"],
+        "lipschitz_vs_native_round_bezier": ratio(native["seconds"], lip["seconds"]),
+        "paper_steps_per_lipschitz_step": paper_small["steps_per_ray"] / max(lip_small["steps_per_ray"], 1e-9),
+    }
+    print(f"{name}: lipschitz {lip['seconds']:.3f} s/frame, native {native['seconds']:.3f} s/frame, "
+          f"paper ~{paper_seconds:.1f} s/frame (extrapolated)", flush=True)
+    return out
+
+
+def run() -> dict:
+    import celhair  # noqa: F401
+    from celhair.examples import write_example
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_example("side-tail", tmp / "side-tail")
+        (tmp / "full-head").mkdir()
+        head = full_head_groom(tmp / "full-head")
+        return {
+            "resolution": f"{RESOLUTION[0]}x{RESOLUTION[1]}",
+            "spp": 1,
+            "side-tail": _groom(tmp / "side-tail" / "shot.usda", "side-tail"),
+            "full-head": _groom(head, "full-head"),
+        }

@@ -1,0 +1,117 @@
+// Span capsules: a tighter per-ray interval than a span's box. A span's curve lies
+// in the convex hull of its Bezier control points v0..v3, so within distance
+// h = max(d(v1, [v0 v3]), d(v2, [v0 v3])) of the chord [v0 v3]; its kernel reaches
+// at most r_max further. Every point the span's density reaches is therefore in
+// the capped cylinder around the chord of radius R = h + r_max, extended by R past
+// both ends. Clipping a ray's box interval with that cylinder drops boxes the ray
+// crosses only in a corner (most boxes of slanted spans) and shortens the rest,
+// so fewer spans are active at each step and the empty stretches are skipped.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "procedurals/cpp/field.hpp"
+#include "procedurals/cpp/span_boxes.hpp"
+
+namespace celhair {
+
+struct Capsule {
+  float a[3];      // chord start
+  float axis[3];   // unit chord direction (zero for a point span)
+  float length;    // chord length
+  float radius;    // R
+};
+
+inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
+  std::vector<Capsule> out(field.span_count());
+  for (size_t i = 0; i < out.size(); ++i) {
+    const Span& s = field.span(static_cast<uint32_t>(i));
+    double a[3], b[3], u[3], len2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      a[k] = s.bez[k][0];
+      b[k] = s.bez[k][3];
+      u[k] = b[k] - a[k];
+      len2 += u[k] * u[k];
+    }
+    const double len = std::sqrt(len2);
+    double hull = 0.0;
+    for (int c = 1; c <= 2; ++c) {
+      double w[3], along = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        w[k] = s.bez[k][c] - a[k];
+        along += len > 0.0 ? w[k] * u[k] / len : 0.0;
+      }
+      along = std::clamp(along, 0.0, len);
+      double d2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        const double q = w[k] - (len > 0.0 ? along * u[k] / len : 0.0);
+        d2 += q * q;
+      }
+      hull = std::max(hull, std::sqrt(d2));
+    }
+    Capsule& cap = out[i];
+    for (int k = 0; k < 3; ++k) {
+      cap.a[k] = static_cast<float>(a[k]);
+      cap.axis[k] = len > 0.0 ? static_cast<float>(u[k] / len) : 0.0f;
+    }
+    cap.length = static_cast<float>(len);
+    // Grow a little so float rounding never makes the capsule too small.
+    cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
+  }
+  return out;
+}
+
+// Clips [t0, t1] of ray o + t d (d unit) to the capsule's capped cylinder;
+// false when nothing is left.
+inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], float& t0, float& t1) {
+  float w[3];
+  for (int k = 0; k < 3; ++k) w[k] = o[k] - c.a[k];
+  const float du = d[0] * c.axis[0] + d[1] * c.axis[1] + d[2] * c.axis[2];
+  const float wu = w[0] * c.axis[0] + w[1] * c.axis[1] + w[2] * c.axis[2];
+  const float r = c.radius;
+  // Slab along the axis: -R <= (p - a).u <= length + R.
+  if (std::fabs(du) > 1e-12f) {
+    float ta = (-r - wu) / du, tb = (c.length + r - wu) / du;
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return false;
+  } else if (wu < -r || wu > c.length + r) {
+    return false;
+  }
+  // Infinite cylinder: |w_perp + t d_perp|^2 <= R^2.
+  float dp[3], wp[3];
+  for (int k = 0; k < 3; ++k) {
+    dp[k] = d[k] - du * c.axis[k];
+    wp[k] = w[k] - wu * c.axis[k];
+  }
+  const float A = dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2];
+  const float B = wp[0] * dp[0] + wp[1] * dp[1] + wp[2] * dp[2];
+  const float C = wp[0] * wp[0] + wp[1] * wp[1] + wp[2] * wp[2] - r * r;
+  if (A < 1e-12f) return C <= 0.0f;
+  const float disc = B * B - A * C;
+  if (disc < 0.0f) return false;
+  const float root = std::sqrt(disc);
+  const float pad = 1e-6f * (std::fabs(t0) + std::fabs(t1) + 1.0f);
+  t0 = std::max(t0, (-B - root) / A - pad);
+  t1 = std::min(t1, (-B + root) / A + pad);
+  return t0 <= t1;
+}
+
+// Clips every box hit to its span's capsule, drops empty ones, keeps (t_enter, id) order.
+inline void clip_hits(const std::vector<Capsule>& caps, const float o[3], const float d[3],
+                      std::vector<BoxHit>& hits) {
+  size_t kept = 0;
+  for (size_t i = 0; i < hits.size(); ++i) {
+    BoxHit h = hits[i];
+    if (clip_capsule(caps[h.id], o, d, h.t_enter, h.t_exit)) hits[kept++] = h;
+  }
+  hits.resize(kept);
+  std::sort(hits.begin(), hits.end(), [](const BoxHit& a, const BoxHit& b) {
+    return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
+  });
+}
+
+}  // namespace celhair
