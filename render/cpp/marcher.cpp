@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "procedurals/cpp/kernel.hpp"
+
 namespace celhair {
 namespace {
 
@@ -105,11 +107,68 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHi
   out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
 }
 
+// The largest s <= s_max such that, moving s from p, the bound
+//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_lo - s) / r_max)
+// stays below the threshold (per span instead of per curve for span primitives).
+// Every curve's contribution at a point within s of p is at most its term of G(s):
+// its distance there is at least D_lo - s, its radius at most r_max, its weight
+// at most w_max, and f_density decreases. Spans not active here do not reach any
+// point of the current sub-interval. Returns 0 when G(0) already reaches it.
+float kernel_step(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
+                  const float p[3], float s_max, std::vector<float>& reach, float& bound0) {
+  const size_t n = active.size();
+  reach.resize(3 * n);
+  for (size_t i = 0; i < n; ++i) {
+    const Capsule& c = caps[active[i]];
+    reach[3 * i] = span_distance_lower_bound(c, p);
+    reach[3 * i + 1] = c.r_max;
+    reach[3 * i + 2] = c.w_max;
+  }
+  const bool per_curve = field.options().primitive == Primitive::Curve;
+  const double limit = field.threshold() * (1.0 - 1e-5);
+  auto bound = [&](float s) {
+    double total = 0.0, curve_max = 0.0;
+    uint32_t curve = UINT32_MAX;
+    for (size_t i = 0; i < n; ++i) {
+      const double d = std::max(0.0f, reach[3 * i] - s);
+      const double term = reach[3 * i + 2] * density(d / reach[3 * i + 1]);
+      if (!per_curve) {
+        total += term;
+        continue;
+      }
+      const uint32_t c = caps[active[i]].curve;
+      if (c != curve) {
+        total += curve_max;
+        curve_max = 0.0;
+        curve = c;
+      }
+      curve_max = std::max(curve_max, term);
+    }
+    return total + curve_max;
+  };
+  bound0 = static_cast<float>(bound(0.0f));
+  if (!(bound0 < limit)) {
+    bound0 = INFINITY;  // not proved outside
+    return 0.0f;
+  }
+  if (bound(s_max) < limit) return s_max;
+  float lo = 0.0f, hi = s_max;
+  for (int i = 0; i < 20; ++i) {
+    const float mid = 0.5f * (lo + hi);
+    if (bound(mid) < limit) {
+      lo = mid;
+    } else {
+      hi = mid;
+    }
+  }
+  return lo;
+}
+
 }  // namespace
 
-bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const float origin[3],
-               const float dir[3], float tnear, float tfar, const MarchSettings& settings, MarchScratch& scratch,
-               MarchHit& out, MarchStats& stats) {
+bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
+               const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
+               MarchScratch& scratch, MarchHit& out, MarchStats& stats) {
   std::vector<float>& events = scratch.events;
   events.clear();
   for (const BoxHit& h : hits) {
@@ -134,8 +193,14 @@ bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const 
   std::vector<uint32_t>& bracket = scratch.spans;
   active.clear();
   size_t next_enter = 0, next_exit = 0;
-  bool have_prev = false;  // a sample known to be outside, at t_prev
+  bool have_prev = false;   // a sample known to be outside, at t_prev
+  bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
   float t_prev = 0.0f, f_prev = 0.0f;
+  // f at an earlier point, over every span overlapping it (for a bracket's far end).
+  auto active_prev_or = [&](const std::vector<uint32_t>&, float tp) -> const std::vector<uint32_t>& {
+    spans_over(hits, tp, tp, bracket);
+    return bracket;
+  };
   bool in_segment = false;
   float grid_origin = 0.0f;
   const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
@@ -182,6 +247,7 @@ bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const 
         const float f = ray.value(t, active);
         if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
         have_prev = true;
+        prev_known = true;
         t_prev = t;
         f_prev = f;
         if (stats.steps > step_limit) return false;
@@ -189,36 +255,59 @@ bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const 
       continue;
     }
 
-    // Lipschitz: segment tracing over [a, b] with the spans active there.
+    // Lipschitz: segment tracing over [a, b] with the spans active there. Where
+    // the kernel bound already proves the point outside (G(0) < threshold), f is
+    // not evaluated: the kernel step is taken as it is.
     float t = a;
-    float f = ray.value(t, active);
     float window = b - a;
-    for (;;) {
-      if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
-      if (t >= b) break;
-      window = std::min(window, b - t);
+    while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
-      ray.at(t + window, pb);
-      const float lip = field.lipschitz(pa, pb, active.data(), active.size());
-      ++stats.lipschitz;
-      const float safe = lip > 0.0f ? -f / lip : b - t;
+      float bound0 = INFINITY;
+      const float shape =
+          capsules ? kernel_step(field, *capsules, active, pa, b - t, scratch.reach, bound0) : 0.0f;
       const float eps = settings.tolerance * std::max(t, 1e-3f);
-      float next;
-      if (safe >= window) {
-        next = t + window;
-        window *= 2.0f;
-      } else {
-        next = t + std::max(safe, eps);
-        window = std::max(2.0f * safe, 2.0f * eps);
+      const bool proved_outside = bound0 < field.threshold();
+      bool known = false;
+      float f = 0.0f;
+      if (!proved_outside) {
+        f = ray.value(t, active);
+        known = true;
+        if (f >= 0.0f) {
+          if (!have_prev) return hit_at(t);
+          if (!prev_known) f_prev = ray.value(t_prev, active_prev_or(active, t_prev));
+          return hit_between(t_prev, f_prev, t, f);
+        }
       }
-      next = std::min(next, b);
+      float next;
+      if (shape >= b - t) {
+        next = b;
+      } else if (proved_outside && shape > 8.0f * eps) {
+        next = t + shape;
+      } else {
+        if (!known) {
+          f = ray.value(t, active);
+          known = true;
+        }
+        window = std::min(window, b - t);
+        ray.at(t + window, pb);
+        const float lip = field.lipschitz(pa, pb, active.data(), active.size());
+        ++stats.lipschitz;
+        const float safe = lip > 0.0f ? -f / lip : b - t;
+        if (safe >= window) {
+          next = t + std::max(window, shape);
+          window *= 2.0f;
+        } else {
+          next = t + std::max(std::max(safe, shape), eps);
+          window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
+        }
+      }
       have_prev = true;
+      prev_known = known;
       t_prev = t;
       f_prev = f;
-      t = next;
+      t = std::min(next, b);
       ++stats.steps;
-      f = ray.value(t, active);
       if (stats.steps > step_limit) return false;
     }
   }

@@ -11,9 +11,16 @@
 // - Lipschitz (default): segment tracing. At t, with f(t) < 0 (outside), the
 //   field's Lipschitz bound L over the next window [t, t + s] gives a step
 //   |f(t)| / L that cannot cross the surface; windows grow by 2x while the whole
-//   window is safe. Once f >= 0 the bracket [outside, inside] is refined by the
-//   Illinois variant of regula falsi to `tolerance * t`, and the normal is the
-//   analytic gradient, N = -grad f / |grad f| (f grows inwards).
+//   window is safe. A second safe step comes from the kernel's shape (see
+//   kernel_step in marcher.cpp): each curve's contribution after moving s is at
+//   most w_max f_density(max(0, D_lo - s) / r_max), with D_lo a lower bound of
+//   its distance (span_capsules.hpp); the largest s keeping the sum of those
+//   bounds below the threshold is safe too. Near the edge of a kernel's support
+//   the kernel is flat (slope 0 at x = 1), where the Lipschitz bound (slope 2)
+//   is very pessimistic; the march takes the longer of the two safe steps. Once
+//   f >= 0 the bracket [outside, inside] is refined by the Illinois variant of
+//   regula falsi to `tolerance * t`, and the normal is the analytic gradient,
+//   N = -grad f / |grad f| (f grows inwards).
 #pragma once
 
 #include <cstdint>
@@ -21,6 +28,7 @@
 
 #include "procedurals/cpp/field.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
+#include "render/cpp/span_capsules.hpp"
 
 namespace celhair {
 
@@ -62,13 +70,15 @@ struct MarchScratch {
   std::vector<uint32_t> by_exit;
   std::vector<uint32_t> active;
   std::vector<uint32_t> spans;
+  std::vector<float> reach;  // kernel_step: per active span D_lo, r_max, w_max
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
 // boxes `hits` (sorted by t_enter). Returns true and fills `out` at the nearest
 // surface crossing.
-bool march_ray(const BlobbyField& field, const std::vector<BoxHit>& hits, const float origin[3],
-               const float dir[3], float tnear, float tfar, const MarchSettings& settings, MarchScratch& scratch,
-               MarchHit& out, MarchStats& stats);
+// `capsules` (one per span, may be null) enables the kernel-shape step.
+bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
+               const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
+               MarchScratch& scratch, MarchHit& out, MarchStats& stats);
 
 }  // namespace celhair

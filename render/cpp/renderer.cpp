@@ -136,10 +136,15 @@ class TileRenderer {
       layer->packets->query_packet(valid, rays, lanes_);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
-        clip_hits(layer->capsules, in_.camera.origin, dirs[i], lanes_[i]);
-        if (lanes_[i].empty()) continue;
+        // Paper mode marches the paper's boxes (section 6.3) as they are; the
+        // default clips them to the span capsules first.
+        if (in_.march.mode == MarchMode::Lipschitz) {
+          clip_hits(layer->capsules, in_.camera.origin, dirs[i], lanes_[i]);
+          if (lanes_[i].empty()) continue;
+        }
         MarchHit hit;
-        if (march_ray(*layer->field, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
+        const bool shaped = in_.march.mode == MarchMode::Lipschitz;
+        if (march_ray(*layer->field, shaped ? &layer->capsules : nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
                       scratch_, hit, stats) &&
             hit.t < tfar[i]) {
           Sample& smp = samples[i];

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "procedurals/cpp/field.hpp"
@@ -21,8 +22,33 @@ struct Capsule {
   float a[3];      // chord start
   float axis[3];   // unit chord direction (zero for a point span)
   float length;    // chord length
-  float radius;    // R
+  float radius;    // R = hull + r_max (grown a little)
+  float hull;      // h: the curve is within h of the chord
+  float r_max;     // the span's largest radius
+  float w_max;     // the span's largest |weight|
+  float lo[3], hi[3];  // control-point box (not grown)
+  uint32_t curve;
 };
+
+// A lower bound of the distance from p to the span's curve: the larger of the
+// distance to its control-point box and the distance to its chord less the hull.
+inline float span_distance_lower_bound(const Capsule& c, const float p[3]) {
+  float box2 = 0.0f, w[3], along = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float gap = std::max(std::max(c.lo[k] - p[k], 0.0f), p[k] - c.hi[k]);
+    box2 += gap * gap;
+    w[k] = p[k] - c.a[k];
+    along += w[k] * c.axis[k];
+  }
+  along = std::clamp(along, 0.0f, c.length);
+  float chord2 = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float q = w[k] - along * c.axis[k];
+    chord2 += q * q;
+  }
+  // Shrink a little against float rounding (a lower bound must never be too large).
+  return std::max(std::sqrt(box2), std::sqrt(chord2) - c.hull) * (1.0f - 1e-5f) - 1e-7f;
+}
 
 inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
   std::vector<Capsule> out(field.span_count());
@@ -57,6 +83,14 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
       cap.axis[k] = len > 0.0 ? static_cast<float>(u[k] / len) : 0.0f;
     }
     cap.length = static_cast<float>(len);
+    cap.hull = static_cast<float>(hull * (1.0 + 1e-5) + 1e-7);
+    cap.r_max = static_cast<float>(s.r_max * (1.0 + 1e-6));
+    cap.w_max = static_cast<float>(s.w_abs_max * (1.0 + 1e-6));
+    for (int k = 0; k < 3; ++k) {  // round outwards
+      cap.lo[k] = std::nextafter(static_cast<float>(s.lo[k]), -INFINITY);
+      cap.hi[k] = std::nextafter(static_cast<float>(s.hi[k]), INFINITY);
+    }
+    cap.curve = s.curve;
     // Grow a little so float rounding never makes the capsule too small.
     cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
   }
