@@ -107,15 +107,18 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHi
   out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
 }
 
-// The largest s <= s_max such that, moving s from p, the bound
-//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_lo - s) / r_max)
+// Kernel-shape safe step. For each active span i, reach holds (D_i, r_max_i,
+// w_max_i) with D_i a lower bound of the distance from p to the span's curve.
+// kernel_solve returns the largest s <= s_max such that
+//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D - s) / r_max)
 // stays below the threshold (per span instead of per curve for span primitives).
 // Every curve's contribution at a point within s of p is at most its term of G(s):
-// its distance there is at least D_lo - s, its radius at most r_max, its weight
-// at most w_max, and f_density decreases. Spans not active here do not reach any
-// point of the current sub-interval. Returns 0 when G(0) already reaches it.
-float kernel_step(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                  const float p[3], float s_max, std::vector<float>& reach, float& bound0) {
+// its distance there is at least D - s, its radius at most r_max, its weight at
+// most w_max, and f_density decreases. Spans not active here do not reach any
+// point of the current sub-interval. bound0 = G(0) (INFINITY and 0 returned when
+// G(0) reaches the threshold: p is not proved outside).
+void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
+                  std::vector<float>& reach) {
   const size_t n = active.size();
   reach.resize(3 * n);
   for (size_t i = 0; i < n; ++i) {
@@ -124,6 +127,25 @@ float kernel_step(const BlobbyField& field, const std::vector<Capsule>& caps, co
     reach[3 * i + 1] = c.r_max;
     reach[3 * i + 2] = c.w_max;
   }
+}
+
+// Raises each span's D to its curve's exact distance where the field found one
+// (a reaching curve's closest point over all its spans, Curve primitives).
+void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
+                  const std::vector<Contribution>& found, std::vector<float>& reach) {
+  if (field.options().primitive != Primitive::Curve) return;
+  for (const Contribution& c : found) {
+    const uint32_t curve = field.span_curve(c.span);
+    const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
+    for (size_t i = 0; i < active.size(); ++i) {
+      if (caps[active[i]].curve == curve) reach[3 * i] = std::max(reach[3 * i], d);
+    }
+  }
+}
+
+float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
+                   const std::vector<float>& reach, float s_max, float& bound0) {
+  const size_t n = active.size();
   const bool per_curve = field.options().primitive == Primitive::Curve;
   const double limit = field.threshold() * (1.0 - 1e-5);
   auto bound = [&](float s) {
@@ -148,12 +170,12 @@ float kernel_step(const BlobbyField& field, const std::vector<Capsule>& caps, co
   };
   bound0 = static_cast<float>(bound(0.0f));
   if (!(bound0 < limit)) {
-    bound0 = INFINITY;  // not proved outside
+    bound0 = INFINITY;
     return 0.0f;
   }
   if (bound(s_max) < limit) return s_max;
   float lo = 0.0f, hi = s_max;
-  for (int i = 0; i < 20; ++i) {
+  for (int i = 0; i < 14; ++i) {
     const float mid = 0.5f * (lo + hi);
     if (bound(mid) < limit) {
       lo = mid;
@@ -196,11 +218,6 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
   bool have_prev = false;   // a sample known to be outside, at t_prev
   bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
   float t_prev = 0.0f, f_prev = 0.0f;
-  // f at an earlier point, over every span overlapping it (for a bracket's far end).
-  auto active_prev_or = [&](const std::vector<uint32_t>&, float tp) -> const std::vector<uint32_t>& {
-    spans_over(hits, tp, tp, bracket);
-    return bracket;
-  };
   bool in_segment = false;
   float grid_origin = 0.0f;
   const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
@@ -256,39 +273,53 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     }
 
     // Lipschitz: segment tracing over [a, b] with the spans active there. Where
-    // the kernel bound already proves the point outside (G(0) < threshold), f is
-    // not evaluated: the kernel step is taken as it is.
+    // the kernel bound proves the point outside (G(0) < threshold) and gives a
+    // useful step, f is not evaluated; otherwise f is, the bound is tightened with
+    // the exact distances of the curves found reaching, and the longer of the
+    // kernel and Lipschitz steps is taken.
     float t = a;
     float window = b - a;
     while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
-      float bound0 = INFINITY;
-      const float shape =
-          capsules ? kernel_step(field, *capsules, active, pa, b - t, scratch.reach, bound0) : 0.0f;
       const float eps = settings.tolerance * std::max(t, 1e-3f);
+      float bound0 = INFINITY, shape = 0.0f;
+      if (capsules) {
+        kernel_reach(*capsules, active, pa, scratch.reach);
+        shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
+      }
       const bool proved_outside = bound0 < field.threshold();
       bool known = false;
       float f = 0.0f;
-      if (!proved_outside) {
-        f = ray.value(t, active);
+      if (!proved_outside || shape <= 8.0f * eps) {
+        const double q[3] = {pa[0], pa[1], pa[2]};
+        field.contributions(q, active.data(), active.size(), scratch.found);
+        ++stats.evaluations;
+        stats.span_visits += active.size();
+        double sum = -static_cast<double>(field.threshold());
+        for (const Contribution& c : scratch.found) sum += c.value;
+        f = static_cast<float>(sum);
         known = true;
         if (f >= 0.0f) {
           if (!have_prev) return hit_at(t);
-          if (!prev_known) f_prev = ray.value(t_prev, active_prev_or(active, t_prev));
+          if (!prev_known) {
+            spans_over(hits, t_prev, t_prev, bracket);
+            f_prev = ray.value(t_prev, bracket);
+          }
           return hit_between(t_prev, f_prev, t, f);
+        }
+        if (capsules && shape < b - t) {
+          kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
+          float ignored;
+          shape = std::max(shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, ignored));
         }
       }
       float next;
       if (shape >= b - t) {
         next = b;
-      } else if (proved_outside && shape > 8.0f * eps) {
+      } else if (shape > 8.0f * eps) {
         next = t + shape;
       } else {
-        if (!known) {
-          f = ray.value(t, active);
-          known = true;
-        }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
         const float lip = field.lipschitz(pa, pb, active.data(), active.size());

@@ -70,7 +70,8 @@ struct MarchScratch {
   std::vector<uint32_t> by_exit;
   std::vector<uint32_t> active;
   std::vector<uint32_t> spans;
-  std::vector<float> reach;  // kernel_step: per active span D_lo, r_max, w_max
+  std::vector<float> reach;  // kernel step: per active span D, r_max, w_max
+  std::vector<Contribution> found;
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
