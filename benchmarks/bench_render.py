@@ -74,9 +74,8 @@ def _native_surfaces(scene, layers):
     from celhair._core import render as core
 
     surfaces = core.SurfaceScene()
-    s = scene.surfaces
-    if len(s.triangles):
-        surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids)
+    for s in scene.surfaces:
+        surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids, s.normals)
     for field, layer in zip(scene.hair, layers, strict=True):
         control, segments, curve = layer.round_bezier()
         surfaces.add_round_bezier(control, segments, field.curve_material[curve].astype(np.int32),

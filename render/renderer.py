@@ -96,11 +96,11 @@ def build_layers(scene: RenderScene, mode: str):
 def build_surfaces(scene: RenderScene):
     from celhair._core import render as core
 
-    if not len(scene.surfaces.triangles):
+    if not scene.surfaces:
         return None
     surfaces = core.SurfaceScene()
-    s = scene.surfaces
-    surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids)
+    for s in scene.surfaces:
+        surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids, s.normals)
     surfaces.commit()
     return surfaces
 

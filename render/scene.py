@@ -16,7 +16,9 @@ blobby fields, the meshes and other gprims as triangles, and the materials.
   one threshold per hair model); others become separate fields composited by
   depth. Radii scale with the prim's transform (cube root of its determinant).
 - Meshes: ``UsdGeom.Mesh`` (polygons fanned into triangles), ``Sphere`` and
-  ``Cube`` (tessellated), visible and of purpose default or render.
+  ``Cube`` (tessellated), visible and of purpose default or render. Spheres and
+  subdivision meshes shade with interpolated vertex normals, meshes with
+  ``subdivisionScheme = "none"`` and cubes with flat facets.
 - Ids: hair curves get ids 1.. in prim order, then each surface prim one id.
 """
 
@@ -52,11 +54,16 @@ class HairField:
 
 
 @dataclasses.dataclass
-class Surfaces:
+class SurfacePiece:
+    """One gprim as world-space triangles; ``normals`` (V, 3) are smooth vertex
+    normals (spheres, subdivision meshes), None for flat facets."""
+
+    prim: str
     vertices: np.ndarray  # (V, 3) float32
     triangles: np.ndarray  # (T, 3) uint32
     material: np.ndarray  # (T,) int32
     ids: np.ndarray  # (T,) uint32
+    normals: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -72,7 +79,7 @@ class RenderScene:
     head_path: str
     materials: list[ToonMaterial]
     hair: list[HairField]
-    surfaces: Surfaces
+    surfaces: list[SurfacePiece]
     ids: list[tuple[int, int, str]]  # (first id, count, prim path)
 
     @property
@@ -221,6 +228,17 @@ def _transform(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return points @ matrix[:3, :3] + matrix[3, :3]
 
 
+def _vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals of a triangle mesh (world space)."""
+    v = vertices[triangles]
+    face = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, triangles[:, k], face)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
+
+
 def read_scene(
     stage: Usd.Stage,
     time: float,
@@ -293,13 +311,15 @@ def read_scene(
         ))
 
     cache = UsdGeom.XformCache(tc)
-    verts, tris, tri_material, tri_ids = [], [], [], []
-    offset = 0
+    surfaces: list[SurfacePiece] = []
     for prim in stage.Traverse():
+        smooth = False
         if prim.IsA(UsdGeom.Mesh):
             v, t = _mesh_triangles(UsdGeom.Mesh(prim), tc, file)
+            smooth = UsdGeom.Mesh(prim).GetSubdivisionSchemeAttr().Get() != UsdGeom.Tokens.none
         elif prim.IsA(UsdGeom.Sphere):
             v, t = _sphere(float(UsdGeom.Sphere(prim).GetRadiusAttr().Get(tc)))
+            smooth = True
         elif prim.IsA(UsdGeom.Cube):
             v, t = _cube(float(UsdGeom.Cube(prim).GetSizeAttr().Get(tc)))
         else:
@@ -313,19 +333,18 @@ def read_scene(
             m = material_index(ToonMaterial.from_display_color(display_color(prim, tc), str(prim.GetPath())),
                                str(prim.GetPath()))
         matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
-        verts.append(_transform(v, matrix))
-        tris.append(np.asarray(t) + offset)
-        offset += len(v)
-        tri_material.append(np.full(len(t), m))
-        tri_ids.append(np.full(len(t), next_id))
+        world = _transform(np.asarray(v, dtype=np.float64), matrix)
+        t = np.asarray(t, dtype=np.int64)
+        surfaces.append(SurfacePiece(
+            prim=str(prim.GetPath()),
+            vertices=np.ascontiguousarray(world, dtype=np.float32),
+            triangles=np.ascontiguousarray(t, dtype=np.uint32),
+            material=np.full(len(t), m, dtype=np.int32),
+            ids=np.full(len(t), next_id, dtype=np.uint32),
+            normals=np.ascontiguousarray(_vertex_normals(world, t), dtype=np.float32) if smooth else None,
+        ))
         ids.append((next_id, 1, str(prim.GetPath())))
         next_id += 1
-    surfaces = Surfaces(
-        vertices=np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((0, 3)), dtype=np.float32),
-        triangles=np.ascontiguousarray(np.concatenate(tris) if tris else np.zeros((0, 3)), dtype=np.uint32),
-        material=np.concatenate(tri_material).astype(np.int32) if tri_material else np.zeros(0, np.int32),
-        ids=np.concatenate(tri_ids).astype(np.uint32) if tri_ids else np.zeros(0, np.uint32),
-    )
     if not materials:
         materials.append(ToonMaterial())
     head, head_path = _head_frame(stage, [sk.path for sk in skeletons], tc)

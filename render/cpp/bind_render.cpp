@@ -2,10 +2,12 @@
 // packet box scene), surface scenes (triangles, round curves) and render().
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -212,14 +214,16 @@ void bind_render(nb::module_& m) {
       .def(
           "add_triangles",
           [](SurfaceScene& s, In<float, -1, 3> vertices, In<uint32_t, -1, 3> triangles, In<int32_t, -1> material,
-             In<uint32_t, -1> ids) {
+             In<uint32_t, -1> ids, std::optional<In<float, -1, 3>> normals) {
             if (material.shape(0) != triangles.shape(0) || ids.shape(0) != triangles.shape(0)) {
               throw nb::value_error("one material and id per triangle");
             }
+            if (normals && normals->shape(0) != vertices.shape(0)) throw nb::value_error("one normal per vertex");
             s.add_triangles(vertices.data(), vertices.shape(0), triangles.data(), triangles.shape(0),
-                            material.data(), ids.data());
+                            material.data(), ids.data(), normals ? normals->data() : nullptr);
           },
-          nb::arg("vertices"), nb::arg("triangles"), nb::arg("material"), nb::arg("ids"))
+          nb::arg("vertices"), nb::arg("triangles"), nb::arg("material"), nb::arg("ids"),
+          nb::arg("normals").none() = nb::none())
       .def(
           "add_round_bezier",
           [](SurfaceScene& s, In<float, -1, 4> control, In<uint32_t, -1> segments, In<int32_t, -1> material,

@@ -116,6 +116,13 @@ class TileRenderer {
         smp.normal[0] = rays.hit.Ng_x[i];
         smp.normal[1] = rays.hit.Ng_y[i];
         smp.normal[2] = rays.hit.Ng_z[i];
+        float shading[3];
+        if (in_.surfaces->shading_normal(rays.hit.geomID[i], rays.hit.primID[i], rays.hit.u[i], rays.hit.v[i],
+                                         shading)) {
+          // Interpolated normals face the same side as the facet.
+          const float side = shading[0] * smp.normal[0] + shading[1] * smp.normal[1] + shading[2] * smp.normal[2];
+          for (int k = 0; k < 3; ++k) smp.normal[k] = side < 0.0f ? -shading[k] : shading[k];
+        }
         normalise(smp.normal);
         const float* d = dirs[i];
         if (smp.normal[0] * d[0] + smp.normal[1] * d[1] + smp.normal[2] * d[2] > 0.0f) {

@@ -26,7 +26,7 @@ size_t SurfaceScene::primitive_count() const {
 // ---- geometry: triangles -----------------------------------------------------------
 
 void SurfaceScene::add_triangles(const float* vertices, size_t nv, const uint32_t* triangles, size_t nt,
-                                 const int* material, const uint32_t* ids) {
+                                 const int* material, const uint32_t* ids, const float* normals) {
   if (committed_) throw std::logic_error("SurfaceScene is already committed");
   if (nt == 0) return;
   for (size_t i = 0; i < 3 * nt; ++i) {
@@ -43,7 +43,12 @@ void SurfaceScene::add_triangles(const float* vertices, size_t nv, const uint32_
   const unsigned id = rtcAttachGeometry(scene_, geom);
   rtcReleaseGeometry(geom);
   if (id != geometries_.size()) throw std::logic_error("unexpected Embree geometry id");
-  geometries_.push_back({std::vector<int>(material, material + nt), std::vector<uint32_t>(ids, ids + nt)});
+  Geometry g{std::vector<int>(material, material + nt), std::vector<uint32_t>(ids, ids + nt), {}, {}};
+  if (normals) {
+    g.normals.assign(normals, normals + 3 * nv);
+    g.triangles.assign(triangles, triangles + 3 * nt);
+  }
+  geometries_.push_back(std::move(g));
 }
 
 // ---- geometry: round Bezier curves -------------------------------------------------
@@ -66,7 +71,7 @@ void SurfaceScene::add_round_bezier(const float* control, size_t nc, const uint3
   const unsigned id = rtcAttachGeometry(scene_, geom);
   rtcReleaseGeometry(geom);
   if (id != geometries_.size()) throw std::logic_error("unexpected Embree geometry id");
-  geometries_.push_back({std::vector<int>(material, material + ns), std::vector<uint32_t>(ids, ids + ns)});
+  geometries_.push_back({std::vector<int>(material, material + ns), std::vector<uint32_t>(ids, ids + ns), {}, {}});
 }
 
 void SurfaceScene::commit() {

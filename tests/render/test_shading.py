@@ -66,3 +66,16 @@ def test_eqs_18_to_26_recomputed_from_normals(examples_dir, time):
     hair = covered & (frame.ids <= scene.hair_curve_count)
     lit = frame.intensity[hair][:, 1] > table[frame.material[hair], 1]
     assert 0.02 < lit.mean() < 0.98
+
+
+def test_head_sphere_shades_with_smooth_normals(examples_dir):
+    stage = open_stage(examples_dir / "side-tail" / "shot.usda")
+    scene = read_scene(stage, 1.0, file="side-tail", resolution=(240, 135))
+    frame = render_frame(scene, RenderOptions(outlines=False))
+    skull_id = next(first for first, _, prim in scene.ids if prim.endswith("/Skull"))
+    on = frame.ids == skull_id
+    assert on.sum() > 500
+    centre = np.array(sway(1.0)[0])
+    radial = frame.position[on] - centre
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    np.testing.assert_allclose(frame.normal[on], radial, atol=5e-3)
