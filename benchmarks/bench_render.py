@@ -95,14 +95,21 @@ def _measure(scene, mode: str, repeat: int) -> dict:
         surfaces, hair = build_surfaces(scene), layers
     build = time.perf_counter() - start
     options = RenderOptions(mode="lipschitz" if mode == "native" else mode, outlines=False)
-    frames = []
-    seconds = best_of(lambda: frames.append(render_frame(scene, options, layers=hair, surfaces=surfaces)), repeat)
+    frames, cpu = [], []
+
+    def once():
+        c0 = time.process_time()
+        frames.append(render_frame(scene, options, layers=hair, surfaces=surfaces))
+        cpu.append(time.process_time() - c0)
+
+    seconds = best_of(once, repeat)
     frame = frames[-1]
     st = frame.stats
     rays = max(st["rays"], 1)
     hair_pixels = int(((frame.ids > 0) & (frame.ids <= scene.hair_curve_count)).sum())
     return {
         "seconds": seconds,
+        "cpu_seconds": min(cpu),  # all threads; steadier than wall time on a shared machine
         "build_seconds": build,
         "pixels": st["pixels"],
         "hair_pixels": hair_pixels,
@@ -138,6 +145,8 @@ def _groom(shot: Path, name: str) -> dict:
     out["paper_seconds_per_1080p_frame_extrapolated"] = paper_seconds
     out["ratios"] = {
         "lipschitz_vs_paper_same_resolution": ratio(paper_small["seconds"], lip_small["seconds"]),
+        "lipschitz_vs_paper_same_resolution_cpu": ratio(paper_small["cpu_seconds"], lip_small["cpu_seconds"]),
+        "lipschitz_vs_native_round_bezier_cpu": ratio(native["cpu_seconds"], lip["cpu_seconds"]),
         "lipschitz_vs_paper_marched_rays_per_second": lip["marched_rays_per_second"]
         / paper_small["marched_rays_per_second"],
         "lipschitz_vs_native_round_bezier": ratio(native["seconds"], lip["seconds"]),

@@ -85,7 +85,8 @@ PacketBoxScene::~PacketBoxScene() {
   if (scene_) rtcReleaseScene(scene_);
 }
 
-void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16]) const {
+void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
+                                  bool sorted) const {
   for (int i = 0; i < 16; ++i) lanes[i].clear();
   if (!scene_) return;
   PacketContext ctx;
@@ -94,6 +95,7 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
   rtcIntersect16(valid, scene_, &ctx.context, &rays);
+  if (!sorted) return;
   for (int i = 0; i < 16; ++i) {
     std::sort(lanes[i].begin(), lanes[i].end(), [](const BoxHit& a, const BoxHit& b) {
       return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);

@@ -24,8 +24,8 @@ class PacketBoxScene {
 
   // For each valid lane (valid[i] == -1) of `rays` (ray.id must be the lane index),
   // fills lanes[i] with every box it crosses within [tnear, tfar], sorted by
-  // (t_enter, id). Invalid lanes are left empty.
-  void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16]) const;
+  // (t_enter, id) when `sorted` (else in traversal order). Invalid lanes are left empty.
+  void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16], bool sorted = true) const;
 
  private:
   const SpanBoxScene& boxes_;

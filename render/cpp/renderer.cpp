@@ -140,7 +140,8 @@ class TileRenderer {
         rays.ray.tfar[i] = tfar[i];
         rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       }
-      layer->packets->query_packet(valid, rays, lanes_);
+      // clip_hits sorts what it keeps, so lipschitz mode takes the hits unsorted.
+      layer->packets->query_packet(valid, rays, lanes_, in_.march.mode == MarchMode::Paper);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
         // Paper mode marches the paper's boxes (section 6.3) as they are; the
