@@ -35,7 +35,7 @@ MODES = ("lipschitz", "paper")
 PAPER_STEP = 0.02
 BISECTION_STEPS = 20
 NORMAL_DELTA = 1e-3
-TOLERANCE_PX = 0.05
+TOLERANCE_PX = 0.4
 
 
 @dataclasses.dataclass(frozen=True)

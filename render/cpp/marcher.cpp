@@ -282,7 +282,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
-      const float eps = settings.tolerance * std::max(t, 1e-3f);
+      // The smallest step: a fraction of the hit tolerance, so a forced step can only
+      // skip a sliver thinner than that.
+      const float eps = 0.125f * settings.tolerance * std::max(t, 1e-3f);
       float bound0 = INFINITY, shape = 0.0f;
       if (capsules) {
         kernel_reach(*capsules, active, pa, scratch.reach);

@@ -39,7 +39,8 @@ struct MarchSettings {
   float paper_step = 1e-3f;     // world units, paper mode's fixed step
   int bisection_steps = 20;     // paper mode
   float normal_delta = 1e-5f;   // world units, forward differences (paper mode)
-  float tolerance = 1e-5f;      // hit accuracy per unit of ray distance (lipschitz)
+  float tolerance = 1e-5f;      // hit accuracy per unit of ray distance (lipschitz); the
+                                // smallest step taken is 1/8 of it
   int max_steps = 1 << 20;      // per ray, a guard against pathological input
 };
 
