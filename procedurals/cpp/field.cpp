@@ -26,8 +26,94 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
     }
   }
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
+  build_cell_grid();
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
+}
+
+void BlobbyField::build_cell_grid() {
+  const size_t m = spans_.size();
+  if (m == 0) return;
+  double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, mean_size = 0.0;
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], double(b.lo[k]));
+      hi[k] = std::max(hi[k], double(b.hi[k]));
+      mean_size += (b.hi[k] - b.lo[k]) / (3.0 * m);
+    }
+  }
+  // Cells about a quarter of a box across, at most 128 a side.
+  double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
+  double cell = std::max(0.25 * mean_size, extent / 128.0);
+  if (!(cell > 0.0)) cell = 1.0;
+  for (int k = 0; k < 3; ++k) {
+    grid_lo_[k] = static_cast<float>(lo[k]);
+    grid_n_[k] = std::max(1, static_cast<int>(std::ceil((hi[k] - lo[k]) / cell)) + 1);
+  }
+  grid_inv_cell_ = static_cast<float>(1.0 / cell);
+  const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
+  std::vector<std::vector<uint32_t>> lists(cells);
+  parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
+    for (size_t c = begin; c < end; ++c) {
+      const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
+                          int(c % grid_n_[2])};
+      float clo[3], chi[3];
+      for (int k = 0; k < 3; ++k) {
+        // Grown a little so a point rounding into this cell still finds its boxes.
+        clo[k] = static_cast<float>(lo[k] + cell * idx[k] - 1e-3 * cell);
+        chi[k] = static_cast<float>(lo[k] + cell * (idx[k] + 1) + 1e-3 * cell);
+      }
+      boxes_->query_box(clo, chi, lists[c]);
+      // Keep only spans whose tube can reach the cell: the others contribute 0 in it.
+      double centre[3], half2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        centre[k] = 0.5 * (double(clo[k]) + double(chi[k]));
+        half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
+      }
+      const double half = std::sqrt(half2) * (1.0 + 1e-6);
+      auto& list = lists[c];
+      list.erase(std::remove_if(list.begin(), list.end(),
+                                [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
+                 list.end());
+    }
+  });
+  cell_start_.assign(cells + 1, 0);
+  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
+  cell_ids_.resize(cell_start_[cells]);
+  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  // The boxes with the scene's padding, packed for the containment tests.
+  padded_boxes_.resize(6 * m);
+  for (size_t i = 0; i < m; ++i) {
+    const Box& b = boxes_->box(i);
+    for (int k = 0; k < 3; ++k) {
+      padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.lo[k]));
+      padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.hi[k]));
+    }
+  }
+}
+
+void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
+  out.clear();
+  if (cell_start_.empty()) return;
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;
+    if (!(u >= 0.0f) || u >= float(grid_n_[k])) {
+      // Outside the grid (or NaN): only the padding can still reach a box.
+      boxes_->query_point(p, out);
+      return;
+    }
+    idx[k] = std::min(static_cast<int>(u), grid_n_[k] - 1);
+  }
+  const size_t c = (size_t(idx[0]) * grid_n_[1] + idx[1]) * grid_n_[2] + idx[2];
+  const float* boxes = padded_boxes_.data();
+  for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i) {
+    const uint32_t e = cell_ids_[i];
+    const float* b = boxes + 6 * e;
+    if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[3]) & (p[1] <= b[4]) & (p[2] <= b[5]))
+      out.push_back(e);
+  }
 }
 
 ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
@@ -255,130 +341,9 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
 }
 
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
-  boxes_->query_point(p, scratch);
+  candidates(p, scratch);
   if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
   return value(p, scratch.data(), scratch.size());
-}
-
-size_t BlobbyField::sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
-                                float* out) const {
-  const int nx = shape[0], ny = shape[1], nz = shape[2];
-  if (nx < 1 || ny < 1 || nz < 1 || block < 1 || !(spacing > 0.0)) throw std::invalid_argument("bad grid");
-  const size_t total = size_t(nx) * ny * nz;
-  std::fill(out, out + total, -threshold_);
-  // Blocks of `block` cells per axis: block b spans lattice points [b B, b B + B].
-  const int bx = std::max(1, (nx - 1 + block - 1) / block), by = std::max(1, (ny - 1 + block - 1) / block),
-            bz = std::max(1, (nz - 1 + block - 1) / block);
-  const size_t n_blocks = size_t(bx) * by * bz;
-  enum : uint8_t { kEmpty, kFill, kExact };
-  std::vector<uint8_t> state(n_blocks, kEmpty);
-  std::vector<float> fill(n_blocks, 0.0f);
-  auto block_range = [&](size_t id, int lo[3], int hi[3]) {
-    const int b[3] = {int(id / (size_t(by) * bz)), int((id / bz) % by), int(id % bz)};
-    const int n[3] = {nx, ny, nz};
-    for (int k = 0; k < 3; ++k) {
-      lo[k] = b[k] * block;
-      hi[k] = std::min(lo[k] + block, n[k] - 1);
-    }
-  };
-  auto index = [&](int i, int j, int k) { return (size_t(i) * ny + j) * nz + k; };
-  // 1. Classify every block.
-  parallel_for(n_blocks, threads, 16, [&](size_t begin, size_t end) {
-    std::vector<uint32_t> ids;
-    for (size_t id = begin; id < end; ++id) {
-      int lo[3], hi[3];
-      block_range(id, lo, hi);
-      float flo[3], fhi[3], c[3];
-      double half2 = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
-        fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
-        c[k] = 0.5f * (flo[k] + fhi[k]);
-        half2 += 0.25 * double(fhi[k] - flo[k]) * double(fhi[k] - flo[k]);
-      }
-      boxes_->query_box(flo, fhi, ids);
-      if (ids.empty()) continue;
-      const float fc = value(c, ids.data(), ids.size());
-      const float l = lipschitz_box(flo, fhi, ids.data(), ids.size());
-      if (std::fabs(fc) > l * std::sqrt(half2) * (1.0 + 1e-5) + 1e-6) {
-        state[id] = kFill;
-        fill[id] = fc;
-      } else {
-        state[id] = kExact;
-      }
-    }
-  });
-  // 2. Fill blocks with their centre value: each lattice point written once, by the
-  // block that owns it (half-open ranges; the last block also owns the far face).
-  parallel_for(n_blocks, threads, 16, [&](size_t begin, size_t end) {
-    for (size_t id = begin; id < end; ++id) {
-      if (state[id] != kFill) continue;
-      int lo[3], hi[3];
-      block_range(id, lo, hi);
-      const int n[3] = {nx, ny, nz};
-      int top[3];
-      for (int k = 0; k < 3; ++k) top[k] = hi[k] == n[k] - 1 ? hi[k] : hi[k] - 1;
-      for (int i = lo[0]; i <= top[0]; ++i)
-        for (int j = lo[1]; j <= top[1]; ++j)
-          for (int k = lo[2]; k <= top[2]; ++k) out[index(i, j, k)] = fill[id];
-    }
-  });
-  // 3. Exact values on every lattice point of an exact block, each written by the
-  // first exact block (in id order) that holds it.
-  auto first_exact_owner = [&](int i, int j, int k) -> size_t {
-    const int p[3] = {i, j, k};
-    const int nb[3] = {bx, by, bz};
-    int cand[3][2], nc[3];
-    for (int a = 0; a < 3; ++a) {
-      nc[a] = 0;
-      const int b = p[a] / block;
-      if (p[a] % block == 0 && b > 0) cand[a][nc[a]++] = b - 1;
-      if (b < nb[a]) cand[a][nc[a]++] = b;
-      if (nc[a] == 0) cand[a][nc[a]++] = nb[a] - 1;
-    }
-    for (int x = 0; x < nc[0]; ++x)
-      for (int y = 0; y < nc[1]; ++y)
-        for (int z = 0; z < nc[2]; ++z) {
-          const size_t id = (size_t(cand[0][x]) * by + cand[1][y]) * bz + cand[2][z];
-          if (state[id] == kExact) return id;
-        }
-    return n_blocks;
-  };
-  std::atomic<size_t> evaluations{0};
-  parallel_for(n_blocks, threads, 4, [&](size_t begin, size_t end) {
-    std::vector<uint32_t> block_ids, ids;
-    size_t count = 0;
-    for (size_t id = begin; id < end; ++id) {
-      if (state[id] != kExact) continue;
-      int lo[3], hi[3];
-      block_range(id, lo, hi);
-      float flo[3], fhi[3];
-      for (int k = 0; k < 3; ++k) {
-        flo[k] = static_cast<float>(origin[k] + spacing * lo[k]);
-        fhi[k] = static_cast<float>(origin[k] + spacing * hi[k]);
-      }
-      boxes_->query_box(flo, fhi, block_ids);
-      for (int i = lo[0]; i <= hi[0]; ++i)
-        for (int j = lo[1]; j <= hi[1]; ++j)
-          for (int k = lo[2]; k <= hi[2]; ++k) {
-            const bool boundary = i == lo[0] || j == lo[1] || k == lo[2];
-            if (boundary && first_exact_owner(i, j, k) != id) continue;
-            const float p[3] = {static_cast<float>(origin[0] + spacing * i), static_cast<float>(origin[1] + spacing * j),
-                                static_cast<float>(origin[2] + spacing * k)};
-            ids.clear();
-            for (uint32_t e : block_ids) {
-              const Box& b = boxes_->box(e);
-              if (p[0] >= b.lo[0] && p[0] <= b.hi[0] && p[1] >= b.lo[1] && p[1] <= b.hi[1] && p[2] >= b.lo[2] &&
-                  p[2] <= b.hi[2])
-                ids.push_back(e);
-            }
-            out[index(i, j, k)] = value(p, ids.data(), ids.size());
-            ++count;
-          }
-    }
-    evaluations += count;
-  });
-  return evaluations.load();
 }
 
 }  // namespace celhair

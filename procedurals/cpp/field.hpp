@@ -69,7 +69,11 @@ class BlobbyField {
   float value(const float p[3], const uint32_t* spans, size_t n_spans) const;
   float value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const;
   // Upper bound L on |f(x) - f(y)| / |x - y| for x, y on segment [a, b], from the
-  // candidate spans (those whose boxes the segment meets).
+  // candidate spans (those whose boxes the segment meets). Holds for the exact
+  // distance (the paper's iteration may jump between local minima) on spans that
+  // curl less tightly than their radius (else the grad t* factor is a heuristic,
+  // see spline.cpp), and in Curve mode away from closest-point jumps between far
+  // parts of one curve whose r or w differ (f itself is discontinuous there).
   float lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const;
   // Curve with the largest kernel contribution at p, UINT32_MAX where none reaches.
   uint32_t dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const;
@@ -89,13 +93,27 @@ class BlobbyField {
   float lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const;
   // f on the lattice origin + spacing * (i, j, k), i < shape[0], ..., written to
   // out[(i * shape[1] + j) * shape[2] + k], for marching cubes. Cells are grouped in
-  // blocks of `block`^3; a block whose centre value |f(c)| exceeds L * half its
-  // diagonal holds no surface and is filled with f(c) (right sign, not exact);
+  // blocks of `block`^3; a block whose value bounds (value_bounds over the ball
+  // around it) exclude 0 holds no surface and is filled with a bound (right sign,
+  // not exact);
   // every lattice point of a block that may hold surface is exact, as are blocks
   // outside every span box (f = -threshold). So each marching cube either has
   // exact corners or no sign change. Returns the number of exact evaluations.
   size_t sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
                      float* out) const;
+  // Bounds [lo, hi] of f over the ball of radius h around c, from the candidate
+  // spans (those whose boxes overlap it): distance is 1-Lipschitz, so each
+  // primitive's distance lies within h of its exact distance at c, and its radius
+  // and weight within the bounds of the spans that can be that close. With the
+  // paper's distance (never below the exact one, but unbounded above) only the
+  // upper bound is tight; lo then counts no positive kernel.
+  void value_bounds(const float c[3], double h, const uint32_t* spans, size_t n_spans, double& lo,
+                    double& hi) const;
+  // The spans whose boxes contain p (as boxes().query_point, padding included) and
+  // whose tube may reach p's grid cell, ascending: a uniform grid of cells whose
+  // span lists were gathered by Embree box queries when the field was built, less
+  // the spans provably farther than their radius from the cell (they contribute 0).
+  void candidates(const float p[3], std::vector<uint32_t>& out) const;
   // Convenience: f and grad f at p with candidates from boxes().query_point
   // (scratch must be per thread). grad may be null.
   float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;
@@ -115,6 +133,13 @@ class BlobbyField {
   float threshold_ = 0.5f;
   FieldOptions options_;
   std::unique_ptr<SpanBoxScene> boxes_;
+  // Cell grid over the span boxes: cell (i, j, k) lists cell_ids_[cell_start_[c] .. cell_start_[c + 1]).
+  float grid_lo_[3] = {0, 0, 0};
+  float grid_inv_cell_ = 0.0f;
+  int grid_n_[3] = {0, 0, 0};
+  std::vector<uint32_t> cell_start_, cell_ids_;
+  std::vector<float> padded_boxes_;  // 6 per span
+  void build_cell_grid();
 };
 
 }  // namespace celhair

@@ -76,10 +76,21 @@ void span_bounds(Span& s) {
     s.lo[k] = std::min(std::min(s.bez[k][0], s.bez[k][1]), std::min(s.bez[k][2], s.bez[k][3]));
     s.hi[k] = std::max(std::max(s.bez[k][0], s.bez[k][1]), std::max(s.bez[k][2], s.bez[k][3]));
   }
+  for (int i = 0; i < 6; ++i) s.dots[i] = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double a = s.coef[k][0], b = s.coef[k][1], c = s.coef[k][2];
+    s.dots[0] += a * a;
+    s.dots[1] += a * b;
+    s.dots[2] += a * c;
+    s.dots[3] += b * b;
+    s.dots[4] += b * c;
+    s.dots[5] += c * c;
+  }
   // The span lies in the hull of its control points, so within hull_offset of the
   // chord v0 v3 (distance to a segment is convex; v0 and v3 are on it).
   s.chord_len2 = 0.0;
   for (int k = 0; k < 3; ++k) {
+    s.v0[k] = s.bez[k][0];
     s.chord_dir[k] = s.bez[k][3] - s.bez[k][0];
     s.chord_len2 += s.chord_dir[k] * s.chord_dir[k];
   }
@@ -99,6 +110,8 @@ void span_bounds(Span& s) {
   s.r_slope_max = 0.0;
   s.w_slope_max = 0.0;
   for (int i = 0; i < 4; ++i) s.w_abs_max = std::max(s.w_abs_max, std::fabs(wb[i]));
+  s.w_lo = std::min(std::min(wb[0], wb[1]), std::min(wb[2], wb[3]));
+  s.w_hi = std::max(std::max(wb[0], wb[1]), std::max(wb[2], wb[3]));
   for (int i = 0; i < 3; ++i) {
     s.r_slope_max = std::max(s.r_slope_max, 3.0 * std::fabs(rb[i + 1] - rb[i]));
     s.w_slope_max = std::max(s.w_slope_max, 3.0 * std::fabs(wb[i + 1] - wb[i]));
