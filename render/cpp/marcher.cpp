@@ -173,14 +173,27 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
     bound0 = INFINITY;
     return 0.0f;
   }
-  if (bound(s_max) < limit) return s_max;
+  double g_hi = bound(s_max);
+  if (g_hi < limit) return s_max;
+  // G is nondecreasing: keep a bracket [lo, hi] with G(lo) < limit <= G(hi) and
+  // narrow it by the Illinois variant of regula falsi; lo is always safe.
   float lo = 0.0f, hi = s_max;
-  for (int i = 0; i < 14; ++i) {
-    const float mid = 0.5f * (lo + hi);
-    if (bound(mid) < limit) {
+  double g_lo = bound0;
+  int side = 0;
+  for (int i = 0; i < 8 && hi - lo > 1e-3f * hi; ++i) {
+    float mid = static_cast<float>(lo + (limit - g_lo) * (hi - lo) / (g_hi - g_lo));
+    if (!(mid > lo && mid < hi)) mid = 0.5f * (lo + hi);
+    const double g = bound(mid);
+    if (g < limit) {
       lo = mid;
+      g_lo = g;
+      if (side == -1) g_hi = limit + 0.5 * (g_hi - limit);
+      side = -1;
     } else {
       hi = mid;
+      g_hi = g;
+      if (side == 1) g_lo = limit - 0.5 * (limit - g_lo);
+      side = 1;
     }
   }
   return lo;
