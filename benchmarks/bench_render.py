@@ -35,10 +35,10 @@ HEAD_NODES = 12
 
 def full_head_groom(path: Path) -> Path:
     """A dense full-head groom shot: skeletons rooted over the upper head, drooping down."""
-    from celhair.examples.stage import (
-        HAIR, HEAD_RADIUS, add_hair_material, new_groom_layer, new_shot_layer)
-    from celhair.fileio import export_layer
     from celhair.schemas.skeleton import Skeletons, write_skeletons
+
+    from celhair.examples.stage import HAIR, HEAD_RADIUS, add_hair_material, new_groom_layer, new_shot_layer
+    from celhair.fileio import export_layer
 
     rng = np.random.default_rng(1)
     n = HEAD_SKELETONS
@@ -57,13 +57,25 @@ def full_head_groom(path: Path) -> Path:
     points = roots[:, None, :] + np.cumsum(steps, axis=1) - steps[:, :1, :]
     points += rng.normal(0.0, 0.002, points.shape) * s
     radius = np.tile(0.012 * (1.0 - 0.5 * s[0, :, 0]), n)
-    sk = Skeletons(path=f"{HAIR}/FullHead", points=points.reshape(-1, 3), counts=np.full(n, HEAD_NODES),
-                   radius=radius, weight=np.ones(n * HEAD_NODES), threshold=0.35)
+    sk = Skeletons(
+        path=f"{HAIR}/FullHead",
+        points=points.reshape(-1, 3),
+        counts=np.full(n, HEAD_NODES),
+        radius=radius,
+        weight=np.ones(n * HEAD_NODES),
+        threshold=0.35,
+    )
     groom = new_groom_layer("full-head-groom.usda", "celhair benchmark: a dense full-head groom")
     write_skeletons(groom, [sk])
     add_hair_material(groom)
-    shot = new_shot_layer("full-head-shot.usda", "./groom.usda", "celhair benchmark shot",
-                          (0.25, -1.0, 1.6), (0.0, 0.0, 1.5), resolution=RESOLUTION)
+    shot = new_shot_layer(
+        "full-head-shot.usda",
+        "./groom.usda",
+        "celhair benchmark shot",
+        (0.25, -1.0, 1.6),
+        (0.0, 0.0, 1.5),
+        resolution=RESOLUTION,
+    )
     export_layer(groom, path / "groom.usda")
     export_layer(shot, path / "shot.usda")
     return path / "shot.usda"
@@ -78,8 +90,12 @@ def _native_surfaces(scene, layers):
         surfaces.add_triangles(s.vertices, s.triangles, s.material, s.ids, s.normals)
     for field, layer in zip(scene.hair, layers, strict=True):
         control, segments, curve = layer.round_bezier()
-        surfaces.add_round_bezier(control, segments, field.curve_material[curve].astype(np.int32),
-                                  (field.id_base + curve).astype(np.uint32))
+        surfaces.add_round_bezier(
+            control,
+            segments,
+            field.curve_material[curve].astype(np.int32),
+            (field.id_base + curve).astype(np.uint32),
+        )
     surfaces.commit()
     return surfaces
 
@@ -124,13 +140,15 @@ def _measure(scene, mode: str, repeat: int) -> dict:
 
 
 def _groom(shot: Path, name: str) -> dict:
-    from celhair.fileio import open_stage
     from celhair.render.scene import read_scene
+
+    from celhair.fileio import open_stage
 
     stage = open_stage(shot)
     full = read_scene(stage, 1.0, file=str(shot), resolution=RESOLUTION)
-    small = read_scene(stage, 1.0, file=str(shot),
-                       resolution=(RESOLUTION[0] // PAPER_SCALE, RESOLUTION[1] // PAPER_SCALE))
+    small = read_scene(
+        stage, 1.0, file=str(shot), resolution=(RESOLUTION[0] // PAPER_SCALE, RESOLUTION[1] // PAPER_SCALE)
+    )
     out = {"skeletons": full.hair_curve_count, "nodes": int(sum(h.points.shape[0] for h in full.hair))}
     lip = _measure(full, "lipschitz", 2)
     native = _measure(full, "native", 2)
@@ -150,10 +168,14 @@ def _groom(shot: Path, name: str) -> dict:
         "lipschitz_vs_paper_marched_rays_per_second": lip["marched_rays_per_second"]
         / paper_small["marched_rays_per_second"],
         "lipschitz_vs_native_round_bezier": ratio(native["seconds"], lip["seconds"]),
-        "paper_steps_per_lipschitz_step": paper_small["steps_per_ray"] / max(lip_small["steps_per_ray"], 1e-9),
+        "paper_steps_per_lipschitz_step": paper_small["steps_per_ray"]
+        / max(lip_small["steps_per_ray"], 1e-9),
     }
-    print(f"{name}: lipschitz {lip['seconds']:.3f} s/frame, native {native['seconds']:.3f} s/frame, "
-          f"paper ~{paper_seconds:.1f} s/frame (extrapolated)", flush=True)
+    print(
+        f"{name}: lipschitz {lip['seconds']:.3f} s/frame, native {native['seconds']:.3f} s/frame, "
+        f"paper ~{paper_seconds:.1f} s/frame (extrapolated)",
+        flush=True,
+    )
     return out
 
 

@@ -55,7 +55,9 @@ class PinholeCamera:
 
     def frustum(self) -> np.ndarray:
         """(6,) float32: tan_x, tan_y, offset_x, offset_y, near, far."""
-        return np.array([self.tan_x, self.tan_y, self.offset_x, self.offset_y, self.near, self.far], np.float32)
+        return np.array(
+            [self.tan_x, self.tan_y, self.offset_x, self.offset_y, self.near, self.far], np.float32
+        )
 
     def project(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
         """Pixel coordinates (x right, y down; pixel centres at +0.5) of world points (N, 3)."""
@@ -68,13 +70,24 @@ class PinholeCamera:
         return np.stack([(u + 1.0) * 0.5 * width, (1.0 - v) * 0.5 * height], axis=1)
 
 
-def read_camera(prim: Usd.Prim, time: Usd.TimeCode, width: int, height: int, *, pixel_aspect: float = 1.0,
-                file: str | None = None) -> PinholeCamera:
+def read_camera(
+    prim: Usd.Prim,
+    time: Usd.TimeCode,
+    width: int,
+    height: int,
+    *,
+    pixel_aspect: float = 1.0,
+    file: str | None = None,
+) -> PinholeCamera:
     """The PinholeCamera of a UsdGeom.Camera prim at ``time`` for a width x height image."""
     camera = UsdGeom.Camera(prim)
     if not camera:
-        raise CelHairError(f"is a {prim.GetTypeName() or 'typeless prim'}, not a Camera", file=file,
-                           prim=str(prim.GetPath()), fix="pass the path of a UsdGeom.Camera prim with --camera")
+        raise CelHairError(
+            f"is a {prim.GetTypeName() or 'typeless prim'}, not a Camera",
+            file=file,
+            prim=str(prim.GetPath()),
+            fix="pass the path of a UsdGeom.Camera prim with --camera",
+        )
     where = dict(file=file, prim=str(prim.GetPath()))
     if camera.GetProjectionAttr().Get(time) == UsdGeom.Tokens.orthographic:
         raise CelHairError("orthographic cameras are not supported", **where, fix="use a perspective camera")
@@ -85,11 +98,17 @@ def read_camera(prim: Usd.Prim, time: Usd.TimeCode, width: int, height: int, *, 
     v_off = float(camera.GetVerticalApertureOffsetAttr().Get(time))
     near, far = (float(v) for v in camera.GetClippingRangeAttr().Get(time))
     if not (focal > 0 and h_ap > 0 and v_ap > 0):
-        raise CelHairError(f"focalLength {focal:g} and apertures {h_ap:g} x {v_ap:g} must be > 0", **where,
-                           fix="author positive focalLength, horizontalAperture and verticalAperture")
+        raise CelHairError(
+            f"focalLength {focal:g} and apertures {h_ap:g} x {v_ap:g} must be > 0",
+            **where,
+            fix="author positive focalLength, horizontalAperture and verticalAperture",
+        )
     if not (0 < near < far):
-        raise CelHairError(f"clippingRange ({near:g}, {far:g}) must have 0 < near < far", **where,
-                           fix="author a clippingRange with 0 < near < far")
+        raise CelHairError(
+            f"clippingRange ({near:g}, {far:g}) must have 0 < near < far",
+            **where,
+            fix="author a clippingRange with 0 < near < far",
+        )
     tan_x, tan_y = 0.5 * h_ap / focal, 0.5 * v_ap / focal
     aspect = width * pixel_aspect / height
     if tan_x / tan_y < aspect:  # expandAperture: grow the axis that is too small

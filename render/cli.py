@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import re
 
-from celhair.errors import CelHairError
 from celhair.render.image import AOVS
 from celhair.render.renderer import MODES, RenderOptions
+
+from celhair.errors import CelHairError
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -42,24 +43,28 @@ def _run_render(args: argparse.Namespace) -> int:
         raise CelHairError(f"--spp {args.spp} must be at least 1", fix="pass --spp 1 or more")
     if args.threads < 0:
         raise CelHairError(f"--threads {args.threads} must be >= 0", fix="pass 0 for every core")
+    res = getattr(args, "res", None)
     result = render_range(
         args.stage,
         args.output,
-        frames=args.frames,
-        camera=args.camera,
-        resolution=_resolution(args.res) if args.res else None,
-        options=RenderOptions(mode=args.mode, spp=args.spp, threads=args.threads, seed=args.seed,
-                              outlines=not args.no_outlines),
+        frames=getattr(args, "frames", None),
+        camera=getattr(args, "camera", None),
+        resolution=_resolution(res) if res else None,
+        options=RenderOptions(
+            mode=args.mode, spp=args.spp, threads=args.threads, seed=args.seed, outlines=not args.no_outlines
+        ),
         png=args.png,
-        aovs=_aovs(args.aov),
+        aovs=_aovs(getattr(args, "aov", None)),
         overwrite=args.overwrite,
-        ocio_config=args.ocio,
+        ocio_config=getattr(args, "ocio", None),
         progress=not args.quiet,
     )
     for path in result.written:
         print(f"wrote {path}")
     if result.skipped:
-        print(f"skipped {len(result.skipped)} frame(s) already written (pass --overwrite to render them again)")
+        print(
+            f"skipped {len(result.skipped)} frame(s) already written (pass --overwrite to render them again)"
+        )
     if result.failed:
         frames = ", ".join(f"{t:g}" for t, _ in result.failed)
         print(f"celhair render: {len(result.failed)} frame(s) failed: {frames}")
@@ -70,8 +75,14 @@ def _run_render(args: argparse.Namespace) -> int:
 def _run_diff(args: argparse.Namespace) -> int:
     from celhair.render.diff import compare_images
 
-    result = compare_images(args.a, args.b, fail=args.fail, failpercent=args.failpercent, warn=args.warn,
-                            diff_image=args.diff_image)
+    result = compare_images(
+        args.a,
+        args.b,
+        fail=args.fail,
+        failpercent=args.failpercent,
+        warn=args.warn,
+        diff_image=getattr(args, "diff_image", None),
+    )
     print(result.summary())
     return 0 if result.passed else 1
 
@@ -82,30 +93,56 @@ def register(subparsers, formatter) -> None:
         help="render a stage's hair (toon-shaded) to EXR/PNG",
         description="Render what a stage holds at each frame's time code: every CelHairBlobbyAPI curve prim\n"
         "(ray-marched blobby hair), meshes and spheres, with the paper's toon shading and outlines.\n"
-        "Writes a multi-channel half EXR (beauty + AOVs + metadata) per frame, and a PNG preview with --png.\n"
+        "Writes a multi-channel half EXR (beauty + AOVs + metadata) per frame,\n"
+        "and a PNG preview with --png.\n"
         "Camera and resolution default to the stage's UsdRender.Settings.",
-        epilog="example:\n  celhair render out/side-tail/shot.usda -o out/render/beauty.####.exr --frames 1-3 --png\n"
+        epilog="example:\n"
+        "  celhair render out/side-tail/shot.usda -o out/render/beauty.####.exr --frames 1-3 --png\n"
         "  celhair render shot.usda --mode paper --res 480x270 --spp 4 --aov N,depth,id",
         formatter_class=formatter,
     )
     render.add_argument("stage", help="the USD stage to render")
-    render.add_argument("-o", "--output", default="out/beauty.####.exr",
-                        help="EXR path; #### becomes the zero-padded frame number")
-    render.add_argument("--frames", default=None, help="A-B or A (default: the stage's start..end time codes)")
-    render.add_argument("--camera", default=None, help="camera prim path (default: the render settings' camera)")
-    render.add_argument("--res", default=None, help="WxH (default: the render settings' resolution)")
+    render.add_argument(
+        "-o",
+        "--output",
+        default="out/beauty.####.exr",
+        help="EXR path; #### becomes the zero-padded frame number",
+    )
+    # Flags whose default is looked up in the stage say so themselves (SUPPRESS keeps
+    # the formatter from printing "default: None").
+    render.add_argument(
+        "--frames", default=argparse.SUPPRESS, help="A-B or A (default: the stage's start..end time codes)"
+    )
+    render.add_argument(
+        "--camera", default=argparse.SUPPRESS, help="camera prim path (default: the render settings' camera)"
+    )
+    render.add_argument(
+        "--res", default=argparse.SUPPRESS, help="WxH (default: the render settings' resolution)"
+    )
     render.add_argument("--spp", type=int, default=1, help="stratified samples per pixel (antialiasing)")
-    render.add_argument("--mode", choices=MODES, default="lipschitz",
-                        help="lipschitz: segment tracing + analytic normals; paper: fixed steps, bisection, eq. 17")
+    render.add_argument(
+        "--mode",
+        choices=MODES,
+        default="lipschitz",
+        help="lipschitz: segment tracing + analytic normals; paper: fixed steps, bisection, eq. 17",
+    )
     render.add_argument("--png", action="store_true", help="also write a PNG preview through OpenColorIO")
-    render.add_argument("--aov", action="append", default=None,
-                        help=f"AOVs to write, comma separated, repeatable: {', '.join(AOVS)}, all, none "
-                        "(default: all)")
+    render.add_argument(
+        "--aov",
+        action="append",
+        default=argparse.SUPPRESS,
+        help=f"AOVs to write, comma separated, repeatable: {', '.join(AOVS)}, all, none (default: all)",
+    )
     render.add_argument("--threads", type=int, default=0, help="worker threads (0: every core)")
     render.add_argument("--seed", type=int, default=0, help="seed of the stratified sample jitter")
-    render.add_argument("--ocio", default=None,
-                        help="OpenColorIO config (default: $OCIO, else ocio://studio-config-latest)")
-    render.add_argument("--no-outlines", action="store_true", help="draw no outlines, whatever the materials say")
+    render.add_argument(
+        "--ocio",
+        default=argparse.SUPPRESS,
+        help="OpenColorIO config (default: $OCIO, else ocio://studio-config-latest)",
+    )
+    render.add_argument(
+        "--no-outlines", action="store_true", help="draw no outlines, whatever the materials say"
+    )
     render.add_argument("--overwrite", action="store_true", help="render frames whose files already exist")
     render.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     render.set_defaults(run=_run_render)
@@ -116,7 +153,8 @@ def register(subparsers, formatter) -> None:
         description="Compare two images with OpenImageIO's compare. A pixel fails when a channel differs by\n"
         "more than --fail; the images match when at most --failpercent %% of pixels fail.\n"
         "Exit status: 0 match, 1 differ, 2 bad input.",
-        epilog="example:\n  celhair diff out/beauty.0001.exr baseline/beauty.0001.exr --fail 0.004 --failpercent 0.5",
+        epilog="example:\n"
+        "  celhair diff out/beauty.0001.exr baseline/beauty.0001.exr --fail 0.004 --failpercent 0.5",
         formatter_class=formatter,
     )
     diff.add_argument("a", help="first image")
@@ -124,5 +162,5 @@ def register(subparsers, formatter) -> None:
     diff.add_argument("--fail", type=float, default=1e-6, help="per-channel difference that fails a pixel")
     diff.add_argument("--failpercent", type=float, default=0.0, help="percent of pixels allowed to fail")
     diff.add_argument("--warn", type=float, default=1e-6, help="per-channel difference that warns")
-    diff.add_argument("--diff-image", default=None, help="also write |A - B| to this image")
+    diff.add_argument("--diff-image", default=argparse.SUPPRESS, help="also write |A - B| to this image")
     diff.set_defaults(run=_run_diff)

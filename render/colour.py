@@ -36,8 +36,11 @@ def _config(name: str) -> ocio.Config:
     try:
         return ocio.Config.CreateFromFile(name)
     except Exception as exc:  # OCIO raises its own Exception type
-        raise CelHairError(f"OpenColorIO cannot load the config ({str(exc).splitlines()[0]})", file=name,
-                           fix="pass a valid config with --ocio or $OCIO, or unset $OCIO") from None
+        raise CelHairError(
+            f"OpenColorIO cannot load the config ({str(exc).splitlines()[0]})",
+            file=name,
+            fix="pass a valid config with --ocio or $OCIO, or unset $OCIO",
+        ) from None
 
 
 class ColourPipeline:
@@ -49,8 +52,11 @@ class ColourPipeline:
         self.srgb = self._find_space(SRGB_NAMES, ocio.ROLE_COLOR_PICKING)
         linear = self.config.getColorSpace(ocio.ROLE_SCENE_LINEAR)
         if linear is None:
-            raise CelHairError("the OCIO config has no scene_linear role", file=self.name,
-                               fix="use a config that defines the scene_linear role")
+            raise CelHairError(
+                "the OCIO config has no scene_linear role",
+                file=self.name,
+                fix="use a config that defines the scene_linear role",
+            )
         self.linear = linear.getName()
         displays = list(self.config.getDisplays())
         self.display = next((d for d in DISPLAY_NAMES if d in displays), self.config.getDefaultDisplay())
@@ -67,8 +73,11 @@ class ColourPipeline:
                 return space.getName()
         space = self.config.getColorSpace(role)
         if space is None:
-            raise CelHairError("the OCIO config has no sRGB colour space", file=self.name,
-                               fix="use a config with an sRGB texture space or a color_picking role")
+            raise CelHairError(
+                "the OCIO config has no sRGB colour space",
+                file=self.name,
+                fix="use a config with an sRGB texture space or a color_picking role",
+            )
         return space.getName()
 
     def to_linear(self, rgb) -> np.ndarray:

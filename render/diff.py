@@ -34,9 +34,12 @@ class DiffResult:
 
     def summary(self) -> str:
         x, y, c = self.max_pixel
-        return (f"{'PASS' if self.passed else 'FAIL'}: mean error {self.mean_error:.3g}, RMS {self.rms_error:.3g}, "
-                f"PSNR {self.psnr:.3g} dB, max {self.max_error:.3g} at ({x}, {y}) channel {c}; "
-                f"{self.failed} of {self.pixels} pixels ({self.failed_percent:.3g} %) over the fail threshold")
+        return (
+            f"{'PASS' if self.passed else 'FAIL'}: mean error {self.mean_error:.3g}, "
+            f"RMS {self.rms_error:.3g}, "
+            f"PSNR {self.psnr:.3g} dB, max {self.max_error:.3g} at ({x}, {y}) channel {c}; "
+            f"{self.failed} of {self.pixels} pixels ({self.failed_percent:.3g} %) over the fail threshold"
+        )
 
 
 def _open(path: str | Path) -> oiio.ImageBuf:
@@ -45,22 +48,38 @@ def _open(path: str | Path) -> oiio.ImageBuf:
         raise CelHairError("no such image", file=path, fix="check the path")
     buf = oiio.ImageBuf(str(path))
     if buf.has_error or not buf.read():
-        raise CelHairError(f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0] if buf.geterror() else ''})",
-                           file=path, fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)")
+        raise CelHairError(
+            f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0] if buf.geterror() else ''})",
+            file=path,
+            fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)",
+        )
     return buf
 
 
-def compare_images(a: str | Path, b: str | Path, *, fail: float = 1e-6, failpercent: float = 0.0,
-                   warn: float = 1e-6, diff_image: str | Path | None = None) -> DiffResult:
+def compare_images(
+    a: str | Path,
+    b: str | Path,
+    *,
+    fail: float = 1e-6,
+    failpercent: float = 0.0,
+    warn: float = 1e-6,
+    diff_image: str | Path | None = None,
+) -> DiffResult:
     """Compare image files ``a`` and ``b``; optionally write |a - b| scaled to ``diff_image``."""
     buf_a, buf_b = _open(a), _open(b)
     sa, sb = buf_a.spec(), buf_b.spec()
     if (sa.width, sa.height) != (sb.width, sb.height):
-        raise CelHairError(f"sizes differ: {sa.width}x{sa.height} vs {sb.width}x{sb.height} ({b})", file=a,
-                           fix="compare renders of the same resolution")
+        raise CelHairError(
+            f"sizes differ: {sa.width}x{sa.height} vs {sb.width}x{sb.height} ({b})",
+            file=a,
+            fix="compare renders of the same resolution",
+        )
     if sa.nchannels != sb.nchannels:
-        raise CelHairError(f"channel counts differ: {sa.nchannels} vs {sb.nchannels} ({b})", file=a,
-                           fix="compare images with the same channels")
+        raise CelHairError(
+            f"channel counts differ: {sa.nchannels} vs {sb.nchannels} ({b})",
+            file=a,
+            fix="compare images with the same channels",
+        )
     result = oiio.ImageBufAlgo.compare(buf_a, buf_b, fail, warn)
     pixels = sa.width * sa.height
     passed = 100.0 * result.nfail / pixels <= failpercent

@@ -16,13 +16,14 @@ import re
 import sys
 from pathlib import Path
 
-from celhair import __version__
-from celhair.errors import CelHairError
-from celhair.fileio import open_stage
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import AOVS, write_exr, write_png
 from celhair.render.renderer import RenderOptions, render_frame
 from celhair.render.scene import RenderScene, read_scene
+
+from celhair import __version__
+from celhair.errors import CelHairError
+from celhair.fileio import open_stage
 
 _HASHES = re.compile(r"#+")
 
@@ -55,8 +56,10 @@ def frame_path(pattern: str, frame: float, count: int) -> Path:
     """``pattern`` with its run of '#' replaced by the zero-padded frame number."""
     if not _HASHES.search(pattern):
         if count > 1:
-            raise CelHairError(f"-o {pattern} has no #### for the frame number but {count} frames are rendered",
-                               fix="put #### in the file name, e.g. -o out/beauty.####.exr")
+            raise CelHairError(
+                f"-o {pattern} has no #### for the frame number but {count} frames are rendered",
+                fix="put #### in the file name, e.g. -o out/beauty.####.exr",
+            )
         return Path(pattern)
     return Path(_HASHES.sub(lambda m: f"{int(frame):0{len(m.group(0))}d}", pattern, count=1))
 
@@ -88,8 +91,9 @@ def _prepare_folder(path: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise CelHairError(f"cannot create the output folder ({exc.strerror})", file=folder,
-                           fix="choose a writable -o path") from None
+        raise CelHairError(
+            f"cannot create the output folder ({exc.strerror})", file=folder, fix="choose a writable -o path"
+        ) from None
     if not os.access(folder, os.W_OK):
         raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
 
@@ -101,7 +105,7 @@ def render_range(
     frames: str | None = None,
     camera: str | None = None,
     resolution: tuple[int, int] | None = None,
-    options: RenderOptions = RenderOptions(),
+    options: RenderOptions | None = None,
     png: bool = False,
     aovs: tuple[str, ...] = tuple(AOVS),
     overwrite: bool = False,
@@ -110,6 +114,8 @@ def render_range(
 ) -> RangeResult:
     """Render frames of a stage to EXR (and PNG) files; see the module doc."""
     from tqdm import tqdm
+
+    options = options or RenderOptions()
 
     if not output.lower().endswith(".exr"):
         raise CelHairError(f"-o {output} is not an .exr path", fix="pass e.g. -o out/beauty.####.exr")
@@ -123,8 +129,13 @@ def render_range(
     read_scene(stage, times[0], file=stage_path, camera_path=camera, resolution=resolution)
 
     result = RangeResult()
-    bar = tqdm(list(zip(times, targets, strict=True)), desc="render", unit="frame", disable=not progress,
-               file=sys.stderr)
+    bar = tqdm(
+        list(zip(times, targets, strict=True)),
+        desc="render",
+        unit="frame",
+        disable=not progress,
+        file=sys.stderr,
+    )
     for time, target in bar:
         png_target = target.with_suffix(".png")
         if not overwrite and target.exists() and (not png or png_target.exists()):
@@ -133,7 +144,9 @@ def render_range(
         try:
             scene = read_scene(stage, time, file=stage_path, camera_path=camera, resolution=resolution)
             frame = render_frame(scene, options, colour)
-            result.written.append(write_exr(frame, target, metadata(scene, options, colour, stage_path), aovs))
+            result.written.append(
+                write_exr(frame, target, metadata(scene, options, colour, stage_path), aovs)
+            )
             if png:
                 result.written.append(write_png(frame, png_target, colour))
         except (CelHairError, RuntimeError, ValueError, OSError) as exc:

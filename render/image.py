@@ -68,8 +68,11 @@ def _write(buf: oiio.ImageBuf, target: Path, formats: tuple[str, ...]) -> None:
     with atomic_output(target) as temp:
         # OIIO picks the format from the extension; the temp name keeps it.
         if not buf.write(str(temp)):
-            raise CelHairError(f"OpenImageIO could not write the image ({buf.geterror()})", file=target,
-                               fix="check the output path and free disk space")
+            raise CelHairError(
+                f"OpenImageIO could not write the image ({buf.geterror()})",
+                file=target,
+                fix="check the output path and free disk space",
+            )
     # The temporary file was private (mkstemp); give the image the usual permissions.
     umask = os.umask(0)
     os.umask(umask)
@@ -140,6 +143,9 @@ def read_image(path: str | Path) -> tuple[np.ndarray, oiio.ImageSpec]:
         raise CelHairError("no such image", file=path, fix="check the path")
     buf = oiio.ImageBuf(str(path))
     if buf.has_error:
-        raise CelHairError(f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0]})", file=path,
-                           fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)")
+        raise CelHairError(
+            f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0]})",
+            file=path,
+            fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)",
+        )
     return buf.get_pixels(oiio.FLOAT), buf.spec()

@@ -62,8 +62,14 @@ def outline_coverage(edges: np.ndarray, width: float) -> np.ndarray:
     return cover
 
 
-def apply_outlines(beauty: np.ndarray, depth: np.ndarray, normal: np.ndarray, obj: np.ndarray,
-                   material: np.ndarray, settings: list[tuple[bool, float, np.ndarray]]) -> np.ndarray:
+def apply_outlines(
+    beauty: np.ndarray,
+    depth: np.ndarray,
+    normal: np.ndarray,
+    obj: np.ndarray,
+    material: np.ndarray,
+    settings: list[tuple[bool, float, np.ndarray]],
+) -> np.ndarray:
     """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
     coverage (H, W). ``settings[m]`` = (enabled, width px, linear RGB) of material m."""
     edges = edge_pixels(depth, normal, obj)

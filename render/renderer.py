@@ -25,11 +25,11 @@ import dataclasses
 import math
 
 import numpy as np
-
-from celhair.errors import CelHairError
 from celhair.render.colour import ColourPipeline
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
+
+from celhair.errors import CelHairError
 
 MODES = ("lipschitz", "paper")
 PAPER_STEP = 0.02
@@ -87,8 +87,17 @@ def build_layers(scene: RenderScene, mode: str):
     from celhair._core import render as core
 
     return [
-        core.HairLayer(h.points, h.counts, h.radius, h.weight, h.threshold, h.spline, mode == "paper",
-                       h.curve_material, h.id_base)
+        core.HairLayer(
+            h.points,
+            h.counts,
+            h.radius,
+            h.weight,
+            h.threshold,
+            h.spline,
+            mode == "paper",
+            h.curve_material,
+            h.id_base,
+        )
         for h in scene.hair
     ]
 
@@ -110,12 +119,22 @@ def march_parameters(scene: RenderScene) -> dict:
     if not math.isfinite(iso):
         iso = 1e-3
     pixel = 2.0 * scene.camera.tan_x / scene.width  # pixel footprint per unit distance
-    return dict(paper_step=PAPER_STEP * iso, bisection_steps=BISECTION_STEPS, normal_delta=NORMAL_DELTA * iso,
-                tolerance=TOLERANCE_PX * pixel)
+    return dict(
+        paper_step=PAPER_STEP * iso,
+        bisection_steps=BISECTION_STEPS,
+        normal_delta=NORMAL_DELTA * iso,
+        tolerance=TOLERANCE_PX * pixel,
+    )
 
 
-def render_frame(scene: RenderScene, options: RenderOptions = RenderOptions(), colour: ColourPipeline | None = None,
-                 *, layers=None, surfaces=None) -> FrameImage:
+def render_frame(
+    scene: RenderScene,
+    options: RenderOptions = RenderOptions(),
+    colour: ColourPipeline | None = None,
+    *,
+    layers=None,
+    surfaces=None,
+) -> FrameImage:
     """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
     prebuilt (build_layers, build_surfaces) to time the marching alone."""
     from celhair._core import render as core
@@ -136,11 +155,27 @@ def render_frame(scene: RenderScene, options: RenderOptions = RenderOptions(), c
     layers = build_layers(scene, options.mode) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     stats = core.render(
-        layers, surfaces, scene.camera.axes(), scene.camera.frustum(), w, h, options.spp, options.mode,
+        layers,
+        surfaces,
+        scene.camera.axes(),
+        scene.camera.frustum(),
+        w,
+        h,
+        options.spp,
+        options.mode,
         lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
-        head=np.ascontiguousarray(scene.head, dtype=np.float32), materials=material_table(scene, colour),
-        beauty=beauty, normal=normal, position=position, depth=depth, ids=ids, intensity=intensity,
-        material=material, threads=options.threads, seed=options.seed, **march_parameters(scene),
+        head=np.ascontiguousarray(scene.head, dtype=np.float32),
+        materials=material_table(scene, colour),
+        beauty=beauty,
+        normal=normal,
+        position=position,
+        depth=depth,
+        ids=ids,
+        intensity=intensity,
+        material=material,
+        threads=options.threads,
+        seed=options.seed,
+        **march_parameters(scene),
     )
     outline = np.zeros((h, w), np.float32)
     if options.outlines:

@@ -28,12 +28,12 @@ import dataclasses
 import math
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdLux, UsdRender
-
-from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera, read_camera
 from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
 from celhair.schemas.skeleton import Skeletons, read_skeletons
+from pxr import Usd, UsdGeom, UsdLux, UsdRender
+
+from celhair.errors import CelHairError
 
 SPHERE_SEGMENTS = (96, 48)  # longitude x latitude steps of a tessellated Sphere
 
@@ -102,7 +102,11 @@ class RenderScene:
 
 
 def _settings_prim(stage: Usd.Stage) -> Usd.Prim | None:
-    path = stage.GetMetadata("renderSettingsPrimPath") if stage.HasAuthoredMetadata("renderSettingsPrimPath") else ""
+    path = (
+        stage.GetMetadata("renderSettingsPrimPath")
+        if stage.HasAuthoredMetadata("renderSettingsPrimPath")
+        else ""
+    )
     if path:
         prim = stage.GetPrimAtPath(path)
         if prim and prim.IsA(UsdRender.Settings):
@@ -116,25 +120,38 @@ def _camera_prim(stage: Usd.Stage, camera_path: str | None, settings: Usd.Prim |
         prim = stage.GetPrimAtPath(camera_path) if camera_path.startswith("/") else None
         if not prim:
             cameras = [str(p.GetPath()) for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
-            raise CelHairError(f"no prim at --camera {camera_path}", file=file,
-                               fix=f"pass one of: {', '.join(cameras) or 'no cameras in this stage'}")
+            raise CelHairError(
+                f"no prim at --camera {camera_path}",
+                file=file,
+                fix=f"pass one of: {', '.join(cameras) or 'no cameras in this stage'}",
+            )
         return prim
     if settings is not None:
         targets = UsdRender.Settings(settings).GetCameraRel().GetForwardedTargets()
         if targets:
             prim = stage.GetPrimAtPath(targets[0])
             if not prim:
-                raise CelHairError(f"render settings camera {targets[0]} does not exist", file=file,
-                                   prim=str(settings.GetPath()), fix="fix the camera relationship or pass --camera")
+                raise CelHairError(
+                    f"render settings camera {targets[0]} does not exist",
+                    file=file,
+                    prim=str(settings.GetPath()),
+                    fix="fix the camera relationship or pass --camera",
+                )
             return prim
     cameras = [p for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
     if len(cameras) == 1:
         return cameras[0]
     if not cameras:
-        raise CelHairError("the stage has no camera and no render settings camera", file=file,
-                           fix="add a UsdGeom.Camera (and UsdRender.Settings) or pass --camera PATH")
-    raise CelHairError(f"the stage has {len(cameras)} cameras and no render settings camera", file=file,
-                       fix=f"pass --camera with one of: {', '.join(str(c.GetPath()) for c in cameras)}")
+        raise CelHairError(
+            "the stage has no camera and no render settings camera",
+            file=file,
+            fix="add a UsdGeom.Camera (and UsdRender.Settings) or pass --camera PATH",
+        )
+    raise CelHairError(
+        f"the stage has {len(cameras)} cameras and no render settings camera",
+        file=file,
+        fix=f"pass --camera with one of: {', '.join(str(c.GetPath()) for c in cameras)}",
+    )
 
 
 def _visible(prim: Usd.Prim, time: Usd.TimeCode) -> bool:
@@ -212,8 +229,12 @@ def _mesh_triangles(mesh: UsdGeom.Mesh, time: Usd.TimeCode, file: str) -> tuple[
     counts = np.asarray(counts, dtype=np.int64)
     indices = np.asarray(indices, dtype=np.int64)
     if counts.sum() != indices.size or (indices.size and (indices.min() < 0 or indices.max() >= len(points))):
-        raise CelHairError("faceVertexCounts/faceVertexIndices do not match the points", file=file,
-                           prim=str(mesh.GetPath()), fix="fix the mesh topology")
+        raise CelHairError(
+            "faceVertexCounts/faceVertexIndices do not match the points",
+            file=file,
+            prim=str(mesh.GetPath()),
+            fix="fix the mesh topology",
+        )
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     tris = []
     for k in range(3, int(counts.max(initial=0)) + 1):  # fan each polygon of k >= 3 corners
@@ -260,10 +281,20 @@ def read_scene(
     if resolution is not None:
         width, height = resolution
     if width <= 0 or height <= 0:
-        raise CelHairError(f"resolution {width}x{height} is not positive", file=file,
-                           prim=str(settings.GetPath()) if settings else None, fix="author or pass --res WxH")
-    camera = read_camera(_camera_prim(stage, camera_path, settings, file), tc, width, height,
-                         pixel_aspect=pixel_aspect, file=file)
+        raise CelHairError(
+            f"resolution {width}x{height} is not positive",
+            file=file,
+            prim=str(settings.GetPath()) if settings else None,
+            fix="author or pass --res WxH",
+        )
+    camera = read_camera(
+        _camera_prim(stage, camera_path, settings, file),
+        tc,
+        width,
+        height,
+        pixel_aspect=pixel_aspect,
+        file=file,
+    )
 
     materials: list[ToonMaterial] = []
     index: dict[object, int] = {}
@@ -275,7 +306,9 @@ def read_scene(
         return index[key]
 
     skeletons: list[Skeletons] = [
-        sk for sk in read_skeletons(stage, tc) if _visible(stage.GetPrimAtPath(sk.path), tc) and sk.curve_count
+        sk
+        for sk in read_skeletons(stage, tc)
+        if _visible(stage.GetPrimAtPath(sk.path), tc) and sk.curve_count
     ]
     groups: dict[tuple[float, str], list[tuple[Skeletons, int]]] = {}
     for sk in skeletons:
@@ -298,17 +331,19 @@ def read_scene(
             curve_material.append(np.full(sk.curve_count, m))
             ids.append((next_id, sk.curve_count, sk.path))
             next_id += sk.curve_count
-        hair.append(HairField(
-            points=np.ascontiguousarray(np.concatenate(points), dtype=np.float32),
-            counts=np.concatenate(counts).astype(np.int32),
-            radius=np.concatenate(radius).astype(np.float32),
-            weight=np.concatenate(weight).astype(np.float32),
-            threshold=float(threshold),
-            spline=spline,
-            curve_material=np.concatenate(curve_material).astype(np.int32),
-            id_base=first,
-            prims=[sk.path for sk, _ in members],
-        ))
+        hair.append(
+            HairField(
+                points=np.ascontiguousarray(np.concatenate(points), dtype=np.float32),
+                counts=np.concatenate(counts).astype(np.int32),
+                radius=np.concatenate(radius).astype(np.float32),
+                weight=np.concatenate(weight).astype(np.float32),
+                threshold=float(threshold),
+                spline=spline,
+                curve_material=np.concatenate(curve_material).astype(np.int32),
+                id_base=first,
+                prims=[sk.path for sk, _ in members],
+            )
+        )
 
     cache = UsdGeom.XformCache(tc)
     surfaces: list[SurfacePiece] = []
@@ -330,19 +365,23 @@ def read_scene(
         if bound is not None:
             m = material_index(bound, bound.path)
         else:
-            m = material_index(ToonMaterial.from_display_color(display_color(prim, tc), str(prim.GetPath())),
-                               str(prim.GetPath()))
+            m = material_index(
+                ToonMaterial.from_display_color(display_color(prim, tc), str(prim.GetPath())),
+                str(prim.GetPath()),
+            )
         matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
         world = _transform(np.asarray(v, dtype=np.float64), matrix)
         t = np.asarray(t, dtype=np.int64)
-        surfaces.append(SurfacePiece(
-            prim=str(prim.GetPath()),
-            vertices=np.ascontiguousarray(world, dtype=np.float32),
-            triangles=np.ascontiguousarray(t, dtype=np.uint32),
-            material=np.full(len(t), m, dtype=np.int32),
-            ids=np.full(len(t), next_id, dtype=np.uint32),
-            normals=np.ascontiguousarray(_vertex_normals(world, t), dtype=np.float32) if smooth else None,
-        ))
+        surfaces.append(
+            SurfacePiece(
+                prim=str(prim.GetPath()),
+                vertices=np.ascontiguousarray(world, dtype=np.float32),
+                triangles=np.ascontiguousarray(t, dtype=np.uint32),
+                material=np.full(len(t), m, dtype=np.int32),
+                ids=np.full(len(t), next_id, dtype=np.uint32),
+                normals=np.ascontiguousarray(_vertex_normals(world, t), dtype=np.float32) if smooth else None,
+            )
+        )
         ids.append((next_id, 1, str(prim.GetPath())))
         next_id += 1
     if not materials:

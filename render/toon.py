@@ -46,10 +46,10 @@ import dataclasses
 import math
 
 import numpy as np
+from celhair.schemas.shader_defs import TOON_SHADER_ID
 from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from celhair.errors import CelHairError
-from celhair.schemas.shader_defs import TOON_SHADER_ID
 
 RENDER_CONTEXT = "celhair"
 
@@ -114,8 +114,9 @@ def _input_value(shader: UsdShade.Shader, name: str, default, file: str | None):
     where = dict(file=file, prim=str(shader.GetPath()))
     if name == "outline":
         if not isinstance(value, bool):
-            raise CelHairError(f"inputs:{name} is {attr.GetTypeName()}, not bool", **where,
-                               fix=f"author bool inputs:{name}")
+            raise CelHairError(
+                f"inputs:{name} is {attr.GetTypeName()}, not bool", **where, fix=f"author bool inputs:{name}"
+            )
         return value
     if name in COLOUR_INPUTS:
         try:
@@ -123,16 +124,21 @@ def _input_value(shader: UsdShade.Shader, name: str, default, file: str | None):
         except TypeError:
             rgb = ()
         if len(rgb) != 3 or not all(math.isfinite(v) and v >= 0.0 for v in rgb):
-            raise CelHairError(f"inputs:{name} = {value!r} is not a colour of three finite values >= 0",
-                               **where, fix=f"author color3f inputs:{name} = (r, g, b) in sRGB")
+            raise CelHairError(
+                f"inputs:{name} = {value!r} is not a colour of three finite values >= 0",
+                **where,
+                fix=f"author color3f inputs:{name} = (r, g, b) in sRGB",
+            )
         return rgb
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise CelHairError(f"inputs:{name} is {attr.GetTypeName()}, not float", **where,
-                           fix=f"author float inputs:{name}")
+        raise CelHairError(
+            f"inputs:{name} is {attr.GetTypeName()}, not float", **where, fix=f"author float inputs:{name}"
+        )
     value = float(value)
     if not math.isfinite(value) or (name == "outline_width" and value <= 0.0):
-        raise CelHairError(f"inputs:{name} = {value} is not valid", **where,
-                           fix="author a finite value (outline_width > 0)")
+        raise CelHairError(
+            f"inputs:{name} = {value} is not valid", **where, fix="author a finite value (outline_width > 0)"
+        )
     return value
 
 
@@ -145,7 +151,7 @@ def read_toon_material(material: UsdShade.Material, file: str | None = None) -> 
             f"material has no Shader with info:id = {TOON_SHADER_ID!r}",
             file=file,
             prim=str(material.GetPath()),
-            fix=f"add a Shader with uniform token info:id = \"{TOON_SHADER_ID}\" and connect "
+            fix=f'add a Shader with uniform token info:id = "{TOON_SHADER_ID}" and connect '
             f"outputs:{RENDER_CONTEXT}:surface to it",
         )
     default = ToonMaterial()

@@ -14,7 +14,7 @@ from pxr import Sdf
 
 from celhair.errors import CelHairError
 from celhair.examples import side_tail, split_merge
-from celhair.examples.stage import HAIR, LOOKS, add_hair_material, new_groom_layer, new_shot_layer
+from celhair.examples.stage import HAIR, add_hair_material, new_groom_layer, new_shot_layer
 from celhair.fileio import export_layer
 from celhair.schemas.skeleton import write_skeletons
 

@@ -6,10 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
-
 from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
 from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
 
 CAMERA_DISTANCE = 1.0
 HALF_HEIGHT = 0.04  # image-plane half extent at distance 1 (vertical aperture / focal / 2)
@@ -21,8 +20,17 @@ def straight(z: float, radius: float, weight: float, nodes: int = 7, half_length
     return dict(points=points, radius=np.full(nodes, radius), weight=np.full(nodes, weight))
 
 
-def write_stage(path: Path, curves: list[dict], threshold: float, *, resolution=(64, 64), camera: bool = True,
-                settings: bool = True, material: ToonMaterial | None = None, spline: str = "naturalCubic") -> Path:
+def write_stage(
+    path: Path,
+    curves: list[dict],
+    threshold: float,
+    *,
+    resolution=(64, 64),
+    camera: bool = True,
+    settings: bool = True,
+    material: ToonMaterial | None = None,
+    spline: str = "naturalCubic",
+) -> Path:
     """A Z-up stage in metres with one skeleton prim /World/Hair holding ``curves``."""
     layer = Sdf.Layer.CreateAnonymous("render-test.usda")
     layer.defaultPrim = "World"

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from celhair.fileio import open_stage
 from celhair.render.renderer import RenderOptions, render_frame
 from celhair.render.scene import read_scene
+
+from celhair.fileio import open_stage
 from tests.render.stages import pixel_half_width, straight, write_stage
 
 
@@ -27,13 +27,17 @@ def runs(column: np.ndarray) -> list[tuple[int, int]]:
 
 
 @pytest.mark.parametrize("mode", ["lipschitz", "paper"])
-@pytest.mark.parametrize(("radius", "weight", "threshold"), [(0.02, 1.0, 0.35), (0.015, 1.5, 0.5), (0.025, 1.0, 0.8)])
+@pytest.mark.parametrize(
+    ("radius", "weight", "threshold"), [(0.02, 1.0, 0.35), (0.015, 1.5, 0.5), (0.025, 1.0, 0.8)]
+)
 def test_tube_width_matches_iso_radius(tmp_path, mode, radius, weight, threshold):
-    path = write_stage(tmp_path / "tube.usda", [straight(0.0, radius, weight)], threshold, resolution=(48, 96))
+    path = write_stage(
+        tmp_path / "tube.usda", [straight(0.0, radius, weight)], threshold, resolution=(48, 96)
+    )
     scene = read_scene(open_stage(path), 1.0, file=str(path))
     frame = render_frame(scene, RenderOptions(mode=mode, outlines=False))
     column = frame.alpha[:, 24] > 0.5
-    (start, length), = runs(column)
+    ((start, length),) = runs(column)
     expected = 2.0 * pixel_half_width(radius * iso_fraction(weight, threshold), 96)
     assert abs(length - expected) <= 1.0, (length, expected)
     # centred on the image row of the skeleton
@@ -42,11 +46,16 @@ def test_tube_width_matches_iso_radius(tmp_path, mode, radius, weight, threshold
 
 def test_figure5_two_tubes_far_apart_one_surface_close(tmp_path):
     r, w, t = 0.02, 1.0, 0.35
-    far = write_stage(tmp_path / "far.usda", [straight(-1.1 * r, r, w), straight(1.1 * r, r, w)], t, resolution=(48, 96))
-    near = write_stage(tmp_path / "near.usda", [straight(-0.25 * r, r, w), straight(0.25 * r, r, w)], t,
-                       resolution=(48, 96))
+    far = write_stage(
+        tmp_path / "far.usda", [straight(-1.1 * r, r, w), straight(1.1 * r, r, w)], t, resolution=(48, 96)
+    )
+    near = write_stage(
+        tmp_path / "near.usda", [straight(-0.25 * r, r, w), straight(0.25 * r, r, w)], t, resolution=(48, 96)
+    )
     far_frame = render_frame(read_scene(open_stage(far), 1.0, file=str(far)), RenderOptions(outlines=False))
-    near_frame = render_frame(read_scene(open_stage(near), 1.0, file=str(near)), RenderOptions(outlines=False))
+    near_frame = render_frame(
+        read_scene(open_stage(near), 1.0, file=str(near)), RenderOptions(outlines=False)
+    )
     far_runs = runs(far_frame.alpha[:, 24] > 0.5)
     near_runs = runs(near_frame.alpha[:, 24] > 0.5)
     assert len(far_runs) == 2, far_runs

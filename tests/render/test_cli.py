@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import shutil
 
+from celhair.render.toon import ToonMaterial
 from pxr import Sdf, Usd, UsdShade
 
-from celhair.render.toon import ToonMaterial
 from tests.conftest import run_cli
 from tests.render.stages import straight, write_stage
 
@@ -24,15 +24,29 @@ def assert_one_line_error(result, *words):
 def test_help_lists_every_flag():
     result = run_cli("render", "--help")
     assert result.code == 0
-    for flag in ("--output", "--frames", "--camera", "--res", "--spp", "--mode", "--png", "--aov", "--threads",
-                 "--overwrite", "--ocio", "example:"):
+    for flag in (
+        "--output",
+        "--frames",
+        "--camera",
+        "--res",
+        "--spp",
+        "--mode",
+        "--png",
+        "--aov",
+        "--threads",
+        "--overwrite",
+        "--ocio",
+        "example:",
+    ):
         assert flag in result.out
     assert "default: lipschitz" in result.out
     assert run_cli("diff", "--help").code == 0
 
 
 def test_stage_without_camera(tmp_path):
-    stage = write_stage(tmp_path / "nocam.usda", [straight(0.0, 0.02, 1.0)], 0.35, camera=False, settings=False)
+    stage = write_stage(
+        tmp_path / "nocam.usda", [straight(0.0, 0.02, 1.0)], 0.35, camera=False, settings=False
+    )
     result = run_cli("render", stage, "-o", tmp_path / "out" / "b.exr", "--frames", "1", "-q")
     assert_one_line_error(result, "no camera", "--camera")
     assert not (tmp_path / "out" / "b.exr").exists()
@@ -42,7 +56,9 @@ def test_unknown_camera_path(tmp_path):
     stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35)
     result = run_cli("render", stage, "-o", tmp_path / "b.exr", "--frames", "1", "--camera", "/Nope", "-q")
     assert_one_line_error(result, "/Nope", "/World/Camera")
-    result = run_cli("render", stage, "-o", tmp_path / "b.exr", "--frames", "1", "--camera", "/World/Hair", "-q")
+    result = run_cli(
+        "render", stage, "-o", tmp_path / "b.exr", "--frames", "1", "--camera", "/World/Hair", "-q"
+    )
     assert_one_line_error(result, "/World/Hair", "not a Camera")
 
 
@@ -84,7 +100,9 @@ def test_diff(tmp_path):
     shutil.copy(tmp_path / "a.exr", tmp_path / "same.exr")
     same = run_cli("diff", tmp_path / "a.exr", tmp_path / "same.exr")
     assert same.code == 0 and "PASS" in same.out
-    assert run_cli("render", stage, "-o", tmp_path / "b.exr", "--frames", "1", "--no-outlines", "-q").code == 0
+    assert (
+        run_cli("render", stage, "-o", tmp_path / "b.exr", "--frames", "1", "--no-outlines", "-q").code == 0
+    )
     differ = run_cli("diff", tmp_path / "a.exr", tmp_path / "b.exr", "--fail", "0.01")
     assert differ.code == 1 and "FAIL" in differ.out
     lenient = run_cli("diff", tmp_path / "a.exr", tmp_path / "b.exr", "--fail", "0.01", "--failpercent", "50")

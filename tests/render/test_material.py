@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 
+from celhair.render.toon import ToonMaterial, bound_toon_material
+from celhair.schemas.validators import validate_stage
 from pxr import Sdr
 
 from celhair.fileio import open_stage
-from celhair.render.toon import ToonMaterial, bound_toon_material
-from celhair.schemas.validators import validate_stage
 from tests.conftest import assert_stage_valid
 from tests.render.stages import straight, write_stage
 
@@ -30,7 +30,10 @@ def test_sdr_definition_matches_the_model():
 
 
 def test_examples_bind_a_toon_material_and_validate(examples_dir):
-    for name, prim in (("side-tail", "/Character/Head/Hair/SideTail"), ("split-merge", "/Character/Head/Hair/Wisp")):
+    for name, prim in (
+        ("side-tail", "/Character/Head/Hair/SideTail"),
+        ("split-merge", "/Character/Head/Hair/Wisp"),
+    ):
         for layer in ("groom.usda", "shot.usda"):
             assert_stage_valid(examples_dir / name / layer)
         stage = open_stage(examples_dir / name / "shot.usda")
@@ -42,8 +45,11 @@ def test_examples_bind_a_toon_material_and_validate(examples_dir):
 def test_a_wrongly_typed_input_fails_validation(tmp_path):
     path = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35, material=ToonMaterial())
     assert_stage_valid(path)
-    text = path.read_text().replace("color3f inputs:c_shade", "string inputs:c_shade").replace(
-        "inputs:c_shade = (0.3, 0.14, 0.09)", 'inputs:c_shade = "brown"')
+    text = (
+        path.read_text()
+        .replace("color3f inputs:c_shade", "string inputs:c_shade")
+        .replace("inputs:c_shade = (0.3, 0.14, 0.09)", 'inputs:c_shade = "brown"')
+    )
     assert 'string inputs:c_shade = "brown"' in text
     path.write_text(text)
     findings = [f for f in validate_stage(open_stage(path)) if f.severity == "error"]

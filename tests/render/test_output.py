@@ -7,23 +7,39 @@ import json
 
 import numpy as np
 import OpenImageIO as oiio
-from pxr import Gf, Usd, UsdGeom
-
 from celhair.render.colour import ColourPipeline
 from celhair.render.toon import ToonMaterial
+from pxr import Gf, Usd, UsdGeom
+
 from tests.conftest import run_cli
 from tests.render.stages import straight, write_stage
 
 EXPECTED_CHANNELS = {
-    "R", "G", "B", "A", "I_specular", "I_diffuse", "I_latitude", "I_longitude",
-    "N.X", "N.Y", "N.Z", "P.X", "P.Y", "P.Z", "Z", "id", "outline",
+    "R",
+    "G",
+    "B",
+    "A",
+    "I_specular",
+    "I_diffuse",
+    "I_latitude",
+    "I_longitude",
+    "N.X",
+    "N.Y",
+    "N.Z",
+    "P.X",
+    "P.Y",
+    "P.Z",
+    "Z",
+    "id",
+    "outline",
 }
 
 
 def test_exr_channels_formats_and_metadata(examples_dir, tmp_path):
     out = tmp_path / "beauty.####.exr"
-    result = run_cli("render", examples_dir / "side-tail" / "shot.usda", "-o", out, "--frames", "5", "--res",
-                     "96x54", "-q")
+    result = run_cli(
+        "render", examples_dir / "side-tail" / "shot.usda", "-o", out, "--frames", "5", "--res", "96x54", "-q"
+    )
     assert result.code == 0, result.err
     buf = oiio.ImageBuf(str(tmp_path / "beauty.0005.exr"))
     spec = buf.spec()
@@ -63,8 +79,9 @@ def test_exr_channels_formats_and_metadata(examples_dir, tmp_path):
 def test_png_returns_a_flat_authored_colour(tmp_path):
     flat = (0.8, 0.4, 0.2)
     material = ToonMaterial(t_specular=2.0, c_specular=(0, 0, 0), c_diffuse=flat, c_shade=flat, outline=False)
-    stage = write_stage(tmp_path / "flat.usda", [straight(0.0, 0.03, 1.0)], 0.35, resolution=(64, 64),
-                        material=material)
+    stage = write_stage(
+        tmp_path / "flat.usda", [straight(0.0, 0.03, 1.0)], 0.35, resolution=(64, 64), material=material
+    )
     result = run_cli("render", stage, "-o", tmp_path / "flat.exr", "--frames", "1", "--png", "-q")
     assert result.code == 0, result.err
     png = oiio.ImageBuf(str(tmp_path / "flat.png"))
@@ -93,7 +110,10 @@ def test_frame_range_skips_overwrites_and_goes_on_after_a_failure(tmp_path):
     first = run_cli("render", stage_path, "-o", out, "--frames", "1-3", "-q")
     assert first.code == 1
     assert "frame 2 failed" in first.err and "clippingRange" in first.err
-    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["b.01.exr", "b.03.exr"]  # no temp files left
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == [
+        "b.01.exr",
+        "b.03.exr",
+    ]  # no temp files left
     stamp = (tmp_path / "r" / "b.01.exr").stat().st_mtime_ns
     again = run_cli("render", stage_path, "-o", out, "--frames", "1", "-q")
     assert again.code == 0 and "skipped 1 frame" in again.out

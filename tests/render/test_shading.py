@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from celhair.render.colour import ColourPipeline
+from celhair.render.renderer import RenderOptions, material_table, render_frame
+from celhair.render.scene import read_scene
 from pxr import Gf
 
 from celhair.examples.stage import sway
 from celhair.fileio import open_stage
-from celhair.render.colour import ColourPipeline
-from celhair.render.renderer import RenderOptions, material_table, render_frame
-from celhair.render.scene import read_scene
 
 
 def toon_numpy(normal: np.ndarray, light: np.ndarray, frame: np.ndarray) -> dict[str, np.ndarray]:
@@ -26,7 +26,9 @@ def toon_numpy(normal: np.ndarray, light: np.ndarray, frame: np.ndarray) -> dict
     with np.errstate(invalid="ignore", divide="ignore"):
         horizontal = np.where(n_long > 0, (lx / l_long) * (nx / n_long) + (ly / l_long) * (ny / n_long), 0.0)
     longitude = 0.5 * (horizontal + 1.0)  # (23)
-    return dict(specular=specular, diffuse=latitude * longitude, latitude=latitude, longitude=longitude)  # (21)
+    return dict(
+        specular=specular, diffuse=latitude * longitude, latitude=latitude, longitude=longitude
+    )  # (21)
 
 
 @pytest.mark.parametrize("time", [1.0, 7.0])
@@ -35,9 +37,13 @@ def test_eqs_18_to_26_recomputed_from_normals(examples_dir, time):
     scene = read_scene(stage, time, file="side-tail", resolution=(240, 135))
     # The head frame is the head Xform's rotation at this time code.
     _, rotate = sway(time)
-    rotation = np.array(Gf.Matrix4d().SetRotate(
-        Gf.Rotation(Gf.Vec3d(1, 0, 0), rotate[0]) * Gf.Rotation(Gf.Vec3d(0, 1, 0), rotate[1])
-        * Gf.Rotation(Gf.Vec3d(0, 0, 1), rotate[2])))[:3, :3]
+    rotation = np.array(
+        Gf.Matrix4d().SetRotate(
+            Gf.Rotation(Gf.Vec3d(1, 0, 0), rotate[0])
+            * Gf.Rotation(Gf.Vec3d(0, 1, 0), rotate[1])
+            * Gf.Rotation(Gf.Vec3d(0, 0, 1), rotate[2])
+        )
+    )[:3, :3]
     np.testing.assert_allclose(scene.head, rotation, atol=1e-6)
     assert len(scene.lights) == 1
 
@@ -57,7 +63,8 @@ def test_eqs_18_to_26_recomputed_from_normals(examples_dir, time):
     t_spec, t_diff = table[m, 0], table[m, 1]
     c_spec, c_diff, c_shade = table[m, 2:5], table[m, 5:8], table[m, 8:11]
     expected = np.where((ref["specular"] > t_spec)[:, None], c_spec, 0.0) + np.where(
-        (ref["diffuse"] > t_diff)[:, None], c_diff, c_shade)
+        (ref["diffuse"] > t_diff)[:, None], c_diff, c_shade
+    )
     clear = (np.abs(ref["specular"] - t_spec) > 1e-4) & (np.abs(ref["diffuse"] - t_diff) > 1e-4)
     assert clear.mean() > 0.95
     np.testing.assert_allclose(frame.beauty[covered][clear, :3], expected[clear], atol=1e-6)
