@@ -17,7 +17,7 @@ STAMP := $(VENV)/.celhair-installed
 all: test
 
 help:
-	@echo "make demo    write the example stages to $(OUT)/, simulate the side tail, validate them"
+	@echo "make demo    write the example stages to $(OUT)/, simulate the side tail, render it, validate everything"
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
@@ -52,7 +52,10 @@ demo: build
 	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
 	$(CELHAIR) info $(OUT)/side-tail/shot.usda
 	$(CELHAIR) info $(OUT)/split-merge/shot.usda
-	@echo "demo: stages written under $(OUT)/"
+	$(CELHAIR) render $(OUT)/side-tail/sim.shot.usda -o $(OUT)/render/side-tail.####.exr --frames 21-24 \
+	  --res 960x540 --spp 4 --png --overwrite
+	@echo "demo: stages written under $(OUT)/; the simulated side tail, frames 21-24, rendered to"
+	@echo "      $(OUT)/render/side-tail.00{21..24}.exr and .png"
 
 test: build
 	$(PY) -m pytest -q

@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "celhair.tracking.cli",
     "celhair.procedurals.cli",
     "celhair.sim.cli",
+    "celhair.render.cli",
 )
 
 EPILOG = """examples:

@@ -1,0 +1,363 @@
+#include "render/cpp/marcher.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "procedurals/cpp/kernel.hpp"
+
+namespace celhair {
+namespace {
+
+struct Ray {
+  const BlobbyField& field;
+  const float* origin;
+  const float* dir;
+  const MarchSettings& settings;
+  MarchStats& stats;
+
+  void at(float t, float p[3]) const {
+    for (int k = 0; k < 3; ++k) p[k] = origin[k] + t * dir[k];
+  }
+  float value(float t, const std::vector<uint32_t>& spans) const {
+    float p[3];
+    at(t, p);
+    ++stats.evaluations;
+    stats.span_visits += spans.size();
+    return field.value(p, spans.data(), spans.size());
+  }
+};
+
+// Ids of every box overlapping [ta, tb] along the ray, ascending.
+void spans_over(const std::vector<BoxHit>& hits, float ta, float tb, std::vector<uint32_t>& out) {
+  out.clear();
+  for (const BoxHit& h : hits) {
+    if (h.t_enter <= tb && h.t_exit >= ta) out.push_back(h.id);
+  }
+  std::sort(out.begin(), out.end());
+}
+
+void insert_sorted(std::vector<uint32_t>& v, uint32_t id) {
+  auto it = std::lower_bound(v.begin(), v.end(), id);
+  if (it == v.end() || *it != id) v.insert(it, id);
+}
+
+void erase_sorted(std::vector<uint32_t>& v, uint32_t id) {
+  auto it = std::lower_bound(v.begin(), v.end(), id);
+  if (it != v.end() && *it == id) v.erase(it);
+}
+
+// Paper mode: halve the bracket [ta outside, tb inside] a fixed number of times.
+float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& spans) {
+  for (int i = 0; i < ray.settings.bisection_steps; ++i) {
+    const float tm = 0.5f * (ta + tb);
+    ++ray.stats.steps;
+    if (ray.value(tm, spans) >= 0.0f) {
+      tb = tm;
+    } else {
+      ta = tm;
+    }
+  }
+  return 0.5f * (ta + tb);
+}
+
+// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)].
+float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans) {
+  const float tol = ray.settings.tolerance * std::max(tb, 1e-3f);
+  int side = 0;
+  for (int i = 0; i < 64 && tb - ta > tol; ++i) {
+    float tm = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
+    if (!(tm > ta && tm < tb)) tm = 0.5f * (ta + tb);
+    ++ray.stats.steps;
+    const float fm = ray.value(tm, spans);
+    if (fm >= 0.0f) {
+      tb = tm;
+      fb = fm;
+      if (side == 1) fa *= 0.5f;
+      side = 1;
+    } else {
+      ta = tm;
+      fa = fm;
+      if (side == -1) fb *= 0.5f;
+      side = -1;
+    }
+  }
+  return 0.5f * (ta + tb);
+}
+
+void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHit& out) {
+  float p[3], g[3];
+  ray.at(t, p);
+  if (ray.settings.mode == MarchMode::Paper) {
+    // eq. 17: forward differences
+    const float h = ray.settings.normal_delta;
+    const float f0 = ray.field.value(p, spans.data(), spans.size());
+    for (int k = 0; k < 3; ++k) {
+      float q[3] = {p[0], p[1], p[2]};
+      q[k] += h;
+      g[k] = (ray.field.value(q, spans.data(), spans.size()) - f0) / h;
+    }
+    ray.stats.evaluations += 4;
+  } else {
+    ray.field.value_grad(p, spans.data(), spans.size(), g);
+    ++ray.stats.evaluations;
+  }
+  const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -ray.dir[k];
+  out.t = t;
+  out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
+}
+
+// Kernel-shape safe step. For each active span i, reach holds (D_i, r_max_i,
+// w_max_i) with D_i a lower bound of the distance from p to the span's curve.
+// kernel_solve returns the largest s <= s_max such that
+//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D - s) / r_max)
+// stays below the threshold (per span instead of per curve for span primitives).
+// Every curve's contribution at a point within s of p is at most its term of G(s):
+// its distance there is at least D - s, its radius at most r_max, its weight at
+// most w_max, and f_density decreases. Spans not active here do not reach any
+// point of the current sub-interval. bound0 = G(0) (INFINITY and 0 returned when
+// G(0) reaches the threshold: p is not proved outside).
+void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
+                  std::vector<float>& reach) {
+  const size_t n = active.size();
+  reach.resize(3 * n);
+  for (size_t i = 0; i < n; ++i) {
+    const Capsule& c = caps[active[i]];
+    reach[3 * i] = span_distance_lower_bound(c, p);
+    reach[3 * i + 1] = c.r_max;
+    reach[3 * i + 2] = c.w_max;
+  }
+}
+
+// Raises each span's D to its curve's exact distance where the field found one
+// (a reaching curve's closest point over all its spans, Curve primitives).
+void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
+                  const std::vector<Contribution>& found, std::vector<float>& reach) {
+  if (field.options().primitive != Primitive::Curve) return;
+  for (const Contribution& c : found) {
+    const uint32_t curve = field.span_curve(c.span);
+    const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
+    for (size_t i = 0; i < active.size(); ++i) {
+      if (caps[active[i]].curve == curve) reach[3 * i] = std::max(reach[3 * i], d);
+    }
+  }
+}
+
+float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
+                   const std::vector<float>& reach, float s_max, float& bound0) {
+  const size_t n = active.size();
+  const bool per_curve = field.options().primitive == Primitive::Curve;
+  const double limit = field.threshold() * (1.0 - 1e-5);
+  auto bound = [&](float s) {
+    double total = 0.0, curve_max = 0.0;
+    uint32_t curve = UINT32_MAX;
+    for (size_t i = 0; i < n; ++i) {
+      const double d = std::max(0.0f, reach[3 * i] - s);
+      const double term = reach[3 * i + 2] * density(d / reach[3 * i + 1]);
+      if (!per_curve) {
+        total += term;
+        continue;
+      }
+      const uint32_t c = caps[active[i]].curve;
+      if (c != curve) {
+        total += curve_max;
+        curve_max = 0.0;
+        curve = c;
+      }
+      curve_max = std::max(curve_max, term);
+    }
+    return total + curve_max;
+  };
+  bound0 = static_cast<float>(bound(0.0f));
+  if (!(bound0 < limit)) {
+    bound0 = INFINITY;
+    return 0.0f;
+  }
+  double g_hi = bound(s_max);
+  if (g_hi < limit) return s_max;
+  // G is nondecreasing: keep a bracket [lo, hi] with G(lo) < limit <= G(hi) and
+  // narrow it by the Illinois variant of regula falsi; lo is always safe.
+  float lo = 0.0f, hi = s_max;
+  double g_lo = bound0;
+  int side = 0;
+  for (int i = 0; i < 8 && hi - lo > 1e-3f * hi; ++i) {
+    float mid = static_cast<float>(lo + (limit - g_lo) * (hi - lo) / (g_hi - g_lo));
+    if (!(mid > lo && mid < hi)) mid = 0.5f * (lo + hi);
+    const double g = bound(mid);
+    if (g < limit) {
+      lo = mid;
+      g_lo = g;
+      if (side == -1) g_hi = limit + 0.5 * (g_hi - limit);
+      side = -1;
+    } else {
+      hi = mid;
+      g_hi = g;
+      if (side == 1) g_lo = limit - 0.5 * (limit - g_lo);
+      side = 1;
+    }
+  }
+  return lo;
+}
+
+}  // namespace
+
+bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
+               const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
+               MarchScratch& scratch, MarchHit& out, MarchStats& stats) {
+  std::vector<float>& events = scratch.events;
+  events.clear();
+  for (const BoxHit& h : hits) {
+    const float a = std::max(h.t_enter, tnear), b = std::min(h.t_exit, tfar);
+    if (a < b) {
+      events.push_back(a);
+      events.push_back(b);
+    }
+  }
+  if (events.empty()) return false;
+  ++stats.rays;
+  std::sort(events.begin(), events.end());
+  events.erase(std::unique(events.begin(), events.end()), events.end());
+
+  std::vector<uint32_t>& by_exit = scratch.by_exit;
+  by_exit.resize(hits.size());
+  for (uint32_t i = 0; i < hits.size(); ++i) by_exit[i] = i;
+  std::sort(by_exit.begin(), by_exit.end(), [&](uint32_t a, uint32_t b) { return hits[a].t_exit < hits[b].t_exit; });
+
+  const Ray ray{field, origin, dir, settings, stats};
+  std::vector<uint32_t>& active = scratch.active;
+  std::vector<uint32_t>& bracket = scratch.spans;
+  active.clear();
+  size_t next_enter = 0, next_exit = 0;
+  bool have_prev = false;   // a sample known to be outside, at t_prev
+  bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
+  float t_prev = 0.0f, f_prev = 0.0f;
+  bool in_segment = false;
+  float grid_origin = 0.0f;
+  const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
+
+  auto hit_between = [&](float ta, float fa, float tb, float fb) {
+    spans_over(hits, ta, tb, bracket);
+    float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket) : refine(ray, ta, fa, tb, fb, bracket);
+    spans_over(hits, t, t, bracket);
+    finish(ray, t, bracket, out);
+    return true;
+  };
+  auto hit_at = [&](float t) {
+    spans_over(hits, t, t, bracket);
+    finish(ray, t, bracket, out);
+    return true;
+  };
+
+  for (size_t k = 0; k + 1 < events.size(); ++k) {
+    const float a = events[k], b = events[k + 1];
+    while (next_enter < hits.size() && hits[next_enter].t_enter <= a) {
+      if (hits[next_enter].t_exit > a) insert_sorted(active, hits[next_enter].id);
+      ++next_enter;
+    }
+    while (next_exit < hits.size() && hits[by_exit[next_exit]].t_exit <= a) {
+      erase_sorted(active, hits[by_exit[next_exit]].id);
+      ++next_exit;
+    }
+    if (active.empty()) {  // a gap between boxes: the field is -threshold there
+      in_segment = false;
+      have_prev = false;
+      continue;
+    }
+    if (!in_segment) {
+      in_segment = true;
+      grid_origin = a;
+    }
+
+    if (settings.mode == MarchMode::Paper) {
+      const float step = settings.paper_step;
+      double j = std::ceil((static_cast<double>(a) - grid_origin) / step);
+      for (float t = grid_origin + static_cast<float>(j * step); t < b; j += 1.0, t = grid_origin + static_cast<float>(j * step)) {
+        if (t < a) continue;
+        ++stats.steps;
+        const float f = ray.value(t, active);
+        if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
+        have_prev = true;
+        prev_known = true;
+        t_prev = t;
+        f_prev = f;
+        if (stats.steps > step_limit) return false;
+      }
+      continue;
+    }
+
+    // Lipschitz: segment tracing over [a, b] with the spans active there. Where
+    // the kernel bound proves the point outside (G(0) < threshold) and gives a
+    // useful step, f is not evaluated; otherwise f is, the bound is tightened with
+    // the exact distances of the curves found reaching, and the longer of the
+    // kernel and Lipschitz steps is taken.
+    float t = a;
+    float window = b - a;
+    while (t < b) {
+      float pa[3], pb[3];
+      ray.at(t, pa);
+      // The smallest step: a fraction of the hit tolerance, so a forced step can only
+      // skip a sliver thinner than that.
+      const float eps = 0.125f * settings.tolerance * std::max(t, 1e-3f);
+      float bound0 = INFINITY, shape = 0.0f;
+      if (capsules) {
+        kernel_reach(*capsules, active, pa, scratch.reach);
+        shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
+      }
+      const bool proved_outside = bound0 < field.threshold();
+      bool known = false;
+      float f = 0.0f;
+      if (!proved_outside || shape <= 8.0f * eps) {
+        const double q[3] = {pa[0], pa[1], pa[2]};
+        field.contributions(q, active.data(), active.size(), scratch.found);
+        ++stats.evaluations;
+        stats.span_visits += active.size();
+        double sum = -static_cast<double>(field.threshold());
+        for (const Contribution& c : scratch.found) sum += c.value;
+        f = static_cast<float>(sum);
+        known = true;
+        if (f >= 0.0f) {
+          if (!have_prev) return hit_at(t);
+          if (!prev_known) {
+            spans_over(hits, t_prev, t_prev, bracket);
+            f_prev = ray.value(t_prev, bracket);
+          }
+          return hit_between(t_prev, f_prev, t, f);
+        }
+        if (capsules && shape < b - t) {
+          kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
+          float ignored;
+          shape = std::max(shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, ignored));
+        }
+      }
+      float next;
+      if (shape >= b - t) {
+        next = b;
+      } else if (shape > 8.0f * eps) {
+        next = t + shape;
+      } else {
+        window = std::min(window, b - t);
+        ray.at(t + window, pb);
+        const float lip = field.lipschitz(pa, pb, active.data(), active.size());
+        ++stats.lipschitz;
+        const float safe = lip > 0.0f ? -f / lip : b - t;
+        if (safe >= window) {
+          next = t + std::max(window, shape);
+          window *= 2.0f;
+        } else {
+          next = t + std::max(std::max(safe, shape), eps);
+          window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
+        }
+      }
+      have_prev = true;
+      prev_known = known;
+      t_prev = t;
+      f_prev = f;
+      t = std::min(next, b);
+      ++stats.steps;
+      if (stats.steps > step_limit) return false;
+    }
+  }
+  return false;
+}
+
+}  // namespace celhair
