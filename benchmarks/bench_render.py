@@ -35,10 +35,9 @@ HEAD_NODES = 12
 
 def full_head_groom(path: Path) -> Path:
     """A dense full-head groom shot: skeletons rooted over the upper head, drooping down."""
-    from celhair.schemas.skeleton import Skeletons, write_skeletons
-
     from celhair.examples.stage import HAIR, HEAD_RADIUS, add_hair_material, new_groom_layer, new_shot_layer
     from celhair.fileio import export_layer
+    from celhair.schemas.skeleton import Skeletons, write_skeletons
 
     rng = np.random.default_rng(1)
     n = HEAD_SKELETONS
@@ -140,9 +139,8 @@ def _measure(scene, mode: str, repeat: int) -> dict:
 
 
 def _groom(shot: Path, name: str) -> dict:
-    from celhair.render.scene import read_scene
-
     from celhair.fileio import open_stage
+    from celhair.render.scene import read_scene
 
     stage = open_stage(shot)
     full = read_scene(stage, 1.0, file=str(shot), resolution=RESOLUTION)

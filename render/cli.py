@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import re
 
+from celhair.errors import CelHairError
 from celhair.render.image import AOVS
 from celhair.render.renderer import MODES, RenderOptions
-
-from celhair.errors import CelHairError
 
 
 def _resolution(text: str) -> tuple[int, int]:

@@ -16,14 +16,13 @@ import re
 import sys
 from pathlib import Path
 
+from celhair import __version__
+from celhair.errors import CelHairError
+from celhair.fileio import open_stage
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import AOVS, write_exr, write_png
 from celhair.render.renderer import RenderOptions, render_frame
 from celhair.render.scene import RenderScene, read_scene
-
-from celhair import __version__
-from celhair.errors import CelHairError
-from celhair.fileio import open_stage
 
 _HASHES = re.compile(r"#+")
 

@@ -25,11 +25,11 @@ import dataclasses
 import math
 
 import numpy as np
+
+from celhair.errors import CelHairError
 from celhair.render.colour import ColourPipeline
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
-
-from celhair.errors import CelHairError
 
 MODES = ("lipschitz", "paper")
 PAPER_STEP = 0.02

@@ -28,12 +28,12 @@ import dataclasses
 import math
 
 import numpy as np
-from celhair.render.camera import PinholeCamera, read_camera
-from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
-from celhair.schemas.skeleton import Skeletons, read_skeletons
 from pxr import Usd, UsdGeom, UsdLux, UsdRender
 
 from celhair.errors import CelHairError
+from celhair.render.camera import PinholeCamera, read_camera
+from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
+from celhair.schemas.skeleton import Skeletons, read_skeletons
 
 SPHERE_SEGMENTS = (96, 48)  # longitude x latitude steps of a tessellated Sphere
 

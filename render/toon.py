@@ -46,10 +46,10 @@ import dataclasses
 import math
 
 import numpy as np
-from celhair.schemas.shader_defs import TOON_SHADER_ID
 from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from celhair.errors import CelHairError
+from celhair.schemas.shader_defs import TOON_SHADER_ID
 
 RENDER_CONTEXT = "celhair"
 

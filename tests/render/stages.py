@@ -6,9 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
+
 from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
 from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
 
 CAMERA_DISTANCE = 1.0
 HALF_HEIGHT = 0.04  # image-plane half extent at distance 1 (vertical aperture / focal / 2)

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from celhair.render.renderer import RenderOptions, render_frame
-from celhair.render.scene import read_scene
 
 from celhair.fileio import open_stage
+from celhair.render.renderer import RenderOptions, render_frame
+from celhair.render.scene import read_scene
 from tests.render.stages import pixel_half_width, straight, write_stage
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import shutil
 
-from celhair.render.toon import ToonMaterial
 from pxr import Sdf, Usd, UsdShade
 
+from celhair.render.toon import ToonMaterial
 from tests.conftest import run_cli
 from tests.render.stages import straight, write_stage
 

@@ -17,12 +17,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+
+from celhair.fileio import open_stage
 from celhair.render.diff import compare_images
 from celhair.render.image import write_exr
 from celhair.render.renderer import RenderOptions, render_frame
 from celhair.render.scene import read_scene
-
-from celhair.fileio import open_stage
 
 BASELINE = Path(__file__).resolve().parent / "baseline"
 TOLERANCES = json.loads((BASELINE / "tolerances.json").read_text())

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from celhair.render.toon import ToonMaterial, bound_toon_material
-from celhair.schemas.validators import validate_stage
 from pxr import Sdr
 
 from celhair.fileio import open_stage
+from celhair.render.toon import ToonMaterial, bound_toon_material
+from celhair.schemas.validators import validate_stage
 from tests.conftest import assert_stage_valid
 from tests.render.stages import straight, write_stage
 

@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 import OpenImageIO as oiio
-from celhair.render.colour import ColourPipeline
-from celhair.render.toon import ToonMaterial
 from pxr import Gf, Usd, UsdGeom
 
+from celhair.render.colour import ColourPipeline
+from celhair.render.toon import ToonMaterial
 from tests.conftest import run_cli
 from tests.render.stages import straight, write_stage
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from celhair.render.colour import ColourPipeline
-from celhair.render.renderer import RenderOptions, material_table, render_frame
-from celhair.render.scene import read_scene
 from pxr import Gf
 
 from celhair.examples.stage import sway
 from celhair.fileio import open_stage
+from celhair.render.colour import ColourPipeline
+from celhair.render.renderer import RenderOptions, material_table, render_frame
+from celhair.render.scene import read_scene
 
 
 def toon_numpy(normal: np.ndarray, light: np.ndarray, frame: np.ndarray) -> dict[str, np.ndarray]:
