@@ -61,13 +61,10 @@ def _temp_beside(target: Path) -> Path:
     return Path(name)
 
 
-@contextlib.contextmanager
-def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; rename it onto ``target`` when the
-    block completes, delete it when the block raises. Missing folders on the way to
-    the target are created, as users expect of ``-o out/new/file``."""
-    target = Path(target)
-    folder = target.parent if str(target.parent) else Path(".")
+def prepare_output_folder(target: str | os.PathLike[str]) -> Path:
+    """Create the folder ``target`` will be written into and check it is writable,
+    so a long job can fail before it starts rather than after. Returns the folder."""
+    folder = Path(target).parent if str(Path(target).parent) else Path(".")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -76,6 +73,16 @@ def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
         ) from None
     if not os.access(folder, os.W_OK):
         raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
+    return folder
+
+
+@contextlib.contextmanager
+def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; rename it onto ``target`` when the
+    block completes, delete it when the block raises. Missing folders on the way to
+    the target are created, as users expect of ``-o out/new/file``."""
+    target = Path(target)
+    prepare_output_folder(target)
     temp = _temp_beside(target)
     try:
         yield temp

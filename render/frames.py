@@ -11,14 +11,13 @@ first frame) is, so bad input stops the run with one CelHairError.
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
 import sys
 from pathlib import Path
 
 from celhair import __version__
 from celhair.errors import CelHairError
-from celhair.fileio import open_stage
+from celhair.fileio import open_stage, prepare_output_folder
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import AOVS, write_exr, write_png
 from celhair.render.renderer import RenderOptions, render_frame
@@ -85,18 +84,6 @@ def metadata(scene: RenderScene, options: RenderOptions, colour: ColourPipeline,
     }
 
 
-def _prepare_folder(path: Path) -> None:
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CelHairError(
-            f"cannot create the output folder ({exc.strerror})", file=folder, fix="choose a writable -o path"
-        ) from None
-    if not os.access(folder, os.W_OK):
-        raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
-
-
 def render_range(
     stage_path: str,
     output: str,
@@ -121,8 +108,8 @@ def render_range(
     stage = open_stage(stage_path)
     times = parse_frames(frames, stage)
     targets = [frame_path(output, t, len(times)) for t in times]
-    for target in {t.parent for t in targets}:
-        _prepare_folder(target / "x")
+    for target in {t.parent: t for t in targets}.values():  # one check per folder
+        prepare_output_folder(target)
     colour = ColourPipeline(ocio_config)
     # Validate camera, resolution and materials at the first frame before any work.
     read_scene(stage, times[0], file=stage_path, camera_path=camera, resolution=resolution)
