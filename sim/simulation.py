@@ -52,8 +52,14 @@ def _untransform(points: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.linalg.solve(m[:3, :3].T, (points - m[3, :3]).T).T
 
 
-def make_system(model: HairModel, params: DynamicsParams, gravity: np.ndarray) -> _core.System:
-    """The C++ system of a model (kinematic masses numbered in mass order)."""
+def make_system(
+    model: HairModel, params: DynamicsParams, gravity: np.ndarray, lane_batches: bool = True
+) -> _core.System:
+    """The C++ system of a model (kinematic masses numbered in mass order).
+
+    ``lane_batches`` steps skeletons of equal topology together, one per SIMD lane (RK4 and
+    forces); off, every skeleton runs on its own (the same results, slower).
+    """
     channel = np.full(model.mass.size, -1, dtype=np.int32)
     channel[model.kinematic] = np.arange(int(model.kinematic.sum()), dtype=np.int32)
     return _core.System(
@@ -68,6 +74,7 @@ def make_system(model: HairModel, params: DynamicsParams, gravity: np.ndarray) -
         tuple(float(g) for g in gravity),
         params.damping,
         params.force_epsilon,
+        lane_batches,
     )
 
 

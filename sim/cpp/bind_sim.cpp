@@ -12,6 +12,7 @@
 
 #include "celhair/cpp/parallel.hpp"
 #include "sim/cpp/integrators.hpp"
+#include "sim/cpp/lane_batch.hpp"
 
 namespace nb = nanobind;
 
@@ -50,7 +51,7 @@ class System {
  public:
   System(Vec<double> mass, Vec<int32_t> kinematic, Vec<uint8_t> main, Vec<int32_t> si, Vec<int32_t> sj,
          Vec<double> k, Vec<double> rest, Vec<int64_t> components, nb::tuple gravity, double damping,
-         double force_epsilon) {
+         double force_epsilon, bool lane_batches) {
     P_ = static_cast<int64_t>(mass.shape(0));
     const int64_t S = static_cast<int64_t>(si.shape(0));
     if (static_cast<int64_t>(kinematic.shape(0)) != P_ || static_cast<int64_t>(main.shape(0)) != P_)
@@ -103,6 +104,32 @@ class System {
       cc.rest.push_back(rest.data()[s]);
     }
     for (sim::Component& cc : comps_) interleave_springs(cc);
+    if (lane_batches) make_batches();
+    else
+      for (int64_t c = 0; c < C; ++c) unbatched_.push_back(c);
+  }
+
+  // Components of identical topology are stepped kLanes at a time, one per SIMD lane
+  // (lane_batch.hpp); a group is split into batches of nearly equal size.
+  void make_batches() {
+    const int64_t C = static_cast<int64_t>(comps_.size());
+    std::vector<bool> grouped(C, false);
+    for (int64_t c = 0; c < C; ++c) {
+      if (grouped[c]) continue;
+      std::vector<int64_t> group{c};
+      for (int64_t d = c + 1; d < C; ++d)
+        if (!grouped[d] && sim::same_topology(comps_[c], comps_[d])) group.push_back(d), grouped[d] = true;
+      if (group.size() < 2) {
+        unbatched_.push_back(c);
+        continue;
+      }
+      const int64_t G = static_cast<int64_t>(group.size());
+      const int64_t parts = (G + sim::kLanes - 1) / sim::kLanes;
+      for (int64_t part = 0; part < parts; ++part) {
+        const std::vector<int64_t> members(group.begin() + part * G / parts, group.begin() + (part + 1) * G / parts);
+        batches_.push_back(sim::make_lane_batch(comps_, members));
+      }
+    }
   }
 
   // Springs arrive grouped (the 8 main-aux springs of a node one after another), so
@@ -156,7 +183,14 @@ class System {
     std::vector<double> out(3 * P_);
     {
       nb::gil_scoped_release release;
-      for_components(0, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
+      for (const sim::LaneBatch& b : batches_) {
+        sim::Rows X, V, F;
+        load_lanes(b, x.data(), X), load_lanes(b, v.data(), V);
+        F.resize(b.n * sim::kLanes);
+        sim::lane_forces(b, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z(), false);
+        store_lanes(b, F, out.data());
+      }
+      for_components(unbatched_, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
         sim::Rows F, scratch;
         F.resize(c.n);
         scratch.resize(static_cast<int64_t>(c.k.size()));
@@ -173,7 +207,7 @@ class System {
     double e[3] = {0.0, 0.0, 0.0};
     {
       nb::gil_scoped_release release;
-      for_components(0, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
+      for_components(all_components(), [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
         sim::component_energy(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), e);
       }, x.data(), v.data());
     }
@@ -196,7 +230,37 @@ class System {
     std::mutex lock;
     double* xd = x.data();
     double* vd = v.data();
-    {
+    auto add = [&](const sim::Stats& st) {
+      std::lock_guard<std::mutex> guard(lock);
+      total.steps = std::max(total.steps, st.steps);
+      total.cg_iterations += st.cg_iterations;
+      total.cg_max_iterations = std::max(total.cg_max_iterations, st.cg_max_iterations);
+      total.contacts += st.contacts;
+    };
+    if (m == sim::Method::rk4) {
+      nb::gil_scoped_release release;
+      const size_t B = batches_.size();
+      parallel_for(B + unbatched_.size(), threads, 1, [&](size_t begin, size_t end) {
+        for (size_t item = begin; item < end; ++item) {
+          sim::Rows X, V;
+          if (item < B) {
+            const sim::LaneBatch& b = batches_[item];
+            load_lanes(b, xd, X), load_lanes(b, vd, V);
+            sim::LaneStepper stepper(b, params_, scene);
+            const sim::Stats st = stepper.advance(t0, t1, dt, X, V);
+            store_lanes(b, X, xd), store_lanes(b, V, vd);
+            add(st);
+          } else {
+            const sim::Component& c = comps_[unbatched_[item - B]];
+            load(c, xd, X), load(c, vd, V);
+            sim::ComponentStepper stepper(c, params_, scene);
+            const sim::Stats st = stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V);
+            store(c, X, xd), store(c, V, vd);
+            add(st);
+          }
+        }
+      });
+    } else {
       nb::gil_scoped_release release;
       parallel_for(comps_.size(), threads, 1, [&](size_t begin, size_t end) {
         for (size_t ci = begin; ci < end; ++ci) {
@@ -206,11 +270,7 @@ class System {
           sim::ComponentStepper stepper(c, params_, scene);
           const sim::Stats st = stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V, &history_[ci]);
           store(c, X, xd), store(c, V, vd);
-          std::lock_guard<std::mutex> guard(lock);
-          total.steps = std::max(total.steps, st.steps);
-          total.cg_iterations += st.cg_iterations;
-          total.cg_max_iterations = std::max(total.cg_max_iterations, st.cg_max_iterations);
-          total.contacts += st.contacts;
+          add(st);
         }
       });
     }
@@ -231,6 +291,7 @@ class System {
     return s;
   }
   int64_t components() const { return static_cast<int64_t>(comps_.size()); }
+  int64_t lane_batch_count() const { return static_cast<int64_t>(batches_.size()); }
 
  private:
   void check_rows(const ConstRows3& a) const {
@@ -248,9 +309,31 @@ class System {
     for (int d = 0; d < 3; ++d)
       for (int64_t q = 0; q < c.n; ++q) global[d * P_ + c.m0 + q] = local.row(d)[q];
   }
+  // Lane-interleaved rows of a batch; padding lanes repeat lane 0.
+  void load_lanes(const sim::LaneBatch& b, const double* global, sim::Rows& local) const {
+    local.resize(b.n * sim::kLanes);
+    for (int64_t l = 0; l < sim::kLanes; ++l) {
+      const sim::Component& c = comps_[b.members[l < b.count() ? l : 0]];
+      for (int d = 0; d < 3; ++d)
+        for (int64_t q = 0; q < c.n; ++q) local.row(d)[q * sim::kLanes + l] = global[d * P_ + c.m0 + q];
+    }
+  }
+  void store_lanes(const sim::LaneBatch& b, sim::Rows& local, double* global) const {
+    for (int64_t l = 0; l < b.count(); ++l) {
+      const sim::Component& c = comps_[b.members[l]];
+      for (int d = 0; d < 3; ++d)
+        for (int64_t q = 0; q < c.n; ++q) global[d * P_ + c.m0 + q] = local.row(d)[q * sim::kLanes + l];
+    }
+  }
+  std::vector<int64_t> all_components() const {
+    std::vector<int64_t> all(comps_.size());
+    for (size_t c = 0; c < all.size(); ++c) all[c] = static_cast<int64_t>(c);
+    return all;
+  }
   template <class Fn>
-  void for_components(int threads, Fn&& fn, const double* x, const double* v) const {
-    for (const sim::Component& c : comps_) {
+  void for_components(const std::vector<int64_t>& which, Fn&& fn, const double* x, const double* v) const {
+    for (int64_t ci : which) {
+      const sim::Component& c = comps_[ci];
       sim::Rows X, V;
       load(c, x, X), load(c, v, V);
       fn(c, X, V);
@@ -261,6 +344,8 @@ class System {
   int64_t max_channel_ = -1;
   sim::Params params_;
   std::vector<sim::Component> comps_;
+  std::vector<sim::LaneBatch> batches_;  // RK4 and forces() step these kLanes components at a time
+  std::vector<int64_t> unbatched_;  // components in no batch
   sim::Track roots_, colliders_;
   std::vector<sim::ComponentStepper::History> history_;  // BDF2's previous step, per component
   int64_t spheres_ = 0, capsules_ = 0;
@@ -291,10 +376,12 @@ void bind_sim(nb::module_& m) {
   nb::class_<System>(m, "System",
                      "Masses and springs in independent components; state as (3, P) float64 arrays.")
       .def(nb::init<Vec<double>, Vec<int32_t>, Vec<uint8_t>, Vec<int32_t>, Vec<int32_t>, Vec<double>, Vec<double>,
-                    Vec<int64_t>, nb::tuple, double, double>(),
+                    Vec<int64_t>, nb::tuple, double, double, bool>(),
            nb::arg("mass"), nb::arg("kinematic"), nb::arg("main"), nb::arg("spring_i"), nb::arg("spring_j"),
            nb::arg("stiffness"), nb::arg("rest"), nb::arg("components"), nb::arg("gravity"), nb::arg("damping"),
-           nb::arg("force_epsilon"))
+           nb::arg("force_epsilon"), nb::arg("lane_batches") = true,
+           "lane_batches: step components of identical topology together, one per SIMD lane "
+           "(RK4 and forces; off gives the per-component path, for comparison).")
       .def("set_root_track", &System::set_root_track, nb::arg("times"), nb::arg("values"), nb::arg("interpolation"),
            "Kinematic masses follow channel rows 3c..3c+2 of values (F, D) at times (F,).")
       .def("set_collider_track", &System::set_collider_track, nb::arg("times"), nb::arg("spheres"),
@@ -311,7 +398,8 @@ void bind_sim(nb::module_& m) {
            "Drop BDF2's remembered previous step (after changing x or v between advance calls).")
       .def_prop_ro("masses", &System::masses)
       .def_prop_ro("springs", &System::springs)
-      .def_prop_ro("components", &System::components);
+      .def_prop_ro("components", &System::components)
+      .def_prop_ro("lane_batches", &System::lane_batch_count, "Lane batches RK4 and forces() step.");
   m.def("sphere_distances", &sphere_distances, nb::arg("points"), nb::arg("centre"), nb::arg("radius"),
         nb::arg("object_radius") = 0.0);
   m.def("capsule_distances", &capsule_distances, nb::arg("points"), nb::arg("a"), nb::arg("b"), nb::arg("radius"),
