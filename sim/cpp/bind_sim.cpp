@@ -184,10 +184,10 @@ class System {
     {
       nb::gil_scoped_release release;
       for (const sim::LaneBatch& b : batches_) {
-        sim::Rows X, V, F;
+        sim::LaneRows X, V, F;
         load_lanes(b, x.data(), X), load_lanes(b, v.data(), V);
         F.resize(b.n * sim::kLanes);
-        sim::lane_forces(b, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z(), false);
+        sim::lane_forces(b, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z());
         store_lanes(b, F, out.data());
       }
       for_components(unbatched_, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
@@ -242,15 +242,16 @@ class System {
       const size_t B = batches_.size();
       parallel_for(B + unbatched_.size(), threads, 1, [&](size_t begin, size_t end) {
         for (size_t item = begin; item < end; ++item) {
-          sim::Rows X, V;
           if (item < B) {
             const sim::LaneBatch& b = batches_[item];
+            sim::LaneRows X, V;
             load_lanes(b, xd, X), load_lanes(b, vd, V);
             sim::LaneStepper stepper(b, params_, scene);
             const sim::Stats st = stepper.advance(t0, t1, dt, X, V);
             store_lanes(b, X, xd), store_lanes(b, V, vd);
             add(st);
           } else {
+            sim::Rows X, V;
             const sim::Component& c = comps_[unbatched_[item - B]];
             load(c, xd, X), load(c, vd, V);
             sim::ComponentStepper stepper(c, params_, scene);
@@ -310,7 +311,7 @@ class System {
       for (int64_t q = 0; q < c.n; ++q) global[d * P_ + c.m0 + q] = local.row(d)[q];
   }
   // Lane-interleaved rows of a batch; padding lanes repeat lane 0.
-  void load_lanes(const sim::LaneBatch& b, const double* global, sim::Rows& local) const {
+  void load_lanes(const sim::LaneBatch& b, const double* global, sim::LaneRows& local) const {
     local.resize(b.n * sim::kLanes);
     for (int64_t l = 0; l < sim::kLanes; ++l) {
       const sim::Component& c = comps_[b.members[l < b.count() ? l : 0]];
@@ -318,7 +319,7 @@ class System {
         for (int64_t q = 0; q < c.n; ++q) local.row(d)[q * sim::kLanes + l] = global[d * P_ + c.m0 + q];
     }
   }
-  void store_lanes(const sim::LaneBatch& b, sim::Rows& local, double* global) const {
+  void store_lanes(const sim::LaneBatch& b, sim::LaneRows& local, double* global) const {
     for (int64_t l = 0; l < b.count(); ++l) {
       const sim::Component& c = comps_[b.members[l]];
       for (int d = 0; d < 3; ++d)

@@ -16,7 +16,12 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <new>
 #include <vector>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "sim/cpp/integrators.hpp"
 
@@ -24,12 +29,42 @@ namespace celhair::sim {
 
 constexpr int64_t kLanes = 8;
 
+// Storage on 64-byte boundaries, so a block of kLanes doubles is one cache line.
+template <class T>
+struct CacheLineAllocator {
+  using value_type = T;
+  CacheLineAllocator() = default;
+  template <class U>
+  CacheLineAllocator(const CacheLineAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+  void deallocate(T* p, size_t) { ::operator delete(p, std::align_val_t(64)); }
+  template <class U>
+  bool operator==(const CacheLineAllocator<U>&) const { return true; }
+  template <class U>
+  bool operator!=(const CacheLineAllocator<U>&) const { return false; }
+};
+using LaneValues = std::vector<double, CacheLineAllocator<double>>;
+
+// Coordinates of a batch's masses as three lane-interleaved rows of m = n * kLanes doubles.
+struct LaneRows {
+  LaneValues a;
+  int64_t m = 0;
+  void resize(int64_t count) {
+    m = count;
+    a.assign(3 * count, 0.0);
+  }
+  double* row(int d) { return a.data() + d * m; }
+  double* x() { return row(0); }
+  double* y() { return row(1); }
+  double* z() { return row(2); }
+};
+
 struct LaneBatch {
   std::vector<int64_t> members;  // component indices, one per used lane
   int64_t n = 0;  // masses per component
   std::vector<int32_t> si, sj;  // spring ends, shared by every lane
-  std::vector<double> k, rest;  // [s * kLanes + l]
-  std::vector<double> mass, inv_mass;  // [q * kLanes + l]
+  LaneValues k, k_rest;  // N/m and k * rest length (N), [s * kLanes + l]
+  LaneValues mass, inv_mass;  // [q * kLanes + l]
   std::vector<int32_t> kin;  // [q * kLanes + l]: root-track channel of a kinematic mass, or -1
   std::vector<int32_t> kin_masses, main_free;  // kinematic masses; free main masses (same in every lane)
   int64_t count() const { return static_cast<int64_t>(members.size()); }
@@ -52,11 +87,11 @@ inline LaneBatch make_lane_batch(const std::vector<Component>& comps, const std:
   b.si = c0.si;
   b.sj = c0.sj;
   const int64_t S = static_cast<int64_t>(c0.k.size());
-  b.k.resize(S * kLanes), b.rest.resize(S * kLanes);
+  b.k.resize(S * kLanes), b.k_rest.resize(S * kLanes);
   b.mass.resize(b.n * kLanes), b.inv_mass.resize(b.n * kLanes), b.kin.resize(b.n * kLanes);
   for (int64_t l = 0; l < kLanes; ++l) {
     const Component& c = comps[members[l < b.count() ? l : 0]];
-    for (int64_t s = 0; s < S; ++s) b.k[s * kLanes + l] = c.k[s], b.rest[s * kLanes + l] = c.rest[s];
+    for (int64_t s = 0; s < S; ++s) b.k[s * kLanes + l] = c.k[s], b.k_rest[s * kLanes + l] = c.k[s] * c.rest[s];
     for (int64_t q = 0; q < b.n; ++q) {
       b.mass[q * kLanes + l] = c.mass[q];
       b.inv_mass[q * kLanes + l] = c.inv_mass[q];
@@ -81,63 +116,183 @@ __attribute__((always_inline)) inline LaneVec load_lanes(const double* p) {
   return v;
 }
 __attribute__((always_inline)) inline void store_lanes(double* p, LaneVec v) { std::memcpy(p, &v, sizeof v); }
-#pragma GCC diagnostic pop
 
-// Eq. 27 on every lane, scaled by the inverse masses when `accelerate` (f / m, zero for the
-// kinematic masses). x.. v.. f.. are the lane-interleaved rows (n * kLanes each).
-CELHAIR_SIMD_CLONES
-inline void lane_forces(const LaneBatch& b, const Params& p, const double* __restrict x, const double* __restrict y,
-                        const double* __restrict z, const double* __restrict vx, const double* __restrict vy,
-                        const double* __restrict vz, double* __restrict fx, double* __restrict fy,
-                        double* __restrict fz, bool accelerate) {
-  const int64_t m = b.n * kLanes;
-  const double* __restrict mass = b.mass.data();
-  for (int64_t q = 0; q < m; ++q) fx[q] = mass[q] * p.g[0], fy[q] = mass[q] * p.g[1], fz[q] = mass[q] * p.g[2];
-  const int64_t S = b.springs();
-  const int32_t* si = b.si.data();
-  const int32_t* sj = b.sj.data();
-  const double* __restrict k = b.k.data();
-  const double* __restrict rest = b.rest.data();
-  for (int64_t s = 0; s < S; ++s) {
-    const int64_t i = int64_t(si[s]) * kLanes, j = int64_t(sj[s]) * kLanes;
-    double tx[kLanes], ty[kLanes], tz[kLanes];
-    for (int64_t l = 0; l < kLanes; ++l) {
-      const double dx = x[j + l] - x[i + l], dy = y[j + l] - y[i + l], dz = z[j + l] - z[i + l];
-      const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
-      const double coef = k[s * kLanes + l] * (len - rest[s * kLanes + l]) / std::max(len, 1e-150);
-      tx[l] = coef * dx, ty[l] = coef * dy, tz[l] = coef * dz;
-    }
-    // Whole-block additions (the compiler cannot tell that i != j keeps the blocks apart).
-    const LaneVec vtx = load_lanes(tx), vty = load_lanes(ty), vtz = load_lanes(tz);
-    store_lanes(fx + i, load_lanes(fx + i) + vtx), store_lanes(fy + i, load_lanes(fy + i) + vty);
-    store_lanes(fz + i, load_lanes(fz + i) + vtz);
-    store_lanes(fx + j, load_lanes(fx + j) - vtx), store_lanes(fy + j, load_lanes(fy + j) - vty);
-    store_lanes(fz + j, load_lanes(fz + j) - vtz);
+// 1 / sqrt(d2) per lane for d2 >= kMinSquaredLength: correctly rounded sqrt and divide in the
+// portable build; where the CPU has them, a hardware estimate refined by Newton steps
+// y <- y (3/2 - d2 y^2 / 2), each of which squares the relative error, to within a few ulp.
+constexpr double kMinSquaredLength = 1e-300;  // m^2; a zero-length spring pulls with no force
+struct ExactInvSqrt {
+  LaneVec operator()(LaneVec d2) const {
+    LaneVec r;
+    for (int64_t l = 0; l < kLanes; ++l) r[l] = 1.0 / std::sqrt(d2[l]);
+    return r;
   }
+};
+__attribute__((always_inline)) inline LaneVec newton_inv_sqrt(LaneVec d2, LaneVec y, int steps) {
+  const LaneVec half = d2 * 0.5;
+  for (int it = 0; it < steps; ++it) y = y * (1.5 - half * y * y);
+  return y;
+}
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define CELHAIR_LANE_DISPATCH 1
+struct Avx512InvSqrt {  // vrsqrt14pd: relative error below 2^-14, two Newton steps
+  __attribute__((target("avx512f"), always_inline)) LaneVec operator()(LaneVec d2) const {
+    __m512d e = _mm512_maskz_rsqrt14_pd(0xFF, reinterpret_cast<__m512d&>(d2));
+    return newton_inv_sqrt(d2, reinterpret_cast<LaneVec&>(e), 2);
+  }
+};
+struct Avx2InvSqrt {  // vrsqrtps on floats: relative error below 1.5 2^-12, three Newton steps
+  __attribute__((target("avx2,fma"), always_inline)) LaneVec operator()(LaneVec d2) const {
+    // float range only; outside it (lengths beyond 1e-15 .. 1e15 m) the exact path
+    LaneVec y;
+    int inside = 0xF;
+    for (int64_t h = 0; h < kLanes; h += 4) {
+      const __m256d part = _mm256_loadu_pd(reinterpret_cast<const double*>(&d2) + h);
+      inside &= _mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd(part, _mm256_set1_pd(1e-30), _CMP_GE_OQ),
+                                                 _mm256_cmp_pd(part, _mm256_set1_pd(1e30), _CMP_LE_OQ)));
+      _mm256_storeu_pd(reinterpret_cast<double*>(&y) + h, _mm256_cvtps_pd(_mm_rsqrt_ps(_mm256_cvtpd_ps(part))));
+    }
+    if (inside != 0xF) return ExactInvSqrt{}(d2);
+    return newton_inv_sqrt(d2, y, 3);
+  }
+};
+#endif
+
+// The spring and gravity part of eq. 27 on every lane, into f.. (lane-interleaved rows,
+// n * kLanes each): f = m g + sum_s k_s (1 - rest_s / l_s) (x_other - x). A macro, so each build
+// below gets the loop compiled for its own instruction set around its own INV_SQRT.
+#define CELHAIR_LANE_SPRING_FORCES(NAME, TARGET, INV_SQRT)                                                \
+  TARGET inline void NAME(const LaneBatch& b, const Params& p, const double* __restrict x,                 \
+                          const double* __restrict y, const double* __restrict z, double* __restrict fx,   \
+                          double* __restrict fy, double* __restrict fz) {                                  \
+    const int64_t m = b.n * kLanes;                                                                        \
+    const double* __restrict mass = b.mass.data();                                                         \
+    for (int64_t q = 0; q < m; ++q)                                                                        \
+      fx[q] = mass[q] * p.g[0], fy[q] = mass[q] * p.g[1], fz[q] = mass[q] * p.g[2];                        \
+    const int64_t S = b.springs();                                                                         \
+    const int32_t* si = b.si.data();                                                                       \
+    const int32_t* sj = b.sj.data();                                                                       \
+    const double* __restrict k = b.k.data();                                                               \
+    const double* __restrict krest = b.k_rest.data();                                                      \
+    const INV_SQRT inv_sqrt;                                                                               \
+    for (int64_t s = 0; s < S; ++s) {                                                                      \
+      const int64_t i = int64_t(si[s]) * kLanes, j = int64_t(sj[s]) * kLanes;                              \
+      const LaneVec dx = load_lanes(x + j) - load_lanes(x + i);                                            \
+      const LaneVec dy = load_lanes(y + j) - load_lanes(y + i);                                            \
+      const LaneVec dz = load_lanes(z + j) - load_lanes(z + i);                                            \
+      LaneVec d2 = dx * dx + dy * dy + dz * dz;                                                            \
+      d2 = d2 > kMinSquaredLength ? d2 : kMinSquaredLength; /* NaN stays NaN for the guard */              \
+      const LaneVec coef = load_lanes(k + s * kLanes) - load_lanes(krest + s * kLanes) * inv_sqrt(d2);     \
+      const LaneVec tx = coef * dx, ty = coef * dy, tz = coef * dz;                                        \
+      store_lanes(fx + i, load_lanes(fx + i) + tx), store_lanes(fy + i, load_lanes(fy + i) + ty);          \
+      store_lanes(fz + i, load_lanes(fz + i) + tz);                                                        \
+      store_lanes(fx + j, load_lanes(fx + j) - tx), store_lanes(fy + j, load_lanes(fy + j) - ty);          \
+      store_lanes(fz + j, load_lanes(fz + j) - tz);                                                        \
+    }                                                                                                      \
+  }
+
+CELHAIR_LANE_SPRING_FORCES(lane_spring_forces_portable, , ExactInvSqrt)
+#ifdef CELHAIR_LANE_DISPATCH
+CELHAIR_LANE_SPRING_FORCES(lane_spring_forces_avx512, __attribute__((target("avx512f"))), Avx512InvSqrt)
+CELHAIR_LANE_SPRING_FORCES(lane_spring_forces_avx2, __attribute__((target("avx2,fma"))), Avx2InvSqrt)
+#endif
+#undef CELHAIR_LANE_SPRING_FORCES
+
+using LaneSpringKernel = void (*)(const LaneBatch&, const Params&, const double*, const double*, const double*,
+                                  double*, double*, double*);
+
+// The build for this CPU, chosen once.
+inline LaneSpringKernel lane_spring_kernel() {
+#ifdef CELHAIR_LANE_DISPATCH
+  static const LaneSpringKernel kernel = [] {
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx512f")) return &lane_spring_forces_avx512;
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return &lane_spring_forces_avx2;
+    return &lane_spring_forces_portable;
+  }();
+  return kernel;
+#else
+  return &lane_spring_forces_portable;
+#endif
+}
+
+// Eq. 27 on every lane (lane-interleaved rows): springs, gravity, the 1e-6 N rule, damping.
+inline void lane_forces(const LaneBatch& b, const Params& p, const double* x, const double* y, const double* z,
+                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
+  lane_spring_kernel()(b, p, x, y, z, fx, fy, fz);
   const double eps2 = p.force_epsilon * p.force_epsilon;
-  const double c = p.damping;
-  const double* __restrict inv = b.inv_mass.data();
-  for (int64_t q = 0; q < m; ++q) {
-    const bool small = fx[q] * fx[q] + fy[q] * fy[q] + fz[q] * fz[q] < eps2;
-    const double scale = accelerate ? inv[q] : 1.0;
-    fx[q] = ((small ? 0.0 : fx[q]) - c * vx[q]) * scale;
-    fy[q] = ((small ? 0.0 : fy[q]) - c * vy[q]) * scale;
-    fz[q] = ((small ? 0.0 : fz[q]) - c * vz[q]) * scale;
+  for (int64_t q = 0; q < b.n * kLanes; ++q) {
+    if (fx[q] * fx[q] + fy[q] * fy[q] + fz[q] * fz[q] < eps2) fx[q] = fy[q] = fz[q] = 0.0;
+    fx[q] -= p.damping * vx[q];
+    fy[q] -= p.damping * vy[q];
+    fz[q] -= p.damping * vz[q];
   }
 }
 
-// Classical RK4 (the paper's integrator) over a lane batch; see ComponentStepper::rk4_step.
+// One RK4 stage after a force evaluation at (stage positions, velocity vin), in one pass over
+// the masses: the acceleration a = (f, zero below epsilon, - c vin) / m (0 for kinematic masses),
+// then the running sums sx += w vin, sv += w a (w = 1 at the first stage, else 2) and the next
+// stage state xs = x + hs vin, vs = v + hs a. The last stage instead ends the step:
+// x += hs (sx + vin), v += hs (sv + a), hs = h / 6. x, v hold the step's start until then.
+enum class Stage : int { first = 0, middle = 1, last = 2 };
+
+template <Stage kind>
+__attribute__((always_inline)) inline void lane_stage_body(const LaneBatch& b, const Params& p, double* const f[3],
+                                                           const double* const vin[3], double* const x[3],
+                                                           double* const v[3], double* const xs[3],
+                                                           double* const vs[3], double* const sx[3],
+                                                           double* const sv[3], double hs) {
+  const int64_t m = b.n * kLanes;
+  const double eps2 = p.force_epsilon * p.force_epsilon, c = p.damping;
+  const LaneVec zero = {};
+  for (int64_t q = 0; q < m; q += kLanes) {
+    const LaneVec f0 = load_lanes(f[0] + q), f1 = load_lanes(f[1] + q), f2 = load_lanes(f[2] + q);
+    const auto small = f0 * f0 + f1 * f1 + f2 * f2 < eps2;
+    const LaneVec fd[3] = {small ? zero : f0, small ? zero : f1, small ? zero : f2};
+    const LaneVec inv = load_lanes(b.inv_mass.data() + q);
+    for (int d = 0; d < 3; ++d) {
+      const LaneVec vq = load_lanes(vin[d] + q);
+      const LaneVec a = (fd[d] - c * vq) * inv;
+      if constexpr (kind == Stage::last) {
+        store_lanes(x[d] + q, load_lanes(x[d] + q) + hs * (load_lanes(sx[d] + q) + vq));
+        store_lanes(v[d] + q, load_lanes(v[d] + q) + hs * (load_lanes(sv[d] + q) + a));
+      } else {
+        if constexpr (kind == Stage::first) {
+          store_lanes(sx[d] + q, vq), store_lanes(sv[d] + q, a);
+        } else {
+          store_lanes(sx[d] + q, load_lanes(sx[d] + q) + 2.0 * vq);
+          store_lanes(sv[d] + q, load_lanes(sv[d] + q) + 2.0 * a);
+        }
+        store_lanes(xs[d] + q, load_lanes(x[d] + q) + hs * vq);
+        store_lanes(vs[d] + q, load_lanes(v[d] + q) + hs * a);
+      }
+    }
+  }
+}
+
+CELHAIR_SIMD_CLONES
+inline void lane_stage(const LaneBatch& b, const Params& p, double* const f[3], const double* const vin[3],
+                       double* const x[3], double* const v[3], double* const xs[3], double* const vs[3],
+                       double* const sx[3], double* const sv[3], double hs, Stage kind) {
+  if (kind == Stage::first) lane_stage_body<Stage::first>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+  else if (kind == Stage::middle) lane_stage_body<Stage::middle>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+  else lane_stage_body<Stage::last>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+}
+#pragma GCC diagnostic pop
+
+// Classical RK4 (the paper's integrator) over a lane batch; the same steps as
+// ComponentStepper::rk4_step, with each stage's bookkeeping fused into one pass (lane_stage).
 class LaneStepper {
  public:
   LaneStepper(const LaneBatch& b, const Params& p, const Scene& scene) : b_(b), p_(p), scene_(scene) {
-    for (Rows* r : {&x0_, &v0_, &xs_, &vs_, &acc_, &sumx_, &sumv_}) r->resize(b.n * kLanes);
+    for (LaneRows* r : {&xs_, &vs_, &f_, &sumx_, &sumv_}) r->resize(b.n * kLanes);
     if (scene.colliders) {
       shape_value_.resize(scene.colliders->D);
       shape_rate_.resize(scene.colliders->D);
     }
   }
 
-  void set_kinematic(double t, Rows& X, Rows& V) const {
+  void set_kinematic(double t, LaneRows& X, LaneRows& V) const {
     if (!scene_.roots || scene_.roots->empty() || b_.kin_masses.empty()) return;
     const Track::Seg seg = scene_.roots->locate(t);
     for (int32_t q : b_.kin_masses)
@@ -148,12 +303,8 @@ class LaneStepper {
       }
   }
 
-  void accelerations(Rows& X, Rows& V, Rows& A) {
-    lane_forces(b_, p_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), A.x(), A.y(), A.z(), true);
-  }
-
   // Contacts of the used lanes (padding lanes are moved too but not counted).
-  int64_t collide(double t, Rows& X, Rows& V) {
+  int64_t collide(double t, LaneRows& X, LaneRows& V) {
     if (!scene_.colliders || scene_.colliders->empty() || b_.main_free.empty()) return 0;
     const Track& tr = *scene_.colliders;
     const Track::Seg seg = tr.locate(t);
@@ -187,41 +338,31 @@ class LaneStepper {
     return contacts;
   }
 
-  void rk4_step(double t, double h, Rows& X, Rows& V) {
-    const int64_t m = 3 * b_.n * kLanes;
-    x0_.a = X.a;
-    v0_.a = V.a;
-    vs_.a = V.a;
-    const double* x0 = x0_.a.data();
-    const double* v0 = v0_.a.data();
-    accelerations(X, V, acc_);  // k1 (the kinematic masses already sit at time t)
-    ComponentStepper::stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(),
-                            sumv_.a.data(), true);
+  // One step from t (the kinematic masses of X, V already at t).
+  void rk4_step(double t, double h, LaneRows& X, LaneRows& V) {
+    double* x[3] = {X.x(), X.y(), X.z()};
+    double* v[3] = {V.x(), V.y(), V.z()};
+    double* xs[3] = {xs_.x(), xs_.y(), xs_.z()};
+    double* vs[3] = {vs_.x(), vs_.y(), vs_.z()};
+    double* f[3] = {f_.x(), f_.y(), f_.z()};
+    double* sx[3] = {sumx_.x(), sumx_.y(), sumx_.z()};
+    double* sv[3] = {sumv_.x(), sumv_.y(), sumv_.z()};
+    const LaneSpringKernel springs = lane_spring_kernel();
+    springs(b_, p_, x[0], x[1], x[2], f[0], f[1], f[2]);  // k1
+    lane_stage(b_, p_, f, v, x, v, xs, vs, sx, sv, 0.5 * h, Stage::first);
     set_kinematic(t + 0.5 * h, xs_, vs_);
-    accelerations(xs_, vs_, acc_);  // k2
-    ComponentStepper::stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(),
-                            sumv_.a.data(), false);
+    springs(b_, p_, xs[0], xs[1], xs[2], f[0], f[1], f[2]);  // k2
+    lane_stage(b_, p_, f, vs, x, v, xs, vs, sx, sv, 0.5 * h, Stage::middle);
     set_kinematic(t + 0.5 * h, xs_, vs_);
-    accelerations(xs_, vs_, acc_);  // k3
-    ComponentStepper::stage(m, h, 1.0, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(),
-                            sumv_.a.data(), false);
+    springs(b_, p_, xs[0], xs[1], xs[2], f[0], f[1], f[2]);  // k3
+    lane_stage(b_, p_, f, vs, x, v, xs, vs, sx, sv, h, Stage::middle);
     set_kinematic(t + h, xs_, vs_);
-    accelerations(xs_, vs_, acc_);  // k4
-    const double w = h / 6.0;
-    double* __restrict xo = X.a.data();
-    double* __restrict vo = V.a.data();
-    const double* __restrict sx = sumx_.a.data();
-    const double* __restrict sv = sumv_.a.data();
-    const double* __restrict v4 = vs_.a.data();
-    const double* __restrict a4 = acc_.a.data();
-    for (int64_t q = 0; q < m; ++q) {
-      xo[q] = x0[q] + w * (sx[q] + v4[q]);
-      vo[q] = v0[q] + w * (sv[q] + a4[q]);
-    }
+    springs(b_, p_, xs[0], xs[1], xs[2], f[0], f[1], f[2]);  // k4
+    lane_stage(b_, p_, f, vs, x, v, xs, vs, sx, sv, h / 6.0, Stage::last);
     set_kinematic(t + h, X, V);
   }
 
-  Stats advance(double t0, double t1, double dt, Rows& X, Rows& V) {
+  Stats advance(double t0, double t1, double dt, LaneRows& X, LaneRows& V) {
     Stats st;
     if (!(t1 > t0)) return st;
     const int64_t steps = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((t1 - t0) / dt - 1e-9)));
@@ -241,7 +382,7 @@ class LaneStepper {
   const LaneBatch& b_;
   const Params& p_;
   const Scene& scene_;
-  Rows x0_, v0_, xs_, vs_, acc_, sumx_, sumv_;
+  LaneRows xs_, vs_, f_, sumx_, sumv_;
   std::vector<double> shape_value_, shape_rate_;
 };
 
