@@ -117,6 +117,8 @@ class Simulation:
     overrides : DynamicsParams fields replacing the prims' values (CLI flags).
     file : the shot's file name, for errors.
     threads : C++ threads (0: all cores).
+    lane_batches : step skeletons of equal topology together, one per SIMD lane (RK4);
+        off only to compare against the per-skeleton path.
     """
 
     def __init__(
@@ -128,6 +130,7 @@ class Simulation:
         overrides: dict | None = None,
         file: str | None = None,
         threads: int = 0,
+        lane_batches: bool = True,
     ) -> None:
         if last < first:
             raise CelHairError(
@@ -136,6 +139,7 @@ class Simulation:
         self.file = file or stage.GetRootLayer().identifier
         self.frames = list(range(first, last + 1))
         self.threads = threads
+        self.lane_batches = lane_batches
         self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
         self.up = up_vector(stage)
         self.tcps = float(stage.GetTimeCodesPerSecond())
@@ -178,7 +182,7 @@ class Simulation:
         report = None
         if params.balance_rest_lengths:
             report = balance_rest_lengths(model, gravity, prim=path, file=self.file)
-        system = make_system(model, params, gravity)
+        system = make_system(model, params, gravity, self.lane_batches)
         # Every mass in prim-local stage units, moved rigidly by each track frame's matrix.
         local = _untransform(model.positions / mpu, m0)
         kin = model.kinematic
