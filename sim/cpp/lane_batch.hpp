@@ -8,8 +8,9 @@
 // vector. Spring constants, rest lengths, masses and kinematic channels are per lane. Lanes past
 // `count` are padding: copies of lane 0, computed and never written back.
 //
-// The arithmetic per spring and per mass, and the order of the force additions, are those of
-// eq27_forces (mass_spring.hpp), so a batched component gets bitwise the same forces.
+// The force is eq27_forces' (mass_spring.hpp), springs added in the same order, written as
+// k (1 - rest / l) per spring with 1 / l from a hardware estimate refined by Newton steps where
+// the CPU has one; it agrees with the per-component path to round-off (tests/sim/test_lane_batches.py).
 #pragma once
 
 #include <algorithm>
