@@ -36,16 +36,6 @@ void spans_over(const std::vector<BoxHit>& hits, float ta, float tb, std::vector
   std::sort(out.begin(), out.end());
 }
 
-void insert_sorted(std::vector<uint32_t>& v, uint32_t id) {
-  auto it = std::lower_bound(v.begin(), v.end(), id);
-  if (it == v.end() || *it != id) v.insert(it, id);
-}
-
-void erase_sorted(std::vector<uint32_t>& v, uint32_t id) {
-  auto it = std::lower_bound(v.begin(), v.end(), id);
-  if (it != v.end() && *it == id) v.erase(it);
-}
-
 // Paper mode: halve the bracket [ta outside, tb inside] a fixed number of times.
 float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& spans) {
   for (int i = 0; i < ray.settings.bisection_steps; ++i) {
@@ -204,30 +194,22 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
                const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
                MarchScratch& scratch, MarchHit& out, MarchStats& stats) {
-  std::vector<float>& events = scratch.events;
-  events.clear();
+  // The intervals not yet entered, clipped to [tnear, tfar], as a min-heap on their
+  // entry: a ray usually stops within its first few boxes, so sorting them all
+  // would be wasted.
+  std::vector<BoxHit>& pending = scratch.pending;
+  pending.clear();
   for (const BoxHit& h : hits) {
     const float a = std::max(h.t_enter, tnear), b = std::min(h.t_exit, tfar);
-    if (a < b) {
-      events.push_back(a);
-      events.push_back(b);
-    }
+    if (a < b) pending.push_back({h.id, a, b});
   }
-  if (events.empty()) return false;
+  if (pending.empty()) return false;
   ++stats.rays;
-  std::sort(events.begin(), events.end());
-  events.erase(std::unique(events.begin(), events.end()), events.end());
-
-  std::vector<uint32_t>& by_exit = scratch.by_exit;
-  by_exit.resize(hits.size());
-  for (uint32_t i = 0; i < hits.size(); ++i) by_exit[i] = i;
-  std::sort(by_exit.begin(), by_exit.end(), [&](uint32_t a, uint32_t b) { return hits[a].t_exit < hits[b].t_exit; });
+  const auto enters_later = [](const BoxHit& x, const BoxHit& y) { return x.t_enter > y.t_enter; };
+  std::make_heap(pending.begin(), pending.end(), enters_later);
 
   const Ray ray{field, origin, dir, settings, stats};
-  std::vector<uint32_t>& active = scratch.active;
   std::vector<uint32_t>& bracket = scratch.spans;
-  active.clear();
-  size_t next_enter = 0, next_exit = 0;
   bool have_prev = false;   // a sample known to be outside, at t_prev
   bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
   float t_prev = 0.0f, f_prev = 0.0f;
@@ -248,19 +230,44 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     return true;
   };
 
-  for (size_t k = 0; k + 1 < events.size(); ++k) {
-    const float a = events[k], b = events[k + 1];
-    while (next_enter < hits.size() && hits[next_enter].t_enter <= a) {
-      if (hits[next_enter].t_exit > a) insert_sorted(active, hits[next_enter].id);
-      ++next_enter;
+  // Sweep the entry and exit events in t: between consecutive events [a, b] the
+  // active set (ids ascending, with their exits) is constant.
+  std::vector<uint32_t>& active = scratch.active;
+  std::vector<float>& active_exit = scratch.active_exit;
+  active.clear();
+  active_exit.clear();
+  float a = pending.front().t_enter;
+  for (;;) {
+    while (!pending.empty() && pending.front().t_enter <= a) {
+      std::pop_heap(pending.begin(), pending.end(), enters_later);
+      const BoxHit h = pending.back();
+      pending.pop_back();
+      if (!(h.t_exit > a)) continue;
+      const size_t at = std::lower_bound(active.begin(), active.end(), h.id) - active.begin();
+      if (at < active.size() && active[at] == h.id) {
+        active_exit[at] = std::max(active_exit[at], h.t_exit);
+      } else {
+        active.insert(active.begin() + at, h.id);
+        active_exit.insert(active_exit.begin() + at, h.t_exit);
+      }
     }
-    while (next_exit < hits.size() && hits[by_exit[next_exit]].t_exit <= a) {
-      erase_sorted(active, hits[by_exit[next_exit]].id);
-      ++next_exit;
+    float b = pending.empty() ? INFINITY : pending.front().t_enter;
+    size_t kept = 0;
+    for (size_t i = 0; i < active.size(); ++i) {
+      if (active_exit[i] > a) {
+        active[kept] = active[i];
+        active_exit[kept] = active_exit[i];
+        b = std::min(b, active_exit[kept]);
+        ++kept;
+      }
     }
+    active.resize(kept);
+    active_exit.resize(kept);
     if (active.empty()) {  // a gap between boxes: the field is -threshold there
       in_segment = false;
       have_prev = false;
+      if (pending.empty()) return false;
+      a = pending.front().t_enter;
       continue;
     }
     if (!in_segment) {
@@ -282,6 +289,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
         f_prev = f;
         if (stats.steps > step_limit) return false;
       }
+      a = b;
       continue;
     }
 
@@ -356,8 +364,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       ++stats.steps;
       if (stats.steps > step_limit) return false;
     }
+    a = b;
   }
-  return false;
 }
 
 }  // namespace celhair

@@ -67,16 +67,16 @@ struct MarchHit {
 
 // Per-thread scratch space, reused across rays.
 struct MarchScratch {
-  std::vector<float> events;
-  std::vector<uint32_t> by_exit;
+  std::vector<BoxHit> pending;
   std::vector<uint32_t> active;
+  std::vector<float> active_exit;
   std::vector<uint32_t> spans;
   std::vector<float> reach;  // kernel step: per active span D, r_max, w_max
   std::vector<Contribution> found;
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
-// boxes `hits` (sorted by t_enter). Returns true and fills `out` at the nearest
+// boxes `hits` (in any order). Returns true and fills `out` at the nearest
 // surface crossing.
 // `capsules` (one per span, may be null) enables the kernel-shape step.
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,

@@ -140,8 +140,8 @@ class TileRenderer {
         rays.ray.tfar[i] = tfar[i];
         rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       }
-      // clip_hits sorts what it keeps, so lipschitz mode takes the hits unsorted.
-      layer->packets->query_packet(valid, rays, lanes_, in_.march.mode == MarchMode::Paper);
+      // The marcher takes the hits in any order.
+      layer->packets->query_packet(valid, rays, lanes_, false);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
         // Paper mode marches the paper's boxes (section 6.3) as they are; the

@@ -134,7 +134,8 @@ inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], f
   return t0 <= t1;
 }
 
-// Clips every box hit to its span's capsule, drops empty ones, keeps (t_enter, id) order.
+// Clips every box hit to its span's capsule and drops empty ones (order kept; the
+// marcher needs none).
 inline void clip_hits(const std::vector<Capsule>& caps, const float o[3], const float d[3],
                       std::vector<BoxHit>& hits) {
   size_t kept = 0;
@@ -143,9 +144,6 @@ inline void clip_hits(const std::vector<Capsule>& caps, const float o[3], const 
     if (clip_capsule(caps[h.id], o, d, h.t_enter, h.t_exit)) hits[kept++] = h;
   }
   hits.resize(kept);
-  std::sort(hits.begin(), hits.end(), [](const BoxHit& a, const BoxHit& b) {
-    return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
-  });
 }
 
 }  // namespace celhair
