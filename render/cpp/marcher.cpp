@@ -74,27 +74,79 @@ float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::
   return 0.5f * (ta + tb);
 }
 
-void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHit& out) {
+// d f / d p of one contribution c at p, as BlobbyField::value_grad sums it (the
+// same expression, so the normal is unchanged), from the field's public spans.
+void add_contribution_gradient(const BlobbyField& field, const double p[3], const Contribution& c, double grad[3]) {
+  const Span& s = field.span(c.span);
+  const double t = c.t;
+  double e[3], d1[3], d2[3];
+  for (int k = 0; k < 3; ++k) {
+    e[k] = p[k] - s.value(k, t);
+    d1[k] = s.deriv(k, t);
+    d2[k] = s.deriv2(k, t);
+  }
+  const double x = c.distance / c.radius;
+  const double kv = density(x);
+  const double ks = density_slope(x);
+  double gt[3] = {0.0, 0.0, 0.0};  // grad t* (zero at a clamped end of the span)
+  if (t > 0.0 && t < 1.0) {
+    const double den = (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
+    if (den > 0.0)
+      for (int k = 0; k < 3; ++k) gt[k] = d1[k] / den;
+  }
+  const bool floored = s.value(3, t) < c.radius;
+  const double dr = floored ? 0.0 : s.deriv(3, t);
+  const double dw = s.deriv(4, t);
+  const double inv_d = c.distance > 0.0 ? 1.0 / c.distance : 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double grad_x = e[k] * inv_d / c.radius - c.distance * dr * gt[k] / (c.radius * c.radius);
+    grad[k] += c.weight * ks * grad_x + dw * kv * gt[k];
+  }
+}
+
+// The curve with the largest contribution (as BlobbyField::dominant_curve).
+uint32_t dominant(const BlobbyField& field, const std::vector<Contribution>& found) {
+  uint32_t best = UINT32_MAX;
+  double best_value = 0.0;
+  for (const Contribution& c : found) {
+    if (c.value > best_value) {
+      best_value = c.value;
+      best = field.span_curve(c.span);
+    }
+  }
+  return best;
+}
+
+// The hit at t: normal and dominant curve from one evaluation of the contributions
+// (lipschitz: analytic gradient; paper: eq. 17's forward differences around it).
+void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::vector<Contribution>& found,
+            MarchHit& out) {
   float p[3], g[3];
   ray.at(t, p);
+  const double q[3] = {p[0], p[1], p[2]};
+  ray.field.contributions(q, spans.data(), spans.size(), found);
+  ++ray.stats.evaluations;
+  out.curve = dominant(ray.field, found);
   if (ray.settings.mode == MarchMode::Paper) {
     // eq. 17: forward differences
     const float h = ray.settings.normal_delta;
-    const float f0 = ray.field.value(p, spans.data(), spans.size());
+    double f0d = -static_cast<double>(ray.field.threshold());
+    for (const Contribution& c : found) f0d += c.value;
+    const float f0 = static_cast<float>(f0d);
     for (int k = 0; k < 3; ++k) {
-      float q[3] = {p[0], p[1], p[2]};
-      q[k] += h;
-      g[k] = (ray.field.value(q, spans.data(), spans.size()) - f0) / h;
+      float r[3] = {p[0], p[1], p[2]};
+      r[k] += h;
+      g[k] = (ray.field.value(r, spans.data(), spans.size()) - f0) / h;
     }
-    ray.stats.evaluations += 4;
+    ray.stats.evaluations += 3;
   } else {
-    ray.field.value_grad(p, spans.data(), spans.size(), g);
-    ++ray.stats.evaluations;
+    double gd[3] = {0.0, 0.0, 0.0};
+    for (const Contribution& c : found) add_contribution_gradient(ray.field, q, c, gd);
+    for (int k = 0; k < 3; ++k) g[k] = static_cast<float>(gd[k]);
   }
   const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
   for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -ray.dir[k];
   out.t = t;
-  out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
 }
 
 // Kernel-shape safe step. For each active span i, reach holds (D_i, r_max_i,
@@ -221,12 +273,12 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     spans_over(hits, ta, tb, bracket);
     float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket) : refine(ray, ta, fa, tb, fb, bracket);
     spans_over(hits, t, t, bracket);
-    finish(ray, t, bracket, out);
+    finish(ray, t, bracket, scratch.found, out);
     return true;
   };
   auto hit_at = [&](float t) {
     spans_over(hits, t, t, bracket);
-    finish(ray, t, bracket, out);
+    finish(ray, t, bracket, scratch.found, out);
     return true;
   };
 

@@ -15,6 +15,11 @@ struct PacketContext {
   RTCIntersectContext context;
   const SpanBoxScene* boxes;
   std::vector<BoxHit>* lanes;
+  const Capsule* capsules;  // null: boxes only
+  // Per lane (ray.id), set once per packet.
+  float origin[16][3];
+  float dir[16][3];
+  float inv_dir[16][3];
 };
 
 // ---- user geometry: span boxes, packet queries ------------------------------------
@@ -38,13 +43,12 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   const unsigned n = args->N;
   for (unsigned i = 0; i < n; ++i) {
     if (!args->valid[i]) continue;
-    const float origin[3] = {RTCRayN_org_x(rays, n, i), RTCRayN_org_y(rays, n, i), RTCRayN_org_z(rays, n, i)};
-    const float inv_dir[3] = {1.0f / RTCRayN_dir_x(rays, n, i), 1.0f / RTCRayN_dir_y(rays, n, i),
-                              1.0f / RTCRayN_dir_z(rays, n, i)};
+    const unsigned lane = RTCRayN_id(rays, n, i);
     float t0, t1;
-    if (ctx->boxes->clip_ray(args->primID, origin, inv_dir, RTCRayN_tnear(rays, n, i), RTCRayN_tfar(rays, n, i),
-                             t0, t1)) {
-      ctx->lanes[RTCRayN_id(rays, n, i)].push_back({args->primID, t0, t1});
+    if (ctx->boxes->clip_ray(args->primID, ctx->origin[lane], ctx->inv_dir[lane], RTCRayN_tnear(rays, n, i),
+                             RTCRayN_tfar(rays, n, i), t0, t1) &&
+        (!ctx->capsules || clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
+      ctx->lanes[lane].push_back({args->primID, t0, t1});
     }
     // No hit is committed: tfar stays, so traversal goes on through every box.
   }
@@ -86,7 +90,7 @@ PacketBoxScene::~PacketBoxScene() {
 }
 
 void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
-                                  bool sorted) const {
+                                  bool sorted, const std::vector<Capsule>* capsules) const {
   for (int i = 0; i < 16; ++i) lanes[i].clear();
   if (!scene_) return;
   PacketContext ctx;
@@ -94,6 +98,16 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
   ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
+  ctx.capsules = capsules ? capsules->data() : nullptr;
+  for (int i = 0; i < 16; ++i) {
+    const float o[3] = {rays.ray.org_x[i], rays.ray.org_y[i], rays.ray.org_z[i]};
+    const float d[3] = {rays.ray.dir_x[i], rays.ray.dir_y[i], rays.ray.dir_z[i]};
+    for (int k = 0; k < 3; ++k) {
+      ctx.origin[i][k] = o[k];
+      ctx.dir[i][k] = d[k];
+      ctx.inv_dir[i][k] = 1.0f / d[k];
+    }
+  }
   rtcIntersect16(valid, scene_, &ctx.context, &rays);
   if (!sorted) return;
   for (int i = 0; i < 16; ++i) {

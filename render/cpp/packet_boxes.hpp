@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "procedurals/cpp/span_boxes.hpp"
+#include "render/cpp/span_capsules.hpp"
 
 namespace celhair {
 
@@ -25,7 +26,10 @@ class PacketBoxScene {
   // For each valid lane (valid[i] == -1) of `rays` (ray.id must be the lane index),
   // fills lanes[i] with every box it crosses within [tnear, tfar], sorted by
   // (t_enter, id) when `sorted` (else in traversal order). Invalid lanes are left empty.
-  void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16], bool sorted = true) const;
+  // With `capsules` (one per span), each box interval is also clipped to its span's
+  // capsule (clip_capsule) inside the callback, and boxes left empty are dropped.
+  void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16], bool sorted = true,
+                    const std::vector<Capsule>* capsules = nullptr) const;
 
  private:
   const SpanBoxScene& boxes_;

@@ -140,18 +140,14 @@ class TileRenderer {
         rays.ray.tfar[i] = tfar[i];
         rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       }
-      // The marcher takes the hits in any order.
-      layer->packets->query_packet(valid, rays, lanes_, false);
+      // The marcher takes the hits in any order. Paper mode marches the paper's
+      // boxes (section 6.3) as they are; the default clips them to the span
+      // capsules too, in the box callback.
+      const bool shaped = in_.march.mode == MarchMode::Lipschitz;
+      layer->packets->query_packet(valid, rays, lanes_, false, shaped ? &layer->capsules : nullptr);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
-        // Paper mode marches the paper's boxes (section 6.3) as they are; the
-        // default clips them to the span capsules first.
-        if (in_.march.mode == MarchMode::Lipschitz) {
-          clip_hits(layer->capsules, in_.camera.origin, dirs[i], lanes_[i]);
-          if (lanes_[i].empty()) continue;
-        }
         MarchHit hit;
-        const bool shaped = in_.march.mode == MarchMode::Lipschitz;
         if (march_ray(*layer->field, shaped ? &layer->capsules : nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
                       scratch_, hit, stats) &&
             hit.t < tfar[i]) {
