@@ -222,7 +222,8 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
   float lo = 0.0f, hi = s_max;
   double g_lo = bound0;
   int side = 0;
-  for (int i = 0; i < 8 && hi - lo > 1e-3f * hi; ++i) {
+  // A safe step within 2 % of the longest one is as good: fewer bound sweeps.
+  for (int i = 0; i < 8 && hi - lo > 2e-2f * hi; ++i) {
     float mid = static_cast<float>(lo + (limit - g_lo) * (hi - lo) / (g_hi - g_lo));
     if (!(mid > lo && mid < hi)) mid = 0.5f * (lo + hi);
     const double g = bound(mid);
