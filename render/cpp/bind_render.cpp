@@ -60,6 +60,7 @@ HairLayer* new_hair_layer(In<float, -1, 3> points, In<int32_t, -1> counts, In<fl
                                                  weight.data(), threshold, spline_kind(spline), options);
     layer->packets = std::make_unique<PacketBoxScene>(layer->field->boxes());
     layer->capsules = span_capsules(*layer->field);
+    layer->chunk = march_chunk(layer->capsules);
   }
   layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
   layer->id_base = id_base;

@@ -16,6 +16,7 @@ struct PacketContext {
   const SpanBoxScene* boxes;
   std::vector<BoxHit>* lanes;
   const Capsule* capsules;  // null: boxes only
+  float* first;             // non-null: closest entry only (query_first)
   // Per lane (ray.id), set once per packet.
   float origin[16][3];
   float dir[16][3];
@@ -48,7 +49,18 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
     if (ctx->boxes->clip_ray(args->primID, ctx->origin[lane], ctx->inv_dir[lane], RTCRayN_tnear(rays, n, i),
                              RTCRayN_tfar(rays, n, i), t0, t1) &&
         (!ctx->capsules || clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
-      ctx->lanes[lane].push_back({args->primID, t0, t1});
+      if (ctx->first) {
+        if (t0 < ctx->first[lane]) {
+          // Commit the entry as a hit: the ray ends there, so farther boxes are culled.
+          ctx->first[lane] = t0;
+          RTCRayN_tfar(rays, n, i) = t0;
+          RTCHitN* hit = RTCRayHitN_HitN(args->rayhit, n);
+          RTCHitN_geomID(hit, n, i) = args->geomID;
+          RTCHitN_primID(hit, n, i) = args->primID;
+        }
+      } else {
+        ctx->lanes[lane].push_back({args->primID, t0, t1});
+      }
     }
     // No hit is committed: tfar stays, so traversal goes on through every box.
   }
@@ -79,6 +91,18 @@ RTCScene create_packet_box_scene(const SpanBoxScene& boxes) {
   return scene;
 }
 
+void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
+  for (int i = 0; i < 16; ++i) {
+    const float o[3] = {rays.ray.org_x[i], rays.ray.org_y[i], rays.ray.org_z[i]};
+    const float d[3] = {rays.ray.dir_x[i], rays.ray.dir_y[i], rays.ray.dir_z[i]};
+    for (int k = 0; k < 3; ++k) {
+      ctx.origin[i][k] = o[k];
+      ctx.dir[i][k] = d[k];
+      ctx.inv_dir[i][k] = 1.0f / d[k];
+    }
+  }
+}
+
 }  // namespace
 
 PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {
@@ -98,16 +122,9 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
   ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
+  ctx.first = nullptr;
   ctx.capsules = capsules ? capsules->data() : nullptr;
-  for (int i = 0; i < 16; ++i) {
-    const float o[3] = {rays.ray.org_x[i], rays.ray.org_y[i], rays.ray.org_z[i]};
-    const float d[3] = {rays.ray.dir_x[i], rays.ray.dir_y[i], rays.ray.dir_z[i]};
-    for (int k = 0; k < 3; ++k) {
-      ctx.origin[i][k] = o[k];
-      ctx.dir[i][k] = d[k];
-      ctx.inv_dir[i][k] = 1.0f / d[k];
-    }
-  }
+  set_lanes(ctx, rays);
   rtcIntersect16(valid, scene_, &ctx.context, &rays);
   if (!sorted) return;
   for (int i = 0; i < 16; ++i) {
@@ -115,6 +132,21 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
       return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
     });
   }
+}
+
+void PacketBoxScene::query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules,
+                                 float first[16]) const {
+  for (int i = 0; i < 16; ++i) first[i] = INFINITY;
+  if (!scene_) return;
+  PacketContext ctx;
+  rtcInitIntersectContext(&ctx.context);
+  ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  ctx.boxes = &boxes_;
+  ctx.lanes = nullptr;
+  ctx.first = first;
+  ctx.capsules = capsules ? capsules->data() : nullptr;
+  set_lanes(ctx, rays);
+  rtcIntersect16(valid, scene_, &ctx.context, &rays);
 }
 
 }  // namespace celhair

@@ -30,6 +30,11 @@ class PacketBoxScene {
   // capsule (clip_capsule) inside the callback, and boxes left empty are dropped.
   void query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16], bool sorted = true,
                     const std::vector<Capsule>* capsules = nullptr) const;
+  // For each valid lane, first[i] = the smallest entry t of a box (clipped to its
+  // capsule when `capsules` is given) within [tnear, tfar], INFINITY if none: a
+  // closest-hit query (each found entry shortens the ray, so Embree culls what lies
+  // beyond). rays.ray.tfar is left shortened; hit fields are overwritten.
+  void query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules, float first[16]) const;
 
  private:
   const SpanBoxScene& boxes_;

@@ -140,24 +140,21 @@ class TileRenderer {
         rays.ray.tfar[i] = tfar[i];
         rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       }
-      // The marcher takes the hits in any order. Paper mode marches the paper's
-      // boxes (section 6.3) as they are; the default clips them to the span
-      // capsules too, in the box callback.
-      const bool shaped = in_.march.mode == MarchMode::Lipschitz;
-      layer->packets->query_packet(valid, rays, lanes_, false, shaped ? &layer->capsules : nullptr);
+      if (in_.march.mode == MarchMode::Lipschitz) {
+        march_chunked(*layer, valid, rays, dirs, tfar, samples);
+        continue;
+      }
+      // Paper mode marches the paper's boxes (section 6.3) as they are, every box
+      // of the ray at once (its fixed steps stay on one grid); the marcher takes
+      // the hits in any order.
+      layer->packets->query_packet(valid, rays, lanes_, false, nullptr);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
         MarchHit hit;
-        if (march_ray(*layer->field, shaped ? &layer->capsules : nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i], in_.march,
-                      scratch_, hit, stats) &&
+        if (march_ray(*layer->field, nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i],
+                      in_.march, scratch_, hit, stats) &&
             hit.t < tfar[i]) {
-          Sample& smp = samples[i];
-          smp.hit = true;
-          smp.t = hit.t;
-          tfar[i] = hit.t;
-          for (int k = 0; k < 3; ++k) smp.normal[k] = hit.normal[k];
-          smp.id = layer->id_base + hit.curve;
-          smp.material = hit.curve < layer->curve_material.size() ? layer->curve_material[hit.curve] : 0;
+          record(*layer, hit, samples[i], tfar[i]);
         }
       }
     }
@@ -209,6 +206,70 @@ class TileRenderer {
         }
       }
     }
+  }
+
+  void record(const HairLayer& layer, const MarchHit& hit, Sample& smp, float& tfar) {
+    smp.hit = true;
+    smp.t = hit.t;
+    tfar = hit.t;
+    for (int k = 0; k < 3; ++k) smp.normal[k] = hit.normal[k];
+    smp.id = layer.id_base + hit.curve;
+    smp.material = hit.curve < layer.curve_material.size() ? layer.curve_material[hit.curve] : 0;
+  }
+
+  // Lipschitz mode: each lane's first box entry (a closest-hit query), then its
+  // boxes in chunks of ray [lo, lo + len] (len doubling from layer.chunk) marched
+  // one after the other until a surface is found: boxes behind the hit are never
+  // gathered. Box intervals are clipped to the span capsules in the callback.
+  void march_chunked(const HairLayer& layer, const int* valid, RTCRayHit16& rays, const float (*dirs)[3],
+                     float* tfar, Sample* samples) {
+    float first[16];
+    float start[16];
+    for (int i = 0; i < 16; ++i) start[i] = rays.ray.tnear[i];
+    layer.packets->query_first(valid, rays, &layer.capsules, first);
+    alignas(64) int live[16];
+    float lo[16], len[16];
+    bool counted[16] = {};  // stats count a ray once, however many chunks it takes
+    bool any = false;
+    for (int i = 0; i < 16; ++i) {
+      live[i] = valid[i] && first[i] < tfar[i] ? -1 : 0;
+      lo[i] = std::max(first[i], start[i]);
+      len[i] = layer.chunk;
+      any = any || live[i];
+    }
+    while (any) {
+      for (int i = 0; i < 16; ++i) {
+        rays.ray.tnear[i] = live[i] ? lo[i] : start[i];
+        rays.ray.tfar[i] = live[i] ? std::min(lo[i] + len[i], tfar[i]) : tfar[i];
+        rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      }
+      layer.packets->query_packet(live, rays, lanes_, false, &layer.capsules);
+      any = false;
+      for (int i = 0; i < 16; ++i) {
+        if (!live[i]) continue;
+        const float hi = rays.ray.tfar[i];
+        MarchHit hit;
+        const uint64_t rays_before = stats.rays;
+        const bool found = !lanes_[i].empty() && march_ray(*layer.field, &layer.capsules, lanes_[i],
+                                                           in_.camera.origin, dirs[i], lo[i], hi, in_.march,
+                                                           scratch_, hit, stats);
+        if (stats.rays != rays_before) {
+          if (counted[i]) stats.rays = rays_before;
+          counted[i] = true;
+        }
+        if (found) {
+          if (hit.t < tfar[i]) record(layer, hit, samples[i], tfar[i]);
+          live[i] = 0;
+        } else if (!(hi < tfar[i])) {
+          live[i] = 0;
+        } else {
+          lo[i] = hi;
+          len[i] *= 2.0f;
+        }
+        any = any || live[i];
+      }
+    }
+    for (int i = 0; i < 16; ++i) rays.ray.tnear[i] = start[i];
   }
 
   const RenderInputs& in_;

@@ -38,6 +38,7 @@ struct HairLayer {
   std::unique_ptr<BlobbyField> field;
   std::unique_ptr<PacketBoxScene> packets;
   std::vector<Capsule> capsules;  // one per span
+  float chunk = 0.0f;             // first length of ray queried for boxes at a time (lipschitz)
   std::vector<int> curve_material;
   uint32_t id_base = 1;
 };

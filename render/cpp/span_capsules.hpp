@@ -97,6 +97,15 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
   return out;
 }
 
+// Twice the mean capsule diameter: the length of ray whose boxes the renderer
+// gathers at a time (doubling while no surface is found), since most rays stop
+// within a tube or two of their first box.
+inline float march_chunk(const std::vector<Capsule>& caps) {
+  double sum = 0.0;
+  for (const Capsule& c : caps) sum += c.radius;
+  return caps.empty() ? 0.0f : static_cast<float>(4.0 * sum / caps.size());
+}
+
 // Clips [t0, t1] of ray o + t d (d unit) to the capsule's capped cylinder;
 // false when nothing is left.
 inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], float& t0, float& t1) {
