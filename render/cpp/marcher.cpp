@@ -367,7 +367,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       const bool proved_outside = bound0 < field.threshold();
       bool known = false;
       float f = 0.0f;
-      if (!proved_outside || shape <= 8.0f * eps) {
+      // A short step is worth an evaluation (for the Lipschitz step) unless it
+      // already reaches the end of the sub-interval.
+      if (!proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
         const double q[3] = {pa[0], pa[1], pa[2]};
         field.contributions(q, active.data(), active.size(), scratch.found);
         ++stats.evaluations;
