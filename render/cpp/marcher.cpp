@@ -149,29 +149,38 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
   out.t = t;
 }
 
-// Kernel-shape safe step. For each active span i, reach holds (D_i, r_max_i,
-// w_max_i) with D_i a lower bound of the distance from p to the span's curve.
+// Kernel-shape safe step along the ray. For each active span i, reach holds
+// (D0, k, D_c, r_max, w_max): the distance from p + s d to the span's curve is at
+// least D_i(s) = max(D0 + k s, D_c - s), with D0 + k s the supporting line of the
+// span's convex distance lower bound (span_distance_lower_bound_along; k <= 0, the
+// smallest over [0, s], so D_i never grows with s) and D_c its curve's exact
+// distance at p where the field found one (else 0; distance is 1-Lipschitz).
 // kernel_solve returns the largest s <= s_max such that
-//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D - s) / r_max)
+//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_i(s)) / r_max)
 // stays below the threshold (per span instead of per curve for span primitives).
-// Every curve's contribution at a point within s of p is at most its term of G(s):
-// its distance there is at least D - s, its radius at most r_max, its weight at
-// most w_max, and f_density decreases. Spans not active here do not reach any
-// point of the current sub-interval. bound0 = G(0) (INFINITY and 0 returned when
-// G(0) reaches the threshold: p is not proved outside).
+// Every curve's contribution at p + s' d, 0 <= s' <= s, is at most its term of
+// G(s): its distance there is at least D_i(s), its radius at most r_max, its
+// weight at most w_max, and f_density decreases. Spans not active here do not
+// reach any point of the current sub-interval. bound0 = G(0) (INFINITY and 0
+// returned when G(0) reaches the threshold: p is not proved outside).
+constexpr int kReach = 5;
 void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
-                  std::vector<float>& reach) {
+                  const float d[3], std::vector<float>& reach) {
   const size_t n = active.size();
-  reach.resize(3 * n);
+  reach.resize(kReach * n);
   for (size_t i = 0; i < n; ++i) {
     const Capsule& c = caps[active[i]];
-    reach[3 * i] = span_distance_lower_bound(c, p);
-    reach[3 * i + 1] = c.r_max;
-    reach[3 * i + 2] = c.w_max;
+    float slope;
+    float* r = &reach[kReach * i];
+    r[0] = span_distance_lower_bound_along(c, p, d, slope);
+    r[1] = std::min(slope, 0.0f);
+    r[2] = 0.0f;
+    r[3] = c.r_max;
+    r[4] = c.w_max;
   }
 }
 
-// Raises each span's D to its curve's exact distance where the field found one
+// Raises each span's D_c to its curve's exact distance where the field found one
 // (a reaching curve's closest point over all its spans, Curve primitives).
 void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
                   const std::vector<Contribution>& found, std::vector<float>& reach) {
@@ -180,7 +189,7 @@ void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, co
     const uint32_t curve = field.span_curve(c.span);
     const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
     for (size_t i = 0; i < active.size(); ++i) {
-      if (caps[active[i]].curve == curve) reach[3 * i] = std::max(reach[3 * i], d);
+      if (caps[active[i]].curve == curve) reach[kReach * i + 2] = std::max(reach[kReach * i + 2], d);
     }
   }
 }
@@ -194,8 +203,9 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
     double total = 0.0, curve_max = 0.0;
     uint32_t curve = UINT32_MAX;
     for (size_t i = 0; i < n; ++i) {
-      const double d = std::max(0.0f, reach[3 * i] - s);
-      const double term = reach[3 * i + 2] * density(d / reach[3 * i + 1]);
+      const float* r = &reach[kReach * i];
+      const double d = std::max(std::max(0.0f, r[0] + r[1] * s), r[2] - s);
+      const double term = r[4] * density(d / r[3]);
       if (!per_curve) {
         total += term;
         continue;
@@ -361,7 +371,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       const float eps = 0.125f * settings.tolerance * std::max(t, 1e-3f);
       float bound0 = INFINITY, shape = 0.0f;
       if (capsules) {
-        kernel_reach(*capsules, active, pa, scratch.reach);
+        kernel_reach(*capsules, active, pa, dir, scratch.reach);
         shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
       }
       const bool proved_outside = bound0 < field.threshold();

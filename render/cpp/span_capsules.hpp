@@ -50,6 +50,42 @@ inline float span_distance_lower_bound(const Capsule& c, const float p[3]) {
   return std::max(std::sqrt(box2), std::sqrt(chord2) - c.hull) * (1.0f - 1e-5f) - 1e-7f;
 }
 
+// span_distance_lower_bound at p = o + t d (d unit) with its slope along the ray:
+// both the distance to the control-point box and the distance to the chord
+// segment are convex functions of t (distances to convex sets), and so is their
+// maximum, so lb(t + s) >= lb(t) + slope * s for every s (a supporting line; the
+// slope is made a little steeper against float rounding). Near a tube that the
+// ray runs along, the slope is close to 0, so the bound stays high over a long
+// stretch where the plain lower bound minus s would not.
+inline float span_distance_lower_bound_along(const Capsule& c, const float p[3], const float d[3], float& slope) {
+  float box2 = 0.0f, gap_d = 0.0f, w[3], along = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float gap = c.lo[k] - p[k] > 0.0f ? p[k] - c.lo[k] : (p[k] - c.hi[k] > 0.0f ? p[k] - c.hi[k] : 0.0f);
+    box2 += gap * gap;
+    gap_d += gap * d[k];  // gap points from the box to p
+    w[k] = p[k] - c.a[k];
+    along += w[k] * c.axis[k];
+  }
+  along = std::clamp(along, 0.0f, c.length);
+  float chord2 = 0.0f, chord_d = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float q = w[k] - along * c.axis[k];  // from the nearest chord point to p
+    chord2 += q * q;
+    chord_d += q * d[k];
+  }
+  const float box = std::sqrt(box2), chord = std::sqrt(chord2);
+  float value, g;
+  if (box >= chord - c.hull) {
+    value = box;
+    g = box > 1e-12f ? gap_d / box : 0.0f;
+  } else {
+    value = chord - c.hull;
+    g = chord > 1e-12f ? chord_d / chord : -1.0f;
+  }
+  slope = std::clamp(g, -1.0f, 1.0f) - 1e-4f;
+  return value * (1.0f - 1e-5f) - 1e-7f;
+}
+
 inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
   std::vector<Capsule> out(field.span_count());
   for (size_t i = 0; i < out.size(); ++i) {
