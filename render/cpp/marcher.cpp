@@ -363,6 +363,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     // kernel and Lipschitz steps is taken.
     float t = a;
     float window = b - a;
+    // Over-relaxed Lipschitz steps: near a surface that the ray runs along, |f|
+    // changes little from step to step, so a step of kOver x the safe one is
+    // taken and checked at its end: f there is evaluated, and the gap between
+    // the proven-safe end and it is safe when the Lipschitz ball around the new
+    // point covers it (the same bound L holds on the whole window). Otherwise
+    // the march goes back to the proven end.
+    constexpr float kOver = 1.6f;
+    bool speculative = false, may_speculate = true;
+    float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
@@ -379,7 +388,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       float f = 0.0f;
       // A short step is worth an evaluation (for the Lipschitz step) unless it
       // already reaches the end of the sub-interval.
-      if (!proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
+      if (speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
         const double q[3] = {pa[0], pa[1], pa[2]};
         field.contributions(q, active.data(), active.size(), scratch.found);
         ++stats.evaluations;
@@ -395,6 +404,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
             f_prev = ray.value(t_prev, bracket);
           }
           return hit_between(t_prev, f_prev, t, f);
+        }
+        if (speculative) {
+          speculative = false;
+          if (!(-f > spec_lip * (t - spec_safe_end))) {  // the gap is not proved: go back
+            t = spec_safe_end;
+            may_speculate = false;
+            ++stats.steps;
+            continue;
+          }
         }
         if (capsules && shape < b - t) {
           kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
@@ -418,6 +436,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
           window *= 2.0f;
         } else {
           next = t + std::max(std::max(safe, shape), eps);
+          const float over = t + std::min(kOver * safe, window);
+          if (may_speculate && safe > shape && safe > eps && over > next && over < b) {
+            speculative = true;
+            spec_safe_end = next;
+            spec_lip = lip;
+            next = over;
+          }
+          may_speculate = true;
           window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
         }
       }
