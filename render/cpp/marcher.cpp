@@ -369,7 +369,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     // the proven-safe end and it is safe when the Lipschitz ball around the new
     // point covers it (the same bound L holds on the whole window). Otherwise
     // the march goes back to the proven end.
-    constexpr float kOver = 1.6f;
+    constexpr float kOver = 1.35f;
     bool speculative = false, may_speculate = true;
     float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
