@@ -14,11 +14,15 @@ it renders the same camera at 1/``PAPER_SCALE`` of the resolution in each axis
 and its seconds per 1080p frame are extrapolated from its rays per second over
 the hair rays of the 1080p frame (marked ``extrapolated``). Figures are ratios
 against paper mode and against the native curves, measured in this run; times
-exclude building the fields (reported separately).
+exclude building the fields (reported separately). Wall and CPU seconds are both
+given: on a shared machine CPU seconds (all threads) are the steadier figure, and
+``load_average`` says how shared it was. ``targets`` restates issue 4's three
+speed targets against this run's figures.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -168,6 +172,16 @@ def _groom(shot: Path, name: str) -> dict:
         "lipschitz_vs_native_round_bezier": ratio(native["seconds"], lip["seconds"]),
         "paper_steps_per_lipschitz_step": paper_small["steps_per_ray"]
         / max(lip_small["steps_per_ray"], 1e-9),
+        "paper_evaluations_per_lipschitz_evaluation": paper_small["field_evaluations_per_ray"]
+        / max(lip_small["field_evaluations_per_ray"], 1e-9),
+    }
+    ratios = out["ratios"]
+    out["targets"] = {
+        "lipschitz_seconds_per_1080p_frame": lip["seconds"],
+        "lipschitz_cpu_seconds_per_1080p_frame": lip["cpu_seconds"],
+        "under_2_seconds": lip["seconds"] < 2.0,
+        "lipschitz_at_least_30x_paper": ratios["lipschitz_vs_paper_same_resolution"] >= 30.0,
+        "lipschitz_at_least_as_fast_as_native": ratios["lipschitz_vs_native_round_bezier"] >= 1.0,
     }
     print(
         f"{name}: lipschitz {lip['seconds']:.3f} s/frame, native {native['seconds']:.3f} s/frame, "
@@ -189,6 +203,8 @@ def run() -> dict:
         return {
             "resolution": f"{RESOLUTION[0]}x{RESOLUTION[1]}",
             "spp": 1,
+            "threads": os.cpu_count(),
+            "load_average": os.getloadavg()[0],
             "side-tail": _groom(tmp / "side-tail" / "shot.usda", "side-tail"),
             "full-head": _groom(head, "full-head"),
         }
