@@ -163,39 +163,39 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
 // weight at most w_max, and f_density decreases. Spans not active here do not
 // reach any point of the current sub-interval. bound0 = G(0) (INFINITY and 0
 // returned when G(0) reaches the threshold: p is not proved outside).
-constexpr int kReach = 5;
 void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
-                  const float d[3], std::vector<float>& reach) {
+                  const float d[3], std::vector<ReachTerm>& reach) {
   const size_t n = active.size();
-  reach.resize(kReach * n);
+  reach.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const Capsule& c = caps[active[i]];
     float slope;
-    float* r = &reach[kReach * i];
-    r[0] = span_distance_lower_bound_along(c, p, d, slope);
-    r[1] = std::min(slope, 0.0f);
-    r[2] = 0.0f;
-    r[3] = c.r_max;
-    r[4] = c.w_max;
+    ReachTerm& r = reach[i];
+    r.d0 = span_distance_lower_bound_along(c, p, d, slope);
+    r.k = std::min(slope, 0.0f);
+    r.dc = 0.0f;
+    r.r_max = c.r_max;
+    r.w_max = c.w_max;
+    r.curve = c.curve;
   }
 }
 
 // Raises each span's D_c to its curve's exact distance where the field found one
 // (a reaching curve's closest point over all its spans, Curve primitives).
 void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                  const std::vector<Contribution>& found, std::vector<float>& reach) {
+                  const std::vector<Contribution>& found, std::vector<ReachTerm>& reach) {
   if (field.options().primitive != Primitive::Curve) return;
   for (const Contribution& c : found) {
     const uint32_t curve = field.span_curve(c.span);
     const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
     for (size_t i = 0; i < active.size(); ++i) {
-      if (caps[active[i]].curve == curve) reach[kReach * i + 2] = std::max(reach[kReach * i + 2], d);
+      if (reach[i].curve == curve) reach[i].dc = std::max(reach[i].dc, d);
     }
   }
 }
 
 float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                   const std::vector<float>& reach, float s_max, float& bound0) {
+                   const std::vector<ReachTerm>& reach, float s_max, float& bound0) {
   const size_t n = active.size();
   const bool per_curve = field.options().primitive == Primitive::Curve;
   const double limit = field.threshold() * (1.0 - 1e-5);
@@ -203,14 +203,14 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
     double total = 0.0, curve_max = 0.0;
     uint32_t curve = UINT32_MAX;
     for (size_t i = 0; i < n; ++i) {
-      const float* r = &reach[kReach * i];
-      const double d = std::max(std::max(0.0f, r[0] + r[1] * s), r[2] - s);
-      const double term = r[4] * density(d / r[3]);
+      const ReachTerm& r = reach[i];
+      const double d = std::max(std::max(0.0f, r.d0 + r.k * s), r.dc - s);
+      const double term = r.w_max * density(d / r.r_max);
       if (!per_curve) {
         total += term;
         continue;
       }
-      const uint32_t c = caps[active[i]].curve;
+      const uint32_t c = r.curve;
       if (c != curve) {
         total += curve_max;
         curve_max = 0.0;

@@ -65,13 +65,21 @@ struct MarchHit {
   uint32_t curve;   // dominant curve at the hit (global index within the field)
 };
 
+// One active span's term of the kernel-shape bound (marcher.cpp, kernel_solve).
+struct ReachTerm {
+  float d0, k;   // supporting line D0 + k s of the span's convex distance lower bound
+  float dc;      // its curve's exact distance where the field found one, else 0
+  float r_max, w_max;
+  uint32_t curve;
+};
+
 // Per-thread scratch space, reused across rays.
 struct MarchScratch {
   std::vector<BoxHit> pending;
   std::vector<uint32_t> active;
   std::vector<float> active_exit;
   std::vector<uint32_t> spans;
-  std::vector<float> reach;  // kernel step: per active span D, r_max, w_max
+  std::vector<ReachTerm> reach;  // kernel step, per active span
   std::vector<Contribution> found;
 };
 
