@@ -179,16 +179,4 @@ inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], f
   return t0 <= t1;
 }
 
-// Clips every box hit to its span's capsule and drops empty ones (order kept; the
-// marcher needs none).
-inline void clip_hits(const std::vector<Capsule>& caps, const float o[3], const float d[3],
-                      std::vector<BoxHit>& hits) {
-  size_t kept = 0;
-  for (size_t i = 0; i < hits.size(); ++i) {
-    BoxHit h = hits[i];
-    if (clip_capsule(caps[h.id], o, d, h.t_enter, h.t_exit)) hits[kept++] = h;
-  }
-  hits.resize(kept);
-}
-
 }  // namespace celhair
