@@ -17,7 +17,10 @@
 //   its distance (span_capsules.hpp); the largest s keeping the sum of those
 //   bounds below the threshold is safe too. Near the edge of a kernel's support
 //   the kernel is flat (slope 0 at x = 1), where the Lipschitz bound (slope 2)
-//   is very pessimistic; the march takes the longer of the two safe steps. Once
+//   is very pessimistic; the march takes the longer of the two safe steps. The
+//   kernel step bounds each span's distance along the ray by the supporting line
+//   of its convex lower bound, so a ray running along a tube keeps long steps,
+//   and Lipschitz steps are over-relaxed (1.35x, checked at their end). Once
 //   f >= 0 the bracket [outside, inside] is refined by the Illinois variant of
 //   regula falsi to `tolerance * t`, and the normal is the analytic gradient,
 //   N = -grad f / |grad f| (f grows inwards).

@@ -1,7 +1,9 @@
 // The render loop: 4x4 pixel tiles across threads; per tile and sample one
 // 16-ray packet is traced against the surfaces (closest hit), then against each
 // hair field's span boxes, and each lane is marched (marcher.hpp) up to the
-// nearest surface hit, so hair and meshes composite by depth. Hits are shaded
+// nearest surface hit, so hair and meshes composite by depth. In lipschitz mode
+// the boxes are gathered from each lane's first box entry in doubling chunks of
+// ray, so the boxes behind a hit are never traversed. Hits are shaded
 // with the paper's toon model (toon_shading.hpp).
 //
 // Samples: spp stratified samples per pixel (a gx x gy grid, gx = ceil(sqrt(spp)),
