@@ -36,16 +36,6 @@ void spans_over(const std::vector<BoxHit>& hits, float ta, float tb, std::vector
   std::sort(out.begin(), out.end());
 }
 
-void insert_sorted(std::vector<uint32_t>& v, uint32_t id) {
-  auto it = std::lower_bound(v.begin(), v.end(), id);
-  if (it == v.end() || *it != id) v.insert(it, id);
-}
-
-void erase_sorted(std::vector<uint32_t>& v, uint32_t id) {
-  auto it = std::lower_bound(v.begin(), v.end(), id);
-  if (it != v.end() && *it == id) v.erase(it);
-}
-
 // Paper mode: halve the bracket [ta outside, tb inside] a fixed number of times.
 float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& spans) {
   for (int i = 0; i < ray.settings.bisection_steps; ++i) {
@@ -84,67 +74,128 @@ float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::
   return 0.5f * (ta + tb);
 }
 
-void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, MarchHit& out) {
+// d f / d p of one contribution c at p, as BlobbyField::value_grad sums it (the
+// same expression, so the normal is unchanged), from the field's public spans.
+void add_contribution_gradient(const BlobbyField& field, const double p[3], const Contribution& c, double grad[3]) {
+  const Span& s = field.span(c.span);
+  const double t = c.t;
+  double e[3], d1[3], d2[3];
+  for (int k = 0; k < 3; ++k) {
+    e[k] = p[k] - s.value(k, t);
+    d1[k] = s.deriv(k, t);
+    d2[k] = s.deriv2(k, t);
+  }
+  const double x = c.distance / c.radius;
+  const double kv = density(x);
+  const double ks = density_slope(x);
+  double gt[3] = {0.0, 0.0, 0.0};  // grad t* (zero at a clamped end of the span)
+  if (t > 0.0 && t < 1.0) {
+    const double den = (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
+    if (den > 0.0)
+      for (int k = 0; k < 3; ++k) gt[k] = d1[k] / den;
+  }
+  const bool floored = s.value(3, t) < c.radius;
+  const double dr = floored ? 0.0 : s.deriv(3, t);
+  const double dw = s.deriv(4, t);
+  const double inv_d = c.distance > 0.0 ? 1.0 / c.distance : 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double grad_x = e[k] * inv_d / c.radius - c.distance * dr * gt[k] / (c.radius * c.radius);
+    grad[k] += c.weight * ks * grad_x + dw * kv * gt[k];
+  }
+}
+
+// The curve with the largest contribution (as BlobbyField::dominant_curve).
+uint32_t dominant(const BlobbyField& field, const std::vector<Contribution>& found) {
+  uint32_t best = UINT32_MAX;
+  double best_value = 0.0;
+  for (const Contribution& c : found) {
+    if (c.value > best_value) {
+      best_value = c.value;
+      best = field.span_curve(c.span);
+    }
+  }
+  return best;
+}
+
+// The hit at t: normal and dominant curve from one evaluation of the contributions
+// (lipschitz: analytic gradient; paper: eq. 17's forward differences around it).
+void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::vector<Contribution>& found,
+            MarchHit& out) {
   float p[3], g[3];
   ray.at(t, p);
+  const double q[3] = {p[0], p[1], p[2]};
+  ray.field.contributions(q, spans.data(), spans.size(), found);
+  ++ray.stats.evaluations;
+  out.curve = dominant(ray.field, found);
   if (ray.settings.mode == MarchMode::Paper) {
     // eq. 17: forward differences
     const float h = ray.settings.normal_delta;
-    const float f0 = ray.field.value(p, spans.data(), spans.size());
+    double f0d = -static_cast<double>(ray.field.threshold());
+    for (const Contribution& c : found) f0d += c.value;
+    const float f0 = static_cast<float>(f0d);
     for (int k = 0; k < 3; ++k) {
-      float q[3] = {p[0], p[1], p[2]};
-      q[k] += h;
-      g[k] = (ray.field.value(q, spans.data(), spans.size()) - f0) / h;
+      float r[3] = {p[0], p[1], p[2]};
+      r[k] += h;
+      g[k] = (ray.field.value(r, spans.data(), spans.size()) - f0) / h;
     }
-    ray.stats.evaluations += 4;
+    ray.stats.evaluations += 3;
   } else {
-    ray.field.value_grad(p, spans.data(), spans.size(), g);
-    ++ray.stats.evaluations;
+    double gd[3] = {0.0, 0.0, 0.0};
+    for (const Contribution& c : found) add_contribution_gradient(ray.field, q, c, gd);
+    for (int k = 0; k < 3; ++k) g[k] = static_cast<float>(gd[k]);
   }
   const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
   for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -ray.dir[k];
   out.t = t;
-  out.curve = ray.field.dominant_curve(p, spans.data(), spans.size());
 }
 
-// Kernel-shape safe step. For each active span i, reach holds (D_i, r_max_i,
-// w_max_i) with D_i a lower bound of the distance from p to the span's curve.
+// Kernel-shape safe step along the ray. For each active span i, reach holds
+// (D0, k, D_c, r_max, w_max): the distance from p + s d to the span's curve is at
+// least D_i(s) = max(D0 + k s, D_c - s), with D0 + k s the supporting line of the
+// span's convex distance lower bound (span_distance_lower_bound_along; k <= 0, the
+// smallest over [0, s], so D_i never grows with s) and D_c its curve's exact
+// distance at p where the field found one (else 0; distance is 1-Lipschitz).
 // kernel_solve returns the largest s <= s_max such that
-//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D - s) / r_max)
+//   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_i(s)) / r_max)
 // stays below the threshold (per span instead of per curve for span primitives).
-// Every curve's contribution at a point within s of p is at most its term of G(s):
-// its distance there is at least D - s, its radius at most r_max, its weight at
-// most w_max, and f_density decreases. Spans not active here do not reach any
-// point of the current sub-interval. bound0 = G(0) (INFINITY and 0 returned when
-// G(0) reaches the threshold: p is not proved outside).
+// Every curve's contribution at p + s' d, 0 <= s' <= s, is at most its term of
+// G(s): its distance there is at least D_i(s), its radius at most r_max, its
+// weight at most w_max, and f_density decreases. Spans not active here do not
+// reach any point of the current sub-interval. bound0 = G(0) (INFINITY and 0
+// returned when G(0) reaches the threshold: p is not proved outside).
 void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
-                  std::vector<float>& reach) {
+                  const float d[3], std::vector<ReachTerm>& reach) {
   const size_t n = active.size();
-  reach.resize(3 * n);
+  reach.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const Capsule& c = caps[active[i]];
-    reach[3 * i] = span_distance_lower_bound(c, p);
-    reach[3 * i + 1] = c.r_max;
-    reach[3 * i + 2] = c.w_max;
+    float slope;
+    ReachTerm& r = reach[i];
+    r.d0 = span_distance_lower_bound_along(c, p, d, slope);
+    r.k = std::min(slope, 0.0f);
+    r.dc = 0.0f;
+    r.r_max = c.r_max;
+    r.w_max = c.w_max;
+    r.curve = c.curve;
   }
 }
 
-// Raises each span's D to its curve's exact distance where the field found one
+// Raises each span's D_c to its curve's exact distance where the field found one
 // (a reaching curve's closest point over all its spans, Curve primitives).
 void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                  const std::vector<Contribution>& found, std::vector<float>& reach) {
+                  const std::vector<Contribution>& found, std::vector<ReachTerm>& reach) {
   if (field.options().primitive != Primitive::Curve) return;
   for (const Contribution& c : found) {
     const uint32_t curve = field.span_curve(c.span);
     const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
     for (size_t i = 0; i < active.size(); ++i) {
-      if (caps[active[i]].curve == curve) reach[3 * i] = std::max(reach[3 * i], d);
+      if (reach[i].curve == curve) reach[i].dc = std::max(reach[i].dc, d);
     }
   }
 }
 
 float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                   const std::vector<float>& reach, float s_max, float& bound0) {
+                   const std::vector<ReachTerm>& reach, float s_max, float& bound0) {
   const size_t n = active.size();
   const bool per_curve = field.options().primitive == Primitive::Curve;
   const double limit = field.threshold() * (1.0 - 1e-5);
@@ -152,13 +203,14 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
     double total = 0.0, curve_max = 0.0;
     uint32_t curve = UINT32_MAX;
     for (size_t i = 0; i < n; ++i) {
-      const double d = std::max(0.0f, reach[3 * i] - s);
-      const double term = reach[3 * i + 2] * density(d / reach[3 * i + 1]);
+      const ReachTerm& r = reach[i];
+      const double d = std::max(std::max(0.0f, r.d0 + r.k * s), r.dc - s);
+      const double term = r.w_max * density(d / r.r_max);
       if (!per_curve) {
         total += term;
         continue;
       }
-      const uint32_t c = caps[active[i]].curve;
+      const uint32_t c = r.curve;
       if (c != curve) {
         total += curve_max;
         curve_max = 0.0;
@@ -180,7 +232,8 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
   float lo = 0.0f, hi = s_max;
   double g_lo = bound0;
   int side = 0;
-  for (int i = 0; i < 8 && hi - lo > 1e-3f * hi; ++i) {
+  // A safe step within 2 % of the longest one is as good: fewer bound sweeps.
+  for (int i = 0; i < 8 && hi - lo > 2e-2f * hi; ++i) {
     float mid = static_cast<float>(lo + (limit - g_lo) * (hi - lo) / (g_hi - g_lo));
     if (!(mid > lo && mid < hi)) mid = 0.5f * (lo + hi);
     const double g = bound(mid);
@@ -204,30 +257,22 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
                const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
                MarchScratch& scratch, MarchHit& out, MarchStats& stats) {
-  std::vector<float>& events = scratch.events;
-  events.clear();
+  // The intervals not yet entered, clipped to [tnear, tfar], as a min-heap on their
+  // entry: a ray usually stops within its first few boxes, so sorting them all
+  // would be wasted.
+  std::vector<BoxHit>& pending = scratch.pending;
+  pending.clear();
   for (const BoxHit& h : hits) {
     const float a = std::max(h.t_enter, tnear), b = std::min(h.t_exit, tfar);
-    if (a < b) {
-      events.push_back(a);
-      events.push_back(b);
-    }
+    if (a < b) pending.push_back({h.id, a, b});
   }
-  if (events.empty()) return false;
+  if (pending.empty()) return false;
   ++stats.rays;
-  std::sort(events.begin(), events.end());
-  events.erase(std::unique(events.begin(), events.end()), events.end());
-
-  std::vector<uint32_t>& by_exit = scratch.by_exit;
-  by_exit.resize(hits.size());
-  for (uint32_t i = 0; i < hits.size(); ++i) by_exit[i] = i;
-  std::sort(by_exit.begin(), by_exit.end(), [&](uint32_t a, uint32_t b) { return hits[a].t_exit < hits[b].t_exit; });
+  const auto enters_later = [](const BoxHit& x, const BoxHit& y) { return x.t_enter > y.t_enter; };
+  std::make_heap(pending.begin(), pending.end(), enters_later);
 
   const Ray ray{field, origin, dir, settings, stats};
-  std::vector<uint32_t>& active = scratch.active;
   std::vector<uint32_t>& bracket = scratch.spans;
-  active.clear();
-  size_t next_enter = 0, next_exit = 0;
   bool have_prev = false;   // a sample known to be outside, at t_prev
   bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
   float t_prev = 0.0f, f_prev = 0.0f;
@@ -239,28 +284,53 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     spans_over(hits, ta, tb, bracket);
     float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket) : refine(ray, ta, fa, tb, fb, bracket);
     spans_over(hits, t, t, bracket);
-    finish(ray, t, bracket, out);
+    finish(ray, t, bracket, scratch.found, out);
     return true;
   };
   auto hit_at = [&](float t) {
     spans_over(hits, t, t, bracket);
-    finish(ray, t, bracket, out);
+    finish(ray, t, bracket, scratch.found, out);
     return true;
   };
 
-  for (size_t k = 0; k + 1 < events.size(); ++k) {
-    const float a = events[k], b = events[k + 1];
-    while (next_enter < hits.size() && hits[next_enter].t_enter <= a) {
-      if (hits[next_enter].t_exit > a) insert_sorted(active, hits[next_enter].id);
-      ++next_enter;
+  // Sweep the entry and exit events in t: between consecutive events [a, b] the
+  // active set (ids ascending, with their exits) is constant.
+  std::vector<uint32_t>& active = scratch.active;
+  std::vector<float>& active_exit = scratch.active_exit;
+  active.clear();
+  active_exit.clear();
+  float a = pending.front().t_enter;
+  for (;;) {
+    while (!pending.empty() && pending.front().t_enter <= a) {
+      std::pop_heap(pending.begin(), pending.end(), enters_later);
+      const BoxHit h = pending.back();
+      pending.pop_back();
+      if (!(h.t_exit > a)) continue;
+      const size_t at = std::lower_bound(active.begin(), active.end(), h.id) - active.begin();
+      if (at < active.size() && active[at] == h.id) {
+        active_exit[at] = std::max(active_exit[at], h.t_exit);
+      } else {
+        active.insert(active.begin() + at, h.id);
+        active_exit.insert(active_exit.begin() + at, h.t_exit);
+      }
     }
-    while (next_exit < hits.size() && hits[by_exit[next_exit]].t_exit <= a) {
-      erase_sorted(active, hits[by_exit[next_exit]].id);
-      ++next_exit;
+    float b = pending.empty() ? INFINITY : pending.front().t_enter;
+    size_t kept = 0;
+    for (size_t i = 0; i < active.size(); ++i) {
+      if (active_exit[i] > a) {
+        active[kept] = active[i];
+        active_exit[kept] = active_exit[i];
+        b = std::min(b, active_exit[kept]);
+        ++kept;
+      }
     }
+    active.resize(kept);
+    active_exit.resize(kept);
     if (active.empty()) {  // a gap between boxes: the field is -threshold there
       in_segment = false;
       have_prev = false;
+      if (pending.empty()) return false;
+      a = pending.front().t_enter;
       continue;
     }
     if (!in_segment) {
@@ -282,6 +352,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
         f_prev = f;
         if (stats.steps > step_limit) return false;
       }
+      a = b;
       continue;
     }
 
@@ -292,6 +363,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     // kernel and Lipschitz steps is taken.
     float t = a;
     float window = b - a;
+    // Over-relaxed Lipschitz steps: near a surface that the ray runs along, |f|
+    // changes little from step to step, so a step of kOver x the safe one is
+    // taken and checked at its end: f there is evaluated, and the gap between
+    // the proven-safe end and it is safe when the Lipschitz ball around the new
+    // point covers it (the same bound L holds on the whole window). Otherwise
+    // the march goes back to the proven end.
+    constexpr float kOver = 1.35f;
+    bool speculative = false, may_speculate = true;
+    float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
@@ -300,13 +380,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       const float eps = 0.125f * settings.tolerance * std::max(t, 1e-3f);
       float bound0 = INFINITY, shape = 0.0f;
       if (capsules) {
-        kernel_reach(*capsules, active, pa, scratch.reach);
+        kernel_reach(*capsules, active, pa, dir, scratch.reach);
         shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
       }
       const bool proved_outside = bound0 < field.threshold();
       bool known = false;
       float f = 0.0f;
-      if (!proved_outside || shape <= 8.0f * eps) {
+      // A short step is worth an evaluation (for the Lipschitz step) unless it
+      // already reaches the end of the sub-interval.
+      if (speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
         const double q[3] = {pa[0], pa[1], pa[2]};
         field.contributions(q, active.data(), active.size(), scratch.found);
         ++stats.evaluations;
@@ -322,6 +404,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
             f_prev = ray.value(t_prev, bracket);
           }
           return hit_between(t_prev, f_prev, t, f);
+        }
+        if (speculative) {
+          speculative = false;
+          if (!(-f > spec_lip * (t - spec_safe_end))) {  // the gap is not proved: go back
+            t = spec_safe_end;
+            may_speculate = false;
+            ++stats.steps;
+            continue;
+          }
         }
         if (capsules && shape < b - t) {
           kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
@@ -345,6 +436,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
           window *= 2.0f;
         } else {
           next = t + std::max(std::max(safe, shape), eps);
+          const float over = t + std::min(kOver * safe, window);
+          if (may_speculate && safe > shape && safe > eps && over > next && over < b) {
+            speculative = true;
+            spec_safe_end = next;
+            spec_lip = lip;
+            next = over;
+          }
+          may_speculate = true;
           window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
         }
       }
@@ -356,8 +455,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
       ++stats.steps;
       if (stats.steps > step_limit) return false;
     }
+    a = b;
   }
-  return false;
 }
 
 }  // namespace celhair

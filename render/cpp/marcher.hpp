@@ -17,7 +17,10 @@
 //   its distance (span_capsules.hpp); the largest s keeping the sum of those
 //   bounds below the threshold is safe too. Near the edge of a kernel's support
 //   the kernel is flat (slope 0 at x = 1), where the Lipschitz bound (slope 2)
-//   is very pessimistic; the march takes the longer of the two safe steps. Once
+//   is very pessimistic; the march takes the longer of the two safe steps. The
+//   kernel step bounds each span's distance along the ray by the supporting line
+//   of its convex lower bound, so a ray running along a tube keeps long steps,
+//   and Lipschitz steps are over-relaxed (1.35x, checked at their end). Once
 //   f >= 0 the bracket [outside, inside] is refined by the Illinois variant of
 //   regula falsi to `tolerance * t`, and the normal is the analytic gradient,
 //   N = -grad f / |grad f| (f grows inwards).
@@ -65,18 +68,26 @@ struct MarchHit {
   uint32_t curve;   // dominant curve at the hit (global index within the field)
 };
 
+// One active span's term of the kernel-shape bound (marcher.cpp, kernel_solve).
+struct ReachTerm {
+  float d0, k;   // supporting line D0 + k s of the span's convex distance lower bound
+  float dc;      // its curve's exact distance where the field found one, else 0
+  float r_max, w_max;
+  uint32_t curve;
+};
+
 // Per-thread scratch space, reused across rays.
 struct MarchScratch {
-  std::vector<float> events;
-  std::vector<uint32_t> by_exit;
+  std::vector<BoxHit> pending;
   std::vector<uint32_t> active;
+  std::vector<float> active_exit;
   std::vector<uint32_t> spans;
-  std::vector<float> reach;  // kernel step: per active span D, r_max, w_max
+  std::vector<ReachTerm> reach;  // kernel step, per active span
   std::vector<Contribution> found;
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
-// boxes `hits` (sorted by t_enter). Returns true and fills `out` at the nearest
+// boxes `hits` (in any order). Returns true and fills `out` at the nearest
 // surface crossing.
 // `capsules` (one per span, may be null) enables the kernel-shape step.
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,

@@ -15,6 +15,12 @@ struct PacketContext {
   RTCIntersectContext context;
   const SpanBoxScene* boxes;
   std::vector<BoxHit>* lanes;
+  const Capsule* capsules;  // null: boxes only
+  float* first;             // non-null: closest entry only (query_first)
+  // Per lane (ray.id), set once per packet.
+  float origin[16][3];
+  float dir[16][3];
+  float inv_dir[16][3];
 };
 
 // ---- user geometry: span boxes, packet queries ------------------------------------
@@ -38,13 +44,23 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   const unsigned n = args->N;
   for (unsigned i = 0; i < n; ++i) {
     if (!args->valid[i]) continue;
-    const float origin[3] = {RTCRayN_org_x(rays, n, i), RTCRayN_org_y(rays, n, i), RTCRayN_org_z(rays, n, i)};
-    const float inv_dir[3] = {1.0f / RTCRayN_dir_x(rays, n, i), 1.0f / RTCRayN_dir_y(rays, n, i),
-                              1.0f / RTCRayN_dir_z(rays, n, i)};
+    const unsigned lane = RTCRayN_id(rays, n, i);
     float t0, t1;
-    if (ctx->boxes->clip_ray(args->primID, origin, inv_dir, RTCRayN_tnear(rays, n, i), RTCRayN_tfar(rays, n, i),
-                             t0, t1)) {
-      ctx->lanes[RTCRayN_id(rays, n, i)].push_back({args->primID, t0, t1});
+    if (ctx->boxes->clip_ray(args->primID, ctx->origin[lane], ctx->inv_dir[lane], RTCRayN_tnear(rays, n, i),
+                             RTCRayN_tfar(rays, n, i), t0, t1) &&
+        (!ctx->capsules || clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
+      if (ctx->first) {
+        if (t0 < ctx->first[lane]) {
+          // Commit the entry as a hit: the ray ends there, so farther boxes are culled.
+          ctx->first[lane] = t0;
+          RTCRayN_tfar(rays, n, i) = t0;
+          RTCHitN* hit = RTCRayHitN_HitN(args->rayhit, n);
+          RTCHitN_geomID(hit, n, i) = args->geomID;
+          RTCHitN_primID(hit, n, i) = args->primID;
+        }
+      } else {
+        ctx->lanes[lane].push_back({args->primID, t0, t1});
+      }
     }
     // No hit is committed: tfar stays, so traversal goes on through every box.
   }
@@ -75,6 +91,18 @@ RTCScene create_packet_box_scene(const SpanBoxScene& boxes) {
   return scene;
 }
 
+void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
+  for (int i = 0; i < 16; ++i) {
+    const float o[3] = {rays.ray.org_x[i], rays.ray.org_y[i], rays.ray.org_z[i]};
+    const float d[3] = {rays.ray.dir_x[i], rays.ray.dir_y[i], rays.ray.dir_z[i]};
+    for (int k = 0; k < 3; ++k) {
+      ctx.origin[i][k] = o[k];
+      ctx.dir[i][k] = d[k];
+      ctx.inv_dir[i][k] = 1.0f / d[k];
+    }
+  }
+}
+
 }  // namespace
 
 PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {
@@ -86,7 +114,7 @@ PacketBoxScene::~PacketBoxScene() {
 }
 
 void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
-                                  bool sorted) const {
+                                  bool sorted, const std::vector<Capsule>* capsules) const {
   for (int i = 0; i < 16; ++i) lanes[i].clear();
   if (!scene_) return;
   PacketContext ctx;
@@ -94,6 +122,9 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
   ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
+  ctx.first = nullptr;
+  ctx.capsules = capsules ? capsules->data() : nullptr;
+  set_lanes(ctx, rays);
   rtcIntersect16(valid, scene_, &ctx.context, &rays);
   if (!sorted) return;
   for (int i = 0; i < 16; ++i) {
@@ -101,6 +132,21 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
       return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
     });
   }
+}
+
+void PacketBoxScene::query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules,
+                                 float first[16]) const {
+  for (int i = 0; i < 16; ++i) first[i] = INFINITY;
+  if (!scene_) return;
+  PacketContext ctx;
+  rtcInitIntersectContext(&ctx.context);
+  ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  ctx.boxes = &boxes_;
+  ctx.lanes = nullptr;
+  ctx.first = first;
+  ctx.capsules = capsules ? capsules->data() : nullptr;
+  set_lanes(ctx, rays);
+  rtcIntersect16(valid, scene_, &ctx.context, &rays);
 }
 
 }  // namespace celhair

@@ -1,7 +1,9 @@
 // The render loop: 4x4 pixel tiles across threads; per tile and sample one
 // 16-ray packet is traced against the surfaces (closest hit), then against each
 // hair field's span boxes, and each lane is marched (marcher.hpp) up to the
-// nearest surface hit, so hair and meshes composite by depth. Hits are shaded
+// nearest surface hit, so hair and meshes composite by depth. In lipschitz mode
+// the boxes are gathered from each lane's first box entry in doubling chunks of
+// ray, so the boxes behind a hit are never traversed. Hits are shaded
 // with the paper's toon model (toon_shading.hpp).
 //
 // Samples: spp stratified samples per pixel (a gx x gy grid, gx = ceil(sqrt(spp)),
@@ -38,6 +40,7 @@ struct HairLayer {
   std::unique_ptr<BlobbyField> field;
   std::unique_ptr<PacketBoxScene> packets;
   std::vector<Capsule> capsules;  // one per span
+  float chunk = 0.0f;             // first length of ray queried for boxes at a time (lipschitz)
   std::vector<int> curve_material;
   uint32_t id_base = 1;
 };

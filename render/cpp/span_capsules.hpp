@@ -50,6 +50,42 @@ inline float span_distance_lower_bound(const Capsule& c, const float p[3]) {
   return std::max(std::sqrt(box2), std::sqrt(chord2) - c.hull) * (1.0f - 1e-5f) - 1e-7f;
 }
 
+// span_distance_lower_bound at p = o + t d (d unit) with its slope along the ray:
+// both the distance to the control-point box and the distance to the chord
+// segment are convex functions of t (distances to convex sets), and so is their
+// maximum, so lb(t + s) >= lb(t) + slope * s for every s (a supporting line; the
+// slope is made a little steeper against float rounding). Near a tube that the
+// ray runs along, the slope is close to 0, so the bound stays high over a long
+// stretch where the plain lower bound minus s would not.
+inline float span_distance_lower_bound_along(const Capsule& c, const float p[3], const float d[3], float& slope) {
+  float box2 = 0.0f, gap_d = 0.0f, w[3], along = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float gap = c.lo[k] - p[k] > 0.0f ? p[k] - c.lo[k] : (p[k] - c.hi[k] > 0.0f ? p[k] - c.hi[k] : 0.0f);
+    box2 += gap * gap;
+    gap_d += gap * d[k];  // gap points from the box to p
+    w[k] = p[k] - c.a[k];
+    along += w[k] * c.axis[k];
+  }
+  along = std::clamp(along, 0.0f, c.length);
+  float chord2 = 0.0f, chord_d = 0.0f;
+  for (int k = 0; k < 3; ++k) {
+    const float q = w[k] - along * c.axis[k];  // from the nearest chord point to p
+    chord2 += q * q;
+    chord_d += q * d[k];
+  }
+  const float box = std::sqrt(box2), chord = std::sqrt(chord2);
+  float value, g;
+  if (box >= chord - c.hull) {
+    value = box;
+    g = box > 1e-12f ? gap_d / box : 0.0f;
+  } else {
+    value = chord - c.hull;
+    g = chord > 1e-12f ? chord_d / chord : -1.0f;
+  }
+  slope = std::clamp(g, -1.0f, 1.0f) - 1e-4f;
+  return value * (1.0f - 1e-5f) - 1e-7f;
+}
+
 inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
   std::vector<Capsule> out(field.span_count());
   for (size_t i = 0; i < out.size(); ++i) {
@@ -97,6 +133,15 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
   return out;
 }
 
+// Twice the mean capsule diameter: the length of ray whose boxes the renderer
+// gathers at a time (doubling while no surface is found), since most rays stop
+// within a tube or two of their first box.
+inline float march_chunk(const std::vector<Capsule>& caps) {
+  double sum = 0.0;
+  for (const Capsule& c : caps) sum += c.radius;
+  return caps.empty() ? 0.0f : static_cast<float>(4.0 * sum / caps.size());
+}
+
 // Clips [t0, t1] of ray o + t d (d unit) to the capsule's capped cylinder;
 // false when nothing is left.
 inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], float& t0, float& t1) {
@@ -132,20 +177,6 @@ inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], f
   t0 = std::max(t0, (-B - root) / A - pad);
   t1 = std::min(t1, (-B + root) / A + pad);
   return t0 <= t1;
-}
-
-// Clips every box hit to its span's capsule, drops empty ones, keeps (t_enter, id) order.
-inline void clip_hits(const std::vector<Capsule>& caps, const float o[3], const float d[3],
-                      std::vector<BoxHit>& hits) {
-  size_t kept = 0;
-  for (size_t i = 0; i < hits.size(); ++i) {
-    BoxHit h = hits[i];
-    if (clip_capsule(caps[h.id], o, d, h.t_enter, h.t_exit)) hits[kept++] = h;
-  }
-  hits.resize(kept);
-  std::sort(hits.begin(), hits.end(), [](const BoxHit& a, const BoxHit& b) {
-    return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);
-  });
 }
 
 }  // namespace celhair
