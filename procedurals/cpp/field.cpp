@@ -87,8 +87,8 @@ void BlobbyField::build_cell_grid() {
   for (size_t i = 0; i < m; ++i) {
     const Box& b = boxes_->box(i);
     for (int k = 0; k < 3; ++k) {
-      padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.lo[k]));
-      padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::kBoundsPad * (1.0f + std::fabs(b.hi[k]));
+      padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::bounds_pad(b.lo[k]);
+      padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
   }
 }

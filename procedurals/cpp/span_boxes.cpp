@@ -29,18 +29,7 @@ struct PointContext {
 // ---- user geometry: span boxes --------------------------------------------------
 
 void span_box_bounds(const RTCBoundsFunctionArguments* args) {
-  const auto* self = static_cast<const SpanBoxScene*>(args->geometryUserPtr);
-  const Box& b = self->box(args->primID);
-  // Embree drops rays that only touch a box, so grow each bound a little; the
-  // callback below still clips against the exact box.
-  auto pad = [](float v) { return SpanBoxScene::kBoundsPad * (1.0f + std::fabs(v)); };
-  RTCBounds* out = args->bounds_o;
-  out->lower_x = b.lo[0] - pad(b.lo[0]);
-  out->lower_y = b.lo[1] - pad(b.lo[1]);
-  out->lower_z = b.lo[2] - pad(b.lo[2]);
-  out->upper_x = b.hi[0] + pad(b.hi[0]);
-  out->upper_y = b.hi[1] + pad(b.hi[1]);
-  out->upper_z = b.hi[2] + pad(b.hi[2]);
+  static_cast<const SpanBoxScene*>(args->geometryUserPtr)->padded_bounds(args->primID, args->bounds_o);
 }
 
 void span_box_intersect(const RTCIntersectFunctionNArguments* args) {
@@ -71,14 +60,14 @@ bool span_box_point_query(RTCPointQueryFunctionArguments* args) {
   bool inside = true;
   if (ctx->box_lo) {
     for (int k = 0; k < 3; ++k) {
-      float pad = SpanBoxScene::kBoundsPad * (1.0f + std::fabs(p[k]));
+      float pad = SpanBoxScene::bounds_pad(p[k]);
       inside = inside && ctx->box_hi[k] >= b.lo[k] - pad && ctx->box_lo[k] <= b.hi[k] + pad;
     }
     if (inside) ctx->ids->push_back(args->primID);
     return false;
   }
   for (int k = 0; k < 3; ++k) {
-    float pad = SpanBoxScene::kBoundsPad * (1.0f + std::fabs(p[k]));
+    float pad = SpanBoxScene::bounds_pad(p[k]);
     inside = inside && p[k] >= b.lo[k] - pad && p[k] <= b.hi[k] + pad;
   }
   if (inside) ctx->ids->push_back(args->primID);

@@ -58,6 +58,20 @@ class SpanBoxScene {
 
   static constexpr float kBoundsPad = 1e-6f;
 
+  // How much a box coordinate is grown in the Embree bounds: Embree drops rays that
+  // only touch a box, so every bound is padded a little and callbacks clip exactly.
+  static float bounds_pad(float v) { return kBoundsPad * (1.0f + (v < 0 ? -v : v)); }
+  // Writes box `id`, padded, into an Embree bounds record.
+  void padded_bounds(size_t id, RTCBounds* out) const {
+    const Box& b = boxes_[id];
+    out->lower_x = b.lo[0] - bounds_pad(b.lo[0]);
+    out->lower_y = b.lo[1] - bounds_pad(b.lo[1]);
+    out->lower_z = b.lo[2] - bounds_pad(b.lo[2]);
+    out->upper_x = b.hi[0] + bounds_pad(b.hi[0]);
+    out->upper_y = b.hi[1] + bounds_pad(b.hi[1]);
+    out->upper_z = b.hi[2] + bounds_pad(b.hi[2]);
+  }
+
  private:
   std::vector<Box> boxes_;
   RTCScene scene_ = nullptr;

@@ -26,16 +26,7 @@ struct PacketContext {
 // ---- user geometry: span boxes, packet queries ------------------------------------
 
 void packet_box_bounds(const RTCBoundsFunctionArguments* args) {
-  const auto* boxes = static_cast<const SpanBoxScene*>(args->geometryUserPtr);
-  const Box& b = boxes->box(args->primID);
-  auto pad = [](float v) { return SpanBoxScene::kBoundsPad * (1.0f + std::fabs(v)); };
-  RTCBounds* out = args->bounds_o;
-  out->lower_x = b.lo[0] - pad(b.lo[0]);
-  out->lower_y = b.lo[1] - pad(b.lo[1]);
-  out->lower_z = b.lo[2] - pad(b.lo[2]);
-  out->upper_x = b.hi[0] + pad(b.hi[0]);
-  out->upper_y = b.hi[1] + pad(b.hi[1]);
-  out->upper_z = b.hi[2] + pad(b.hi[2]);
+  static_cast<const SpanBoxScene*>(args->geometryUserPtr)->padded_bounds(args->primID, args->bounds_o);
 }
 
 void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
