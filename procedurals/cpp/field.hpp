@@ -118,6 +118,10 @@ class BlobbyField {
   // (scratch must be per thread). grad may be null.
   float eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const;
 
+  // Adds d f / d p of one contribution `c` at p to grad: the term value_grad sums,
+  // public so the renderer's normals use exactly the same expression.
+  void add_gradient(const double p[3], const Contribution& c, double grad[3]) const;
+
  private:
   // Closest point on the whole curve holding candidate spans [first, last) of `spans`.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
@@ -125,7 +129,6 @@ class BlobbyField {
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
                          const uint32_t* spans, size_t n_spans) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
-  void add_gradient(const double p[3], const Contribution& c, double grad[3]) const;
 
   std::vector<Span> spans_;
   std::vector<double> span_r_max_;  // spans_[i].r_max, packed for the scan in curve_closest

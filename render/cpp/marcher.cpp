@@ -74,36 +74,6 @@ float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::
   return 0.5f * (ta + tb);
 }
 
-// d f / d p of one contribution c at p, as BlobbyField::value_grad sums it (the
-// same expression, so the normal is unchanged), from the field's public spans.
-void add_contribution_gradient(const BlobbyField& field, const double p[3], const Contribution& c, double grad[3]) {
-  const Span& s = field.span(c.span);
-  const double t = c.t;
-  double e[3], d1[3], d2[3];
-  for (int k = 0; k < 3; ++k) {
-    e[k] = p[k] - s.value(k, t);
-    d1[k] = s.deriv(k, t);
-    d2[k] = s.deriv2(k, t);
-  }
-  const double x = c.distance / c.radius;
-  const double kv = density(x);
-  const double ks = density_slope(x);
-  double gt[3] = {0.0, 0.0, 0.0};  // grad t* (zero at a clamped end of the span)
-  if (t > 0.0 && t < 1.0) {
-    const double den = (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
-    if (den > 0.0)
-      for (int k = 0; k < 3; ++k) gt[k] = d1[k] / den;
-  }
-  const bool floored = s.value(3, t) < c.radius;
-  const double dr = floored ? 0.0 : s.deriv(3, t);
-  const double dw = s.deriv(4, t);
-  const double inv_d = c.distance > 0.0 ? 1.0 / c.distance : 0.0;
-  for (int k = 0; k < 3; ++k) {
-    const double grad_x = e[k] * inv_d / c.radius - c.distance * dr * gt[k] / (c.radius * c.radius);
-    grad[k] += c.weight * ks * grad_x + dw * kv * gt[k];
-  }
-}
-
 // The curve with the largest contribution (as BlobbyField::dominant_curve).
 uint32_t dominant(const BlobbyField& field, const std::vector<Contribution>& found) {
   uint32_t best = UINT32_MAX;
@@ -141,7 +111,7 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
     ray.stats.evaluations += 3;
   } else {
     double gd[3] = {0.0, 0.0, 0.0};
-    for (const Contribution& c : found) add_contribution_gradient(ray.field, q, c, gd);
+    for (const Contribution& c : found) ray.field.add_gradient(q, c, gd);
     for (int k = 0; k < 3; ++k) g[k] = static_cast<float>(gd[k]);
   }
   const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
