@@ -31,4 +31,13 @@ RTCDevice embree_device() {
   return device;
 }
 
+void commit_scene_checked(RTCScene scene, const char* what) {
+  rtcCommitScene(scene);
+  RTCError err = rtcGetDeviceError(embree_device());
+  if (err != RTC_ERROR_NONE) {
+    throw std::runtime_error(std::string("Embree failed to build the ") + what + " (error " +
+                             std::to_string(static_cast<int>(err)) + ")");
+  }
+}
+
 }  // namespace celhair

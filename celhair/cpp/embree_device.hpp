@@ -8,4 +8,8 @@ namespace celhair {
 
 RTCDevice embree_device();
 
+// rtcCommitScene, then turn a device error into std::runtime_error naming `what`
+// (e.g. "span box scene"). The scene is left for the caller to release.
+void commit_scene_checked(RTCScene scene, const char* what);
+
 }  // namespace celhair

@@ -88,12 +88,11 @@ RTCScene create_span_box_scene(SpanBoxScene* self, size_t count) {
   rtcCommitGeometry(geom);
   rtcAttachGeometry(scene, geom);
   rtcReleaseGeometry(geom);
-  rtcCommitScene(scene);
-  RTCError err = rtcGetDeviceError(device);
-  if (err != RTC_ERROR_NONE) {
+  try {
+    commit_scene_checked(scene, "span box scene");
+  } catch (...) {
     rtcReleaseScene(scene);
-    throw std::runtime_error("Embree failed to build the span box scene (error " +
-                             std::to_string(static_cast<int>(err)) + ")");
+    throw;
   }
   return scene;
 }

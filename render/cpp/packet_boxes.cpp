@@ -72,12 +72,11 @@ RTCScene create_packet_box_scene(const SpanBoxScene& boxes) {
   rtcCommitGeometry(geom);
   rtcAttachGeometry(scene, geom);
   rtcReleaseGeometry(geom);
-  rtcCommitScene(scene);
-  RTCError err = rtcGetDeviceError(device);
-  if (err != RTC_ERROR_NONE) {
+  try {
+    commit_scene_checked(scene, "packet box scene");
+  } catch (...) {
     rtcReleaseScene(scene);
-    throw std::runtime_error("Embree failed to build the packet box scene (error " +
-                             std::to_string(static_cast<int>(err)) + ")");
+    throw;
   }
   return scene;
 }

@@ -75,13 +75,8 @@ void SurfaceScene::add_round_bezier(const float* control, size_t nc, const uint3
 }
 
 void SurfaceScene::commit() {
-  rtcCommitScene(scene_);
+  commit_scene_checked(scene_, "surface scene");
   committed_ = true;
-  RTCError err = rtcGetDeviceError(embree_device());
-  if (err != RTC_ERROR_NONE) {
-    throw std::runtime_error("Embree failed to build the surface scene (error " +
-                             std::to_string(static_cast<int>(err)) + ")");
-  }
 }
 
 void SurfaceScene::intersect16(const int* valid, RTCRayHit16& rays) const {
