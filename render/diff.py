@@ -23,6 +23,7 @@ class DiffResult:
     psnr: float
     max_error: float
     max_pixel: tuple[int, int, int]  # x, y, channel
+    max_channel: str  # the name of that channel, e.g. "Z"
     failed: int
     warned: int
     pixels: int
@@ -37,7 +38,8 @@ class DiffResult:
         return (
             f"{'PASS' if self.passed else 'FAIL'}: mean error {self.mean_error:.3g}, "
             f"RMS {self.rms_error:.3g}, "
-            f"PSNR {self.psnr:.3g} dB, max {self.max_error:.3g} at ({x}, {y}) channel {c}; "
+            f"PSNR {self.psnr:.3g} dB, max {self.max_error:.3g} at ({x}, {y}) "
+            f"channel {self.max_channel or c}; "
             f"{self.failed} of {self.pixels} pixels ({self.failed_percent:.3g} %) over the fail threshold"
         )
 
@@ -97,6 +99,7 @@ def compare_images(
         psnr=float(result.PSNR),
         max_error=float(result.maxerror),
         max_pixel=(int(result.maxx), int(result.maxy), int(result.maxc)),
+        max_channel=sa.channel_name(int(result.maxc)) if 0 <= result.maxc < sa.nchannels else "",
         failed=int(result.nfail),
         warned=int(result.nwarn),
         pixels=pixels,
