@@ -54,6 +54,7 @@ void BlobbyField::build_cell_grid() {
   grid_inv_cell_ = static_cast<float>(1.0 / cell);
   const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
   std::vector<std::vector<uint32_t>> lists(cells);
+  std::vector<std::vector<uint32_t>> reach_lists(cells);  // per cell: {curve, count, spans...}...
   parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
     for (size_t c = begin; c < end; ++c) {
       const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
@@ -76,8 +77,42 @@ void BlobbyField::build_cell_grid() {
       list.erase(std::remove_if(list.begin(), list.end(),
                                 [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
                  list.end());
+      // Per curve in the list, the spans curve_closest's second stage may visit for
+      // a point p of this cell: it visits span e only if r_max(e) < best and
+      // lower_bound(e, p) < best, where best < r_max of a listed span of the curve
+      // (the best span reaches p, so its box holds p and it was listed), hence
+      // best < R (that curve's largest listed r_max) and, the lower bound being
+      // 1-Lipschitz in p, lower_bound(e, centre) < R + half.
+      auto& groups = reach_lists[c];
+      for (size_t i = 0; i < list.size();) {
+        const Span& head = spans_[list[i]];
+        double big = 0.0;
+        size_t j = i;
+        for (; j < list.size() && spans_[list[j]].curve == head.curve; ++j) big = std::max(big, spans_[list[j]].r_max);
+        i = j;
+        groups.push_back(head.curve);
+        const size_t count_at = groups.size();
+        groups.push_back(0);
+        for (uint32_t e = head.first_span; e < head.first_span + head.span_count; ++e)
+          if (spans_[e].r_max < big && may_be_within(spans_[e], centre, big + half)) groups.push_back(e);
+        groups[count_at] = static_cast<uint32_t>(groups.size() - count_at - 1);
+      }
     }
   });
+  group_start_.assign(cells + 1, 0);
+  reach_start_.assign(1, 0);
+  group_curve_.clear();
+  reach_ids_.clear();
+  for (size_t c = 0; c < cells; ++c) {
+    const auto& groups = reach_lists[c];
+    for (size_t i = 0; i < groups.size(); i += 2 + groups[i + 1]) {
+      group_curve_.push_back(groups[i]);
+      reach_ids_.insert(reach_ids_.end(), groups.begin() + i + 2, groups.begin() + i + 2 + groups[i + 1]);
+      reach_start_.push_back(static_cast<uint32_t>(reach_ids_.size()));
+    }
+    group_start_[c + 1] = static_cast<uint32_t>(group_curve_.size());
+    std::vector<uint32_t>().swap(reach_lists[c]);
+  }
   cell_start_.assign(cells + 1, 0);
   for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
   cell_ids_.resize(cell_start_[cells]);
@@ -116,6 +151,17 @@ void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const
   }
 }
 
+size_t BlobbyField::cell_of(const float p[3]) const {
+  if (cell_start_.empty()) return SIZE_MAX;
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;
+    if (!(u >= 0.0f) || u >= float(grid_n_[k])) return SIZE_MAX;
+    idx[k] = std::min(static_cast<int>(u), grid_n_[k] - 1);
+  }
+  return (size_t(idx[0]) * grid_n_[1] + idx[1]) * grid_n_[2] + idx[2];
+}
+
 ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
   return options_.distance == DistanceMethod::Exact ? closest_point_exact(spans_[span], p)
                                                     : closest_point_paper(spans_[span], p);
@@ -134,7 +180,7 @@ Contribution BlobbyField::from_closest(uint32_t span, const ClosestPoint& cp) co
 }
 
 bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                                Contribution& out) const {
+                                const uint32_t* reach_list, size_t n_reach, Contribution& out) const {
   double best = std::numeric_limits<double>::infinity();
   uint32_t best_span = 0;
   ClosestPoint best_cp{};
@@ -159,12 +205,20 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
   // 2. A span of the curve that is closer still but was not visited. If its largest
   // radius were at least the best distance, being closer would put p inside its
   // box, so it was listed and visited; only thinner spans need a look.
-  const uint32_t first_span = spans_[spans[first]].first_span;
-  const uint32_t end_span = first_span + spans_[spans[first]].span_count;
   const double reach = best;
-  for (uint32_t e = first_span; e < end_span; ++e) {
-    if (span_r_max_[e] >= reach) continue;
-    if (may_be_within(spans_[e], p, best)) visit(e);
+  if (reach_list) {
+    for (size_t i = 0; i < n_reach; ++i) {
+      const uint32_t e = reach_list[i];
+      if (span_r_max_[e] >= reach) continue;
+      if (may_be_within(spans_[e], p, best)) visit(e);
+    }
+  } else {
+    const uint32_t first_span = spans_[spans[first]].first_span;
+    const uint32_t end_span = first_span + spans_[spans[first]].span_count;
+    for (uint32_t e = first_span; e < end_span; ++e) {
+      if (span_r_max_[e] >= reach) continue;
+      if (may_be_within(spans_[e], p, best)) visit(e);
+    }
   }
   if (best_span != c.span) c = from_closest(best_span, best_cp);
   if (!(c.distance < c.radius)) return false;
@@ -184,13 +238,28 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
     }
     return;
   }
+  // The cell of p, whose per-curve lists bound curve_closest's second stage. p is
+  // rounded to float as candidates() does; the cells were grown by 1e-3 of a cell,
+  // far more than that rounding, and a point outside the grid scans whole curves.
+  const float pf[3] = {static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2])};
+  const size_t cell = cell_of(pf);
+  uint32_t g = 0, g_end = 0;
+  if (cell != SIZE_MAX) {
+    g = group_start_[cell];
+    g_end = group_start_[cell + 1];
+  }
   size_t i = 0;
   while (i < n_spans) {
     const uint32_t curve = spans_[spans[i]].curve;
     size_t j = i + 1;
     while (j < n_spans && spans_[spans[j]].curve == curve) ++j;
+    // Groups ascend by curve, as candidate lists do; an unsorted list just falls back.
+    while (g < g_end && group_curve_[g] < curve) ++g;
+    const bool listed = g < g_end && group_curve_[g] == curve;
+    const uint32_t* reach = listed ? reach_ids_.data() + reach_start_[g] : nullptr;
+    const size_t n_reach = listed ? reach_start_[g + 1] - reach_start_[g] : 0;
     Contribution c;
-    if (curve_closest(p, spans, i, j, c)) out.push_back(c);
+    if (curve_closest(p, spans, i, j, reach, n_reach, c)) out.push_back(c);
     i = j;
   }
 }

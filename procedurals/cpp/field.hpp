@@ -120,8 +120,12 @@ class BlobbyField {
 
  private:
   // Closest point on the whole curve holding candidate spans [first, last) of `spans`.
+  // `reach` lists, ascending, every span of the curve that the second stage may
+  // need (see build_cell_grid), or is null to scan the whole curve.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                     Contribution& out) const;
+                     const uint32_t* reach, size_t n_reach, Contribution& out) const;
+  // Grid cell holding p, or SIZE_MAX outside the grid (same rounding as candidates).
+  size_t cell_of(const float p[3]) const;
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
                          const uint32_t* spans, size_t n_spans) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
@@ -138,6 +142,12 @@ class BlobbyField {
   float grid_inv_cell_ = 0.0f;
   int grid_n_[3] = {0, 0, 0};
   std::vector<uint32_t> cell_start_, cell_ids_;
+  // Per cell, per curve with a span in the cell's list: the curve's spans that can
+  // come within R of the cell, R the largest r_max of the curve's spans in that list
+  // (curve_closest's second stage needs no others). Cell c's groups are
+  // group_start_[c] .. group_start_[c + 1]; group g is curve group_curve_[g], spans
+  // reach_ids_[reach_start_[g] .. reach_start_[g + 1]).
+  std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
   std::vector<float> padded_boxes_;  // 6 per span
   void build_cell_grid();
 };
