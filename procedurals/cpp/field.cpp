@@ -410,6 +410,16 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
 }
 
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
+  // Inside the grid, p's whole cell list serves as the candidates: a listed span
+  // whose box misses p is more than its r_max from p on some axis, so every
+  // evaluation rejects it by its first (box) test, exactly as if it were unlisted.
+  const size_t cell = cell_of(p);
+  if (cell != SIZE_MAX) {
+    const uint32_t* ids = cell_ids_.data() + cell_start_[cell];
+    const size_t n = cell_start_[cell + 1] - cell_start_[cell];
+    if (grad) return value_grad(p, ids, n, grad);
+    return value(p, ids, n);
+  }
   candidates(p, scratch);
   if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
   return value(p, scratch.data(), scratch.size());
