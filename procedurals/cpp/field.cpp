@@ -99,13 +99,21 @@ void BlobbyField::build_cell_grid() {
       }
     }
   });
+  cell_start_.assign(cells + 1, 0);
+  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
+  cell_ids_.resize(cell_start_[cells]);
+  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
   group_start_.assign(cells + 1, 0);
   reach_start_.assign(1, 0);
   group_curve_.clear();
   reach_ids_.clear();
+  group_first_.clear();
   for (size_t c = 0; c < cells; ++c) {
     const auto& groups = reach_lists[c];
+    uint32_t at = cell_start_[c];
     for (size_t i = 0; i < groups.size(); i += 2 + groups[i + 1]) {
+      group_first_.push_back(at);
+      while (at < cell_start_[c + 1] && spans_[cell_ids_[at]].curve == groups[i]) ++at;
       group_curve_.push_back(groups[i]);
       reach_ids_.insert(reach_ids_.end(), groups.begin() + i + 2, groups.begin() + i + 2 + groups[i + 1]);
       reach_start_.push_back(static_cast<uint32_t>(reach_ids_.size()));
@@ -113,10 +121,7 @@ void BlobbyField::build_cell_grid() {
     group_start_[c + 1] = static_cast<uint32_t>(group_curve_.size());
     std::vector<uint32_t>().swap(reach_lists[c]);
   }
-  cell_start_.assign(cells + 1, 0);
-  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
-  cell_ids_.resize(cell_start_[cells]);
-  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  group_first_.push_back(static_cast<uint32_t>(cell_ids_.size()));
   // The boxes with the scene's padding, packed for the containment tests.
   padded_boxes_.resize(6 * m);
   for (size_t i = 0; i < m; ++i) {
@@ -126,6 +131,10 @@ void BlobbyField::build_cell_grid() {
       padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
   }
+  cell_boxes_.resize(6 * cell_ids_.size());
+  for (size_t i = 0; i < cell_ids_.size(); ++i)
+    std::copy(padded_boxes_.begin() + 6 * cell_ids_[i], padded_boxes_.begin() + 6 * cell_ids_[i] + 6,
+              cell_boxes_.begin() + 6 * i);
 }
 
 void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
@@ -293,20 +302,12 @@ void BlobbyField::add_gradient(const double p[3], const Contribution& c, double 
   }
 }
 
-float BlobbyField::value(const float p[3], const uint32_t* spans, size_t n_spans) const {
-  const double q[3] = {p[0], p[1], p[2]};
-  thread_local std::vector<Contribution> found;
-  contributions(q, spans, n_spans, found);
+float BlobbyField::sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const {
   double f = -static_cast<double>(threshold_);
-  for (const Contribution& c : found) f += c.value;
-  return static_cast<float>(f);
-}
-
-float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const {
-  const double q[3] = {p[0], p[1], p[2]};
-  thread_local std::vector<Contribution> found;
-  contributions(q, spans, n_spans, found);
-  double f = -static_cast<double>(threshold_);
+  if (!grad) {
+    for (const Contribution& c : found) f += c.value;
+    return static_cast<float>(f);
+  }
   double g[3] = {0.0, 0.0, 0.0};
   for (const Contribution& c : found) {
     f += c.value;
@@ -314,6 +315,20 @@ float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_
   }
   for (int k = 0; k < 3; ++k) grad[k] = static_cast<float>(g[k]);
   return static_cast<float>(f);
+}
+
+float BlobbyField::value(const float p[3], const uint32_t* spans, size_t n_spans) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  return sum_contributions(q, found, nullptr);
+}
+
+float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  return sum_contributions(q, found, grad);
 }
 
 float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const {
@@ -410,10 +425,34 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
 }
 
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
+  const size_t cell = cell_of(p);
+  if (cell != SIZE_MAX && options_.primitive == Primitive::Curve) {
+    // What candidates() + value() do, walking the cell's curve groups directly: the
+    // spans of a group whose padded box holds p go to curve_closest with the
+    // group's second-stage list; a group with none is skipped.
+    const double q[3] = {p[0], p[1], p[2]};
+    thread_local std::vector<Contribution> found;
+    found.clear();
+    scratch.clear();
+    const float* boxes = cell_boxes_.data();
+    for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
+      const size_t first = scratch.size();
+      for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
+        const float* b = boxes + 6 * i;
+        if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[3]) & (p[1] <= b[4]) & (p[2] <= b[5]))
+          scratch.push_back(cell_ids_[i]);
+      }
+      if (scratch.size() == first) continue;
+      Contribution c;
+      if (curve_closest(q, scratch.data(), first, scratch.size(), reach_ids_.data() + reach_start_[g],
+                        reach_start_[g + 1] - reach_start_[g], c))
+        found.push_back(c);
+    }
+    return sum_contributions(q, found, grad);
+  }
   // Inside the grid, p's whole cell list serves as the candidates: a listed span
   // whose box misses p is more than its r_max from p on some axis, so every
   // evaluation rejects it by its first (box) test, exactly as if it were unlisted.
-  const size_t cell = cell_of(p);
   if (cell != SIZE_MAX) {
     const uint32_t* ids = cell_ids_.data() + cell_start_[cell];
     const size_t n = cell_start_[cell + 1] - cell_start_[cell];

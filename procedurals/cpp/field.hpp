@@ -128,6 +128,8 @@ class BlobbyField {
   size_t cell_of(const float p[3]) const;
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
                          const uint32_t* spans, size_t n_spans) const;
+  // f (and grad f where grad is not null) from p's contributions.
+  float sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
   void add_gradient(const double p[3], const Contribution& c, double grad[3]) const;
 
@@ -148,6 +150,9 @@ class BlobbyField {
   // group_start_[c] .. group_start_[c + 1]; group g is curve group_curve_[g], spans
   // reach_ids_[reach_start_[g] .. reach_start_[g + 1]).
   std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
+  // Group g's spans in the cell list: cell_ids_[group_first_[g] .. group_first_[g + 1]).
+  std::vector<uint32_t> group_first_;
+  std::vector<float> cell_boxes_;  // padded box (6 floats) of every cell_ids_ entry, in list order
   std::vector<float> padded_boxes_;  // 6 per span
   void build_cell_grid();
 };
