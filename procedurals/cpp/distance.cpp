@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace celhair {
 namespace {
 
@@ -42,6 +46,22 @@ ClosestPoint make(const Span& s, const double p[3], double t) {
 }
 
 inline int sign_changes(const double c[6]) {
+  // Usually no coefficient is zero (or NaN): count the changes between neighbours'
+  // sign bits without branches.
+#if defined(__SSE2__)
+  const __m128d zero = _mm_setzero_pd();
+  const __m128d c01 = _mm_loadu_pd(c), c23 = _mm_loadu_pd(c + 2), c45 = _mm_loadu_pd(c + 4);
+  const unsigned pos = unsigned(_mm_movemask_pd(_mm_cmpgt_pd(c01, zero))) |
+                       unsigned(_mm_movemask_pd(_mm_cmpgt_pd(c23, zero))) << 2 |
+                       unsigned(_mm_movemask_pd(_mm_cmpgt_pd(c45, zero))) << 4;
+  const unsigned neg = unsigned(_mm_movemask_pd(_mm_cmplt_pd(c01, zero))) |
+                       unsigned(_mm_movemask_pd(_mm_cmplt_pd(c23, zero))) << 2 |
+                       unsigned(_mm_movemask_pd(_mm_cmplt_pd(c45, zero))) << 4;
+  // Bits set in 0..31 (no popcnt instruction in the x86-64 baseline).
+  static constexpr unsigned char kBits[32] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4,
+                                              1, 2, 2, 3, 2, 3, 3, 4, 2, 3, 3, 4, 3, 4, 4, 5};
+  if ((pos | neg) == 0x3fu) return kBits[(pos ^ (pos >> 1)) & 0x1fu];
+#endif
   int changes = 0;
   int last = 0;
   for (int i = 0; i < 6; ++i) {

@@ -9,6 +9,10 @@
 #include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/kernel.hpp"
 
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 namespace celhair {
 
 BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
@@ -131,10 +135,18 @@ void BlobbyField::build_cell_grid() {
       padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
   }
-  cell_boxes_.resize(6 * cell_ids_.size());
-  for (size_t i = 0; i < cell_ids_.size(); ++i)
-    std::copy(padded_boxes_.begin() + 6 * cell_ids_[i], padded_boxes_.begin() + 6 * cell_ids_[i] + 6,
-              cell_boxes_.begin() + 6 * i);
+  // Per list entry {lo x, y, z, -inf, hi x, y, z, +inf}: the fourth lane always passes.
+  cell_boxes_.resize(8 * cell_ids_.size());
+  for (size_t i = 0; i < cell_ids_.size(); ++i) {
+    const float* b = padded_boxes_.data() + 6 * cell_ids_[i];
+    float* o = cell_boxes_.data() + 8 * i;
+    for (int k = 0; k < 3; ++k) {
+      o[k] = b[k];
+      o[4 + k] = b[3 + k];
+    }
+    o[3] = -INFINITY;
+    o[7] = INFINITY;
+  }
 }
 
 void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
@@ -435,12 +447,20 @@ float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, 
     found.clear();
     scratch.clear();
     const float* boxes = cell_boxes_.data();
+#if defined(__SSE2__)
+    const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
+#endif
     for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
       const size_t first = scratch.size();
       for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
-        const float* b = boxes + 6 * i;
-        if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[3]) & (p[1] <= b[4]) & (p[2] <= b[5]))
+        const float* b = boxes + 8 * i;
+#if defined(__SSE2__)
+        const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
+        if (_mm_movemask_ps(inside) == 0xf) scratch.push_back(cell_ids_[i]);
+#else
+        if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]))
           scratch.push_back(cell_ids_[i]);
+#endif
       }
       if (scratch.size() == first) continue;
       Contribution c;

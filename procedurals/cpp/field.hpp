@@ -152,7 +152,7 @@ class BlobbyField {
   std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
   // Group g's spans in the cell list: cell_ids_[group_first_[g] .. group_first_[g + 1]).
   std::vector<uint32_t> group_first_;
-  std::vector<float> cell_boxes_;  // padded box (6 floats) of every cell_ids_ entry, in list order
+  std::vector<float> cell_boxes_;  // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
   std::vector<float> padded_boxes_;  // 6 per span
   void build_cell_grid();
 };
