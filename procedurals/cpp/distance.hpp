@@ -21,6 +21,10 @@
 
 #include "procedurals/cpp/spline.hpp"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace celhair {
 
 struct ClosestPoint {
@@ -42,6 +46,30 @@ double lower_bound_distance(const Span& span, const double p[3]);
 
 // Whether lower_bound_distance(span, p) < limit, without square roots.
 inline bool may_be_within(const Span& s, const double p[3], double limit) {
+#if defined(__SSE2__)
+  // x and y in one register, z alone; the sums keep the scalar code's order, so
+  // the result is the same bit for bit.
+  const __m128d pxy = _mm_loadu_pd(p);
+  const __m128d exy = _mm_max_pd(_mm_max_pd(_mm_sub_pd(_mm_loadu_pd(s.lo), pxy), _mm_sub_pd(pxy, _mm_loadu_pd(s.hi))),
+                                 _mm_setzero_pd());
+  const double ez = p[2] < s.lo[2] ? s.lo[2] - p[2] : (p[2] > s.hi[2] ? p[2] - s.hi[2] : 0.0);
+  const __m128d sq = _mm_mul_pd(exy, exy);
+  const double d2v = (_mm_cvtsd_f64(sq) + _mm_cvtsd_f64(_mm_unpackhi_pd(sq, sq))) + ez * ez;
+  if (d2v >= limit * limit) return false;
+  const __m128d dxy = _mm_loadu_pd(s.chord_dir);
+  const __m128d rxy = _mm_sub_pd(pxy, _mm_loadu_pd(s.v0));
+  const double rz = p[2] - s.v0[2];
+  const __m128d pr = _mm_mul_pd(rxy, dxy);
+  const double along_v = (_mm_cvtsd_f64(pr) + _mm_cvtsd_f64(_mm_unpackhi_pd(pr, pr))) + rz * s.chord_dir[2];
+  double u_v = s.chord_len2 > 0.0 ? along_v / s.chord_len2 : 0.0;
+  u_v = u_v < 0.0 ? 0.0 : (u_v > 1.0 ? 1.0 : u_v);
+  const __m128d vxy = _mm_sub_pd(rxy, _mm_mul_pd(_mm_set1_pd(u_v), dxy));
+  const double vz = rz - u_v * s.chord_dir[2];
+  const __m128d vv = _mm_mul_pd(vxy, vxy);
+  const double c2v = (_mm_cvtsd_f64(vv) + _mm_cvtsd_f64(_mm_unpackhi_pd(vv, vv))) + vz * vz;
+  const double reach_v = limit + s.hull_offset;
+  return c2v < reach_v * reach_v;
+#else
   double d2 = 0.0;
   for (int k = 0; k < 3; ++k) {
     const double e = p[k] < s.lo[k] ? s.lo[k] - p[k] : (p[k] > s.hi[k] ? p[k] - s.hi[k] : 0.0);
@@ -63,6 +91,7 @@ inline bool may_be_within(const Span& s, const double p[3], double limit) {
   }
   const double reach = limit + s.hull_offset;
   return c2 < reach * reach;
+#endif
 }
 
 }  // namespace celhair
