@@ -436,40 +436,42 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
   return best;
 }
 
+float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const {
+  // What candidates() + value() do, walking the cell's curve groups directly: the
+  // spans of a group whose padded box holds p go to curve_closest with the
+  // group's second-stage list; a group with none is skipped.
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  found.clear();
+  scratch.clear();
+  const float* boxes = cell_boxes_.data();
+#if defined(__SSE2__)
+  const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
+#endif
+  for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
+    const size_t first = scratch.size();
+    for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
+      const float* b = boxes + 8 * i;
+#if defined(__SSE2__)
+      const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
+      if (_mm_movemask_ps(inside) == 0xf) scratch.push_back(cell_ids_[i]);
+#else
+      if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]))
+        scratch.push_back(cell_ids_[i]);
+#endif
+    }
+    if (scratch.size() == first) continue;
+    Contribution c;
+    if (curve_closest(q, scratch.data(), first, scratch.size(), reach_ids_.data() + reach_start_[g],
+                      reach_start_[g + 1] - reach_start_[g], c))
+      found.push_back(c);
+  }
+  return sum_contributions(q, found, grad);
+}
+
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
   const size_t cell = cell_of(p);
-  if (cell != SIZE_MAX && options_.primitive == Primitive::Curve) {
-    // What candidates() + value() do, walking the cell's curve groups directly: the
-    // spans of a group whose padded box holds p go to curve_closest with the
-    // group's second-stage list; a group with none is skipped.
-    const double q[3] = {p[0], p[1], p[2]};
-    thread_local std::vector<Contribution> found;
-    found.clear();
-    scratch.clear();
-    const float* boxes = cell_boxes_.data();
-#if defined(__SSE2__)
-    const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
-#endif
-    for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
-      const size_t first = scratch.size();
-      for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
-        const float* b = boxes + 8 * i;
-#if defined(__SSE2__)
-        const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
-        if (_mm_movemask_ps(inside) == 0xf) scratch.push_back(cell_ids_[i]);
-#else
-        if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]))
-          scratch.push_back(cell_ids_[i]);
-#endif
-      }
-      if (scratch.size() == first) continue;
-      Contribution c;
-      if (curve_closest(q, scratch.data(), first, scratch.size(), reach_ids_.data() + reach_start_[g],
-                        reach_start_[g + 1] - reach_start_[g], c))
-        found.push_back(c);
-    }
-    return sum_contributions(q, found, grad);
-  }
+  if (cell != SIZE_MAX && options_.primitive == Primitive::Curve) return eval_cell(p, cell, scratch, grad);
   // Inside the grid, p's whole cell list serves as the candidates: a listed span
   // whose box misses p is more than its r_max from p on some axis, so every
   // evaluation rejects it by its first (box) test, exactly as if it were unlisted.

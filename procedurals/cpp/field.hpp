@@ -128,6 +128,9 @@ class BlobbyField {
   size_t cell_of(const float p[3]) const;
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
                          const uint32_t* spans, size_t n_spans) const;
+  // Curve mode, p in grid cell `cell` (cell_of): f (and grad f where grad is not
+  // null) from the cell's curve groups, the same value as candidates() + value().
+  float eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const;
   // f (and grad f where grad is not null) from p's contributions.
   float sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;

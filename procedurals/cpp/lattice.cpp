@@ -201,6 +201,7 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
     return n_blocks;
   };
   std::atomic<size_t> evaluations{0};
+  const bool curve_mode = options_.primitive == Primitive::Curve;
   parallel_for(n_blocks, threads, 4, [&](size_t begin, size_t end) {
     std::vector<uint32_t> block_ids, ids;
     size_t count = 0;
@@ -221,6 +222,14 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
             if (boundary && first_exact_owner(i, j, k) != id) continue;
             const float p[3] = {static_cast<float>(origin[0] + spacing * i), static_cast<float>(origin[1] + spacing * j),
                                 static_cast<float>(origin[2] + spacing * k)};
+            // In Curve mode inside the cell grid, the cell's lists give the same value:
+            // a span whose box misses p fails the first test of every evaluation.
+            const size_t cell = curve_mode ? cell_of(p) : SIZE_MAX;
+            if (cell != SIZE_MAX) {
+              out[index(i, j, k)] = eval_cell(p, cell, ids, nullptr);
+              ++count;
+              continue;
+            }
             ids.clear();
             for (uint32_t e : block_ids) {
               const Box& b = boxes_->box(e);
