@@ -443,27 +443,31 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
   const double q[3] = {p[0], p[1], p[2]};
   thread_local std::vector<Contribution> found;
   found.clear();
-  scratch.clear();
+  // Room for the whole cell list; each entry is written, and kept by advancing n.
+  const size_t listed = cell_start_[cell + 1] - cell_start_[cell];
+  if (scratch.size() < listed) scratch.resize(listed);
+  uint32_t* ids = scratch.data();
   const float* boxes = cell_boxes_.data();
 #if defined(__SSE2__)
   const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
 #endif
+  size_t n = 0;
   for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
-    const size_t first = scratch.size();
+    const size_t first = n;
     for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
       const float* b = boxes + 8 * i;
 #if defined(__SSE2__)
       const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
-      if (_mm_movemask_ps(inside) == 0xf) scratch.push_back(cell_ids_[i]);
+      ids[n] = cell_ids_[i];
+      n += _mm_movemask_ps(inside) == 0xf;
 #else
-      if ((p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]))
-        scratch.push_back(cell_ids_[i]);
+      ids[n] = cell_ids_[i];
+      n += (p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]);
 #endif
     }
-    if (scratch.size() == first) continue;
+    if (n == first) continue;
     Contribution c;
-    if (curve_closest(q, scratch.data(), first, scratch.size(), reach_ids_.data() + reach_start_[g],
-                      reach_start_[g + 1] - reach_start_[g], c))
+    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g], reach_start_[g + 1] - reach_start_[g], c))
       found.push_back(c);
   }
   return sum_contributions(q, found, grad);
