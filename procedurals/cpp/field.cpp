@@ -441,8 +441,9 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
   // spans of a group whose padded box holds p go to curve_closest with the
   // group's second-stage list; a group with none is skipped.
   const double q[3] = {p[0], p[1], p[2]};
-  thread_local std::vector<Contribution> found;
-  found.clear();
+  // Summed as they come, in the order sum_contributions would sum them.
+  double f = -static_cast<double>(threshold_);
+  double g3[3] = {0.0, 0.0, 0.0};
   // Room for the whole cell list; each entry is written, and kept by advancing n.
   const size_t listed = cell_start_[cell + 1] - cell_start_[cell];
   if (scratch.size() < listed) scratch.resize(listed);
@@ -467,10 +468,14 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
     }
     if (n == first) continue;
     Contribution c;
-    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g], reach_start_[g + 1] - reach_start_[g], c))
-      found.push_back(c);
+    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g], reach_start_[g + 1] - reach_start_[g], c)) {
+      f += c.value;
+      if (grad) add_gradient(q, c, g3);
+    }
   }
-  return sum_contributions(q, found, grad);
+  if (grad)
+    for (int k = 0; k < 3; ++k) grad[k] = static_cast<float>(g3[k]);
+  return static_cast<float>(f);
 }
 
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
