@@ -103,10 +103,12 @@ struct Poly {
   double sq_distance(double t) const {
     return ((((((g[6] * t + g[5]) * t + g[4]) * t + g[3]) * t + g[2]) * t + g[1]) * t) + g[0];
   }
+  // Horner for h and h' (t in [0, 1]). The first slope step, 0 * t + h[5], is h[5]
+  // itself: h[5] = 3 a.a is never -0.
   void h_and_slope(double t, double& value, double& slope) const {
-    value = h[5];
-    slope = 0.0;
-    for (int k = 4; k >= 0; --k) {
+    slope = h[5];
+    value = h[5] * t + h[4];
+    for (int k = 3; k >= 0; --k) {
       slope = slope * t + value;
       value = value * t + h[k];
     }
