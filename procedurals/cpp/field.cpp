@@ -9,6 +9,10 @@
 #include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/kernel.hpp"
 
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 namespace celhair {
 
 BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
@@ -54,6 +58,7 @@ void BlobbyField::build_cell_grid() {
   grid_inv_cell_ = static_cast<float>(1.0 / cell);
   const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
   std::vector<std::vector<uint32_t>> lists(cells);
+  std::vector<std::vector<uint32_t>> reach_lists(cells);  // per cell: {curve, count, spans...}...
   parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
     for (size_t c = begin; c < end; ++c) {
       const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
@@ -76,12 +81,51 @@ void BlobbyField::build_cell_grid() {
       list.erase(std::remove_if(list.begin(), list.end(),
                                 [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
                  list.end());
+      // Per curve in the list, the spans curve_closest's second stage may visit for
+      // a point p of this cell: it visits span e only if r_max(e) < best and
+      // lower_bound(e, p) < best, where best < r_max of a listed span of the curve
+      // (the best span reaches p, so its box holds p and it was listed), hence
+      // best < R (that curve's largest listed r_max) and, the lower bound being
+      // 1-Lipschitz in p, lower_bound(e, centre) < R + half.
+      auto& groups = reach_lists[c];
+      for (size_t i = 0; i < list.size();) {
+        const Span& head = spans_[list[i]];
+        double big = 0.0;
+        size_t j = i;
+        for (; j < list.size() && spans_[list[j]].curve == head.curve; ++j) big = std::max(big, spans_[list[j]].r_max);
+        i = j;
+        groups.push_back(head.curve);
+        const size_t count_at = groups.size();
+        groups.push_back(0);
+        for (uint32_t e = head.first_span; e < head.first_span + head.span_count; ++e)
+          if (spans_[e].r_max < big && may_be_within(spans_[e], centre, big + half)) groups.push_back(e);
+        groups[count_at] = static_cast<uint32_t>(groups.size() - count_at - 1);
+      }
     }
   });
   cell_start_.assign(cells + 1, 0);
   for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
   cell_ids_.resize(cell_start_[cells]);
   for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  group_start_.assign(cells + 1, 0);
+  reach_start_.assign(1, 0);
+  group_curve_.clear();
+  reach_ids_.clear();
+  group_first_.clear();
+  for (size_t c = 0; c < cells; ++c) {
+    const auto& groups = reach_lists[c];
+    uint32_t at = cell_start_[c];
+    for (size_t i = 0; i < groups.size(); i += 2 + groups[i + 1]) {
+      group_first_.push_back(at);
+      while (at < cell_start_[c + 1] && spans_[cell_ids_[at]].curve == groups[i]) ++at;
+      group_curve_.push_back(groups[i]);
+      reach_ids_.insert(reach_ids_.end(), groups.begin() + i + 2, groups.begin() + i + 2 + groups[i + 1]);
+      reach_start_.push_back(static_cast<uint32_t>(reach_ids_.size()));
+    }
+    group_start_[c + 1] = static_cast<uint32_t>(group_curve_.size());
+    std::vector<uint32_t>().swap(reach_lists[c]);
+  }
+  group_first_.push_back(static_cast<uint32_t>(cell_ids_.size()));
   // The boxes with the scene's padding, packed for the containment tests.
   padded_boxes_.resize(6 * m);
   for (size_t i = 0; i < m; ++i) {
@@ -90,6 +134,18 @@ void BlobbyField::build_cell_grid() {
       padded_boxes_[6 * i + k] = b.lo[k] - SpanBoxScene::bounds_pad(b.lo[k]);
       padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
+  }
+  // Per list entry {lo x, y, z, -inf, hi x, y, z, +inf}: the fourth lane always passes.
+  cell_boxes_.resize(8 * cell_ids_.size());
+  for (size_t i = 0; i < cell_ids_.size(); ++i) {
+    const float* b = padded_boxes_.data() + 6 * cell_ids_[i];
+    float* o = cell_boxes_.data() + 8 * i;
+    for (int k = 0; k < 3; ++k) {
+      o[k] = b[k];
+      o[4 + k] = b[3 + k];
+    }
+    o[3] = -INFINITY;
+    o[7] = INFINITY;
   }
 }
 
@@ -116,6 +172,17 @@ void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const
   }
 }
 
+size_t BlobbyField::cell_of(const float p[3]) const {
+  if (cell_start_.empty()) return SIZE_MAX;
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;
+    if (!(u >= 0.0f) || u >= float(grid_n_[k])) return SIZE_MAX;
+    idx[k] = std::min(static_cast<int>(u), grid_n_[k] - 1);
+  }
+  return (size_t(idx[0]) * grid_n_[1] + idx[1]) * grid_n_[2] + idx[2];
+}
+
 ClosestPoint BlobbyField::closest(uint32_t span, const double p[3]) const {
   return options_.distance == DistanceMethod::Exact ? closest_point_exact(spans_[span], p)
                                                     : closest_point_paper(spans_[span], p);
@@ -134,7 +201,7 @@ Contribution BlobbyField::from_closest(uint32_t span, const ClosestPoint& cp) co
 }
 
 bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                                Contribution& out) const {
+                                const uint32_t* reach_list, size_t n_reach, Contribution& out) const {
   double best = std::numeric_limits<double>::infinity();
   uint32_t best_span = 0;
   ClosestPoint best_cp{};
@@ -159,12 +226,20 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
   // 2. A span of the curve that is closer still but was not visited. If its largest
   // radius were at least the best distance, being closer would put p inside its
   // box, so it was listed and visited; only thinner spans need a look.
-  const uint32_t first_span = spans_[spans[first]].first_span;
-  const uint32_t end_span = first_span + spans_[spans[first]].span_count;
   const double reach = best;
-  for (uint32_t e = first_span; e < end_span; ++e) {
-    if (span_r_max_[e] >= reach) continue;
-    if (may_be_within(spans_[e], p, best)) visit(e);
+  if (reach_list) {
+    for (size_t i = 0; i < n_reach; ++i) {
+      const uint32_t e = reach_list[i];
+      if (span_r_max_[e] >= reach) continue;
+      if (may_be_within(spans_[e], p, best)) visit(e);
+    }
+  } else {
+    const uint32_t first_span = spans_[spans[first]].first_span;
+    const uint32_t end_span = first_span + spans_[spans[first]].span_count;
+    for (uint32_t e = first_span; e < end_span; ++e) {
+      if (span_r_max_[e] >= reach) continue;
+      if (may_be_within(spans_[e], p, best)) visit(e);
+    }
   }
   if (best_span != c.span) c = from_closest(best_span, best_cp);
   if (!(c.distance < c.radius)) return false;
@@ -184,13 +259,28 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
     }
     return;
   }
+  // The cell of p, whose per-curve lists bound curve_closest's second stage. p is
+  // rounded to float as candidates() does; the cells were grown by 1e-3 of a cell,
+  // far more than that rounding, and a point outside the grid scans whole curves.
+  const float pf[3] = {static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2])};
+  const size_t cell = cell_of(pf);
+  uint32_t g = 0, g_end = 0;
+  if (cell != SIZE_MAX) {
+    g = group_start_[cell];
+    g_end = group_start_[cell + 1];
+  }
   size_t i = 0;
   while (i < n_spans) {
     const uint32_t curve = spans_[spans[i]].curve;
     size_t j = i + 1;
     while (j < n_spans && spans_[spans[j]].curve == curve) ++j;
+    // Groups ascend by curve, as candidate lists do; an unsorted list just falls back.
+    while (g < g_end && group_curve_[g] < curve) ++g;
+    const bool listed = g < g_end && group_curve_[g] == curve;
+    const uint32_t* reach = listed ? reach_ids_.data() + reach_start_[g] : nullptr;
+    const size_t n_reach = listed ? reach_start_[g + 1] - reach_start_[g] : 0;
     Contribution c;
-    if (curve_closest(p, spans, i, j, c)) out.push_back(c);
+    if (curve_closest(p, spans, i, j, reach, n_reach, c)) out.push_back(c);
     i = j;
   }
 }
@@ -224,20 +314,12 @@ void BlobbyField::add_gradient(const double p[3], const Contribution& c, double 
   }
 }
 
-float BlobbyField::value(const float p[3], const uint32_t* spans, size_t n_spans) const {
-  const double q[3] = {p[0], p[1], p[2]};
-  thread_local std::vector<Contribution> found;
-  contributions(q, spans, n_spans, found);
+float BlobbyField::sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const {
   double f = -static_cast<double>(threshold_);
-  for (const Contribution& c : found) f += c.value;
-  return static_cast<float>(f);
-}
-
-float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const {
-  const double q[3] = {p[0], p[1], p[2]};
-  thread_local std::vector<Contribution> found;
-  contributions(q, spans, n_spans, found);
-  double f = -static_cast<double>(threshold_);
+  if (!grad) {
+    for (const Contribution& c : found) f += c.value;
+    return static_cast<float>(f);
+  }
   double g[3] = {0.0, 0.0, 0.0};
   for (const Contribution& c : found) {
     f += c.value;
@@ -245,6 +327,20 @@ float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_
   }
   for (int k = 0; k < 3; ++k) grad[k] = static_cast<float>(g[k]);
   return static_cast<float>(f);
+}
+
+float BlobbyField::value(const float p[3], const uint32_t* spans, size_t n_spans) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  return sum_contributions(q, found, nullptr);
+}
+
+float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_spans, float grad[3]) const {
+  const double q[3] = {p[0], p[1], p[2]};
+  thread_local std::vector<Contribution> found;
+  contributions(q, spans, n_spans, found);
+  return sum_contributions(q, found, grad);
 }
 
 float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const {
@@ -340,7 +436,60 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
   return best;
 }
 
+float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const {
+  // What candidates() + value() do, walking the cell's curve groups directly: the
+  // spans of a group whose padded box holds p go to curve_closest with the
+  // group's second-stage list; a group with none is skipped.
+  const double q[3] = {p[0], p[1], p[2]};
+  // Summed as they come, in the order sum_contributions would sum them.
+  double f = -static_cast<double>(threshold_);
+  double g3[3] = {0.0, 0.0, 0.0};
+  // Room for the whole cell list; each entry is written, and kept by advancing n.
+  const size_t listed = cell_start_[cell + 1] - cell_start_[cell];
+  if (scratch.size() < listed) scratch.resize(listed);
+  uint32_t* ids = scratch.data();
+  const float* boxes = cell_boxes_.data();
+#if defined(__SSE2__)
+  const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
+#endif
+  size_t n = 0;
+  for (uint32_t g = group_start_[cell]; g < group_start_[cell + 1]; ++g) {
+    const size_t first = n;
+    for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
+      const float* b = boxes + 8 * i;
+#if defined(__SSE2__)
+      const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
+      ids[n] = cell_ids_[i];
+      n += _mm_movemask_ps(inside) == 0xf;
+#else
+      ids[n] = cell_ids_[i];
+      n += (p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]);
+#endif
+    }
+    if (n == first) continue;
+    Contribution c;
+    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g], reach_start_[g + 1] - reach_start_[g], c)) {
+      f += c.value;
+      if (grad) add_gradient(q, c, g3);
+    }
+  }
+  if (grad)
+    for (int k = 0; k < 3; ++k) grad[k] = static_cast<float>(g3[k]);
+  return static_cast<float>(f);
+}
+
 float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, float* grad) const {
+  const size_t cell = cell_of(p);
+  if (cell != SIZE_MAX && options_.primitive == Primitive::Curve) return eval_cell(p, cell, scratch, grad);
+  // Inside the grid, p's whole cell list serves as the candidates: a listed span
+  // whose box misses p is more than its r_max from p on some axis, so every
+  // evaluation rejects it by its first (box) test, exactly as if it were unlisted.
+  if (cell != SIZE_MAX) {
+    const uint32_t* ids = cell_ids_.data() + cell_start_[cell];
+    const size_t n = cell_start_[cell + 1] - cell_start_[cell];
+    if (grad) return value_grad(p, ids, n, grad);
+    return value(p, ids, n);
+  }
   candidates(p, scratch);
   if (grad) return value_grad(p, scratch.data(), scratch.size(), grad);
   return value(p, scratch.data(), scratch.size());
