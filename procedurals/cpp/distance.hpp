@@ -77,18 +77,7 @@ inline bool may_be_within(const Span& s, const double p[3], double limit) {
   }
   const double lim2 = limit * limit;
   if (d2 >= lim2) return false;
-  double e[3], along = 0.0;
-  for (int k = 0; k < 3; ++k) {
-    e[k] = p[k] - s.v0[k];
-    along += e[k] * s.chord_dir[k];
-  }
-  double u = s.chord_len2 > 0.0 ? along / s.chord_len2 : 0.0;
-  u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
-  double c2 = 0.0;
-  for (int k = 0; k < 3; ++k) {
-    const double v = e[k] - u * s.chord_dir[k];
-    c2 += v * v;
-  }
+  const double c2 = chord_distance2(s, p);
   const double reach = limit + s.hull_offset;
   return c2 < reach * reach;
 #endif

@@ -62,8 +62,8 @@ struct Span {
   double deriv2(int ch, double t) const { return 6.0 * coef[ch][0] * t + 2.0 * coef[ch][1]; }
 };
 
-// Distance from q to the span's chord segment v0 v3.
-inline double chord_distance(const Span& s, const double q[3]) {
+// Squared distance from q to the span's chord segment v0 v3.
+inline double chord_distance2(const Span& s, const double q[3]) {
   double e[3], along = 0.0;
   for (int k = 0; k < 3; ++k) {
     e[k] = q[k] - s.v0[k];
@@ -76,8 +76,11 @@ inline double chord_distance(const Span& s, const double q[3]) {
     const double v = e[k] - u * s.chord_dir[k];
     d2 += v * v;
   }
-  return __builtin_sqrt(d2);
+  return d2;
 }
+
+// Distance from q to the span's chord segment v0 v3.
+inline double chord_distance(const Span& s, const double q[3]) { return __builtin_sqrt(chord_distance2(s, q)); }
 
 // Builds the spans of every curve. points: N*3, radius and weight: N each,
 // counts: nodes per curve (each >= 1). Throws std::invalid_argument on a

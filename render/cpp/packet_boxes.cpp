@@ -103,19 +103,24 @@ PacketBoxScene::~PacketBoxScene() {
   if (scene_) rtcReleaseScene(scene_);
 }
 
-void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
-                                  bool sorted, const std::vector<Capsule>* capsules) const {
-  for (int i = 0; i < 16; ++i) lanes[i].clear();
-  if (!scene_) return;
+void PacketBoxScene::trace(const int* valid, RTCRayHit16& rays, std::vector<BoxHit>* lanes, float* first,
+                           const std::vector<Capsule>* capsules) const {
   PacketContext ctx;
   rtcInitIntersectContext(&ctx.context);
   ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
-  ctx.first = nullptr;
+  ctx.first = first;
   ctx.capsules = capsules ? capsules->data() : nullptr;
   set_lanes(ctx, rays);
   rtcIntersect16(valid, scene_, &ctx.context, &rays);
+}
+
+void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
+                                  bool sorted, const std::vector<Capsule>* capsules) const {
+  for (int i = 0; i < 16; ++i) lanes[i].clear();
+  if (!scene_) return;
+  trace(valid, rays, lanes, nullptr, capsules);
   if (!sorted) return;
   for (int i = 0; i < 16; ++i) {
     std::sort(lanes[i].begin(), lanes[i].end(), [](const BoxHit& a, const BoxHit& b) {
@@ -128,15 +133,7 @@ void PacketBoxScene::query_first(const int* valid, RTCRayHit16& rays, const std:
                                  float first[16]) const {
   for (int i = 0; i < 16; ++i) first[i] = INFINITY;
   if (!scene_) return;
-  PacketContext ctx;
-  rtcInitIntersectContext(&ctx.context);
-  ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-  ctx.boxes = &boxes_;
-  ctx.lanes = nullptr;
-  ctx.first = first;
-  ctx.capsules = capsules ? capsules->data() : nullptr;
-  set_lanes(ctx, rays);
-  rtcIntersect16(valid, scene_, &ctx.context, &rays);
+  trace(valid, rays, nullptr, first, capsules);
 }
 
 }  // namespace celhair

@@ -37,6 +37,9 @@ class PacketBoxScene {
   void query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules, float first[16]) const;
 
  private:
+  // One rtcIntersect16 over the packet with either per-lane hit lists or first entries.
+  void trace(const int* valid, RTCRayHit16& rays, std::vector<BoxHit>* lanes, float* first,
+             const std::vector<Capsule>* capsules) const;
   const SpanBoxScene& boxes_;
   RTCScene scene_ = nullptr;
 };
