@@ -1,8 +1,7 @@
 // celhair._core: the one extension module. Each area binds its kernels into a
 // submodule of its own (celhair._core.procedurals, .render, .sim, .tracking).
-#include <nanobind/nanobind.h>
-
 #include <embree3/rtcore.h>
+#include <nanobind/nanobind.h>
 
 namespace nb = nanobind;
 

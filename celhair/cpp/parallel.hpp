@@ -26,7 +26,8 @@ template <class Fn>
 void parallel_for(size_t n, int threads, size_t grain, Fn&& fn) {
   if (n == 0) return;
   grain = std::max<size_t>(grain, 1);
-  const int workers = std::max(1, std::min<int>(resolve_threads(threads), static_cast<int>((n + grain - 1) / grain)));
+  const int workers =
+      std::max(1, std::min<int>(resolve_threads(threads), static_cast<int>((n + grain - 1) / grain)));
   if (workers == 1) {
     fn(size_t(0), n);
     return;

@@ -85,7 +85,6 @@ static nb::tuple query_points(const SpanBoxScene& scene, FloatRows3 points, int 
   return nb::make_tuple(to_numpy(std::move(offsets)), to_numpy(std::move(ids)));
 }
 
-
 template <class T>
 nb::ndarray<nb::numpy, T> to_numpy_shaped(std::vector<T>&& values, std::initializer_list<size_t> shape) {
   auto* owned = new std::vector<T>(std::move(values));
@@ -102,12 +101,18 @@ static SplineKind spline_kind(const std::string& name) {
 
 static FieldOptions field_options(const std::string& distance, const std::string& primitive) {
   FieldOptions o;
-  if (distance == "exact") o.distance = DistanceMethod::Exact;
-  else if (distance == "paper") o.distance = DistanceMethod::Paper;
-  else throw nb::value_error(("unknown distance method " + distance + "; use exact or paper").c_str());
-  if (primitive == "curve") o.primitive = Primitive::Curve;
-  else if (primitive == "span") o.primitive = Primitive::Span;
-  else throw nb::value_error(("unknown primitive " + primitive + "; use curve or span").c_str());
+  if (distance == "exact")
+    o.distance = DistanceMethod::Exact;
+  else if (distance == "paper")
+    o.distance = DistanceMethod::Paper;
+  else
+    throw nb::value_error(("unknown distance method " + distance + "; use exact or paper").c_str());
+  if (primitive == "curve")
+    o.primitive = Primitive::Curve;
+  else if (primitive == "span")
+    o.primitive = Primitive::Span;
+  else
+    throw nb::value_error(("unknown primitive " + primitive + "; use curve or span").c_str());
   return o;
 }
 
@@ -133,7 +138,8 @@ static nb::tuple field_value_grad(const BlobbyField& field, FloatRows3 points, i
     const float* p = points.data();
     parallel_for(n, threads, 512, [&](size_t begin, size_t end) {
       std::vector<uint32_t> scratch;
-      for (size_t i = begin; i < end; ++i) values[i] = field.eval_point(p + 3 * i, scratch, grads.data() + 3 * i);
+      for (size_t i = begin; i < end; ++i)
+        values[i] = field.eval_point(p + 3 * i, scratch, grads.data() + 3 * i);
     });
   }
   return nb::make_tuple(to_numpy(std::move(values)), to_numpy_shaped(std::move(grads), {n, 3}));
@@ -173,7 +179,8 @@ static nb::ndarray<nb::numpy, float> field_lipschitz(const BlobbyField& field, F
   return to_numpy(std::move(out));
 }
 
-static nb::ndarray<nb::numpy, uint32_t> field_dominant(const BlobbyField& field, FloatRows3 points, int threads) {
+static nb::ndarray<nb::numpy, uint32_t> field_dominant(const BlobbyField& field, FloatRows3 points,
+                                                       int threads) {
   const size_t n = points.shape(0);
   std::vector<uint32_t> out(n);
   {
@@ -234,19 +241,19 @@ void bind_procedurals(nb::module_& m) {
                            "Embree scene of axis-aligned span boxes answering per-ray overlap queries.")
       .def(
           "__init__",
-          [](SpanBoxScene* self, FloatRows6 boxes) {
-            new (self) SpanBoxScene(boxes.data(), boxes.shape(0));
-          },
+          [](SpanBoxScene* self, FloatRows6 boxes) { new (self) SpanBoxScene(boxes.data(), boxes.shape(0)); },
           nb::arg("boxes"), "boxes: float32 (M, 6) rows of (min x, y, z, max x, y, z).")
       .def("__len__", &SpanBoxScene::size)
-      .def("query_rays", &query_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tnear") = 0.0f,
-           nb::arg("tfar") = std::numeric_limits<float>::infinity(), nb::arg("threads") = 0,
-           "Every box each ray crosses: (offsets, ids, t_enter, t_exit), CSR by ray, sorted by (t_enter, id).")
+      .def(
+          "query_rays", &query_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tnear") = 0.0f,
+          nb::arg("tfar") = std::numeric_limits<float>::infinity(), nb::arg("threads") = 0,
+          "Every box each ray crosses: (offsets, ids, t_enter, t_exit), CSR by ray, sorted by (t_enter, id).")
       .def("query_points", &query_points, nb::arg("points"), nb::arg("threads") = 0,
            "Every box containing each point: (offsets, ids), CSR by point, ids increasing.")
       .def(
           "query_box",
-          [](const SpanBoxScene& scene, std::tuple<float, float, float> lo, std::tuple<float, float, float> hi) {
+          [](const SpanBoxScene& scene, std::tuple<float, float, float> lo,
+             std::tuple<float, float, float> hi) {
             const float l[3] = {std::get<0>(lo), std::get<1>(lo), std::get<2>(lo)};
             const float h[3] = {std::get<0>(hi), std::get<1>(hi), std::get<2>(hi)};
             std::vector<uint32_t> ids;
@@ -264,23 +271,26 @@ void bind_procedurals(nb::module_& m) {
       nb::arg("values"), nb::arg("spline") = "naturalCubic",
       "Power-form coefficients (a, b, c, d) of every span of one channel of one curve: (spans, 4).");
 
-  nb::class_<BlobbyField>(m, "BlobbyField",
-                          "The blobby field of many skeleton curves (eq. 9) with its gradient and Lipschitz bounds.")
+  nb::class_<BlobbyField>(
+      m, "BlobbyField",
+      "The blobby field of many skeleton curves (eq. 9) with its gradient and Lipschitz bounds.")
       .def(
           "__init__",
-          [](BlobbyField* self, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight, float threshold,
-             const std::string& spline, const std::string& distance, const std::string& primitive) {
+          [](BlobbyField* self, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
+             float threshold, const std::string& spline, const std::string& distance,
+             const std::string& primitive) {
             const size_t n = points.shape(0);
             if (radius.shape(0) != n || weight.shape(0) != n)
               throw nb::value_error("radius and weight need one value per point");
             int64_t total = 0;
             for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
-            if (total != static_cast<int64_t>(n)) throw nb::value_error("counts must sum to the number of points");
+            if (total != static_cast<int64_t>(n))
+              throw nb::value_error("counts must sum to the number of points");
             const SplineKind kind = spline_kind(spline);
             const FieldOptions options = field_options(distance, primitive);
             nb::gil_scoped_release release;
-            new (self) BlobbyField(points.data(), counts.data(), counts.shape(0), radius.data(), weight.data(),
-                                   threshold, kind, options);
+            new (self) BlobbyField(points.data(), counts.data(), counts.shape(0), radius.data(),
+                                   weight.data(), threshold, kind, options);
           },
           nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
           nb::arg("spline") = "naturalCubic", nb::arg("distance") = "exact", nb::arg("primitive") = "curve",
@@ -298,7 +308,8 @@ void bind_procedurals(nb::module_& m) {
             return to_numpy(std::move(out));
           },
           nb::rv_policy::move, "Global curve index of every span.")
-      .def_prop_ro("span_boxes", &span_boxes, nb::rv_policy::move, "(M, 6) float32 box rows (min xyz, max xyz), grown by the radius.")
+      .def_prop_ro("span_boxes", &span_boxes, nb::rv_policy::move,
+                   "(M, 6) float32 box rows (min xyz, max xyz), grown by the radius.")
       .def_prop_ro(
           "span_coefficients", [](const BlobbyField& f) { return span_table(f, false); }, nb::rv_policy::move,
           "(M, 5, 4) power-form coefficients (a, b, c, d) of x, y, z, radius, weight per span.")
@@ -330,9 +341,11 @@ void bind_procedurals(nb::module_& m) {
             return nb::make_tuple(to_numpy_shaped(std::move(out), {size_t(n[0]), size_t(n[1]), size_t(n[2])}),
                                   evaluations);
           },
-          nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 3, nb::arg("threads") = 0,
+          nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 3,
+          nb::arg("threads") = 0,
           "f on the lattice origin + spacing * (i, j, k) for marching cubes: (volume (nx, ny, nz) float32, "
-          "exact evaluations). Blocks that provably hold no surface (Lipschitz bound) carry their centre value.")
+          "exact evaluations). Blocks that provably hold no surface (Lipschitz bound) carry their centre "
+          "value.")
       .def(
           "lipschitz_boxes",
           [](const BlobbyField& f, FloatRows3 lo, FloatRows3 hi, int threads) {

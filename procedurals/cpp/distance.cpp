@@ -90,7 +90,8 @@ struct Poly {
       ce += s.coef[k][2] * e;
       ee += e * e;
     }
-    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4], cc = s.dots[5];
+    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4],
+                 cc = s.dots[5];
     g[6] = aa;
     g[5] = 2.0 * ab;
     g[4] = bb + 2.0 * ac;
@@ -134,7 +135,10 @@ double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h
     double h, dh;
     poly.h_and_slope(t, h, dh);
     if (h == 0.0) return t;
-    if (h < 0.0) lo = t; else hi = t;
+    if (h < 0.0)
+      lo = t;
+    else
+      hi = t;
     double next = dh > 0.0 ? t - h / dh : 0.5 * (lo + hi);
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
     const double step = std::fabs(next - t);
@@ -162,9 +166,11 @@ struct Isolator {
     const int v = sign_changes(c);
     if (v == 0) return;
     if (v == 1) {
-      if (c[0] < 0.0 && c[5] > 0.0) consider(refine_root(poly, lo, hi, c[0], c[5]));
-      else if (c[0] < 0.0 || c[5] > 0.0) consider(c[0] == 0.0 ? lo : hi);  // a root at an end
-      return;  // a single + to - change is a maximum of g
+      if (c[0] < 0.0 && c[5] > 0.0)
+        consider(refine_root(poly, lo, hi, c[0], c[5]));
+      else if (c[0] < 0.0 || c[5] > 0.0)
+        consider(c[0] == 0.0 ? lo : hi);  // a root at an end
+      return;                             // a single + to - change is a maximum of g
     }
     const double mid = 0.5 * (lo + hi);
     if (depth >= 40) {

@@ -50,8 +50,8 @@ inline bool may_be_within(const Span& s, const double p[3], double limit) {
   // x and y in one register, z alone; the sums keep the scalar code's order, so
   // the result is the same bit for bit.
   const __m128d pxy = _mm_loadu_pd(p);
-  const __m128d exy = _mm_max_pd(_mm_max_pd(_mm_sub_pd(_mm_loadu_pd(s.lo), pxy), _mm_sub_pd(pxy, _mm_loadu_pd(s.hi))),
-                                 _mm_setzero_pd());
+  const __m128d exy = _mm_max_pd(
+      _mm_max_pd(_mm_sub_pd(_mm_loadu_pd(s.lo), pxy), _mm_sub_pd(pxy, _mm_loadu_pd(s.hi))), _mm_setzero_pd());
   const double ez = p[2] < s.lo[2] ? s.lo[2] - p[2] : (p[2] > s.hi[2] ? p[2] - s.hi[2] : 0.0);
   const __m128d sq = _mm_mul_pd(exy, exy);
   const double d2v = (_mm_cvtsd_f64(sq) + _mm_cvtsd_f64(_mm_unpackhi_pd(sq, sq))) + ez * ez;

@@ -78,8 +78,9 @@ void BlobbyField::build_cell_grid() {
       }
       const double half = std::sqrt(half2) * (1.0 + 1e-6);
       auto& list = lists[c];
-      list.erase(std::remove_if(list.begin(), list.end(),
-                                [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
+      list.erase(std::remove_if(
+                     list.begin(), list.end(),
+                     [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
                  list.end());
       // Per curve in the list, the spans curve_closest's second stage may visit for
       // a point p of this cell: it visits span e only if r_max(e) < best and
@@ -92,7 +93,8 @@ void BlobbyField::build_cell_grid() {
         const Span& head = spans_[list[i]];
         double big = 0.0;
         size_t j = i;
-        for (; j < list.size() && spans_[list[j]].curve == head.curve; ++j) big = std::max(big, spans_[list[j]].r_max);
+        for (; j < list.size() && spans_[list[j]].curve == head.curve; ++j)
+          big = std::max(big, spans_[list[j]].r_max);
         i = j;
         groups.push_back(head.curve);
         const size_t count_at = groups.size();
@@ -104,9 +106,11 @@ void BlobbyField::build_cell_grid() {
     }
   });
   cell_start_.assign(cells + 1, 0);
-  for (size_t c = 0; c < cells; ++c) cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
+  for (size_t c = 0; c < cells; ++c)
+    cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
   cell_ids_.resize(cell_start_[cells]);
-  for (size_t c = 0; c < cells; ++c) std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
+  for (size_t c = 0; c < cells; ++c)
+    std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
   group_start_.assign(cells + 1, 0);
   reach_start_.assign(1, 0);
   group_curve_.clear();
@@ -300,7 +304,8 @@ void BlobbyField::add_gradient(const double p[3], const Contribution& c, double 
   // grad t* (zero at a clamped end of the span).
   double gt[3] = {0.0, 0.0, 0.0};
   if (t > 0.0 && t < 1.0) {
-    const double den = (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
+    const double den =
+        (d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]) - (e[0] * d2[0] + e[1] * d2[1] + e[2] * d2[2]);
     if (den > 0.0)
       for (int k = 0; k < 3; ++k) gt[k] = d1[k] / den;
   }
@@ -314,7 +319,8 @@ void BlobbyField::add_gradient(const double p[3], const Contribution& c, double 
   }
 }
 
-float BlobbyField::sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const {
+float BlobbyField::sum_contributions(const double q[3], const std::vector<Contribution>& found,
+                                     float* grad) const {
   double f = -static_cast<double>(threshold_);
   if (!grad) {
     for (const Contribution& c : found) f += c.value;
@@ -343,7 +349,8 @@ float BlobbyField::value_grad(const float p[3], const uint32_t* spans, size_t n_
   return sum_contributions(q, found, grad);
 }
 
-float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans, size_t n_spans) const {
+float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t* spans,
+                             size_t n_spans) const {
   double lo[3], hi[3], corners[2][3];
   for (int k = 0; k < 3; ++k) {
     lo[k] = std::min(a[k], b[k]);
@@ -354,7 +361,8 @@ float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t*
   return lipschitz_region(lo, hi, corners, 2, spans, n_spans);
 }
 
-float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const {
+float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans,
+                                 size_t n_spans) const {
   double dlo[3], dhi[3], corners[8][3];
   for (int k = 0; k < 3; ++k) {
     dlo[k] = lo[k];
@@ -402,8 +410,9 @@ float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], cons
     const double x_hi = d_hi / s.r_min;
     const double slope = density_max_slope(x_lo, x_hi);
     const double d_eff = std::min(d_hi, s.r_max);
-    const double l = slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
-                     s.w_slope_max * density(x_lo) * s.t_grad_max;
+    const double l =
+        slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
+        s.w_slope_max * density(x_lo) * s.t_grad_max;
     if (options_.primitive == Primitive::Span) {
       total += l;
     } else {
@@ -436,7 +445,8 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
   return best;
 }
 
-float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const {
+float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch,
+                             float* grad) const {
   // What candidates() + value() do, walking the cell's curve groups directly: the
   // spans of a group whose padded box holds p go to curve_closest with the
   // group's second-stage list; a group with none is skipped.
@@ -458,17 +468,20 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
     for (uint32_t i = group_first_[g]; i < group_first_[g + 1]; ++i) {
       const float* b = boxes + 8 * i;
 #if defined(__SSE2__)
-      const __m128 inside = _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
+      const __m128 inside =
+          _mm_and_ps(_mm_cmpge_ps(pv, _mm_loadu_ps(b)), _mm_cmple_ps(pv, _mm_loadu_ps(b + 4)));
       ids[n] = cell_ids_[i];
       n += _mm_movemask_ps(inside) == 0xf;
 #else
       ids[n] = cell_ids_[i];
-      n += (p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]);
+      n +=
+          (p[0] >= b[0]) & (p[1] >= b[1]) & (p[2] >= b[2]) & (p[0] <= b[4]) & (p[1] <= b[5]) & (p[2] <= b[6]);
 #endif
     }
     if (n == first) continue;
     Contribution c;
-    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g], reach_start_[g + 1] - reach_start_[g], c)) {
+    if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g],
+                      reach_start_[g + 1] - reach_start_[g], c)) {
       f += c.value;
       if (grad) add_gradient(q, c, g3);
     }

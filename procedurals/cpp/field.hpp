@@ -38,8 +38,11 @@
 namespace celhair {
 
 enum class DistanceMethod { Paper, Exact };  // paper: 4 quadratic-min + 4 Newton (section 6.2.1)
-enum class Primitive { Span, Curve };        // Span: eq. 9 read literally (paper mode);
-                                             // Curve: one primitive per skeleton (default)
+enum class Primitive {
+  Span,
+  Curve
+};  // Span: eq. 9 read literally (paper mode);
+    // Curve: one primitive per skeleton (default)
 struct FieldOptions {
   DistanceMethod distance = DistanceMethod::Exact;
   Primitive primitive = Primitive::Curve;
@@ -47,12 +50,12 @@ struct FieldOptions {
 
 // One primitive's share of the field at a point (added).
 struct Contribution {
-  uint32_t span;     // span holding the closest point
-  double t;          // parameter of the closest point on that span
-  double distance;   // D
-  double radius;     // r at the closest point (floored)
-  double weight;     // w at the closest point
-  double value;      // f_density(D / r) * w
+  uint32_t span;    // span holding the closest point
+  double t;         // parameter of the closest point on that span
+  double distance;  // D
+  double radius;    // r at the closest point (floored)
+  double weight;    // w at the closest point
+  double value;     // f_density(D / r) * w
 };
 
 class BlobbyField {
@@ -158,7 +161,7 @@ class BlobbyField {
   std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
   // Group g's spans in the cell list: cell_ids_[group_first_[g] .. group_first_[g + 1]).
   std::vector<uint32_t> group_first_;
-  std::vector<float> cell_boxes_;  // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
+  std::vector<float> cell_boxes_;    // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
   std::vector<float> padded_boxes_;  // 6 per span
   void build_cell_grid();
 };

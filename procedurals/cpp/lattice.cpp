@@ -87,8 +87,8 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
   }
 }
 
-size_t BlobbyField::sample_grid(const double origin[3], double spacing, const int shape[3], int block, int threads,
-                                float* out) const {
+size_t BlobbyField::sample_grid(const double origin[3], double spacing, const int shape[3], int block,
+                                int threads, float* out) const {
   const int nx = shape[0], ny = shape[1], nz = shape[2];
   if (nx < 1 || ny < 1 || nz < 1 || block < 1 || !(spacing > 0.0)) throw std::invalid_argument("bad grid");
   const size_t total = size_t(nx) * ny * nz;
@@ -112,7 +112,8 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
   // 1. Classify every block: empty (no span box meets it: f = -threshold exactly),
   // fill (value bounds exclude 0) or exact. Coarse blocks of kCoarse^3 blocks are
   // classified first, so large empty or deep regions cost one bound each.
-  auto classify = [&](const int lo[3], const int hi[3], std::vector<uint32_t>& ids, float& value_out) -> uint8_t {
+  auto classify = [&](const int lo[3], const int hi[3], std::vector<uint32_t>& ids,
+                      float& value_out) -> uint8_t {
     float flo[3], fhi[3], c[3];
     double half2 = 0.0;
     for (int k = 0; k < 3; ++k) {
@@ -132,7 +133,8 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
     return kExact;
   };
   constexpr int kCoarse = 4;
-  const int cx = (bx + kCoarse - 1) / kCoarse, cy = (by + kCoarse - 1) / kCoarse, cz = (bz + kCoarse - 1) / kCoarse;
+  const int cx = (bx + kCoarse - 1) / kCoarse, cy = (by + kCoarse - 1) / kCoarse,
+            cz = (bz + kCoarse - 1) / kCoarse;
   const size_t n_coarse = size_t(cx) * cy * cz;
   std::vector<uint8_t> coarse_state(n_coarse, kEmpty);
   std::vector<float> coarse_fill(n_coarse, 0.0f);
@@ -220,7 +222,8 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
           for (int k = lo[2]; k <= hi[2]; ++k) {
             const bool boundary = i == lo[0] || j == lo[1] || k == lo[2];
             if (boundary && first_exact_owner(i, j, k) != id) continue;
-            const float p[3] = {static_cast<float>(origin[0] + spacing * i), static_cast<float>(origin[1] + spacing * j),
+            const float p[3] = {static_cast<float>(origin[0] + spacing * i),
+                                static_cast<float>(origin[1] + spacing * j),
                                 static_cast<float>(origin[2] + spacing * k)};
             // In Curve mode inside the cell grid, the cell's lists give the same value:
             // a span whose box misses p fails the first test of every evaluation.
@@ -233,8 +236,8 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
             ids.clear();
             for (uint32_t e : block_ids) {
               const Box& b = boxes_->box(e);
-              if (p[0] >= b.lo[0] && p[0] <= b.hi[0] && p[1] >= b.lo[1] && p[1] <= b.hi[1] && p[2] >= b.lo[2] &&
-                  p[2] <= b.hi[2])
+              if (p[0] >= b.lo[0] && p[0] <= b.hi[0] && p[1] >= b.lo[1] && p[1] <= b.hi[1] &&
+                  p[2] >= b.lo[2] && p[2] <= b.hi[2])
                 ids.push_back(e);
             }
             out[index(i, j, k)] = value(p, ids.data(), ids.size());

@@ -36,8 +36,8 @@ void natural_cubic(const double* y, size_t n, double* out) {
 void catmull_rom(const double* y, size_t n, double* out) {
   for (size_t j = 0; j + 1 < n; ++j) {
     const double p1 = y[j], p2 = y[j + 1];
-    const double p0 = j > 0 ? y[j - 1] : 2.0 * p1 - p2;          // pinned end
-    const double p3 = j + 2 < n ? y[j + 2] : 2.0 * p2 - p1;      // pinned end
+    const double p0 = j > 0 ? y[j - 1] : 2.0 * p1 - p2;      // pinned end
+    const double p3 = j + 2 < n ? y[j + 2] : 2.0 * p2 - p1;  // pinned end
     out[4 * j + 0] = 0.5 * (-p0 + 3.0 * p1 - 3.0 * p2 + p3);
     out[4 * j + 1] = 0.5 * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3);
     out[4 * j + 2] = 0.5 * (-p0 + p2);
@@ -135,8 +135,10 @@ void span_bounds(Span& s) {
     const double speed_min = speed_mid - 0.5 * (t1 - t0) * accel;
     speed_max = std::max(speed_max, speed_mid + 0.5 * (t1 - t0) * accel);
     const double den = speed_min > 0.0 ? speed_min - s.r_max * accel / speed_min : 0.0;
-    if (den > 0.0) t_grad = std::max(t_grad, 1.0 / den);
-    else curled = true;
+    if (den > 0.0)
+      t_grad = std::max(t_grad, 1.0 / den);
+    else
+      curled = true;
   }
   s.is_point = speed_max == 0.0;
   if (s.r_slope_max == 0.0 && s.w_slope_max == 0.0) {
@@ -155,9 +157,15 @@ std::vector<double> spline_coefficients(const double* values, size_t n, SplineKi
   if (n == 1) return {0.0, 0.0, 0.0, values[0]};
   std::vector<double> out(4 * (n - 1));
   switch (kind) {
-    case SplineKind::NaturalCubic: natural_cubic(values, n, out.data()); break;
-    case SplineKind::CatmullRom: catmull_rom(values, n, out.data()); break;
-    case SplineKind::Linear: linear(values, n, out.data()); break;
+    case SplineKind::NaturalCubic:
+      natural_cubic(values, n, out.data());
+      break;
+    case SplineKind::CatmullRom:
+      catmull_rom(values, n, out.data());
+      break;
+    case SplineKind::Linear:
+      linear(values, n, out.data());
+      break;
   }
   return out;
 }

@@ -80,7 +80,9 @@ inline double chord_distance2(const Span& s, const double q[3]) {
 }
 
 // Distance from q to the span's chord segment v0 v3.
-inline double chord_distance(const Span& s, const double q[3]) { return __builtin_sqrt(chord_distance2(s, q)); }
+inline double chord_distance(const Span& s, const double q[3]) {
+  return __builtin_sqrt(chord_distance2(s, q));
+}
 
 // Builds the spans of every curve. points: N*3, radius and weight: N each,
 // counts: nodes per curve (each >= 1). Throws std::invalid_argument on a

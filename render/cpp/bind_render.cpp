@@ -89,18 +89,19 @@ nb::tuple round_bezier(const HairLayer& layer) {
     using V = std::remove_pointer_t<decltype(v)>;
     return nb::capsule(v, [](void* p) noexcept { delete static_cast<V*>(p); });
   };
-  return nb::make_tuple(nb::ndarray<nb::numpy, float, nb::shape<-1, 4>>(control->data(), {4 * s, 4}, own(control)),
-                        nb::ndarray<nb::numpy, uint32_t>(segments->data(), {s}, own(segments)),
-                        nb::ndarray<nb::numpy, uint32_t>(curve->data(), {s}, own(curve)));
+  return nb::make_tuple(
+      nb::ndarray<nb::numpy, float, nb::shape<-1, 4>>(control->data(), {4 * s, 4}, own(control)),
+      nb::ndarray<nb::numpy, uint32_t>(segments->data(), {s}, own(segments)),
+      nb::ndarray<nb::numpy, uint32_t>(curve->data(), {s}, own(curve)));
 }
 
-nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, In<float, 4, 3> camera,
-                In<float, 6> frustum, int width, int height, int spp, const std::string& mode, float paper_step,
-                int bisection_steps, float normal_delta, float tolerance, In<float, -1, 3> lights,
-                In<float, 3, 3> head, In<float, -1, 11> materials, Out<float, -1, -1, 4> beauty,
-                Out<float, -1, -1, 3> normal, Out<float, -1, -1, 3> position, Out<float, -1, -1> depth,
-                Out<uint32_t, -1, -1> ids, Out<float, -1, -1, 4> intensity, Out<int32_t, -1, -1> material,
-                int threads, uint32_t seed) {
+nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces,
+                In<float, 4, 3> camera, In<float, 6> frustum, int width, int height, int spp,
+                const std::string& mode, float paper_step, int bisection_steps, float normal_delta,
+                float tolerance, In<float, -1, 3> lights, In<float, 3, 3> head, In<float, -1, 11> materials,
+                Out<float, -1, -1, 4> beauty, Out<float, -1, -1, 3> normal, Out<float, -1, -1, 3> position,
+                Out<float, -1, -1> depth, Out<uint32_t, -1, -1> ids, Out<float, -1, -1, 4> intensity,
+                Out<int32_t, -1, -1> material, int threads, uint32_t seed) {
   RenderInputs in;
   const float* c = camera.data();
   for (int k = 0; k < 3; ++k) {
@@ -168,8 +169,8 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   check(ids.shape(0), ids.shape(1), "id");
   check(intensity.shape(0), intensity.shape(1), "intensity");
   check(material.shape(0), material.shape(1), "material");
-  RenderOutputs out{beauty.data(), normal.data(), position.data(), depth.data(), ids.data(), intensity.data(),
-                    material.data()};
+  RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
+                    ids.data(),    intensity.data(), material.data()};
   MarchStats stats;
   {
     nb::gil_scoped_release release;
@@ -191,35 +192,39 @@ void bind_render(nb::module_& m) {
   m.def("iso_fraction", &iso_fraction, nb::arg("weight"), nb::arg("threshold"),
         "x with f_density(x) * weight = threshold (0 where weight <= threshold).");
 
-  nb::class_<HairLayer>(m, "HairLayer", "A blobby hair field with its span boxes as a packet-query Embree scene.")
-      .def("__init__",
-           [](HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
-              In<float, -1> weight, float threshold, const std::string& spline, bool paper,
-              In<int32_t, -1> curve_material, uint32_t id_base) {
-             HairLayer* made = new_hair_layer(points, counts, radius, weight, threshold, spline, paper,
-                                              curve_material, id_base);
-             new (self) HairLayer(std::move(*made));
-             delete made;
-           },
-           nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
-           nb::arg("spline"), nb::arg("paper"), nb::arg("curve_material"), nb::arg("id_base"),
-           "World-space skeleton arrays; paper=True uses the paper's distance and span primitives.")
+  nb::class_<HairLayer>(m, "HairLayer",
+                        "A blobby hair field with its span boxes as a packet-query Embree scene.")
+      .def(
+          "__init__",
+          [](HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
+             In<float, -1> weight, float threshold, const std::string& spline, bool paper,
+             In<int32_t, -1> curve_material, uint32_t id_base) {
+            HairLayer* made = new_hair_layer(points, counts, radius, weight, threshold, spline, paper,
+                                             curve_material, id_base);
+            new (self) HairLayer(std::move(*made));
+            delete made;
+          },
+          nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
+          nb::arg("spline"), nb::arg("paper"), nb::arg("curve_material"), nb::arg("id_base"),
+          "World-space skeleton arrays; paper=True uses the paper's distance and span primitives.")
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })
       .def("round_bezier", &round_bezier,
            "Spans as round Bezier curves of the iso radius: (control (4S,4), segments (S,), curve (S,)).");
 
-  nb::class_<SurfaceScene>(m, "SurfaceScene", "Triangles and round curves intersected by Embree, closest hit.")
+  nb::class_<SurfaceScene>(m, "SurfaceScene",
+                           "Triangles and round curves intersected by Embree, closest hit.")
       .def(nb::init<>())
       .def(
           "add_triangles",
-          [](SurfaceScene& s, In<float, -1, 3> vertices, In<uint32_t, -1, 3> triangles, In<int32_t, -1> material,
-             In<uint32_t, -1> ids, std::optional<In<float, -1, 3>> normals) {
+          [](SurfaceScene& s, In<float, -1, 3> vertices, In<uint32_t, -1, 3> triangles,
+             In<int32_t, -1> material, In<uint32_t, -1> ids, std::optional<In<float, -1, 3>> normals) {
             if (material.shape(0) != triangles.shape(0) || ids.shape(0) != triangles.shape(0)) {
               throw nb::value_error("one material and id per triangle");
             }
-            if (normals && normals->shape(0) != vertices.shape(0)) throw nb::value_error("one normal per vertex");
+            if (normals && normals->shape(0) != vertices.shape(0))
+              throw nb::value_error("one normal per vertex");
             s.add_triangles(vertices.data(), vertices.shape(0), triangles.data(), triangles.shape(0),
                             material.data(), ids.data(), normals ? normals->data() : nullptr);
           },
@@ -236,10 +241,11 @@ void bind_render(nb::module_& m) {
                                material.data(), ids.data());
           },
           nb::arg("control"), nb::arg("segments"), nb::arg("material"), nb::arg("ids"))
-      .def("commit", [](SurfaceScene& s) {
-        nb::gil_scoped_release release;
-        s.commit();
-      })
+      .def("commit",
+           [](SurfaceScene& s) {
+             nb::gil_scoped_release release;
+             s.commit();
+           })
       .def_prop_ro("primitive_count", &SurfaceScene::primitive_count);
 
   m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("frustum"),

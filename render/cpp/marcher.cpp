@@ -152,8 +152,9 @@ void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>&
 
 // Raises each span's D_c to its curve's exact distance where the field found one
 // (a reaching curve's closest point over all its spans, Curve primitives).
-void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                  const std::vector<Contribution>& found, std::vector<ReachTerm>& reach) {
+void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps,
+                  const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
+                  std::vector<ReachTerm>& reach) {
   if (field.options().primitive != Primitive::Curve) return;
   for (const Contribution& c : found) {
     const uint32_t curve = field.span_curve(c.span);
@@ -164,8 +165,9 @@ void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps, co
   }
 }
 
-float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, const std::vector<uint32_t>& active,
-                   const std::vector<ReachTerm>& reach, float s_max, float& bound0) {
+float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
+                   const std::vector<uint32_t>& active, const std::vector<ReachTerm>& reach, float s_max,
+                   float& bound0) {
   const size_t n = active.size();
   const bool per_curve = field.options().primitive == Primitive::Curve;
   const double limit = field.threshold() * (1.0 - 1e-5);
@@ -224,9 +226,10 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps, c
 
 }  // namespace
 
-bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
-               const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
-               MarchScratch& scratch, MarchHit& out, MarchStats& stats) {
+bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
+               const std::vector<BoxHit>& hits, const float origin[3], const float dir[3], float tnear,
+               float tfar, const MarchSettings& settings, MarchScratch& scratch, MarchHit& out,
+               MarchStats& stats) {
   // The intervals not yet entered, clipped to [tnear, tfar], as a min-heap on their
   // entry: a ray usually stops within its first few boxes, so sorting them all
   // would be wasted.
@@ -243,8 +246,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
 
   const Ray ray{field, origin, dir, settings, stats};
   std::vector<uint32_t>& bracket = scratch.spans;
-  bool have_prev = false;   // a sample known to be outside, at t_prev
-  bool prev_known = true;   // whether f_prev holds f(t_prev) (else only its sign is known)
+  bool have_prev = false;  // a sample known to be outside, at t_prev
+  bool prev_known = true;  // whether f_prev holds f(t_prev) (else only its sign is known)
   float t_prev = 0.0f, f_prev = 0.0f;
   bool in_segment = false;
   float grid_origin = 0.0f;
@@ -252,7 +255,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
 
   auto hit_between = [&](float ta, float fa, float tb, float fb) {
     spans_over(hits, ta, tb, bracket);
-    float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket) : refine(ray, ta, fa, tb, fb, bracket);
+    float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket)
+                                                : refine(ray, ta, fa, tb, fb, bracket);
     spans_over(hits, t, t, bracket);
     finish(ray, t, bracket, scratch.found, out);
     return true;
@@ -311,7 +315,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, c
     if (settings.mode == MarchMode::Paper) {
       const float step = settings.paper_step;
       double j = std::ceil((static_cast<double>(a) - grid_origin) / step);
-      for (float t = grid_origin + static_cast<float>(j * step); t < b; j += 1.0, t = grid_origin + static_cast<float>(j * step)) {
+      for (float t = grid_origin + static_cast<float>(j * step); t < b;
+           j += 1.0, t = grid_origin + static_cast<float>(j * step)) {
         if (t < a) continue;
         ++stats.steps;
         const float f = ray.value(t, active);

@@ -39,12 +39,12 @@ enum class MarchMode { Paper = 0, Lipschitz = 1 };
 
 struct MarchSettings {
   MarchMode mode = MarchMode::Lipschitz;
-  float paper_step = 1e-3f;     // world units, paper mode's fixed step
-  int bisection_steps = 20;     // paper mode
-  float normal_delta = 1e-5f;   // world units, forward differences (paper mode)
-  float tolerance = 1e-5f;      // hit accuracy per unit of ray distance (lipschitz); the
-                                // smallest step taken is 1/8 of it
-  int max_steps = 1 << 20;      // per ray, a guard against pathological input
+  float paper_step = 1e-3f;    // world units, paper mode's fixed step
+  int bisection_steps = 20;    // paper mode
+  float normal_delta = 1e-5f;  // world units, forward differences (paper mode)
+  float tolerance = 1e-5f;     // hit accuracy per unit of ray distance (lipschitz); the
+                               // smallest step taken is 1/8 of it
+  int max_steps = 1 << 20;     // per ray, a guard against pathological input
 };
 
 struct MarchStats {
@@ -70,8 +70,8 @@ struct MarchHit {
 
 // One active span's term of the kernel-shape bound (marcher.cpp, kernel_solve).
 struct ReachTerm {
-  float d0, k;   // supporting line D0 + k s of the span's convex distance lower bound
-  float dc;      // its curve's exact distance where the field found one, else 0
+  float d0, k;  // supporting line D0 + k s of the span's convex distance lower bound
+  float dc;     // its curve's exact distance where the field found one, else 0
   float r_max, w_max;
   uint32_t curve;
 };
@@ -90,8 +90,9 @@ struct MarchScratch {
 // boxes `hits` (in any order). Returns true and fills `out` at the nearest
 // surface crossing.
 // `capsules` (one per span, may be null) enables the kernel-shape step.
-bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules, const std::vector<BoxHit>& hits,
-               const float origin[3], const float dir[3], float tnear, float tfar, const MarchSettings& settings,
-               MarchScratch& scratch, MarchHit& out, MarchStats& stats);
+bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
+               const std::vector<BoxHit>& hits, const float origin[3], const float dir[3], float tnear,
+               float tfar, const MarchSettings& settings, MarchScratch& scratch, MarchHit& out,
+               MarchStats& stats);
 
 }  // namespace celhair

@@ -39,7 +39,8 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
     float t0, t1;
     if (ctx->boxes->clip_ray(args->primID, ctx->origin[lane], ctx->inv_dir[lane], RTCRayN_tnear(rays, n, i),
                              RTCRayN_tfar(rays, n, i), t0, t1) &&
-        (!ctx->capsules || clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
+        (!ctx->capsules ||
+         clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
       if (ctx->first) {
         if (t0 < ctx->first[lane]) {
           // Commit the entry as a hit: the ray ends there, so farther boxes are culled.

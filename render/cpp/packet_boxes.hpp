@@ -34,7 +34,8 @@ class PacketBoxScene {
   // capsule when `capsules` is given) within [tnear, tfar], INFINITY if none: a
   // closest-hit query (each found entry shortens the ray, so Embree culls what lies
   // beyond). rays.ray.tfar is left shortened; hit fields are overwritten.
-  void query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules, float first[16]) const;
+  void query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules,
+                   float first[16]) const;
 
  private:
   // One rtcIntersect16 over the packet with either per-lane hit lists or first entries.

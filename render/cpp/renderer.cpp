@@ -120,7 +120,8 @@ class TileRenderer {
         if (in_.surfaces->shading_normal(rays.hit.geomID[i], rays.hit.primID[i], rays.hit.u[i], rays.hit.v[i],
                                          shading)) {
           // Interpolated normals face the same side as the facet.
-          const float side = shading[0] * smp.normal[0] + shading[1] * smp.normal[1] + shading[2] * smp.normal[2];
+          const float side =
+              shading[0] * smp.normal[0] + shading[1] * smp.normal[1] + shading[2] * smp.normal[2];
           for (int k = 0; k < 3; ++k) smp.normal[k] = side < 0.0f ? -shading[k] : shading[k];
         }
         normalise(smp.normal);
@@ -151,8 +152,8 @@ class TileRenderer {
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes_[i].empty()) continue;
         MarchHit hit;
-        if (march_ray(*layer->field, nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i], tfar[i],
-                      in_.march, scratch_, hit, stats) &&
+        if (march_ray(*layer->field, nullptr, lanes_[i], in_.camera.origin, dirs[i], rays.ray.tnear[i],
+                      tfar[i], in_.march, scratch_, hit, stats) &&
             hit.t < tfar[i]) {
           record(*layer, hit, samples[i], tfar[i]);
         }
@@ -250,9 +251,9 @@ class TileRenderer {
         const float hi = rays.ray.tfar[i];
         MarchHit hit;
         const uint64_t rays_before = stats.rays;
-        const bool found = !lanes_[i].empty() && march_ray(*layer.field, &layer.capsules, lanes_[i],
-                                                           in_.camera.origin, dirs[i], lo[i], hi, in_.march,
-                                                           scratch_, hit, stats);
+        const bool found =
+            !lanes_[i].empty() && march_ray(*layer.field, &layer.capsules, lanes_[i], in_.camera.origin,
+                                            dirs[i], lo[i], hi, in_.march, scratch_, hit, stats);
         if (stats.rays != rays_before) {
           if (counted[i]) stats.rays = rays_before;
           counted[i] = true;

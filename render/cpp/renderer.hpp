@@ -60,13 +60,13 @@ struct RenderInputs {
 
 // Caller-owned buffers, row-major with row 0 at the top of the image.
 struct RenderOutputs {
-  float* beauty;     // H*W*4, scene-linear RGB + alpha (coverage)
-  float* normal;     // H*W*3
-  float* position;   // H*W*3
-  float* depth;      // H*W, camera-space depth (distance along the view axis); +inf where empty
-  uint32_t* id;      // H*W, 0 where empty
-  float* intensity;  // H*W*4: I_specular, I_diffuse, I_latitude, I_longitude
-  int32_t* material; // H*W, -1 where empty
+  float* beauty;      // H*W*4, scene-linear RGB + alpha (coverage)
+  float* normal;      // H*W*3
+  float* position;    // H*W*3
+  float* depth;       // H*W, camera-space depth (distance along the view axis); +inf where empty
+  uint32_t* id;       // H*W, 0 where empty
+  float* intensity;   // H*W*4: I_specular, I_diffuse, I_latitude, I_longitude
+  int32_t* material;  // H*W, -1 where empty
 };
 
 MarchStats render_image(const RenderInputs& in, const RenderOutputs& out);

@@ -19,13 +19,13 @@
 namespace celhair {
 
 struct Capsule {
-  float a[3];      // chord start
-  float axis[3];   // unit chord direction (zero for a point span)
-  float length;    // chord length
-  float radius;    // R = hull + r_max (grown a little)
-  float hull;      // h: the curve is within h of the chord
-  float r_max;     // the span's largest radius
-  float w_max;     // the span's largest |weight|
+  float a[3];          // chord start
+  float axis[3];       // unit chord direction (zero for a point span)
+  float length;        // chord length
+  float radius;        // R = hull + r_max (grown a little)
+  float hull;          // h: the curve is within h of the chord
+  float r_max;         // the span's largest radius
+  float w_max;         // the span's largest |weight|
   float lo[3], hi[3];  // control-point box (not grown)
   uint32_t curve;
 };
@@ -57,10 +57,12 @@ inline float span_distance_lower_bound(const Capsule& c, const float p[3]) {
 // slope is made a little steeper against float rounding). Near a tube that the
 // ray runs along, the slope is close to 0, so the bound stays high over a long
 // stretch where the plain lower bound minus s would not.
-inline float span_distance_lower_bound_along(const Capsule& c, const float p[3], const float d[3], float& slope) {
+inline float span_distance_lower_bound_along(const Capsule& c, const float p[3], const float d[3],
+                                             float& slope) {
   float box2 = 0.0f, gap_d = 0.0f, w[3], along = 0.0f;
   for (int k = 0; k < 3; ++k) {
-    const float gap = c.lo[k] - p[k] > 0.0f ? p[k] - c.lo[k] : (p[k] - c.hi[k] > 0.0f ? p[k] - c.hi[k] : 0.0f);
+    const float gap =
+        c.lo[k] - p[k] > 0.0f ? p[k] - c.lo[k] : (p[k] - c.hi[k] > 0.0f ? p[k] - c.hi[k] : 0.0f);
     box2 += gap * gap;
     gap_d += gap * d[k];  // gap points from the box to p
     w[k] = p[k] - c.a[k];

@@ -58,7 +58,8 @@ void SurfaceScene::add_round_bezier(const float* control, size_t nc, const uint3
   if (committed_) throw std::logic_error("SurfaceScene is already committed");
   if (ns == 0) return;
   for (size_t i = 0; i < ns; ++i) {
-    if (static_cast<size_t>(segments[i]) + 3 >= nc) throw std::invalid_argument("curve segment index out of range");
+    if (static_cast<size_t>(segments[i]) + 3 >= nc)
+      throw std::invalid_argument("curve segment index out of range");
   }
   RTCGeometry geom = rtcNewGeometry(embree_device(), RTC_GEOMETRY_TYPE_ROUND_BEZIER_CURVE);
   auto* v = static_cast<float*>(
@@ -71,7 +72,8 @@ void SurfaceScene::add_round_bezier(const float* control, size_t nc, const uint3
   const unsigned id = rtcAttachGeometry(scene_, geom);
   rtcReleaseGeometry(geom);
   if (id != geometries_.size()) throw std::logic_error("unexpected Embree geometry id");
-  geometries_.push_back({std::vector<int>(material, material + ns), std::vector<uint32_t>(ids, ids + ns), {}, {}});
+  geometries_.push_back(
+      {std::vector<int>(material, material + ns), std::vector<uint32_t>(ids, ids + ns), {}, {}});
 }
 
 void SurfaceScene::commit() {

@@ -25,12 +25,12 @@ class SurfaceScene {
 
   // vertices: nv*3, triangles: nt*3 vertex indices; one material and id per triangle;
   // normals: nv*3 vertex normals interpolated for shading, or null for flat facets.
-  void add_triangles(const float* vertices, size_t nv, const uint32_t* triangles, size_t nt, const int* material,
-                     const uint32_t* ids, const float* normals = nullptr);
+  void add_triangles(const float* vertices, size_t nv, const uint32_t* triangles, size_t nt,
+                     const int* material, const uint32_t* ids, const float* normals = nullptr);
   // control: nc*4 (x, y, z, radius); segments: ns first-control-point indices (each
   // uses 4 consecutive control points); one material and id per segment.
-  void add_round_bezier(const float* control, size_t nc, const uint32_t* segments, size_t ns, const int* material,
-                        const uint32_t* ids);
+  void add_round_bezier(const float* control, size_t nc, const uint32_t* segments, size_t ns,
+                        const int* material, const uint32_t* ids);
   void commit();
   bool empty() const { return geometries_.empty(); }
   size_t primitive_count() const;
@@ -48,7 +48,8 @@ class SurfaceScene {
     if (g.normals.empty()) return false;
     const uint32_t* t = &g.triangles[3 * prim];
     for (int k = 0; k < 3; ++k) {
-      n[k] = (1.0f - u - v) * g.normals[3 * t[0] + k] + u * g.normals[3 * t[1] + k] + v * g.normals[3 * t[2] + k];
+      n[k] = (1.0f - u - v) * g.normals[3 * t[0] + k] + u * g.normals[3 * t[1] + k] +
+             v * g.normals[3 * t[2] + k];
     }
     return true;
   }

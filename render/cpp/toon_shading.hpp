@@ -53,14 +53,16 @@ inline ToonIntensities toon_intensities(const float n[3], const float l[3], cons
   out.specular = nz * lz + n_long * l_long;
   out.latitude = 0.5f * (nz + 1.0f);
   float horizontal = 0.0f;
-  if (n_long > 0.0f && l_long > 0.0f) horizontal = (lx / l_long) * (nx / n_long) + (ly / l_long) * (ny / n_long);
+  if (n_long > 0.0f && l_long > 0.0f)
+    horizontal = (lx / l_long) * (nx / n_long) + (ly / l_long) * (ny / n_long);
   out.longitude = 0.5f * (horizontal + 1.0f);
   out.diffuse = out.latitude * out.longitude;
   return out;
 }
 
 // Intensities over several lights (`lights`: count * 3 floats, unit vectors).
-inline ToonIntensities toon_intensities(const float n[3], const float* lights, int count, const HeadFrame& f) {
+inline ToonIntensities toon_intensities(const float n[3], const float* lights, int count,
+                                        const HeadFrame& f) {
   ToonIntensities best = toon_intensities(n, lights, f);
   for (int i = 1; i < count; ++i) {
     ToonIntensities t = toon_intensities(n, lights + 3 * i, f);

@@ -104,7 +104,8 @@ class System {
       cc.rest.push_back(rest.data()[s]);
     }
     for (sim::Component& cc : comps_) interleave_springs(cc);
-    if (lane_batches) make_batches();
+    if (lane_batches)
+      make_batches();
     else
       for (int64_t c = 0; c < C; ++c) unbatched_.push_back(c);
   }
@@ -126,7 +127,8 @@ class System {
       const int64_t G = static_cast<int64_t>(group.size());
       const int64_t parts = (G + sim::kLanes - 1) / sim::kLanes;
       for (int64_t part = 0; part < parts; ++part) {
-        const std::vector<int64_t> members(group.begin() + part * G / parts, group.begin() + (part + 1) * G / parts);
+        const std::vector<int64_t> members(group.begin() + part * G / parts,
+                                           group.begin() + (part + 1) * G / parts);
         batches_.push_back(sim::make_lane_batch(comps_, members));
       }
     }
@@ -173,7 +175,8 @@ class System {
     for (size_t f = 0; f < F; ++f) {
       double* row = colliders_.values.data() + f * colliders_.D;
       for (int64_t c = 0; c < 4 * spheres_; ++c) row[c] = spheres.data()[f * spheres.shape(1) + c];
-      for (int64_t c = 0; c < 7 * capsules_; ++c) row[4 * spheres_ + c] = capsules.data()[f * capsules.shape(1) + c];
+      for (int64_t c = 0; c < 7 * capsules_; ++c)
+        row[4 * spheres_ + c] = capsules.data()[f * capsules.shape(1) + c];
     }
     colliders_.interp = interp_of(interp);
   }
@@ -190,14 +193,18 @@ class System {
         sim::lane_forces(b, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z());
         store_lanes(b, F, out.data());
       }
-      for_components(unbatched_, [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
-        sim::Rows F, scratch;
-        F.resize(c.n);
-        scratch.resize(static_cast<int64_t>(c.k.size()));
-        sim::eq27_forces(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z(), scratch.a.data());
-        for (int d = 0; d < 3; ++d)
-          for (int64_t q = 0; q < c.n; ++q) out[d * P_ + c.m0 + q] = F.row(d)[q];
-      }, x.data(), v.data());
+      for_components(
+          unbatched_,
+          [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
+            sim::Rows F, scratch;
+            F.resize(c.n);
+            scratch.resize(static_cast<int64_t>(c.k.size()));
+            sim::eq27_forces(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), F.x(), F.y(), F.z(),
+                             scratch.a.data());
+            for (int d = 0; d < 3; ++d)
+              for (int64_t q = 0; q < c.n; ++q) out[d * P_ + c.m0 + q] = F.row(d)[q];
+          },
+          x.data(), v.data());
     }
     return to_numpy(std::move(out), {3, static_cast<size_t>(P_)});
   }
@@ -207,23 +214,30 @@ class System {
     double e[3] = {0.0, 0.0, 0.0};
     {
       nb::gil_scoped_release release;
-      for_components(all_components(), [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
-        sim::component_energy(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), e);
-      }, x.data(), v.data());
+      for_components(
+          all_components(),
+          [&](const sim::Component& c, sim::Rows& X, sim::Rows& V) {
+            sim::component_energy(c, params_, X.x(), X.y(), X.z(), V.x(), V.y(), V.z(), e);
+          },
+          x.data(), v.data());
     }
     return nb::make_tuple(e[0], e[1], e[2]);
   }
 
-  nb::dict advance(Rows3 x, Rows3 v, double t0, double t1, double dt, const std::string& method, double cg_tol,
-                   int64_t cg_max_iterations, int threads) {
+  nb::dict advance(Rows3 x, Rows3 v, double t0, double t1, double dt, const std::string& method,
+                   double cg_tol, int64_t cg_max_iterations, int threads) {
     check_rows(x), check_rows(v);
     if (!(dt > 0.0) || !std::isfinite(dt)) throw nb::value_error("dt must be a positive number");
     if (!std::isfinite(t0) || !std::isfinite(t1)) throw nb::value_error("t0 and t1 must be finite");
     sim::Method m;
-    if (method == "rk4") m = sim::Method::rk4;
-    else if (method == "implicitEuler") m = sim::Method::implicit_euler;
-    else if (method == "bdf2") m = sim::Method::bdf2;
-    else throw nb::value_error("method must be 'rk4', 'implicitEuler' or 'bdf2'");
+    if (method == "rk4")
+      m = sim::Method::rk4;
+    else if (method == "implicitEuler")
+      m = sim::Method::implicit_euler;
+    else if (method == "bdf2")
+      m = sim::Method::bdf2;
+    else
+      throw nb::value_error("method must be 'rk4', 'implicitEuler' or 'bdf2'");
     if (history_.size() != comps_.size()) history_.resize(comps_.size());
     sim::Scene scene{&roots_, &colliders_, spheres_, capsules_};
     sim::Stats total;
@@ -269,7 +283,8 @@ class System {
           sim::Rows X, V;
           load(c, xd, X), load(c, vd, V);
           sim::ComponentStepper stepper(c, params_, scene);
-          const sim::Stats st = stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V, &history_[ci]);
+          const sim::Stats st =
+              stepper.advance(t0, t1, dt, m, cg_tol, cg_max_iterations, X, V, &history_[ci]);
           store(c, X, xd), store(c, V, vd);
           add(st);
         }
@@ -346,7 +361,7 @@ class System {
   sim::Params params_;
   std::vector<sim::Component> comps_;
   std::vector<sim::LaneBatch> batches_;  // RK4 and forces() step these kLanes components at a time
-  std::vector<int64_t> unbatched_;  // components in no batch
+  std::vector<int64_t> unbatched_;       // components in no batch
   sim::Track roots_, colliders_;
   std::vector<sim::ComponentStepper::History> history_;  // BDF2's previous step, per component
   int64_t spheres_ = 0, capsules_ = 0;
@@ -357,11 +372,13 @@ static nb::tuple sphere_distances(Points points, nb::tuple centre, double radius
   const size_t n = points.shape(0);
   const double c[3] = {nb::cast<double>(centre[0]), nb::cast<double>(centre[1]), nb::cast<double>(centre[2])};
   std::vector<double> dist(n), dirs(3 * n);
-  for (size_t i = 0; i < n; ++i) dist[i] = sim::sphere_distance(points.data() + 3 * i, c, radius, object_radius, &dirs[3 * i]);
+  for (size_t i = 0; i < n; ++i)
+    dist[i] = sim::sphere_distance(points.data() + 3 * i, c, radius, object_radius, &dirs[3 * i]);
   return nb::make_tuple(to_numpy(std::move(dist), {n}), to_numpy(std::move(dirs), {n, 3}));
 }
 
-static nb::tuple capsule_distances(Points points, nb::tuple a, nb::tuple b, double radius, double object_radius) {
+static nb::tuple capsule_distances(Points points, nb::tuple a, nb::tuple b, double radius,
+                                   double object_radius) {
   const size_t n = points.shape(0);
   const double pa[3] = {nb::cast<double>(a[0]), nb::cast<double>(a[1]), nb::cast<double>(a[2])};
   const double pb[3] = {nb::cast<double>(b[0]), nb::cast<double>(b[1]), nb::cast<double>(b[2])};
@@ -376,14 +393,15 @@ void bind_sim(nb::module_& m) {
   m.doc() = "celhair sim kernels in C++: the mass-spring hair model (eq. 27) and its integrators.";
   nb::class_<System>(m, "System",
                      "Masses and springs in independent components; state as (3, P) float64 arrays.")
-      .def(nb::init<Vec<double>, Vec<int32_t>, Vec<uint8_t>, Vec<int32_t>, Vec<int32_t>, Vec<double>, Vec<double>,
-                    Vec<int64_t>, nb::tuple, double, double, bool>(),
+      .def(nb::init<Vec<double>, Vec<int32_t>, Vec<uint8_t>, Vec<int32_t>, Vec<int32_t>, Vec<double>,
+                    Vec<double>, Vec<int64_t>, nb::tuple, double, double, bool>(),
            nb::arg("mass"), nb::arg("kinematic"), nb::arg("main"), nb::arg("spring_i"), nb::arg("spring_j"),
-           nb::arg("stiffness"), nb::arg("rest"), nb::arg("components"), nb::arg("gravity"), nb::arg("damping"),
-           nb::arg("force_epsilon"), nb::arg("lane_batches") = true,
+           nb::arg("stiffness"), nb::arg("rest"), nb::arg("components"), nb::arg("gravity"),
+           nb::arg("damping"), nb::arg("force_epsilon"), nb::arg("lane_batches") = true,
            "lane_batches: step components of identical topology together, one per SIMD lane "
            "(RK4 and forces; off gives the per-component path, for comparison).")
-      .def("set_root_track", &System::set_root_track, nb::arg("times"), nb::arg("values"), nb::arg("interpolation"),
+      .def("set_root_track", &System::set_root_track, nb::arg("times"), nb::arg("values"),
+           nb::arg("interpolation"),
            "Kinematic masses follow channel rows 3c..3c+2 of values (F, D) at times (F,).")
       .def("set_collider_track", &System::set_collider_track, nb::arg("times"), nb::arg("spheres"),
            nb::arg("capsules"), nb::arg("interpolation"),
@@ -391,9 +409,9 @@ void bind_sim(nb::module_& m) {
       .def("forces", &System::forces, nb::arg("x"), nb::arg("v"), "Eq. 27 forces on every mass, (3, P).")
       .def("energy", &System::energy, nb::arg("x"), nb::arg("v"),
            "(kinetic, gravitational, spring) energy in joules.")
-      .def("advance", &System::advance, nb::arg("x"), nb::arg("v"), nb::arg("t0"), nb::arg("t1"), nb::arg("dt"),
-           nb::arg("method"), nb::arg("cg_tolerance") = 1e-6, nb::arg("cg_max_iterations") = 200,
-           nb::arg("threads") = 0,
+      .def("advance", &System::advance, nb::arg("x"), nb::arg("v"), nb::arg("t0"), nb::arg("t1"),
+           nb::arg("dt"), nb::arg("method"), nb::arg("cg_tolerance") = 1e-6,
+           nb::arg("cg_max_iterations") = 200, nb::arg("threads") = 0,
            "Integrate x, v (in place) from t0 to t1 in equal substeps of at most dt seconds.")
       .def("forget_history", &System::forget_history,
            "Drop BDF2's remembered previous step (after changing x or v between advance calls).")
@@ -403,8 +421,8 @@ void bind_sim(nb::module_& m) {
       .def_prop_ro("lane_batches", &System::lane_batch_count, "Lane batches RK4 and forces() step.");
   m.def("sphere_distances", &sphere_distances, nb::arg("points"), nb::arg("centre"), nb::arg("radius"),
         nb::arg("object_radius") = 0.0);
-  m.def("capsule_distances", &capsule_distances, nb::arg("points"), nb::arg("a"), nb::arg("b"), nb::arg("radius"),
-        nb::arg("object_radius") = 0.0);
+  m.def("capsule_distances", &capsule_distances, nb::arg("points"), nb::arg("a"), nb::arg("b"),
+        nb::arg("radius"), nb::arg("object_radius") = 0.0);
 }
 
 }  // namespace celhair

@@ -27,8 +27,8 @@ inline double sphere_distance(const double p[3], const double c[3], double r, do
 
 // Signed distance from a capsule (segment a-b, radius r); `u` returns the segment parameter
 // (0 at a, 1 at b) of the closest axis point.
-inline double capsule_distance(const double p[3], const double a[3], const double b[3], double r, double r_obj,
-                               double n[3], double& u) {
+inline double capsule_distance(const double p[3], const double a[3], const double b[3], double r,
+                               double r_obj, double n[3], double& u) {
   const double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
   const double ap[3] = {p[0] - a[0], p[1] - a[1], p[2] - a[2]};
   const double len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];

@@ -64,8 +64,10 @@ class ComponentStepper {
     ja_.assign(S, 0.0);
     jd_.assign(S, 0.0);
     for (int64_t q = 0; q < n; ++q) {
-      if (c.kin[q] >= 0) kin_.push_back(static_cast<int32_t>(q));
-      else if (c.main[q]) main_free_.push_back(static_cast<int32_t>(q));
+      if (c.kin[q] >= 0)
+        kin_.push_back(static_cast<int32_t>(q));
+      else if (c.main[q])
+        main_free_.push_back(static_cast<int32_t>(q));
     }
     if (scene.colliders) {
       shape_value_.resize(scene.colliders->D);
@@ -115,7 +117,8 @@ class ComponentStepper {
         const double p[3] = {x[0][q], x[1][q], x[2][q]};
         double u = 0.0;
         const double dist = capsule_distance(p, cv, cv + 3, cv[6], 0.0, n, u);
-        const double vs[3] = {cr[0] + u * (cr[3] - cr[0]), cr[1] + u * (cr[4] - cr[1]), cr[2] + u * (cr[5] - cr[2])};
+        const double vs[3] = {cr[0] + u * (cr[3] - cr[0]), cr[1] + u * (cr[4] - cr[1]),
+                              cr[2] + u * (cr[5] - cr[2])};
         contacts += resolve_contact(x[0][q], x[1][q], x[2][q], v[0][q], v[1][q], v[2][q], dist, n, vs);
       }
     }
@@ -123,9 +126,9 @@ class ComponentStepper {
   }
 
   // The RK4 stage updates run over the flat 3n arrays (rows x, y, z back to back).
-  static void stage(int64_t m, double h, double weight, const double* __restrict x0, const double* __restrict v0,
-                    double* __restrict xs, double* __restrict vs, const double* __restrict a,
-                    double* __restrict sx, double* __restrict sv, bool first) {
+  static void stage(int64_t m, double h, double weight, const double* __restrict x0,
+                    const double* __restrict v0, double* __restrict xs, double* __restrict vs,
+                    const double* __restrict a, double* __restrict sx, double* __restrict sv, bool first) {
     for (int64_t q = 0; q < m; ++q) {
       const double vq = vs[q];
       sx[q] = first ? vq : sx[q] + 2.0 * vq;
@@ -151,10 +154,12 @@ class ComponentStepper {
     stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), true);
     set_kinematic(t + 0.5 * h, xs, vs);
     accelerations(xs, vs, a);  // k2
-    stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), false);
+    stage(m, h, 0.5, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(),
+          false);
     set_kinematic(t + 0.5 * h, xs, vs);
     accelerations(xs, vs, a);  // k3
-    stage(m, h, 1.0, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(), false);
+    stage(m, h, 1.0, x0, v0, xs_.a.data(), vs_.a.data(), acc_.a.data(), sumx_.a.data(), sumv_.a.data(),
+          false);
     set_kinematic(t + h, xs, vs);
     accelerations(xs, vs, a);  // k4
     const double w = h / 6.0;
@@ -359,8 +364,8 @@ class ComponentStepper {
     bool valid = false;
   };
 
-  Stats advance(double t0, double t1, double dt, Method method, double cg_tol, int64_t cg_max, Rows& X, Rows& V,
-                History* history = nullptr) {
+  Stats advance(double t0, double t1, double dt, Method method, double cg_tol, int64_t cg_max, Rows& X,
+                Rows& V, History* history = nullptr) {
     Stats st;
     if (!(t1 > t0)) return st;
     const int64_t steps = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((t1 - t0) / dt - 1e-9)));

@@ -40,9 +40,13 @@ struct CacheLineAllocator {
   T* allocate(size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
   void deallocate(T* p, size_t) { ::operator delete(p, std::align_val_t(64)); }
   template <class U>
-  bool operator==(const CacheLineAllocator<U>&) const { return true; }
+  bool operator==(const CacheLineAllocator<U>&) const {
+    return true;
+  }
   template <class U>
-  bool operator!=(const CacheLineAllocator<U>&) const { return false; }
+  bool operator!=(const CacheLineAllocator<U>&) const {
+    return false;
+  }
 };
 using LaneValues = std::vector<double, CacheLineAllocator<double>>;
 
@@ -62,11 +66,11 @@ struct LaneRows {
 
 struct LaneBatch {
   std::vector<int64_t> members;  // component indices, one per used lane
-  int64_t n = 0;  // masses per component
-  std::vector<int32_t> si, sj;  // spring ends, shared by every lane
-  LaneValues k, k_rest;  // N/m and k * rest length (N), [s * kLanes + l]
-  LaneValues mass, inv_mass;  // [q * kLanes + l]
-  std::vector<int32_t> kin;  // [q * kLanes + l]: root-track channel of a kinematic mass, or -1
+  int64_t n = 0;                 // masses per component
+  std::vector<int32_t> si, sj;   // spring ends, shared by every lane
+  LaneValues k, k_rest;          // N/m and k * rest length (N), [s * kLanes + l]
+  LaneValues mass, inv_mass;     // [q * kLanes + l]
+  std::vector<int32_t> kin;      // [q * kLanes + l]: root-track channel of a kinematic mass, or -1
   std::vector<int32_t> kin_masses, main_free;  // kinematic masses; free main masses (same in every lane)
   int64_t count() const { return static_cast<int64_t>(members.size()); }
   int64_t springs() const { return static_cast<int64_t>(si.size()); }
@@ -92,7 +96,8 @@ inline LaneBatch make_lane_batch(const std::vector<Component>& comps, const std:
   b.mass.resize(b.n * kLanes), b.inv_mass.resize(b.n * kLanes), b.kin.resize(b.n * kLanes);
   for (int64_t l = 0; l < kLanes; ++l) {
     const Component& c = comps[members[l < b.count() ? l : 0]];
-    for (int64_t s = 0; s < S; ++s) b.k[s * kLanes + l] = c.k[s], b.k_rest[s * kLanes + l] = c.k[s] * c.rest[s];
+    for (int64_t s = 0; s < S; ++s)
+      b.k[s * kLanes + l] = c.k[s], b.k_rest[s * kLanes + l] = c.k[s] * c.rest[s];
     for (int64_t q = 0; q < b.n; ++q) {
       b.mass[q * kLanes + l] = c.mass[q];
       b.inv_mass[q * kLanes + l] = c.inv_mass[q];
@@ -100,8 +105,10 @@ inline LaneBatch make_lane_batch(const std::vector<Component>& comps, const std:
     }
   }
   for (int64_t q = 0; q < b.n; ++q) {
-    if (c0.kin[q] >= 0) b.kin_masses.push_back(static_cast<int32_t>(q));
-    else if (c0.main[q]) b.main_free.push_back(static_cast<int32_t>(q));
+    if (c0.kin[q] >= 0)
+      b.kin_masses.push_back(static_cast<int32_t>(q));
+    else if (c0.main[q])
+      b.main_free.push_back(static_cast<int32_t>(q));
   }
   return b;
 }
@@ -151,7 +158,8 @@ struct Avx2InvSqrt {  // vrsqrtps on floats: relative error below 1.5 2^-12, thr
       const __m256d part = _mm256_loadu_pd(reinterpret_cast<const double*>(&d2) + h);
       inside &= _mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd(part, _mm256_set1_pd(1e-30), _CMP_GE_OQ),
                                                  _mm256_cmp_pd(part, _mm256_set1_pd(1e30), _CMP_LE_OQ)));
-      _mm256_storeu_pd(reinterpret_cast<double*>(&y) + h, _mm256_cvtps_pd(_mm_rsqrt_ps(_mm256_cvtpd_ps(part))));
+      _mm256_storeu_pd(reinterpret_cast<double*>(&y) + h,
+                       _mm256_cvtps_pd(_mm_rsqrt_ps(_mm256_cvtpd_ps(part))));
     }
     if (inside != 0xF) return ExactInvSqrt{}(d2);
     return newton_inv_sqrt(d2, y, 3);
@@ -162,34 +170,34 @@ struct Avx2InvSqrt {  // vrsqrtps on floats: relative error below 1.5 2^-12, thr
 // The spring and gravity part of eq. 27 on every lane, into f.. (lane-interleaved rows,
 // n * kLanes each): f = m g + sum_s k_s (1 - rest_s / l_s) (x_other - x). A macro, so each build
 // below gets the loop compiled for its own instruction set around its own INV_SQRT.
-#define CELHAIR_LANE_SPRING_FORCES(NAME, TARGET, INV_SQRT)                                                \
-  TARGET inline void NAME(const LaneBatch& b, const Params& p, const double* __restrict x,                 \
-                          const double* __restrict y, const double* __restrict z, double* __restrict fx,   \
-                          double* __restrict fy, double* __restrict fz) {                                  \
-    const int64_t m = b.n * kLanes;                                                                        \
-    const double* __restrict mass = b.mass.data();                                                         \
-    for (int64_t q = 0; q < m; ++q)                                                                        \
-      fx[q] = mass[q] * p.g[0], fy[q] = mass[q] * p.g[1], fz[q] = mass[q] * p.g[2];                        \
-    const int64_t S = b.springs();                                                                         \
-    const int32_t* si = b.si.data();                                                                       \
-    const int32_t* sj = b.sj.data();                                                                       \
-    const double* __restrict k = b.k.data();                                                               \
-    const double* __restrict krest = b.k_rest.data();                                                      \
-    const INV_SQRT inv_sqrt;                                                                               \
-    for (int64_t s = 0; s < S; ++s) {                                                                      \
-      const int64_t i = int64_t(si[s]) * kLanes, j = int64_t(sj[s]) * kLanes;                              \
-      const LaneVec dx = load_lanes(x + j) - load_lanes(x + i);                                            \
-      const LaneVec dy = load_lanes(y + j) - load_lanes(y + i);                                            \
-      const LaneVec dz = load_lanes(z + j) - load_lanes(z + i);                                            \
-      LaneVec d2 = dx * dx + dy * dy + dz * dz;                                                            \
-      d2 = d2 > kMinSquaredLength ? d2 : kMinSquaredLength; /* NaN stays NaN for the guard */              \
-      const LaneVec coef = load_lanes(k + s * kLanes) - load_lanes(krest + s * kLanes) * inv_sqrt(d2);     \
-      const LaneVec tx = coef * dx, ty = coef * dy, tz = coef * dz;                                        \
-      store_lanes(fx + i, load_lanes(fx + i) + tx), store_lanes(fy + i, load_lanes(fy + i) + ty);          \
-      store_lanes(fz + i, load_lanes(fz + i) + tz);                                                        \
-      store_lanes(fx + j, load_lanes(fx + j) - tx), store_lanes(fy + j, load_lanes(fy + j) - ty);          \
-      store_lanes(fz + j, load_lanes(fz + j) - tz);                                                        \
-    }                                                                                                      \
+#define CELHAIR_LANE_SPRING_FORCES(NAME, TARGET, INV_SQRT)                                               \
+  TARGET inline void NAME(const LaneBatch& b, const Params& p, const double* __restrict x,               \
+                          const double* __restrict y, const double* __restrict z, double* __restrict fx, \
+                          double* __restrict fy, double* __restrict fz) {                                \
+    const int64_t m = b.n * kLanes;                                                                      \
+    const double* __restrict mass = b.mass.data();                                                       \
+    for (int64_t q = 0; q < m; ++q)                                                                      \
+      fx[q] = mass[q] * p.g[0], fy[q] = mass[q] * p.g[1], fz[q] = mass[q] * p.g[2];                      \
+    const int64_t S = b.springs();                                                                       \
+    const int32_t* si = b.si.data();                                                                     \
+    const int32_t* sj = b.sj.data();                                                                     \
+    const double* __restrict k = b.k.data();                                                             \
+    const double* __restrict krest = b.k_rest.data();                                                    \
+    const INV_SQRT inv_sqrt;                                                                             \
+    for (int64_t s = 0; s < S; ++s) {                                                                    \
+      const int64_t i = int64_t(si[s]) * kLanes, j = int64_t(sj[s]) * kLanes;                            \
+      const LaneVec dx = load_lanes(x + j) - load_lanes(x + i);                                          \
+      const LaneVec dy = load_lanes(y + j) - load_lanes(y + i);                                          \
+      const LaneVec dz = load_lanes(z + j) - load_lanes(z + i);                                          \
+      LaneVec d2 = dx * dx + dy * dy + dz * dz;                                                          \
+      d2 = d2 > kMinSquaredLength ? d2 : kMinSquaredLength; /* NaN stays NaN for the guard */            \
+      const LaneVec coef = load_lanes(k + s * kLanes) - load_lanes(krest + s * kLanes) * inv_sqrt(d2);   \
+      const LaneVec tx = coef * dx, ty = coef * dy, tz = coef * dz;                                      \
+      store_lanes(fx + i, load_lanes(fx + i) + tx), store_lanes(fy + i, load_lanes(fy + i) + ty);        \
+      store_lanes(fz + i, load_lanes(fz + i) + tz);                                                      \
+      store_lanes(fx + j, load_lanes(fx + j) - tx), store_lanes(fy + j, load_lanes(fy + j) - ty);        \
+      store_lanes(fz + j, load_lanes(fz + j) - tz);                                                      \
+    }                                                                                                    \
   }
 
 CELHAIR_LANE_SPRING_FORCES(lane_spring_forces_portable, , ExactInvSqrt)
@@ -199,8 +207,8 @@ CELHAIR_LANE_SPRING_FORCES(lane_spring_forces_avx2, __attribute__((target("avx2,
 #endif
 #undef CELHAIR_LANE_SPRING_FORCES
 
-using LaneSpringKernel = void (*)(const LaneBatch&, const Params&, const double*, const double*, const double*,
-                                  double*, double*, double*);
+using LaneSpringKernel = void (*)(const LaneBatch&, const Params&, const double*, const double*,
+                                  const double*, double*, double*, double*);
 
 // The build for this CPU, chosen once.
 inline LaneSpringKernel lane_spring_kernel() {
@@ -218,8 +226,9 @@ inline LaneSpringKernel lane_spring_kernel() {
 }
 
 // Eq. 27 on every lane (lane-interleaved rows): springs, gravity, the 1e-6 N rule, damping.
-inline void lane_forces(const LaneBatch& b, const Params& p, const double* x, const double* y, const double* z,
-                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz) {
+inline void lane_forces(const LaneBatch& b, const Params& p, const double* x, const double* y,
+                        const double* z, const double* vx, const double* vy, const double* vz, double* fx,
+                        double* fy, double* fz) {
   lane_spring_kernel()(b, p, x, y, z, fx, fy, fz);
   const double eps2 = p.force_epsilon * p.force_epsilon;
   for (int64_t q = 0; q < b.n * kLanes; ++q) {
@@ -238,11 +247,12 @@ inline void lane_forces(const LaneBatch& b, const Params& p, const double* x, co
 enum class Stage : int { first = 0, middle = 1, last = 2 };
 
 template <Stage kind>
-__attribute__((always_inline)) inline void lane_stage_body(const LaneBatch& b, const Params& p, double* const f[3],
-                                                           const double* const vin[3], double* const x[3],
-                                                           double* const v[3], double* const xs[3],
-                                                           double* const vs[3], double* const sx[3],
-                                                           double* const sv[3], double hs) {
+__attribute__((always_inline)) inline void lane_stage_body(const LaneBatch& b, const Params& p,
+                                                           double* const f[3], const double* const vin[3],
+                                                           double* const x[3], double* const v[3],
+                                                           double* const xs[3], double* const vs[3],
+                                                           double* const sx[3], double* const sv[3],
+                                                           double hs) {
   const int64_t m = b.n * kLanes;
   const double eps2 = p.force_epsilon * p.force_epsilon, c = p.damping;
   const LaneVec zero = {};
@@ -275,9 +285,12 @@ CELHAIR_SIMD_CLONES
 inline void lane_stage(const LaneBatch& b, const Params& p, double* const f[3], const double* const vin[3],
                        double* const x[3], double* const v[3], double* const xs[3], double* const vs[3],
                        double* const sx[3], double* const sv[3], double hs, Stage kind) {
-  if (kind == Stage::first) lane_stage_body<Stage::first>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
-  else if (kind == Stage::middle) lane_stage_body<Stage::middle>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
-  else lane_stage_body<Stage::last>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+  if (kind == Stage::first)
+    lane_stage_body<Stage::first>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+  else if (kind == Stage::middle)
+    lane_stage_body<Stage::middle>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
+  else
+    lane_stage_body<Stage::last>(b, p, f, vin, x, v, xs, vs, sx, sv, hs);
 }
 #pragma GCC diagnostic pop
 
@@ -331,7 +344,8 @@ class LaneStepper {
           const double pt[3] = {x[at], y[at], z[at]};
           double u = 0.0;
           const double dist = capsule_distance(pt, cv, cv + 3, cv[6], 0.0, n, u);
-          const double vs[3] = {cr[0] + u * (cr[3] - cr[0]), cr[1] + u * (cr[4] - cr[1]), cr[2] + u * (cr[5] - cr[2])};
+          const double vs[3] = {cr[0] + u * (cr[3] - cr[0]), cr[1] + u * (cr[4] - cr[1]),
+                                cr[2] + u * (cr[5] - cr[2])};
           hits += resolve_contact(x[at], y[at], z[at], vx[at], vy[at], vz[at], dist, n, vs);
         }
         if (l < b_.count()) contacts += hits;

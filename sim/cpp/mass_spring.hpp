@@ -21,19 +21,19 @@
 namespace celhair::sim {
 
 struct Component {
-  int64_t m0 = 0;  // first global mass index
-  int64_t n = 0;   // masses
-  std::vector<int32_t> si, sj;  // spring ends, component-local
-  std::vector<double> k, rest;  // N/m, m
+  int64_t m0 = 0;                      // first global mass index
+  int64_t n = 0;                       // masses
+  std::vector<int32_t> si, sj;         // spring ends, component-local
+  std::vector<double> k, rest;         // N/m, m
   std::vector<double> mass, inv_mass;  // kg, 1/kg
-  std::vector<int32_t> kin;  // root-track channel of a kinematic mass (3 channels from 3*kin), or -1
+  std::vector<int32_t> kin;   // root-track channel of a kinematic mass (3 channels from 3*kin), or -1
   std::vector<uint8_t> main;  // 1 for a node's main mass (the visible skeleton)
 };
 
 struct Params {
   double g[3] = {0.0, 0.0, -9.80665};  // m/s^2
-  double damping = 0.0;  // c_damp, kg/s (N s/m)
-  double force_epsilon = 0.0;  // N; spring + gravity forces below this are zero
+  double damping = 0.0;                // c_damp, kg/s (N s/m)
+  double force_epsilon = 0.0;          // N; spring + gravity forces below this are zero
 };
 
 // Where the CPU has AVX-512 or AVX2 the hot loops run in a build for it, picked at load time (GCC's
@@ -48,9 +48,9 @@ struct Params {
 // vectorises (gathered loads, packed sqrt and divide).
 CELHAIR_SIMD_CLONES
 inline void spring_forces(int64_t S, const int32_t* __restrict si, const int32_t* __restrict sj,
-                          const double* __restrict k, const double* __restrict rest, const double* __restrict x,
-                          const double* __restrict y, const double* __restrict z, double* __restrict sx,
-                          double* __restrict sy, double* __restrict sz) {
+                          const double* __restrict k, const double* __restrict rest,
+                          const double* __restrict x, const double* __restrict y, const double* __restrict z,
+                          double* __restrict sx, double* __restrict sy, double* __restrict sz) {
   for (int64_t s = 0; s < S; ++s) {
     const int32_t i = si[s], j = sj[s];
     const double dx = x[j] - x[i], dy = y[j] - y[i], dz = z[j] - z[i];
@@ -65,9 +65,9 @@ inline void spring_forces(int64_t S, const int32_t* __restrict si, const int32_t
 
 // Eq. 27 for every mass of the component; `scratch` holds 3 S doubles (per-spring forces).
 // One thread owns a component, so the springs' forces are added straight into both ends.
-inline void eq27_forces(const Component& c, const Params& p, const double* x, const double* y, const double* z,
-                        const double* vx, const double* vy, const double* vz, double* fx, double* fy, double* fz,
-                        double* scratch) {
+inline void eq27_forces(const Component& c, const Params& p, const double* x, const double* y,
+                        const double* z, const double* vx, const double* vy, const double* vz, double* fx,
+                        double* fy, double* fz, double* scratch) {
   for (int64_t q = 0; q < c.n; ++q) {
     const double m = c.mass[q];
     fx[q] = m * p.g[0], fy[q] = m * p.g[1], fz[q] = m * p.g[2];
@@ -94,8 +94,9 @@ inline void eq27_forces(const Component& c, const Params& p, const double* x, co
 }
 
 // Kinetic, gravitational and spring energy of the component (J).
-inline void component_energy(const Component& c, const Params& p, const double* x, const double* y, const double* z,
-                             const double* vx, const double* vy, const double* vz, double out[3]) {
+inline void component_energy(const Component& c, const Params& p, const double* x, const double* y,
+                             const double* z, const double* vx, const double* vy, const double* vz,
+                             double out[3]) {
   double kinetic = 0.0, gravity = 0.0, spring = 0.0;
   for (int64_t q = 0; q < c.n; ++q) {
     kinetic += 0.5 * c.mass[q] * (vx[q] * vx[q] + vy[q] * vy[q] + vz[q] * vz[q]);

@@ -13,15 +13,15 @@ namespace celhair::sim {
 enum class Interp : int { linear = 0, hermite = 1 };
 
 struct Track {
-  std::vector<double> times;  // F, increasing (s)
+  std::vector<double> times;   // F, increasing (s)
   std::vector<double> values;  // F x D, row-major
   int64_t D = 0;
   Interp interp = Interp::linear;
 
   struct Seg {
-    int64_t f = 0;  // interval [f, f + 1]
-    double u = 0.0;  // 0..1 within it
-    double dt = 1.0;  // its length (s)
+    int64_t f = 0;     // interval [f, f + 1]
+    double u = 0.0;    // 0..1 within it
+    double dt = 1.0;   // its length (s)
     bool hold = true;  // outside the range, or a single frame: constant value
   };
 
@@ -73,7 +73,8 @@ struct Track {
     const double m0 = tangent(s.f, d) * s.dt, m1 = tangent(s.f + 1, d) * s.dt;
     const double u = s.u, u2 = u * u, u3 = u2 * u;
     value = (2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * m1;
-    const double du = ((6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * m1);
+    const double du =
+        ((6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * m1);
     rate = du / s.dt;
   }
 };

@@ -18,8 +18,9 @@ using LabelImage = nb::ndarray<uint8_t, nb::ndim<2>, nb::c_contig, nb::device::c
 static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage depth, LabelImage labels,
                                                                      float threshold, float rise_tolerance,
                                                                      float min_depth, float max_depth,
-                                                                     int min_pixels, float max_extent, float focal,
-                                                                     int border, bool separate, int count, int max_seeds) {
+                                                                     int min_pixels, float max_extent,
+                                                                     float focal, int border, bool separate,
+                                                                     int count, int max_seeds) {
   const int height = static_cast<int>(depth.shape(0)), width = static_cast<int>(depth.shape(1));
   if (labels.shape(0) != depth.shape(0) || labels.shape(1) != depth.shape(1))
     throw nb::value_error("labels must have the depth image's shape");
@@ -45,8 +46,8 @@ static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage 
   auto* table = new std::vector<double>();
   table->reserve(stats.size() * 11);
   for (const RegionStats& s : stats) {
-    const double row[11] = {s.seed_u, s.seed_v, s.seed_depth, s.pixels, s.mean_u, s.mean_v,
-                            s.mean_depth, s.u_min, s.v_min, s.u_max, s.v_max};
+    const double row[11] = {s.seed_u,     s.seed_v, s.seed_depth, s.pixels, s.mean_u, s.mean_v,
+                            s.mean_depth, s.u_min,  s.v_min,      s.u_max,  s.v_max};
     table->insert(table->end(), row, row + 11);
   }
   nb::capsule owner(table, [](void* v) noexcept { delete static_cast<std::vector<double>*>(v); });
@@ -57,7 +58,8 @@ void bind_tracking(nb::module_& m) {
   m.doc() = "celhair tracking kernels in C++: fingertip region growing (paper section 9.1).";
   m.def("fingertip_regions", &fingertip_regions, nb::arg("depth"), nb::arg("labels"), nb::arg("threshold"),
         nb::arg("rise_tolerance"), nb::arg("min_depth"), nb::arg("max_depth"), nb::arg("min_pixels"),
-        nb::arg("max_extent"), nb::arg("focal"), nb::arg("border"), nb::arg("separate"), nb::arg("count"), nb::arg("max_seeds"),
+        nb::arg("max_extent"), nb::arg("focal"), nb::arg("border"), nb::arg("separate"), nb::arg("count"),
+        nb::arg("max_seeds"),
         "Fingertip regions of a float32 depth image in metres (section 9.1); fills the uint8 label image "
         "and returns (count, 11) statistics.");
 }

@@ -16,17 +16,17 @@
 namespace celhair {
 
 struct FingertipParams {
-  float threshold = 0.015f;      // metres past the seed depth
-  float rise_tolerance = 0.0f;   // metres an outer pixel may be nearer than its inner neighbour
-  float min_depth = 0.0f;        // valid depth range (metres); 0 / NaN is no data
-  float max_depth = 0.0f;        // 0: no upper bound
-  int min_pixels = 1;            // smaller regions are speckle
-  float max_extent = 0.0f;       // metres; wider regions are rejected (0: no bound)
-  float focal = 1.0f;            // pixels, converts the region's box to metres
-  int border = 0;                // reject regions within this many pixels of the image border
-  bool separate = false;         // reject regions bordering an earlier fingertip's region
-  int count = 2;                 // fingertips wanted
-  int max_seeds = 64;            // seeds tried in all (speckle included)
+  float threshold = 0.015f;     // metres past the seed depth
+  float rise_tolerance = 0.0f;  // metres an outer pixel may be nearer than its inner neighbour
+  float min_depth = 0.0f;       // valid depth range (metres); 0 / NaN is no data
+  float max_depth = 0.0f;       // 0: no upper bound
+  int min_pixels = 1;           // smaller regions are speckle
+  float max_extent = 0.0f;      // metres; wider regions are rejected (0: no bound)
+  float focal = 1.0f;           // pixels, converts the region's box to metres
+  int border = 0;               // reject regions within this many pixels of the image border
+  bool separate = false;        // reject regions bordering an earlier fingertip's region
+  int count = 2;                // fingertips wanted
+  int max_seeds = 64;           // seeds tried in all (speckle included)
 };
 
 // One region's statistics, in pixel coordinates (u right, v down) and metres.
