@@ -99,6 +99,15 @@ def read_hair(path: str | Path) -> Strands:
             file=path,
             fix="re-export the file, it is incomplete",
         )
+    if not flags & HAS_SEGMENTS:  # check the implied point count before making a counts array
+        implied = strands * (int(header["default_segments"]) + 1)
+        if implied != points:
+            raise CelHairError(
+                f"the header says {points} points but {strands} strands x (default segments + 1) "
+                f"gives {implied}",
+                file=path,
+                fix="re-export the file; the point count and the segments disagree",
+            )
     values: dict[str, np.ndarray] = {}
     offset = HEADER_BYTES
     for name, flag, dtype, n, shape in arrays:
@@ -107,22 +116,26 @@ def read_hair(path: str | Path) -> Strands:
             values[name] = np.frombuffer(data, dtype=dtype, count=size, offset=offset).reshape((n, *shape))
             offset += size * dtype.itemsize
     if "segments" in values:
+        total = int(values["segments"].sum(dtype=np.int64)) + strands  # no int64 copy before the check
+        if total != points:
+            raise CelHairError(
+                f"the header says {points} points but the segments array gives {total}",
+                file=path,
+                fix="re-export the file; the point count and the segments disagree",
+            )
         counts = values["segments"].astype(np.int64) + 1
     else:
         counts = np.full(strands, int(header["default_segments"]) + 1, dtype=np.int64)
-    if int(counts.sum()) != points:
-        source = (
-            "the segments array" if "segments" in values else f"{strands} strands x (default segments + 1)"
-        )
-        raise CelHairError(
-            f"the header says {points} points but {source} gives {int(counts.sum())}",
-            file=path,
-            fix="re-export the file; the point count and the segments disagree",
-        )
     pts = values["points"].astype(np.float64)
     if not np.isfinite(pts).all():
         bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
         raise CelHairError(f"point {bad} is not finite", file=path, fix="fix or remove that strand")
+    for name in ("thickness", "transparency", "colours"):
+        if name in values and not np.isfinite(values[name]).all():
+            bad = int(np.flatnonzero(~np.isfinite(values[name]).reshape(points, -1).all(axis=1))[0])
+            raise CelHairError(
+                f"the {name} of point {bad} is not finite", file=path, fix="re-export the file"
+            )
     attributes: dict[str, np.ndarray] = {}
     if "thickness" in values:
         attributes["radius"] = values["thickness"].astype(np.float64) / 2.0

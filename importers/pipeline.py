@@ -128,6 +128,47 @@ def _hairy(strands: Strands) -> tuple[Strands, int]:
     return (strands if dropped == 0 else strands.select(keep)), int(dropped)
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_derived(prims: list[SkeletonPrim], colliders: list) -> None:
+    """Points, radii and weights are written as float32: every one must be finite
+    there (coordinates near 3e38 pass as float64 but give infinite spacings,
+    radii and extents), and radii and weights positive."""
+    for prim in prims:
+        for name, values in (
+            ("points", prim.strands.points),
+            ("radius", prim.radius),
+            ("weight", prim.weight),
+            *((f"spring {k}", v) for k, v in prim.strands.attributes.items()),
+        ):
+            values = np.asarray(values, dtype=np.float64)
+            finite = (np.isfinite(values) & (np.abs(values) <= FLOAT32_MAX)).reshape(len(values), -1)
+            if not finite.all():
+                first = int(np.flatnonzero(~finite.all(axis=1))[0])
+                raise CelHairError(
+                    f"skeleton {prim.name}: a {name} value is not finite in float32 (first at index {first})",
+                    fix="the source's coordinates or sizes are out of range; fix the file or pass --scale",
+                )
+        extent = np.ptp(prim.strands.points, axis=0) if prim.strands.point_count else np.zeros(3)
+        if not (np.isfinite(extent).all() and (extent <= FLOAT32_MAX).all()):
+            raise CelHairError(
+                f"skeleton {prim.name}: the points span more than float32 can hold",
+                fix="the source's coordinates are out of range; fix the file or pass --scale",
+            )
+        for name, values in (("radius", prim.radius), ("weight", prim.weight)):
+            if values.size and not (np.asarray(values) > 0).all():
+                raise CelHairError(
+                    f"skeleton {prim.name}: a {name} is not positive "
+                    f"(first at node {int(np.flatnonzero(~(np.asarray(values) > 0))[0])})",
+                    fix=f"fix the source's {name}s or pass --{name}",
+                )
+    for collider in colliders:
+        values = np.append(np.asarray(collider.centre, dtype=np.float64), collider.radius)
+        if not (np.isfinite(values).all() and (np.abs(values) <= FLOAT32_MAX).all()):
+            raise CelHairError(f"collider {collider.name} is not finite", fix="fix the file's collider")
+
+
 def build_groom(path: str | Path, options: ImportOptions) -> tuple[Groom, ImportReport]:
     """Read ``path`` and make the groom; nothing is written."""
     options.check()
@@ -187,6 +228,7 @@ def build_groom(path: str | Path, options: ImportOptions) -> tuple[Groom, Import
                     prims.append(p)
             source_up = options.source_up or source.up_axis
             mpu = options.scale or source.meters_per_unit
+        _check_derived(prims, colliders)
     except CelHairError as exc:
         raise exc.located(file=path) from None
     groom = Groom(prims, colliders, head, source_up, options.up, mpu, doc, options.threshold)

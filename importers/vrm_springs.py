@@ -64,6 +64,7 @@ import numpy as np
 from celhair.errors import CelHairError
 from celhair.importers.gltf import NodeTree
 from celhair.importers.strands import Strands
+from celhair.json_values import items, number, obj, objects, text, xyz
 
 SPRING_PARAMETERS = ("stiffness", "dragForce", "gravityPower", "hitRadius")
 # VRM 1.0 defaults (VRMC_springBone-1.0 schema).
@@ -146,124 +147,150 @@ def _strands(tree: NodeTree, chains: list[list[int]], params: list[list[dict]], 
     return strands
 
 
-def _vec(value, default) -> tuple[float, float, float]:
-    if isinstance(value, dict):
-        return (float(value.get("x", 0.0)), float(value.get("y", 0.0)), float(value.get("z", 0.0)))
-    if isinstance(value, list | tuple) and len(value) == 3:
-        return tuple(float(v) for v in value)
-    return tuple(default)
-
-
 def _vrm0(document: dict, tree: NodeTree, file: Path) -> SpringRig:
-    secondary = document["extensions"]["VRM"].get("secondaryAnimation") or {}
-    groups_json = secondary.get("boneGroups") or []
+    vrm = obj(obj(document.get("extensions"), "extensions", file).get("VRM"), "extensions.VRM", file)
+    where = "extensions.VRM.secondaryAnimation"
+    secondary = obj(vrm.get("secondaryAnimation"), where, file)
     colliders: list[Collider] = []
     group_colliders: list[list[int]] = []
-    for g, group in enumerate(secondary.get("colliderGroups") or []):
-        node = tree.check(group.get("node"), f"secondaryAnimation.colliderGroups[{g}]", file)
+    for g, group in enumerate(objects(secondary.get("colliderGroups"), f"{where}.colliderGroups", file)):
+        at = f"{where}.colliderGroups[{g}]"
+        node = tree.check(group.get("node"), f"{at}.node", file)
         ids = []
-        for k, c in enumerate(group.get("colliders") or []):
-            radius = float(c.get("radius", 0.0))
+        for k, c in enumerate(objects(group.get("colliders"), f"{at}.colliders", file)):
+            radius = number(c.get("radius"), f"{at}.colliders[{k}].radius", file, 0.0)
             if radius <= 0:
                 continue
-            x, y, z = _vec(c.get("offset"), (0, 0, 0))
+            x, y, z = xyz(c.get("offset"), f"{at}.colliders[{k}].offset", file)
             centre = tree.transform_point(node, (x, y, -z)) @ TURN_VRM0
             ids.append(len(colliders))
             colliders.append(Collider(f"{tree.names[node]}_{k}", centre, radius))
         group_colliders.append(ids)
     groups = []
-    for g, group in enumerate(groups_json):
+    for g, group in enumerate(objects(secondary.get("boneGroups"), f"{where}.boneGroups", file)):
+        at = f"{where}.boneGroups[{g}]"
+        stiffness = group.get("stiffiness", group.get("stiffness"))
         params = {
-            "stiffness": float(group.get("stiffiness", group.get("stiffness", DEFAULTS["stiffness"]))),
-            "dragForce": float(group.get("dragForce", DEFAULTS["dragForce"])),
-            "gravityPower": float(group.get("gravityPower", DEFAULTS["gravityPower"])),
-            "hitRadius": float(group.get("hitRadius", DEFAULTS["hitRadius"])),
-            "gravityDir": _vec(group.get("gravityDir"), DEFAULTS["gravityDir"]),
+            "stiffness": number(stiffness, f"{at}.stiffiness", file, DEFAULTS["stiffness"]),
+            "dragForce": number(group.get("dragForce"), f"{at}.dragForce", file, DEFAULTS["dragForce"]),
+            "gravityPower": number(
+                group.get("gravityPower"), f"{at}.gravityPower", file, DEFAULTS["gravityPower"]
+            ),
+            "hitRadius": number(group.get("hitRadius"), f"{at}.hitRadius", file, DEFAULTS["hitRadius"]),
+            "gravityDir": xyz(group.get("gravityDir"), f"{at}.gravityDir", file, DEFAULTS["gravityDir"]),
         }
+        bones = items(group.get("bones"), f"{at}.bones", file)
         chains = [
             c
-            for b in group.get("bones") or []
-            for c in _chains(tree, tree.check(b, f"boneGroups[{g}].bones", file))
+            for b, bone in enumerate(bones)
+            for c in _chains(tree, tree.check(bone, f"{at}.bones[{b}]", file))
         ]
         if not chains:
             continue
         ids = []
-        for cg in group.get("colliderGroups") or []:
-            if not isinstance(cg, int) or not 0 <= cg < len(group_colliders):
+        for cg in items(group.get("colliderGroups"), f"{at}.colliderGroups", file):
+            if isinstance(cg, bool) or not isinstance(cg, int) or not 0 <= cg < len(group_colliders):
                 raise CelHairError(
-                    f"boneGroups[{g}] names collider group {cg}, which does not exist",
-                    file=file,
-                    fix="re-export",
+                    f"{at} names collider group {cg!r}, which does not exist", file=file, fix="re-export"
                 )
             ids.extend(group_colliders[cg])
-        name = str(group.get("comment") or f"{tree.names[chains[0][0]]}_group{g}")
+        name = text(group.get("comment"), f"{at}.comment", file) or f"{tree.names[chains[0][0]]}_group{g}"
         strands = _strands(tree, chains, [[params] * len(c) for c in chains], TURN_VRM0)
         groups.append(SpringGroup(name, f"VRM 0.x secondaryAnimation.boneGroups[{g}]", strands, ids))
     head = np.zeros(3)
-    for bone in document["extensions"]["VRM"].get("humanoid", {}).get("humanBones", []) or []:
-        if (
-            bone.get("bone") == "head"
-            and isinstance(bone.get("node"), int)
-            and 0 <= bone["node"] < tree.count
-        ):
-            head = tree.position(bone["node"]) @ TURN_VRM0
+    humanoid = obj(vrm.get("humanoid"), "extensions.VRM.humanoid", file)
+    for bone in objects(humanoid.get("humanBones"), "extensions.VRM.humanoid.humanBones", file):
+        node = bone.get("node")
+        if bone.get("bone") == "head" and isinstance(node, int) and 0 <= node < tree.count:
+            head = tree.position(node) @ TURN_VRM0
     return SpringRig("0.x", groups, colliders, head)
 
 
+def _vrm1_collider(
+    c: dict, at: str, tree: NodeTree, file: Path
+) -> tuple[int, float, tuple, tuple | None] | None:
+    """(node, radius, offset, tail or None) of a sphere or capsule collider; None for other shapes."""
+    node = tree.check(c.get("node"), f"{at}.node", file)
+    shape = obj(c.get("shape"), f"{at}.shape", file)
+    for kind in ("sphere", "capsule"):
+        if kind in shape:
+            s = obj(shape[kind], f"{at}.shape.{kind}", file, optional=False)
+            radius = number(s.get("radius"), f"{at}.shape.{kind}.radius", file, 0.0)
+            offset = xyz(s.get("offset"), f"{at}.shape.{kind}.offset", file)
+            tail = xyz(s.get("tail"), f"{at}.shape.{kind}.tail", file) if kind == "capsule" else None
+            return node, radius, offset, tail
+    return None
+
+
 def _vrm1(document: dict, tree: NodeTree, file: Path) -> SpringRig:
-    spring_ext = document["extensions"]["VRMC_springBone"]
+    extensions = obj(document.get("extensions"), "extensions", file)
+    where = "extensions.VRMC_springBone"
+    spring_ext = obj(extensions.get("VRMC_springBone"), where, file)
     colliders: list[Collider] = []
     index_of: dict[int, int] = {}
-    for k, c in enumerate(spring_ext.get("colliders") or []):
-        node = tree.check(c.get("node"), f"VRMC_springBone.colliders[{k}]", file)
-        shape = c.get("shape") or {}
-        if "sphere" in shape:
-            s = shape["sphere"]
-            radius = float(s.get("radius", 0.0))
-            tail = None
-        elif "capsule" in shape:
-            s = shape["capsule"]
-            radius = float(s.get("radius", 0.0))
-            tail = tree.transform_point(node, _vec(s.get("tail"), (0, 0, 0)))
-        else:
+    for k, c in enumerate(objects(spring_ext.get("colliders"), f"{where}.colliders", file)):
+        read = _vrm1_collider(c, f"{where}.colliders[{k}]", tree, file)
+        if read is None or read[1] <= 0:
             continue
-        if radius <= 0:
-            continue
-        centre = tree.transform_point(node, _vec(s.get("offset"), (0, 0, 0)))
+        node, radius, offset, tail = read
+        centre = tree.transform_point(node, offset)
+        tail_world = None if tail is None else tree.transform_point(node, tail)
         index_of[k] = len(colliders)
-        colliders.append(Collider(f"{tree.names[node]}_{k}", centre, radius, tail))
-    groups_json = spring_ext.get("colliderGroups") or []
+        colliders.append(Collider(f"{tree.names[node]}_{k}", centre, radius, tail_world))
+    groups_json = objects(spring_ext.get("colliderGroups"), f"{where}.colliderGroups", file)
     groups = []
-    for s, spring in enumerate(spring_ext.get("springs") or []):
-        joints = spring.get("joints") or []
+    for s, spring in enumerate(objects(spring_ext.get("springs"), f"{where}.springs", file)):
+        at = f"{where}.springs[{s}]"
+        joints = objects(spring.get("joints"), f"{at}.joints", file)
         if not joints:
             continue
-        nodes = [tree.check(j.get("node"), f"springs[{s}].joints", file) for j in joints]
+        nodes = [tree.check(j.get("node"), f"{at}.joints[{i}].node", file) for i, j in enumerate(joints)]
+        _check_joint_chain(nodes, tree, at, file)
         params, last = [], dict(DEFAULTS)
-        for j in joints:  # the tail joint usually has no parameters: it keeps its parent's
-            last = {name: j.get(name, last[name]) for name in DEFAULTS}
-            last["gravityDir"] = _vec(last["gravityDir"], DEFAULTS["gravityDir"])
+        for i, j in enumerate(joints):  # the tail joint usually has no parameters: it keeps its parent's
+            last = {
+                name: number(j.get(name), f"{at}.joints[{i}].{name}", file, last[name])
+                for name in SPRING_PARAMETERS
+            } | {
+                "gravityDir": xyz(
+                    j.get("gravityDir"), f"{at}.joints[{i}].gravityDir", file, last["gravityDir"]
+                )
+            }
             params.append(last)
         ids = []
-        for cg in spring.get("colliderGroups") or []:
-            if not isinstance(cg, int) or not 0 <= cg < len(groups_json):
-                raise CelHairError(f"springs[{s}] names collider group {cg}, which does not exist", file=file)
-            ids.extend(index_of[c] for c in groups_json[cg].get("colliders", []) if c in index_of)
-        name = str(spring.get("name") or f"{tree.names[nodes[0]]}_spring{s}")
+        for cg in items(spring.get("colliderGroups"), f"{at}.colliderGroups", file):
+            if isinstance(cg, bool) or not isinstance(cg, int) or not 0 <= cg < len(groups_json):
+                raise CelHairError(f"{at} names collider group {cg!r}, which does not exist", file=file)
+            members = items(groups_json[cg].get("colliders"), f"{where}.colliderGroups[{cg}].colliders", file)
+            ids.extend(index_of[c] for c in members if isinstance(c, int) and c in index_of)
+        name = text(spring.get("name"), f"{at}.name", file) or f"{tree.names[nodes[0]]}_spring{s}"
         strands = _strands(tree, [nodes], [params], np.eye(3))
         groups.append(SpringGroup(name, f"VRM 1.0 VRMC_springBone.springs[{s}]", strands, ids))
     head = np.zeros(3)
-    humanoid = (document.get("extensions", {}).get("VRMC_vrm") or {}).get("humanoid") or {}
-    head_bone = (humanoid.get("humanBones") or {}).get("head") or {}
+    humanoid = obj(
+        obj(extensions.get("VRMC_vrm"), "extensions.VRMC_vrm", file).get("humanoid"), "humanoid", file
+    )
+    head_bone = obj(obj(humanoid.get("humanBones"), "humanoid.humanBones", file).get("head"), "head", file)
     if isinstance(head_bone.get("node"), int) and 0 <= head_bone["node"] < tree.count:
         head = tree.position(head_bone["node"])
     return SpringRig("1.0", groups, colliders, head)
 
 
+def _check_joint_chain(nodes: list[int], tree: NodeTree, where: str, file: Path) -> None:
+    """A spring's joints are distinct nodes (a repeated node makes a cycle in the chain)."""
+    if len(set(nodes)) != len(nodes):
+        repeated = next(n for n in nodes if nodes.count(n) > 1)
+        raise CelHairError(
+            f"{where}.joints names node {repeated} ({tree.names[repeated]}) twice: the chain is a cycle",
+            file=file,
+            fix="re-export the file; a spring is a chain of distinct joints",
+        )
+
+
 def read_springs(document: dict, file: str | Path) -> SpringRig:
     """The spring rig of a glTF document; a VRM without spring bones raises."""
     file = Path(file)
-    extensions = document.get("extensions") or {}
+    extensions = obj(document.get("extensions"), "extensions", file)
     tree = NodeTree(document, file)
     if "VRMC_springBone" in extensions:
         rig = _vrm1(document, tree, file)
