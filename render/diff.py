@@ -9,6 +9,7 @@ must have the same size and channel count.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import OpenImageIO as oiio
@@ -49,13 +50,33 @@ def _open(path: str | Path) -> oiio.ImageBuf:
     if not path.is_file():
         raise CelHairError("no such image", file=path, fix="check the path")
     buf = oiio.ImageBuf(str(path))
-    if buf.has_error or not buf.read():
+    # read() with force pulls every pixel now, so a truncated file fails here rather
+    # than inside compare; geterror() clears the error, so it is read once.
+    ok = not buf.has_error and buf.read(force=True) and not buf.has_error
+    if not ok:
+        message = buf.geterror() or oiio.geterror()
+        reason = next((line.strip() for line in message.splitlines() if line.strip()), "unreadable")
         raise CelHairError(
-            f"OpenImageIO cannot read it ({buf.geterror().splitlines()[0] if buf.geterror() else ''})",
+            f"OpenImageIO cannot read it ({reason})",
             file=path,
-            fix="pass an image OpenImageIO reads (EXR, PNG, TIFF, ...)",
+            fix="pass a complete image OpenImageIO reads (EXR, PNG, TIFF, ...)",
         )
+    spec = buf.spec()
+    if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+        raise CelHairError("the image has no pixels", file=path, fix="pass a non-empty image")
     return buf
+
+
+def check_thresholds(fail: float, failpercent: float, warn: float) -> None:
+    """Thresholds are finite and non-negative, and a percentage lies in [0, 100]."""
+    for name, value, top in (
+        ("--fail", fail, None),
+        ("--warn", warn, None),
+        ("--failpercent", failpercent, 100.0),
+    ):
+        if not math.isfinite(value) or value < 0 or (top is not None and value > top):
+            bound = f"between 0 and {top:g}" if top is not None else "of 0 or more"
+            raise CelHairError(f"{name} {value} is not a number {bound}", fix=f"pass {name} {bound}")
 
 
 def compare_images(
@@ -68,6 +89,7 @@ def compare_images(
     diff_image: str | Path | None = None,
 ) -> DiffResult:
     """Compare image files ``a`` and ``b``; optionally write |a - b| scaled to ``diff_image``."""
+    check_thresholds(fail, failpercent, warn)
     buf_a, buf_b = _open(a), _open(b)
     sa, sb = buf_a.spec(), buf_b.spec()
     if (sa.width, sa.height) != (sb.width, sb.height):
@@ -83,6 +105,13 @@ def compare_images(
             fix="compare images with the same channels",
         )
     result = oiio.ImageBufAlgo.compare(buf_a, buf_b, fail, warn)
+    for path, buf in ((a, buf_a), (b, buf_b)):
+        error = buf.geterror()
+        if error:
+            reason = next((line.strip() for line in error.splitlines() if line.strip()), "unreadable")
+            raise CelHairError(
+                f"OpenImageIO cannot compare it ({reason})", file=path, fix="pass a complete image"
+            )
     pixels = sa.width * sa.height
     passed = 100.0 * result.nfail / pixels <= failpercent
     if diff_image is not None:

@@ -111,3 +111,40 @@ def test_diff(tmp_path):
     small = write_stage(tmp_path / "t.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(16, 16))
     assert run_cli("render", small, "-o", tmp_path / "c.exr", "--frames", "1", "-q").code == 0
     assert_one_line_error(run_cli("diff", tmp_path / "a.exr", tmp_path / "c.exr"), "sizes differ")
+
+
+BASELINE = "tests/render/baseline/side-tail.exr"
+
+
+def test_diff_unreadable_images_are_one_line(tmp_path):
+    """Truncated, text and empty images used to crash in the error path."""
+    from tests.conftest import ROOT
+
+    good = ROOT / BASELINE
+    data = good.read_bytes()
+    cases = {
+        "truncated.exr": data[: len(data) // 2],
+        "header-only.exr": data[:400],
+        "text.exr": b"this is not an image\n",
+        "empty.exr": b"",
+        "text.png": b"not a png either",
+    }
+    for name, content in cases.items():
+        path = tmp_path / name
+        path.write_bytes(content)
+        assert_one_line_error(run_cli("diff", good, path), str(path))
+        assert_one_line_error(run_cli("diff", path, good), str(path))
+    assert run_cli("diff", good, good).code == 0
+
+
+def test_diff_thresholds_out_of_range_are_bad_input():
+    from tests.conftest import ROOT
+
+    good = ROOT / BASELINE
+    for flag, value in (
+        ("--fail", "-1"),
+        ("--failpercent", "nan"),
+        ("--failpercent", "101"),
+        ("--warn", "inf"),
+    ):
+        assert_one_line_error(run_cli("diff", good, good, flag, value), flag)
