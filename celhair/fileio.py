@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -53,12 +54,70 @@ def _new_file_mode() -> int:
     return 0o666 & ~mask
 
 
+# Set to N, the process kills itself with SIGKILL just before its N-th rename of a
+# finished output into place: the kill test's failure point (never set in normal use).
+FAIL_AT_RENAME_ENV = "CELHAIR_TEST_KILL_AT_RENAME"
+_renames_done = 0
+
+
+def _temp_prefix(target: Path, pid: int | None = None) -> str:
+    return f".{target.stem}.pid{os.getpid() if pid is None else pid}."
+
+
 def _temp_beside(target: Path) -> Path:
     """A fresh temporary name in the target's folder that keeps its extension (USD
-    picks the file format from it)."""
-    fd, name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    picks the file format from it) and names the writing process, so a later run can
+    tell a killed run's leftover from a live run's file in progress."""
+    fd, name = tempfile.mkstemp(prefix=_temp_prefix(target), suffix=f".tmp{target.suffix}", dir=target.parent)
     os.close(fd)
     return Path(name)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temps(target: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporaries of ``target`` left by processes that no longer run (a
+    run killed between writing and renaming); returns what was removed."""
+    target = Path(target)
+    folder = target.parent if str(target.parent) else Path(".")
+    removed = []
+    pattern = f".{glob_escape(target.stem)}.pid*.tmp{glob_escape(target.suffix)}"
+    for temp in folder.glob(pattern):
+        pid_text = temp.name[len(f".{target.stem}.pid") :].split(".", 1)[0]
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and not _process_alive(int(pid_text)):
+            with contextlib.suppress(OSError):
+                temp.unlink()
+                removed.append(temp)
+    return removed
+
+
+def glob_escape(text: str) -> str:
+    """``text`` with glob's special characters matched literally."""
+    return "".join(f"[{c}]" if c in "*?[" else c for c in text)
+
+
+def rename_into_place(temp: Path, target: Path) -> None:
+    """Rename a finished temporary onto its target (the one rename every output takes)."""
+    global _renames_done
+    _renames_done += 1
+    if os.environ.get(FAIL_AT_RENAME_ENV) == str(_renames_done):
+        os.kill(os.getpid(), signal.SIGKILL)
+    try:
+        os.replace(temp, target)
+    except OSError as exc:
+        raise CelHairError(
+            f"cannot move the finished output into place ({exc.strerror})",
+            file=target,
+            fix="choose an -o path that is a writable file name, not a folder",
+        ) from None
 
 
 def prepare_output_folder(target: str | os.PathLike[str]) -> Path:
@@ -71,8 +130,19 @@ def prepare_output_folder(target: str | os.PathLike[str]) -> Path:
         raise CelHairError(
             f"cannot create the output folder ({exc.strerror})", file=folder, fix="choose a writable -o path"
         ) from None
-    if not os.access(folder, os.W_OK):
-        raise CelHairError("output folder is not writable", file=folder, fix="choose a writable -o path")
+    if not folder.is_dir():
+        raise CelHairError("is not a folder", file=folder, fix="choose an -o path inside a folder")
+    # Try it: permissions alone miss read-only mounts, immutable folders and procfs.
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".celhair-write-test.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise CelHairError(
+            f"output folder is not writable ({exc.strerror})", file=folder, fix="choose a writable -o path"
+        ) from None
+    if Path(target).is_dir():
+        raise CelHairError("is a folder, not a file name", file=target, fix="give the output a file name")
     return folder
 
 
@@ -83,11 +153,12 @@ def atomic_output(target: str | os.PathLike[str]) -> Iterator[Path]:
     the target are created, as users expect of ``-o out/new/file``."""
     target = Path(target)
     prepare_output_folder(target)
+    remove_stale_temps(target)
     temp = _temp_beside(target)
     try:
         yield temp
         os.chmod(temp, _new_file_mode())  # mkstemp makes 0600; outputs get the usual mode
-        os.replace(temp, target)
+        rename_into_place(temp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             temp.unlink()

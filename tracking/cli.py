@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from celhair.errors import CelHairError
+from celhair.fileio import prepare_output_folder
 
 EXAMPLES = """examples:
   celhair track --source seq:../shared/data/hand-depth-sr305/20210326-230536 --layer out/tracked.usda
@@ -107,6 +108,9 @@ def _run(args: argparse.Namespace) -> int:
         raise CelHairError(
             "no --source given", fix="pass --source seq:DIR, realsense, session:FILE or synthetic"
         )
+    prepare_output_folder(args.layer)  # before any frame is captured
+    if args.record:
+        prepare_output_folder(args.record)
     return _track(args, say)
 
 
@@ -159,7 +163,7 @@ def _track(args: argparse.Namespace, say) -> int:
     if preview is None and capture.mode == "headless" and not args.no_preview:
         preview = Path(args.layer).with_name(Path(args.layer).stem + "_preview")
     if preview is not None:
-        preview.mkdir(parents=True, exist_ok=True)
+        prepare_output_folder(preview / "frame.png")  # creates the folder and tries a write in it
     recorder = None
     if args.record:
         recorder = SessionWriter(args.record, source.intrinsics, source.name)

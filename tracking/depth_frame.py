@@ -19,6 +19,9 @@ import dataclasses
 import numpy as np
 
 from celhair.errors import CelHairError
+from celhair.json_values import number, obj
+
+MAX_SIDE = 16384  # pixels: larger than any depth sensor's frame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,19 +50,24 @@ class Intrinsics:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_json(cls, data: dict, *, file: str | None = None) -> Intrinsics:
-        """Intrinsics from a dict with width, height, fx, fy (or f), cx, cy."""
-        try:
-            f = data.get("f", data.get("focal_length"))
-            fx = float(data.get("fx", f))
-            fy = float(data.get("fy", f if f is not None else fx))
-            return cls(int(data["width"]), int(data["height"]), fx, fy, float(data["cx"]), float(data["cy"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CelHairError(
-                f"intrinsics lack or misspell {exc}",
-                file=file,
-                fix="give width, height, fx, fy (or f), cx, cy in pixels",
-            ) from None
+    def from_json(cls, data: object, *, file: str | None = None) -> Intrinsics:
+        """Intrinsics from a dict with width, height, fx, fy (or f), cx, cy: sizes
+        1..MAX_SIDE pixels, focal lengths positive, every value finite."""
+        fix = "give width, height, fx, fy (or f), cx, cy in pixels"
+        data = obj(data, "intrinsics", file, optional=False)
+        missing = [k for k in ("width", "height", "cx", "cy") if data.get(k) is None]
+        f = data.get("f", data.get("focal_length"))
+        if data.get("fx", f) is None:
+            missing.append("fx")
+        if missing:
+            raise CelHairError(f"intrinsics lack {', '.join(missing)}", file=file, fix=fix)
+        width, height = (number(data[k], k, file, low=1, high=MAX_SIDE) for k in ("width", "height"))
+        if width != int(width) or height != int(height):
+            raise CelHairError(f"intrinsics size {width}x{height} is not whole pixels", file=file, fix=fix)
+        fx = number(data.get("fx", f), "fx", file, above=0)
+        fy = number(data.get("fy", f if f is not None else fx), "fy", file, above=0)
+        cx, cy = (number(data[k], k, file) for k in ("cx", "cy"))
+        return cls(int(width), int(height), fx, fy, cx, cy)
 
 
 @dataclasses.dataclass
@@ -85,7 +93,10 @@ class DepthFrame:
     def __post_init__(self) -> None:
         self.depth = np.ascontiguousarray(self.depth, dtype=np.float32)
         if self.depth.ndim != 2:
-            raise ValueError(f"depth must be (H, W), got shape {self.depth.shape}")
+            raise CelHairError(
+                f"a depth frame must be a 2-D (H, W) image, got shape {self.depth.shape}",
+                fix="record or export single-channel depth frames",
+            )
         h, w = self.depth.shape
         if (w, h) != (self.intrinsics.width, self.intrinsics.height):
             raise CelHairError(

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from celhair.errors import CelHairError
+from celhair.json_values import number, obj, text
+
 
 @dataclasses.dataclass(frozen=True)
 class HidEvent:
@@ -41,10 +44,22 @@ class HidEvent:
         }
 
     @classmethod
-    def from_json(cls, data: dict) -> HidEvent:
-        return cls(
-            float(data["t"]),
-            str(data["device"]),
-            bytes.fromhex(data.get("report", "")),
-            bool(data.get("unplugged", False)),
-        )
+    def from_json(cls, data: object, where: str = "event", file=None) -> HidEvent:
+        """An event as :meth:`to_json` wrote it; anything else is a one-line error."""
+        data = obj(data, where, file, optional=False)
+        report = text(data.get("report"), f"{where}.report", file)
+        try:
+            raw = bytes.fromhex(report)
+        except ValueError:
+            raise CelHairError(
+                f"{where}.report is not hex bytes ({report[:20]!r})",
+                file=file,
+                fix="record the session again",
+            ) from None
+        unplugged = data.get("unplugged", False)
+        if not isinstance(unplugged, bool):
+            raise CelHairError(f"{where}.unplugged is not true or false", file=file, fix="record it again")
+        device = text(data.get("device"), f"{where}.device", file)
+        if not device:
+            raise CelHairError(f"{where} names no device", file=file, fix="record the session again")
+        return cls(number(data.get("t"), f"{where}.t", file), device, raw, unplugged)

@@ -20,7 +20,6 @@ the way the public SR305 hand-depth dataset ships its parameters.
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,10 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from celhair.errors import CelHairError
-from celhair.tracking.depth_frame import DepthFrame, Intrinsics
+from celhair.json_values import number, parse_json
+from celhair.tracking.depth_frame import MAX_SIDE, DepthFrame, Intrinsics
+
+MAX_PIXELS = MAX_SIDE * MAX_SIDE
 
 IMAGE_SUFFIXES = (".png", ".exr", ".tif", ".tiff")
 SIDECAR_NAME = "depth.json"
+MAX_SIDECAR_BYTES = 1 << 20
 
 
 def _natural_key(path: Path) -> tuple:
@@ -46,8 +49,16 @@ def _readme_sidecar(path: Path) -> dict | None:
     du = re.search(r"depth unit\s*=\s*([-\d.]+)\s*(mm|m)\b", text, re.I)
     if not (pp and fl and du):
         return None
-    unit = float(du.group(1)) * (0.001 if du.group(2).lower() == "mm" else 1.0)
-    return {"cx": float(pp.group(1)), "cy": float(pp.group(2)), "f": float(fl.group(1)), "depth_unit": unit}
+    try:
+        unit = float(du.group(1)) * (0.001 if du.group(2).lower() == "mm" else 1.0)
+        return {
+            "cx": float(pp.group(1)),
+            "cy": float(pp.group(2)),
+            "f": float(fl.group(1)),
+            "depth_unit": unit,
+        }
+    except ValueError:  # "1.2.3" matches the pattern but is no number
+        return None
 
 
 def find_sidecar(folder: Path) -> tuple[dict, Path] | None:
@@ -68,10 +79,14 @@ def find_sidecar(folder: Path) -> tuple[dict, Path] | None:
 
 def _load_json(path: Path) -> dict:
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
+        if path.stat().st_size > MAX_SIDECAR_BYTES:
+            raise CelHairError(
+                "too large to be a sidecar", file=path, fix="pass the depth.json of the frames"
+            )
+        data = parse_json(path.read_bytes(), path)
+    except OSError as exc:
         raise CelHairError(
-            f"not a readable JSON sidecar ({exc})", file=path, fix="write valid JSON"
+            f"not a readable JSON sidecar ({exc.strerror})", file=path, fix="write valid JSON"
         ) from None
     if not isinstance(data, dict):
         raise CelHairError("the sidecar is not a JSON object", file=path, fix='write {"fx": ..., ...}')
@@ -90,13 +105,25 @@ def read_depth_image(path: Path, depth_unit: float | None) -> np.ndarray:
     try:
         spec = inp.spec()
         is_float = spec.format.basetype in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+        if not is_float and spec.format.basetype not in (oiio.UINT16, oiio.UINT32):
+            raise CelHairError(
+                f"{spec.format} depth image: only 16/32-bit unsigned or float frames hold sensor depth",
+                file=path,
+                fix="pass 16-bit PNG/TIFF or float EXR depth frames",
+            )
+        if spec.nchannels < 1 or spec.width < 1 or spec.height < 1 or spec.width * spec.height > MAX_PIXELS:
+            raise CelHairError(
+                f"a {spec.width}x{spec.height} image is not a depth frame",
+                file=path,
+                fix="pass depth frames of a sensor's size",
+            )
         # Native type (no conversion: OIIO rescales integer types it converts).
         pixels = inp.read_image(0, 0, 0, 1, oiio.FLOAT if is_float else spec.format)
     finally:
         inp.close()
     if pixels is None:
         raise CelHairError("could not read the pixels", file=path, fix="check the file is a complete image")
-    raw = np.asarray(pixels).reshape(spec.height, spec.width)
+    raw = np.asarray(pixels).reshape(spec.height, spec.width, -1)[..., 0]  # the first channel is depth
     if depth_unit is None:
         if not is_float:
             raise CelHairError(
@@ -106,6 +133,25 @@ def read_depth_image(path: Path, depth_unit: float | None) -> np.ndarray:
     depth = raw.astype(np.float32) * np.float32(depth_unit)
     depth[~np.isfinite(depth)] = 0.0
     return depth
+
+
+MAX_DEPTH_UNIT = 1.0  # metres per stored unit: float EXR depth is 1, sensors store far less
+MAX_FPS = 10_000.0
+
+
+def sidecar_units(data: dict, file: Path) -> tuple[float | None, float]:
+    """(depth_unit or None, fps) of a sidecar: depth_unit in (0, 1] m, fps in (0, 10000]."""
+    depth_unit = None
+    if data.get("depth_unit") is not None:
+        depth_unit = number(data["depth_unit"], "depth_unit", file, above=0)
+        if depth_unit > MAX_DEPTH_UNIT:
+            raise CelHairError(
+                f"depth_unit {depth_unit:g} m per unit is past the {MAX_DEPTH_UNIT:g} m cap",
+                file=file,
+                fix="give depth_unit in metres per stored value (0.000125 for an SR305)",
+            )
+    fps = number(data.get("fps"), "fps", file, 30.0, above=0, high=MAX_FPS)
+    return depth_unit, fps
 
 
 class ImageSequenceSource:
@@ -143,8 +189,7 @@ class ImageSequenceSource:
                 '{"depth_unit": ..., "fx": ..., "fy": ..., "cx": ..., "cy": ...} or pass --intrinsics FILE',
             )
         data, self.sidecar_path = found
-        self.depth_unit = None if data.get("depth_unit") is None else float(data["depth_unit"])
-        self.fps = float(data.get("fps", 30.0))
+        self.depth_unit, self.fps = sidecar_units(data, self.sidecar_path)
         first = read_depth_image(self.files[0], self.depth_unit if self.depth_unit is not None else 1.0)
         data = {"height": first.shape[0], "width": first.shape[1], **data}
         self.intrinsics = Intrinsics.from_json(data, file=str(self.sidecar_path))
@@ -163,10 +208,10 @@ class ImageSequenceSource:
         return len(self.files)
 
     def __iter__(self) -> Iterator[DepthFrame]:
-        for path, time, number in zip(self.files, self.timestamps, self.numbers, strict=True):
+        for path, time, frame_number in zip(self.files, self.timestamps, self.numbers, strict=True):
             depth = read_depth_image(path, self.depth_unit)
             try:
-                yield DepthFrame(depth, float(time), self.intrinsics, number)
+                yield DepthFrame(depth, float(time), self.intrinsics, frame_number)
             except CelHairError as exc:
                 raise exc.located(file=path) from None
 

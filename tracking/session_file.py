@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from celhair.errors import CelHairError
-from celhair.fileio import _temp_beside
+from celhair.fileio import _temp_beside, prepare_output_folder, remove_stale_temps, rename_into_place
+from celhair.json_values import index, items, number, obj, objects, parse_json, text
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 from celhair.tracking.hid_events import HidEvent
 
@@ -43,8 +44,8 @@ class SessionWriter:
 
     def __init__(self, target: str | os.PathLike[str], intrinsics: Intrinsics, source: str = "") -> None:
         self.target = Path(target)
-        if not self.target.parent.is_dir():
-            raise CelHairError("folder does not exist", file=self.target.parent, fix="create it first")
+        prepare_output_folder(self.target)
+        remove_stale_temps(self.target)
         self.temp = _temp_beside(self.target)
         self.zip = zipfile.ZipFile(self.temp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1)
         self.meta = {
@@ -85,7 +86,7 @@ class SessionWriter:
         info.compress_type = zipfile.ZIP_DEFLATED
         self.zip.writestr(info, json.dumps(self.meta, indent=1))
         self.zip.close()
-        os.replace(self.temp, self.target)
+        rename_into_place(self.temp, self.target)
         return self.target
 
     def abort(self) -> None:
@@ -95,8 +96,17 @@ class SessionWriter:
             self.temp.unlink()
 
 
+MAX_META_BYTES = 256 << 20  # session.json: about a million events
+NPY_HEADER_BYTES = 4096  # generous for an .npy header
+
+
 class SessionSource:
-    """Replays a session file: its frames in order and its recorded HID events."""
+    """Replays a session file: its frames in order and its recorded HID events.
+
+    The archive is untrusted: session.json is checked against the shape the
+    writer makes, and every member is read with its uncompressed size bounded
+    by what it can legitimately hold (a frame by the intrinsics' pixel count),
+    so a zip bomb fails before it is inflated."""
 
     live = False
 
@@ -108,32 +118,90 @@ class SessionSource:
             )
         try:
             self.zip = zipfile.ZipFile(self.path)
-            meta = json.loads(self.zip.read("session.json"))
-        except (zipfile.BadZipFile, KeyError, ValueError) as exc:
+            meta = parse_json(self._member("session.json", MAX_META_BYTES), self.path)
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError) as exc:
             raise CelHairError(
                 f"not a celhair session file ({exc})", file=self.path, fix="record one with --record FILE"
             ) from None
+        meta = obj(meta, "session.json", self.path, optional=False)
         if meta.get("version") != VERSION:
             raise CelHairError(
-                f"session version {meta.get('version')} is not {VERSION}",
+                f"session version {meta.get('version')!r} is not {VERSION}",
                 file=self.path,
                 fix="record it again with this celhair",
             )
+        if meta.get("intrinsics") is None:
+            raise CelHairError("session.json has no intrinsics", file=self.path, fix="record it again")
         self.intrinsics = Intrinsics.from_json(meta["intrinsics"], file=str(self.path))
-        self.frame_meta = meta["frames"]
-        self.events = [HidEvent.from_json(e) for e in meta["events"]]
-        self.devices = list(meta.get("devices", []))
-        self.depth_unit = float(meta.get("depth_unit", DEPTH_UNIT))
+        self.frame_meta = [
+            (
+                index(fm.get("index"), f"frames[{k}].index", self.path),
+                number(fm.get("time"), f"frames[{k}].time", self.path),
+            )
+            for k, fm in enumerate(objects(meta.get("frames"), "frames", self.path))
+        ]
+        self.events = [
+            HidEvent.from_json(e, f"events[{k}]", self.path)
+            for k, e in enumerate(items(meta.get("events"), "events", self.path))
+        ]
+        self.devices = [
+            text(d, f"devices[{k}]", self.path)
+            for k, d in enumerate(items(meta.get("devices"), "devices", self.path))
+        ]
+        self.depth_unit = number(
+            meta.get("depth_unit"), "depth_unit", self.path, DEPTH_UNIT, above=0, high=1.0
+        )
         self.name = f"session:{self.path}"
+
+    def _member(self, name: str, limit: int) -> bytes:
+        """A member's bytes, refusing one missing or inflating past ``limit``."""
+        try:
+            info = self.zip.getinfo(name)
+        except KeyError:
+            raise CelHairError(f"the session has no {name}", file=self.path, fix="record it again") from None
+        if info.file_size > limit:
+            raise CelHairError(
+                f"{name} claims {info.file_size} bytes uncompressed, more than the {limit} it can hold",
+                file=self.path,
+                fix="record the session again; this archive is not one celhair wrote",
+            )
+        with self.zip.open(info) as member:
+            data = member.read(limit + 1)  # bounded even where the sizes in the archive lie
+        if len(data) > limit:
+            raise CelHairError(f"{name} inflates past {limit} bytes", file=self.path, fix="record it again")
+        return data
 
     def __len__(self) -> int:
         return len(self.frame_meta)
 
     def __iter__(self) -> Iterator[DepthFrame]:
-        for k, fm in enumerate(self.frame_meta):
-            raw = np.lib.format.read_array(io.BytesIO(self.zip.read(f"frames/{k:06d}.npy")))
+        w, h = self.intrinsics.width, self.intrinsics.height
+        limit = NPY_HEADER_BYTES + 2 * w * h
+        for k, (number_, time) in enumerate(self.frame_meta):
+            name = f"frames/{k:06d}.npy"
+            try:
+                raw = np.lib.format.read_array(io.BytesIO(self._member(name, limit)), allow_pickle=False)
+            except (zipfile.BadZipFile, OSError, EOFError) as exc:
+                raise CelHairError(
+                    f"{name} is damaged ({exc})", file=self.path, fix="record it again"
+                ) from None
+            except ValueError as exc:  # a pickled object array, a bad header
+                raise CelHairError(
+                    f"{name} is not a plain depth array ({str(exc).splitlines()[0]})",
+                    file=self.path,
+                    fix="record it again; session frames are uint16 (H, W) arrays",
+                ) from None
+            if raw.ndim != 2 or raw.dtype.kind not in "uif":
+                raise CelHairError(
+                    f"{name} is a {raw.dtype} array of shape {raw.shape}, not an (H, W) depth image",
+                    file=self.path,
+                    fix="record it again; session frames are uint16 (H, W) arrays",
+                )
             depth = raw.astype(np.float32) * np.float32(self.depth_unit)
-            yield DepthFrame(depth, float(fm["time"]), self.intrinsics, int(fm["index"]))
+            try:
+                yield DepthFrame(depth, time, self.intrinsics, number_)
+            except CelHairError as exc:
+                raise exc.located(file=f"{self.path}:{name}") from None
 
     def close(self) -> None:
         self.zip.close()
