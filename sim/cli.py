@@ -18,7 +18,8 @@ from celhair.sim.simulation import Simulation
 EPILOG = """example:
   celhair sim out/side-tail/shot.usda --frames 1-49 -o out/side-tail/sim.usdc
   celhair render out/side-tail/sim.shot.usda ...       # the shot with the motion
-  celhair sim shot.usda --frames 1-49 -o paper.usdc --integrator rk4   # paper mode (slow)
+  celhair sim shot.usda --frames 1-49 -o paper.usdc --integrator rk4 --balance paper --no-collisions
+      # paper mode (slow)
 """
 
 
@@ -64,13 +65,19 @@ def _run(args: argparse.Namespace) -> int:
         overrides["two_ring_springs"] = False
     if args.wisp_stiffness is not None:
         overrides["wisp_stiffness"] = args.wisp_stiffness
+    if args.balance:
+        overrides["balance_method"] = args.balance
+    if args.no_collisions:
+        overrides["collisions"] = False
     start = time.perf_counter()
     sim = Simulation(stage, first, last, overrides=overrides, file=args.shot, threads=args.threads)
     for ps in sim.prims:
         if ps.balance is not None and not args.quiet:
+            regularised = f", regularised at tau {ps.balance.tau:g}" if ps.balance.tau else ""
             print(
-                f"{ps.path}: rest lengths balanced (eq. 28), residual {ps.balance.residual:.3g} N "
-                f"({ps.balance.relative_residual:.3g} of a mass's weight)"
+                f"{ps.path}: rest lengths balanced (eq. 28, {ps.balance.method}{regularised}), "
+                f"residual {ps.balance.residual:.3g} N ({ps.balance.relative_residual:.3g} of a mass's "
+                f"weight), {100 * ps.balance.compressed_fraction:.3g} % of springs compressed at rest"
             )
     total = (len(sim.frames) - 1) * len(sim.prims)
     with tqdm(total=total, desc="celhair sim", unit="frame", disable=args.quiet or total == 0) as bar:
@@ -141,6 +148,18 @@ def register(subparsers, formatter) -> None:
         default=None,
         metavar="N_PER_M",
         help="override celhair:dynamics:wispStiffness; 0 = off (None: each prim's value)",
+    )
+    parser.add_argument(
+        "--balance",
+        choices=("robust", "paper"),
+        default=None,
+        help="eq. 28 solver: robust (sparse least-norm, regularised only where a rest length would "
+        "fall below half its length) or paper (dense SVD pseudo-inverse) (None: robust)",
+    )
+    parser.add_argument(
+        "--no-collisions",
+        action="store_true",
+        help="switch colliders off (the head collider is not in the paper)",
     )
     parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")

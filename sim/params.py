@@ -73,6 +73,7 @@ class DynamicsParams:
     wisp_stiffness: float = 0.0  # N/m
     wisp_reach: float = 0.02  # stage units
     collisions: bool = True
+    balance_method: str = "robust"  # eq. 28 solver (celhair.sim.balance.METHODS); a flag, not in USD
 
     @classmethod
     def defaults(cls) -> DynamicsParams:
@@ -102,6 +103,7 @@ class DynamicsParams:
         for name in ("two_ring_springs", "balance_rest_lengths", "collisions"):
             setattr(self, name, bool(getattr(self, name)))
         self.integrator, self.root_interpolation = str(self.integrator), str(self.root_interpolation)
+        self.balance_method = str(self.balance_method)
         return self
 
     def replace(self, **changes) -> DynamicsParams:
@@ -118,6 +120,8 @@ class DynamicsParams:
 
         if self.integrator not in INTEGRATORS:
             bad("integrator", repr(self.integrator), f"use one of {', '.join(INTEGRATORS)}")
+        if self.balance_method not in ("robust", "paper"):
+            bad("balance method", repr(self.balance_method), "use robust or paper")
         if self.root_interpolation not in INTERPOLATIONS:
             bad("rootInterpolation", repr(self.root_interpolation), f"use one of {', '.join(INTERPOLATIONS)}")
         checks = (

@@ -181,7 +181,9 @@ class Simulation:
         )
         report = None
         if params.balance_rest_lengths:
-            report = balance_rest_lengths(model, gravity, prim=path, file=self.file)
+            report = balance_rest_lengths(
+                model, gravity, method=params.balance_method, prim=path, file=self.file
+            )
         system = make_system(model, params, gravity, self.lane_batches)
         # Every mass in prim-local stage units, moved rigidly by each track frame's matrix.
         local = _untransform(model.positions / mpu, m0)
