@@ -7,7 +7,8 @@ import re
 
 from celhair.errors import CelHairError
 from celhair.render.image import AOVS
-from celhair.render.renderer import MODES, RenderOptions
+from celhair.render.renderer import MAX_SPP, MODES, RenderOptions
+from celhair.render.scene import MAX_SIDE
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -38,10 +39,10 @@ def _aovs(values: list[str] | None) -> tuple[str, ...]:
 def _run_render(args: argparse.Namespace) -> int:
     from celhair.render.frames import render_range
 
-    if args.spp < 1:
-        raise CelHairError(f"--spp {args.spp} must be at least 1", fix="pass --spp 1 or more")
-    if args.threads < 0:
-        raise CelHairError(f"--threads {args.threads} must be >= 0", fix="pass 0 for every core")
+    if not 1 <= args.spp <= MAX_SPP:
+        raise CelHairError(f"--spp {args.spp} must be 1 to {MAX_SPP}", fix=f"pass --spp 1 to {MAX_SPP}")
+    if not 0 <= args.threads <= 4096:
+        raise CelHairError(f"--threads {args.threads} must be 0 to 4096", fix="pass 0 for every core")
     res = getattr(args, "res", None)
     result = render_range(
         args.stage,
@@ -116,9 +117,14 @@ def register(subparsers, formatter) -> None:
         "--camera", default=argparse.SUPPRESS, help="camera prim path (default: the render settings' camera)"
     )
     render.add_argument(
-        "--res", default=argparse.SUPPRESS, help="WxH (default: the render settings' resolution)"
+        "--res",
+        default=argparse.SUPPRESS,
+        help=f"WxH, at most {MAX_SIDE} a side and what fits in half the memory "
+        "(default: the render settings' resolution)",
     )
-    render.add_argument("--spp", type=int, default=1, help="stratified samples per pixel (antialiasing)")
+    render.add_argument(
+        "--spp", type=int, default=1, help=f"stratified samples per pixel (antialiasing), 1 to {MAX_SPP}"
+    )
     render.add_argument(
         "--mode",
         choices=MODES,

@@ -84,6 +84,26 @@ def metadata(scene: RenderScene, options: RenderOptions, colour: ColourPipeline,
     }
 
 
+def image_complete(path: Path) -> bool:
+    """Whether ``path`` is an image OpenImageIO reads to its last pixel (a frame a
+    killed run or a full disk left truncated is rendered again, not skipped)."""
+    import OpenImageIO as oiio
+
+    if not path.is_file():
+        return False
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        oiio.geterror()  # clear it
+        return False
+    try:
+        pixels = inp.read_image(0, 0, 0, -1, "float")
+        complete = pixels is not None and not inp.has_error
+        inp.geterror()
+        return complete
+    finally:
+        inp.close()
+
+
 def render_range(
     stage_path: str,
     output: str,
@@ -124,7 +144,7 @@ def render_range(
     )
     for time, target in bar:
         png_target = target.with_suffix(".png")
-        if not overwrite and target.exists() and (not png or png_target.exists()):
+        if not overwrite and image_complete(target) and (not png or image_complete(png_target)):
             result.skipped.append(time)
             continue
         try:

@@ -38,6 +38,9 @@ NORMAL_DELTA = 1e-3
 TOLERANCE_PX = 0.4
 
 
+MAX_SPP = 4096  # samples per pixel (--help states it)
+
+
 @dataclasses.dataclass(frozen=True)
 class RenderOptions:
     mode: str = "lipschitz"
@@ -141,8 +144,8 @@ def render_frame(
 
     if options.mode not in MODES:
         raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
-    if options.spp < 1:
-        raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
+    if not 1 <= options.spp <= MAX_SPP:
+        raise CelHairError(f"--spp {options.spp} must be 1 to {MAX_SPP}", fix=f"pass --spp 1 to {MAX_SPP}")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
     beauty = np.zeros((h, w, 4), np.float32)

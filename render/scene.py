@@ -260,6 +260,34 @@ def _vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
 
 
+MAX_SIDE = 32768  # pixels per side (--help states it)
+BYTES_PER_PIXEL = 128  # the frame's float buffers (68 B), outlines and the EXR's conversion
+
+
+def check_resolution(width: int, height: int, what: str, *, file=None, prim=None) -> None:
+    """Refuse, before any allocation, a size past MAX_SIDE or one whose frame
+    buffers cannot fit in half the machine's memory."""
+    import os
+
+    if width > MAX_SIDE or height > MAX_SIDE:
+        raise CelHairError(
+            f"{what} {width}x{height} is past the {MAX_SIDE} pixels-per-side cap",
+            file=file,
+            prim=prim,
+            fix=f"render at most {MAX_SIDE}x{MAX_SIDE}",
+        )
+    need = width * height * BYTES_PER_PIXEL
+    limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    if need > limit:
+        raise CelHairError(
+            f"{what} {width}x{height} needs {need / 2**30:.3g} GiB of frame buffers, more than the "
+            f"{limit / 2**30:.3g} GiB (half this machine's memory) a render may take",
+            file=file,
+            prim=prim,
+            fix="render a smaller resolution",
+        )
+
+
 def read_scene(
     stage: Usd.Stage,
     time: float,
@@ -286,6 +314,20 @@ def read_scene(
             file=file,
             prim=str(settings.GetPath()) if settings else None,
             fix="author or pass --res WxH",
+        )
+    check_resolution(
+        width,
+        height,
+        "--res" if resolution is not None else "resolution",
+        file=file,
+        prim=None if resolution is not None or settings is None else str(settings.GetPath()),
+    )
+    if not (math.isfinite(pixel_aspect) and pixel_aspect > 0):
+        raise CelHairError(
+            f"pixelAspectRatio {pixel_aspect} is not a positive number",
+            file=file,
+            prim=str(settings.GetPath()) if settings else None,
+            fix="author a pixelAspectRatio above 0",
         )
     camera = read_camera(
         _camera_prim(stage, camera_path, settings, file),

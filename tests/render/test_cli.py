@@ -148,3 +148,27 @@ def test_diff_thresholds_out_of_range_are_bad_input():
         ("--warn", "inf"),
     ):
         assert_one_line_error(run_cli("diff", good, good, flag, value), flag)
+
+
+def test_sizes_no_machine_has_are_refused_up_front(tmp_path):
+    stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(32, 32))
+    out = tmp_path / "r.####.exr"
+    assert_one_line_error(run_cli("render", stage, "-o", out, "--res", "100000x100000", "-q"), "100000x100000")
+    assert_one_line_error(run_cli("render", stage, "-o", out, "--res", "30000x30000", "-q"), "GiB")
+    assert_one_line_error(run_cli("render", stage, "-o", out, "--spp", "100000", "-q"), "--spp")
+    huge = write_stage(tmp_path / "h.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(100000, 100000))
+    assert_one_line_error(run_cli("render", huge, "-o", out, "-q"), "resolution 100000x100000", str(huge))
+    assert not list(tmp_path.glob("r.*"))
+
+
+def test_a_truncated_frame_is_rendered_again_on_resume(tmp_path):
+    stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(32, 32))
+    out = tmp_path / "r.exr"
+    assert run_cli("render", stage, "-o", out, "--frames", "1", "-q").code == 0
+    whole = out.read_bytes()
+    out.write_bytes(whole[: len(whole) // 2])
+    resumed = run_cli("render", stage, "-o", out, "--frames", "1", "-q")
+    assert resumed.code == 0 and "skipped" not in resumed.out
+    assert out.read_bytes() == whole
+    again = run_cli("render", stage, "-o", out, "--frames", "1", "-q")
+    assert "skipped 1 frame" in again.out
