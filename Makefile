@@ -12,7 +12,10 @@ OUT := out
 BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
 STAMP := $(VENV)/.celhair-installed
 
-.PHONY: all demo test bench build embree schema lint clean help
+# C++ sources checked by clang-format (the committed .clang-format; Debian's clang-format 14).
+CXX_SOURCES = $(shell git ls-files '*.cpp' '*.hpp' 2>/dev/null)
+
+.PHONY: all demo test bench build embree clang-format schema lint clean help
 
 all: test
 
@@ -21,7 +24,7 @@ help:
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
-	@echo "make lint    ruff check and ruff format --check"
+	@echo "make lint    ruff check, ruff format --check and clang-format --dry-run on the C++ (make test runs it first)"
 
 embree:
 	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
@@ -30,6 +33,16 @@ embree:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libembree-dev >/dev/null; \
 	  else \
 	    echo "celhair needs Embree 3; run: sudo apt-get install libembree-dev"; exit 1; \
+	  fi; \
+	fi
+
+clang-format:
+	@if ! command -v clang-format >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing clang-format with apt-get"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang-format >/dev/null; \
+	  else \
+	    echo "celhair's lint checks the C++ with clang-format; run: sudo apt-get install clang-format"; exit 1; \
 	  fi; \
 	fi
 
@@ -57,7 +70,7 @@ demo: build
 	@echo "demo: stages written under $(OUT)/; the simulated side tail, frames 21-24, rendered to"
 	@echo "      $(OUT)/render/side-tail.00{21..24}.exr and .png"
 
-test: build
+test: lint
 	$(PY) -m pytest -q
 
 bench: build
@@ -66,9 +79,10 @@ bench: build
 schema: build
 	$(PY) -m celhair.schemas.generate
 
-lint: build
+lint: build clang-format
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	clang-format --dry-run --Werror $(CXX_SOURCES)
 
 clean:
 	rm -rf build $(OUT) $(VENV) benchmarks/results
