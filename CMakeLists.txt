@@ -37,6 +37,6 @@ target_compile_options(_core PRIVATE -O3 -Wall -Wextra -Wno-unused-parameter)
 target_link_libraries(_core PRIVATE embree Threads::Threads)
 # The simulator's spring loops vectorise only when sqrt need not set errno; its lane vectors
 # (sim/cpp/lane_batch.hpp) never cross a call, so GCC's ABI note about them does not apply.
-set_source_files_properties("${CMAKE_SOURCE_DIR}/sim/cpp/bind_sim.cpp" PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-Wno-psabi")
+set_source_files_properties("${CMAKE_SOURCE_DIR}/sim/cpp/system.cpp" "${CMAKE_SOURCE_DIR}/sim/cpp/bind_sim.cpp" PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-Wno-psabi")
 
 install(TARGETS _core LIBRARY DESTINATION celhair)

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
+from celhair._core import procedurals as core
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
 from celhair.procedurals.field import Field, check_skeletons
@@ -91,14 +92,6 @@ def parse_frames(text: str) -> tuple[int, int]:
     if end < start:
         raise CelHairError(f"--frames {text!r} ends before it starts", fix="give A-B with A <= B")
     return start, end
-
-
-def iso_fraction(weight: np.ndarray, threshold: float) -> np.ndarray:
-    """x_iso with f_density(x_iso) * w = threshold (0 where w <= threshold: no surface)."""
-    y = threshold / np.where(weight > 0, weight, np.inf)
-    inner = np.sqrt(np.clip((1.0 - y) / 3.0, 0.0, None))  # 1 - 3x^2 = y, for y >= 2/3
-    outer = 1.0 - np.sqrt(np.clip(y / 1.5, 0.0, None))  # 1.5 (1 - x)^2 = y
-    return np.where(y >= 1.0, 0.0, np.where(y >= 2.0 / 3.0, inner, outer))
 
 
 def _in_parent_space(sk: Skeletons, prim: Usd.Prim, time: Usd.TimeCode) -> Skeletons:
@@ -153,7 +146,11 @@ def cook_curves_frame(field: Field, samples: int = 4) -> CurvesFrame:
     values = np.concatenate([per_span.transpose(0, 2, 1).reshape(-1, 5), ends[:, :, 0]])
     values = values[np.argsort(order, kind="stable")]
     counts = np.bincount(span_curve, minlength=field.core.curve_count) * samples + 1
-    widths = 2.0 * np.maximum(values[:, 3], 0.0) * iso_fraction(values[:, 4], field.threshold)
+    widths = (
+        2.0
+        * np.maximum(values[:, 3], 0.0)
+        * core.iso_fraction(np.ascontiguousarray(values[:, 4]), field.threshold)
+    )
     return CurvesFrame(values[:, :3].astype(np.float32), counts.astype(np.int32), widths.astype(np.float32))
 
 

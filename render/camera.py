@@ -49,16 +49,6 @@ class PinholeCamera:
     far: float
     camera_to_world: np.ndarray  # (4, 4) row-vector convention
 
-    def axes(self) -> np.ndarray:
-        """(4, 3) float32 rows: origin, right, up, back (the marcher's camera)."""
-        return np.stack([self.origin, self.right, self.up, self.back]).astype(np.float32)
-
-    def frustum(self) -> np.ndarray:
-        """(6,) float32: tan_x, tan_y, offset_x, offset_y, near, far."""
-        return np.array(
-            [self.tan_x, self.tan_y, self.offset_x, self.offset_y, self.near, self.far], np.float32
-        )
-
     def project(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
         """Pixel coordinates (x right, y down; pixel centres at +0.5) of world points (N, 3)."""
         rel = np.asarray(points, dtype=np.float64) - self.origin

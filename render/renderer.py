@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from celhair.errors import CelHairError
+from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
@@ -66,13 +67,39 @@ class FrameImage:
         return self.beauty[..., 3]
 
 
-def material_table(scene: RenderScene, colour: ColourPipeline) -> np.ndarray:
-    """(M, 11) float32 rows: t_specular, t_diffuse, c_specular, c_diffuse, c_shade (scene linear)."""
-    rows = []
+def core_materials(scene: RenderScene, colour: ColourPipeline) -> list:
+    """The scene's materials as the marcher's ToonMaterial values (colours scene linear)."""
+    from celhair._core import render as core
+
+    out = []
     for m in scene.materials:
-        lin = colour.to_linear(np.array([m.c_specular, m.c_diffuse, m.c_shade], dtype=np.float32))
-        rows.append([m.t_specular, m.t_diffuse, *lin.reshape(-1)])
-    return np.array(rows, dtype=np.float32)
+        spec, diff, shade = colour.to_linear(
+            np.array([m.c_specular, m.c_diffuse, m.c_shade], dtype=np.float32)
+        )
+        out.append(
+            core.ToonMaterial(
+                t_specular=m.t_specular, t_diffuse=m.t_diffuse, c_specular=spec, c_diffuse=diff, c_shade=shade
+            )
+        )
+    return out
+
+
+def core_camera(camera: PinholeCamera):
+    """The marcher's Camera value of a PinholeCamera."""
+    from celhair._core import render as core
+
+    return core.Camera(
+        origin=camera.origin,
+        right=camera.right,
+        up=camera.up,
+        back=camera.back,
+        tan_x=camera.tan_x,
+        tan_y=camera.tan_y,
+        offset_x=camera.offset_x,
+        offset_y=camera.offset_y,
+        near_clip=camera.near,
+        far_clip=camera.far,
+    )
 
 
 def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
@@ -94,7 +121,7 @@ def build_layers(scene: RenderScene, mode: str):
             h.weight,
             h.threshold,
             h.spline,
-            mode == "paper",
+            "paper" if mode == "paper" else "exact",
             h.curve_material,
             h.id_base,
         )
@@ -114,12 +141,16 @@ def build_surfaces(scene: RenderScene):
     return surfaces
 
 
-def march_parameters(scene: RenderScene) -> dict:
+def march_settings(scene: RenderScene, mode: str):
+    """The marcher's MarchSettings: world-unit steps derived from the scene (module docstring)."""
+    from celhair._core import render as core
+
     iso = scene.min_iso_radius()
     if not math.isfinite(iso):
         iso = 1e-3
     pixel = 2.0 * scene.camera.tan_x / scene.width  # pixel footprint per unit distance
-    return dict(
+    return core.MarchSettings(
+        mode=mode,
         paper_step=PAPER_STEP * iso,
         bisection_steps=BISECTION_STEPS,
         normal_delta=NORMAL_DELTA * iso,
@@ -145,38 +176,24 @@ def render_frame(
         raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
-    beauty = np.zeros((h, w, 4), np.float32)
-    normal = np.zeros((h, w, 3), np.float32)
-    position = np.zeros((h, w, 3), np.float32)
-    depth = np.zeros((h, w), np.float32)
-    ids = np.zeros((h, w), np.uint32)
-    intensity = np.zeros((h, w, 4), np.float32)
-    material = np.zeros((h, w), np.int32)
     layers = build_layers(scene, options.mode) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
-    stats = core.render(
+    out = core.render(
         layers,
         surfaces,
-        scene.camera.axes(),
-        scene.camera.frustum(),
+        core_camera(scene.camera),
+        march_settings(scene, options.mode),
         w,
         h,
         options.spp,
-        options.mode,
         lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
         head=np.ascontiguousarray(scene.head, dtype=np.float32),
-        materials=material_table(scene, colour),
-        beauty=beauty,
-        normal=normal,
-        position=position,
-        depth=depth,
-        ids=ids,
-        intensity=intensity,
-        material=material,
+        materials=core_materials(scene, colour),
         threads=options.threads,
         seed=options.seed,
-        **march_parameters(scene),
     )
+    beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
+    ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
     outline = np.zeros((h, w), np.float32)
     if options.outlines:
         settings = [

@@ -88,13 +88,13 @@ class RenderScene:
 
     def min_iso_radius(self) -> float:
         """The thinnest isolated-skeleton iso radius r * x(w) over every node (world units)."""
-        from celhair._core import render as core
+        from celhair._core import procedurals as core
 
         best = math.inf
         for h in self.hair:
-            w = np.unique(h.weight)
-            frac = np.array([core.iso_fraction(float(v), h.threshold) for v in w])
-            per_node = h.radius * frac[np.searchsorted(w, h.weight)]
+            per_node = h.radius * core.iso_fraction(
+                np.ascontiguousarray(h.weight, dtype=np.float32), h.threshold
+            )
             per_node = per_node[per_node > 0]
             if per_node.size:
                 best = min(best, float(per_node.min()))

@@ -5,7 +5,8 @@ The shading itself runs in C++ (``render/cpp/toon_shading.hpp``); this file is
 the material model: its parameters, defaults and how they are read from USD.
 
 Parameters (inputs of a Shader with ``info:id = "CelHairToon"``, defined for
-USD's shader registry in ``schemas/shaderDefs.usda``):
+USD's shader registry in ``schemas/shaderDefs.usda``, whose defaults are the ones
+used here and passed to C++):
 
 =================  ========  ===================  ==========================================
 input              type      default              meaning
@@ -49,12 +50,13 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdShade
 
 from celhair.errors import CelHairError
-from celhair.schemas.shader_defs import TOON_SHADER_ID
+from celhair.schemas.shader_defs import TOON_SHADER_ID, input_defaults
 
 RENDER_CONTEXT = "celhair"
 
 COLOUR_INPUTS = ("c_specular", "c_diffuse", "c_shade", "outline_color")
 FLOAT_INPUTS = ("t_specular", "t_diffuse", "outline_width")
+DEFAULTS = input_defaults(TOON_SHADER_ID)  # the shader definition's, the one source
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,14 +64,14 @@ class ToonMaterial:
     """The five parameters of the paper's toon shading plus outline settings.
     Colours are sRGB-encoded as authored."""
 
-    t_specular: float = 0.95
-    t_diffuse: float = 0.3
-    c_specular: tuple[float, float, float] = (0.4, 0.38, 0.35)
-    c_diffuse: tuple[float, float, float] = (0.55, 0.3, 0.18)
-    c_shade: tuple[float, float, float] = (0.3, 0.14, 0.09)
-    outline: bool = True
-    outline_width: float = 1.5
-    outline_color: tuple[float, float, float] = (0.1, 0.05, 0.04)
+    t_specular: float = DEFAULTS["t_specular"]
+    t_diffuse: float = DEFAULTS["t_diffuse"]
+    c_specular: tuple[float, float, float] = DEFAULTS["c_specular"]
+    c_diffuse: tuple[float, float, float] = DEFAULTS["c_diffuse"]
+    c_shade: tuple[float, float, float] = DEFAULTS["c_shade"]
+    outline: bool = DEFAULTS["outline"]
+    outline_width: float = DEFAULTS["outline_width"]
+    outline_color: tuple[float, float, float] = DEFAULTS["outline_color"]
     path: str = ""  # the material prim it came from, "" for a default
 
     @classmethod

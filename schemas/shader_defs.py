@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pxr import Sdr, Usd, UsdShade
+import numpy as np
+from pxr import Sdf, Sdr, Usd, UsdShade
 
 SHADER_DEFS = Path(__file__).resolve().parent / "shaderDefs.usda"
 TOON_SHADER_ID = "CelHairToon"
@@ -34,3 +35,27 @@ def register_shader_definitions() -> None:
             for result in UsdShade.ShaderDefUtils.GetDiscoveryResults(shader, str(SHADER_DEFS)):
                 registry.AddDiscoveryResult(result)
     _registered = True
+
+
+def input_defaults(shader_id: str = TOON_SHADER_ID) -> dict[str, object]:
+    """Each input's default as ``shaderDefs.usda`` defines it (the one source of a
+    shader's defaults), keyed by the input's name without ``inputs:``; colours as
+    tuples of floats. Float inputs are float32 in USD; they come back as the
+    shortest decimal that reads back as the same float32 (0.95, not 0.949999988)."""
+    layer = Sdf.Layer.FindOrOpen(str(SHADER_DEFS))
+    spec = layer.GetPrimAtPath(f"/{shader_id}")
+
+    def decimal(v: float) -> float:
+        return float(str(np.float32(v)))
+
+    out = {}
+    for attr in spec.attributes:
+        if attr.name.startswith("inputs:") and attr.default is not None:
+            value = attr.default
+            if isinstance(value, bool):
+                out[attr.name.removeprefix("inputs:")] = value
+            elif isinstance(value, float):
+                out[attr.name.removeprefix("inputs:")] = decimal(value)
+            else:
+                out[attr.name.removeprefix("inputs:")] = tuple(decimal(v) for v in value)
+    return out

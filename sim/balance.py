@@ -10,7 +10,9 @@ There are more springs than equations, so, as in the paper, the least-norm
 solution is taken through the SVD pseudo-inverse; then
 l_s,natural = l_s,initial - t_s / k_s. Skeletons are independent, so each is
 solved on its own (a few hundred unknowns); skeletons of one size share a stacked
-SVD. Wisp springs join skeletons and keep their
+SVD. The SVDs are small, so BLAS runs them on one thread: on a loaded machine
+threads spinning for BLAS work slowed a whole simulation several times over.
+Wisp springs join skeletons and keep their
 authored length (no tension at rest).
 
 A pose that needs a rest length <= 0 cannot be balanced by springs and is
@@ -22,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from celhair.errors import CelHairError
 from celhair.sim.hair_model import KIND_NAMES, PER_NODE, WISP, HairModel
@@ -65,7 +68,8 @@ def _skeleton_system(model: HairModel, g: np.ndarray, masses: np.ndarray, spring
 def pseudo_inverse_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x = A^+ b for stacked A (..., m, n), b (..., m) through the thin SVD: the least-norm
     least-squares solution, singular values below RCOND times the largest dropped."""
-    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    with threadpool_limits(limits=1, user_api="blas"):
+        u, s, vt = np.linalg.svd(A, full_matrices=False)
     keep = s > RCOND * s.max(axis=-1, keepdims=True)
     inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
     coeff = np.einsum("...ji,...j->...i", u, b) * inv

@@ -39,6 +39,8 @@ _NAMES = {
     "two_ring_springs": "twoRingSprings",
     "balance_rest_lengths": "balanceRestLengths",
     "force_epsilon": "forceEpsilon",
+    "cg_tolerance": "cgTolerance",
+    "cg_max_iterations": "cgMaxIterations",
     "gravity": "gravity",
     "root_interpolation": "rootInterpolation",
     "wisp_stiffness": "wispStiffness",
@@ -68,6 +70,8 @@ class DynamicsParams:
     two_ring_springs: bool = True
     balance_rest_lengths: bool = True
     force_epsilon: float = 1e-6  # N
+    cg_tolerance: float = 1e-4  # relative residual of each substep's CG solve
+    cg_max_iterations: int = 100
     gravity: float = 9.80665  # m/s^2
     root_interpolation: str = "linear"
     wisp_stiffness: float = 0.0  # N/m
@@ -92,12 +96,14 @@ class DynamicsParams:
             "mass_per_node",
             "damping",
             "force_epsilon",
+            "cg_tolerance",
             "gravity",
             "wisp_stiffness",
             "wisp_reach",
         ):
             setattr(self, name, float(getattr(self, name)))
         self.rooted_nodes = int(self.rooted_nodes)
+        self.cg_max_iterations = int(self.cg_max_iterations)
         self.stiffness = {k: float(v) for k, v in self.stiffness.items()}
         for name in ("two_ring_springs", "balance_rest_lengths", "collisions"):
             setattr(self, name, bool(getattr(self, name)))
@@ -125,6 +131,8 @@ class DynamicsParams:
             ("massPerNode", self.mass_per_node, lambda v: v > 0, "author a mass greater than zero"),
             ("damping", self.damping, lambda v: v >= 0, "author damping of zero or more"),
             ("forceEpsilon", self.force_epsilon, lambda v: v >= 0, "author zero or more"),
+            ("cgTolerance", self.cg_tolerance, lambda v: v > 0, "author a tolerance greater than zero"),
+            ("cgMaxIterations", self.cg_max_iterations, lambda v: v >= 1, "author 1 or more iterations"),
             ("gravity", self.gravity, lambda v: v >= 0, "author zero or more"),
             ("wispStiffness", self.wisp_stiffness, lambda v: v >= 0, "author zero or more"),
             ("wispReach", self.wisp_reach, lambda v: v >= 0, "author zero or more"),

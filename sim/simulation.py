@@ -31,9 +31,6 @@ from celhair.sim.hair_model import HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
 
 BLOWUP_FACTOR = 100.0
-CG_TOLERANCE = 1e-4
-CG_MAX_ITERATIONS = 100
-_INTERP_CODE = {"linear": 0, "cubicHermite": 1}
 
 
 def up_vector(stage: Usd.Stage) -> np.ndarray:
@@ -187,7 +184,7 @@ class Simulation:
         local = _untransform(model.positions / mpu, m0)
         kin = model.kinematic
         track = np.stack([_transform(local[kin], m) * mpu for m in matrices])  # (F, K, 3)
-        interp = _INTERP_CODE[params.root_interpolation]
+        interp = params.root_interpolation
         system.set_root_track(self.times, np.ascontiguousarray(track.reshape(len(matrices), -1)), interp)
         if params.collisions and not self.colliders.empty:
             system.set_collider_track(
@@ -199,7 +196,7 @@ class Simulation:
         x = np.ascontiguousarray(model.positions.T)
         # Start moving rigidly with the head: the root interpolant's velocity at the first frame.
         ahead = _transform(local, matrices[start + 1]) * mpu
-        if interp == _INTERP_CODE["linear"]:
+        if interp == "linear":
             velocity = (ahead - model.positions) / (self.times[start + 1] - self.times[start])
         else:
             behind = _transform(local, matrices[start - 1]) * mpu
@@ -261,8 +258,8 @@ class Simulation:
                     t1,
                     ps.params.dt,
                     ps.params.integrator,
-                    CG_TOLERANCE,
-                    CG_MAX_ITERATIONS,
+                    ps.params.cg_tolerance,
+                    ps.params.cg_max_iterations,
                     self.threads,
                 )
                 result.steps += stats["steps"]

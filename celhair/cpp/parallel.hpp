@@ -1,7 +1,12 @@
 // parallel_for: split [0, n) into chunks handed out by an atomic counter to a few
-// std::threads. Plain threads rather than a task library, so the module does not
-// tie itself to either of the two oneTBB builds that share the process (usd-core's
-// and Debian's, pulled in by Embree).
+// std::threads, the one way procedurals, render and sim spread work over CPUs.
+// Plain threads rather than a task library, so the module does not tie itself to
+// either of the two oneTBB builds that share the process (usd-core's and Debian's,
+// pulled in by Embree).
+//
+// How many: available_cpus() (cpus.cpp), the CPUs this process may run on: the
+// affinity mask, capped by the cgroup's CPU quota rounded up, never
+// hardware_concurrency(), which counts the CPUs of the machine.
 #pragma once
 
 #include <algorithm>
@@ -14,11 +19,14 @@
 
 namespace celhair {
 
-inline int resolve_threads(int requested) {
-  if (requested > 0) return requested;
-  unsigned hw = std::thread::hardware_concurrency();
-  return hw == 0 ? 1 : static_cast<int>(hw);
-}
+// min(CPUs in the affinity mask, ceil(cgroup quota / period)), at least 1; computed
+// once per process. The cgroup files are read under $CELHAIR_CGROUP_ROOT when set
+// (default /sys/fs/cgroup): cpu.max (v2) or cpu/cpu.cfs_quota_us and
+// cpu/cpu.cfs_period_us (v1), in the process's own cgroup or any ancestor.
+int available_cpus();
+
+// The threads a call uses: `requested` when positive, else available_cpus().
+inline int resolve_threads(int requested) { return requested > 0 ? requested : available_cpus(); }
 
 // Calls fn(begin, end) on chunks of at most `grain` items; rethrows the first
 // exception raised by any worker once all have stopped.

@@ -11,27 +11,20 @@
 #include <limits>
 #include <vector>
 
+#include "celhair/cpp/nb_helpers.hpp"
 #include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/field.hpp"
+#include "procedurals/cpp/kernel.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
 
-namespace nb = nanobind;
+namespace celhair::procedurals {
 
-namespace celhair {
-
-using FloatRows3 = nb::ndarray<const float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
-using FloatVec = nb::ndarray<const float, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using IntVec = nb::ndarray<const int, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using UIntVec = nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using DoubleVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using FloatRows6 = nb::ndarray<const float, nb::shape<-1, 6>, nb::c_contig, nb::device::cpu>;
-
-template <class T>
-nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& values) {
-  auto* owned = new std::vector<T>(std::move(values));
-  nb::capsule deleter(owned, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
-  return nb::ndarray<nb::numpy, T>(owned->data(), {owned->size()}, deleter);
-}
+using FloatRows3 = In<float, -1, 3>;
+using FloatRows6 = In<float, -1, 6>;
+using FloatVec = In<float, -1>;
+using IntVec = In<int, -1>;
+using UIntVec = In<uint32_t, -1>;
+using DoubleVec = In<double, -1>;
 
 // Returns (offsets, ids, t_enter, t_exit) in CSR form: the hits of ray i are
 // entries offsets[i]..offsets[i+1], sorted by (t_enter, id).
@@ -85,20 +78,6 @@ static nb::tuple query_points(const SpanBoxScene& scene, FloatRows3 points, int 
   return nb::make_tuple(to_numpy(std::move(offsets)), to_numpy(std::move(ids)));
 }
 
-template <class T>
-nb::ndarray<nb::numpy, T> to_numpy_shaped(std::vector<T>&& values, std::initializer_list<size_t> shape) {
-  auto* owned = new std::vector<T>(std::move(values));
-  nb::capsule deleter(owned, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
-  return nb::ndarray<nb::numpy, T>(owned->data(), shape, deleter);
-}
-
-static SplineKind spline_kind(const std::string& name) {
-  if (name == "naturalCubic") return SplineKind::NaturalCubic;
-  if (name == "catmullRom") return SplineKind::CatmullRom;
-  if (name == "linear") return SplineKind::Linear;
-  throw nb::value_error(("unknown spline " + name + "; use naturalCubic, catmullRom or linear").c_str());
-}
-
 static FieldOptions field_options(const std::string& distance, const std::string& primitive) {
   FieldOptions o;
   if (distance == "exact")
@@ -142,7 +121,7 @@ static nb::tuple field_value_grad(const BlobbyField& field, FloatRows3 points, i
         values[i] = field.eval_point(p + 3 * i, scratch, grads.data() + 3 * i);
     });
   }
-  return nb::make_tuple(to_numpy(std::move(values)), to_numpy_shaped(std::move(grads), {n, 3}));
+  return nb::make_tuple(to_numpy(std::move(values)), to_numpy(std::move(grads), {n, 3}));
 }
 
 // Candidate spans of segment [a, b]: the boxes the segment meets, ascending ids.
@@ -219,7 +198,7 @@ static nb::ndarray<nb::numpy, double> span_table(const BlobbyField& field, bool 
     for (int ch = 0; ch < kChannels; ++ch)
       for (int k = 0; k < 4; ++k) out[(i * kChannels + ch) * 4 + k] = bezier ? s.bez[ch][k] : s.coef[ch][k];
   }
-  return to_numpy_shaped(std::move(out), {m, size_t(kChannels), 4});
+  return to_numpy(std::move(out), {m, size_t(kChannels), 4});
 }
 
 static nb::ndarray<nb::numpy, float> span_boxes(const BlobbyField& field) {
@@ -232,11 +211,25 @@ static nb::ndarray<nb::numpy, float> span_boxes(const BlobbyField& field) {
       out[6 * i + 3 + k] = b.hi[k];
     }
   }
-  return to_numpy_shaped(std::move(out), {m, 6});
+  return to_numpy(std::move(out), {m, 6});
+}
+
+// iso_fraction (kernel.hpp) of every weight, in the weights' precision.
+template <class T>
+nb::ndarray<nb::numpy, T> iso_fractions(In<T, -1> weight, double threshold) {
+  std::vector<T> out(weight.shape(0));
+  for (size_t i = 0; i < out.size(); ++i) out[i] = iso_fraction(weight.data()[i], static_cast<T>(threshold));
+  return to_numpy(std::move(out));
 }
 
 void bind_procedurals(nb::module_& m) {
   m.doc() = "Skeleton procedurals in C++: splines, span boxes in Embree, the blobby field.";
+  const char* iso_doc =
+      "x with f_density(x) * weight = threshold for every weight (0 where weight <= threshold): the iso "
+      "radius "
+      "of an isolated skeleton as a fraction of its radius, in the weights' precision (float32 or float64).";
+  m.def("iso_fraction", &iso_fractions<float>, nb::arg("weight"), nb::arg("threshold"), iso_doc);
+  m.def("iso_fraction", &iso_fractions<double>, nb::arg("weight"), nb::arg("threshold"), iso_doc);
   nb::class_<SpanBoxScene>(m, "SpanBoxScene",
                            "Embree scene of axis-aligned span boxes answering per-ray overlap queries.")
       .def(
@@ -266,7 +259,7 @@ void bind_procedurals(nb::module_& m) {
       [](DoubleVec values, const std::string& spline) {
         std::vector<double> c = spline_coefficients(values.data(), values.shape(0), spline_kind(spline));
         const size_t spans = c.size() / 4;
-        return to_numpy_shaped(std::move(c), {spans, 4});
+        return to_numpy(std::move(c), {spans, 4});
       },
       nb::arg("values"), nb::arg("spline") = "naturalCubic",
       "Power-form coefficients (a, b, c, d) of every span of one channel of one curve: (spans, 4).");
@@ -338,7 +331,7 @@ void bind_procedurals(nb::module_& m) {
               nb::gil_scoped_release release;
               evaluations = f.sample_grid(o, spacing, n, block, threads, out.data());
             }
-            return nb::make_tuple(to_numpy_shaped(std::move(out), {size_t(n[0]), size_t(n[1]), size_t(n[2])}),
+            return nb::make_tuple(to_numpy(std::move(out), {size_t(n[0]), size_t(n[1]), size_t(n[2])}),
                                   evaluations);
           },
           nb::arg("origin"), nb::arg("spacing"), nb::arg("shape"), nb::arg("block") = 3,
@@ -370,4 +363,4 @@ void bind_procedurals(nb::module_& m) {
            "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64.");
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

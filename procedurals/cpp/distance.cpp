@@ -7,7 +7,7 @@
 #include <emmintrin.h>
 #endif
 
-namespace celhair {
+namespace celhair::procedurals {
 namespace {
 
 inline void position(const Span& s, double t, double out[3]) {
@@ -258,4 +258,4 @@ ClosestPoint closest_point_paper(const Span& s, const double p[3]) {
   return make(s, p, best_t);
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

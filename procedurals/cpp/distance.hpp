@@ -25,7 +25,7 @@
 #include <emmintrin.h>
 #endif
 
-namespace celhair {
+namespace celhair::procedurals {
 
 struct ClosestPoint {
   double t;         // parameter on the span, [0, 1]
@@ -83,4 +83,4 @@ inline bool may_be_within(const Span& s, const double p[3], double limit) {
 #endif
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

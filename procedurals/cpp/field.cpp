@@ -13,7 +13,7 @@
 #include <xmmintrin.h>
 #endif
 
-namespace celhair {
+namespace celhair::procedurals {
 
 BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
                          const float* weight, float threshold, SplineKind spline, FieldOptions options)
@@ -508,4 +508,4 @@ float BlobbyField::eval_point(const float p[3], std::vector<uint32_t>& scratch, 
   return value(p, scratch.data(), scratch.size());
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

@@ -22,8 +22,6 @@
 // which reaching spans were listed.
 //
 // Thread-safe: all evaluation methods are const and keep no state.
-//
-// API history: the contract's API, plus the members marked "added".
 #pragma once
 
 #include <cstddef>
@@ -35,7 +33,7 @@
 #include "procedurals/cpp/span_boxes.hpp"
 #include "procedurals/cpp/spline.hpp"
 
-namespace celhair {
+namespace celhair::procedurals {
 
 enum class DistanceMethod { Paper, Exact };  // paper: 4 quadratic-min + 4 Newton (section 6.2.1)
 enum class Primitive {
@@ -48,7 +46,7 @@ struct FieldOptions {
   Primitive primitive = Primitive::Curve;
 };
 
-// One primitive's share of the field at a point (added).
+// One primitive's share of the field at a point.
 struct Contribution {
   uint32_t span;    // span holding the closest point
   double t;         // parameter of the closest point on that span
@@ -81,7 +79,7 @@ class BlobbyField {
   // Curve with the largest kernel contribution at p, UINT32_MAX where none reaches.
   uint32_t dominant_curve(const float p[3], const uint32_t* spans, size_t n_spans) const;
 
-  // ---- added ----
+  // Structure, closest points, contributions and batch evaluation.
   size_t curve_count() const { return n_curves_; }
   const Span& span(uint32_t id) const { return spans_[id]; }
   const std::vector<Span>& spans() const { return spans_; }
@@ -166,4 +164,4 @@ class BlobbyField {
   void build_cell_grid();
 };
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

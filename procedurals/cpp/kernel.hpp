@@ -9,8 +9,9 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 
-namespace celhair {
+namespace celhair::procedurals {
 
 inline double density(double x) {
   if (x > 1.0) return 0.0;
@@ -34,4 +35,15 @@ inline double density_max_slope(double lo, double hi) {
   return 3.0 * (1.0 - lo);
 }
 
-}  // namespace celhair
+// The iso radius of an isolated skeleton as a fraction of its distribution radius:
+// x with f_density(x) * weight = threshold, 0 where weight <= threshold (no surface).
+// In the precision of its arguments (the renderer's float, cooking's double).
+template <class T>
+T iso_fraction(T weight, T threshold) {
+  if (!(weight > threshold)) return T(0);
+  const T q = threshold / weight;
+  if (q >= T(2) / T(3)) return std::sqrt((T(1) - q) / T(3));
+  return T(1) - std::sqrt(T(2) * q / T(3));
+}
+
+}  // namespace celhair::procedurals

@@ -17,7 +17,7 @@
 #include "procedurals/cpp/field.hpp"
 #include "procedurals/cpp/kernel.hpp"
 
-namespace celhair {
+namespace celhair::procedurals {
 
 namespace {
 
@@ -249,4 +249,4 @@ size_t BlobbyField::sample_grid(const double origin[3], double spacing, const in
   return evaluations.load();
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

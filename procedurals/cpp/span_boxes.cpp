@@ -7,7 +7,7 @@
 
 #include "celhair/cpp/embree_device.hpp"
 
-namespace celhair {
+namespace celhair::procedurals {
 namespace {
 
 // Context passed through rtcIntersect1 so the intersect callback can record every
@@ -208,4 +208,4 @@ void SpanBoxScene::query_box(const float lo[3], const float hi[3], std::vector<u
   out.erase(std::unique(out.begin(), out.end()), out.end());
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

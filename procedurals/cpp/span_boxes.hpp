@@ -13,7 +13,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace celhair {
+namespace celhair::procedurals {
 
 struct Box {
   float lo[3];
@@ -77,4 +77,4 @@ class SpanBoxScene {
   RTCScene scene_ = nullptr;
 };
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

@@ -5,7 +5,7 @@
 #include <stdexcept>
 #include <string>
 
-namespace celhair {
+namespace celhair::procedurals {
 namespace {
 
 // Natural cubic spline (eqs. 4-8) on knots 0, 1, ..., n-1: node second derivatives
@@ -215,4 +215,4 @@ std::vector<Span> build_spans(const float* points, const int* counts, size_t n_c
   return spans;
 }
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

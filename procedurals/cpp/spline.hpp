@@ -19,7 +19,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace celhair {
+namespace celhair::procedurals {
 
 enum class SplineKind { NaturalCubic, CatmullRom, Linear };
 
@@ -94,4 +94,4 @@ std::vector<Span> build_spans(const float* points, const int* counts, size_t n_c
 // of n values (n - 1 spans, 1 when n == 1), double precision.
 std::vector<double> spline_coefficients(const double* values, size_t n, SplineKind kind);
 
-}  // namespace celhair
+}  // namespace celhair::procedurals

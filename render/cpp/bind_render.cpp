@@ -1,70 +1,77 @@
 // Python bindings of celhair._core.render: hair layers (a blobby field with its
-// packet box scene), surface scenes (triangles, round curves) and render().
+// packet box scene), surface scenes (triangles, round curves), the typed values a
+// frame needs (Camera, ToonMaterial, MarchSettings) and render().
+//
+// Every value is given by Python (render/renderer.py), which takes the material
+// defaults from the shader definition (schemas/shaderDefs.usda): nothing here has
+// a default of its own.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/array.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
-#include <cmath>
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "celhair/cpp/nb_helpers.hpp"
 #include "render/cpp/renderer.hpp"
 
-namespace nb = nanobind;
-
-namespace celhair {
+namespace celhair::render {
 namespace {
 
-template <class T, long... S>
-using In = nb::ndarray<const T, nb::shape<S...>, nb::c_contig, nb::device::cpu>;
-template <class T, long... S>
-using Out = nb::ndarray<T, nb::shape<S...>, nb::c_contig, nb::device::cpu>;
+using Vec3 = std::array<float, 3>;
 
-SplineKind spline_kind(const std::string& name) {
-  if (name == "naturalCubic") return SplineKind::NaturalCubic;
-  if (name == "catmullRom") return SplineKind::CatmullRom;
-  if (name == "linear") return SplineKind::Linear;
-  throw nb::value_error(("unknown spline " + name).c_str());
+void copy3(const Vec3& from, float to[3]) {
+  for (int k = 0; k < 3; ++k) to[k] = from[k];
+}
+Vec3 as_vec3(const float v[3]) { return {v[0], v[1], v[2]}; }
+
+// celhair render --mode.
+MarchMode march_mode(const std::string& token) {
+  if (token == "lipschitz") return MarchMode::Lipschitz;
+  if (token == "paper") return MarchMode::Paper;
+  throw nb::value_error(("unknown mode " + token + "; use lipschitz or paper").c_str());
+}
+const char* march_mode_token(MarchMode mode) { return mode == MarchMode::Paper ? "paper" : "lipschitz"; }
+
+// The field's distance method: "exact" (default) or "paper" (section 6.2.1).
+procedurals::DistanceMethod distance_method(const std::string& token) {
+  if (token == "exact") return procedurals::DistanceMethod::Exact;
+  if (token == "paper") return procedurals::DistanceMethod::Paper;
+  throw nb::value_error(("unknown distance method " + token + "; use exact or paper").c_str());
 }
 
-// x with f_density(x) * w = threshold: the iso radius of an isolated skeleton as a
-// fraction of its distribution radius (0 where w <= threshold: no surface).
-float iso_fraction(float weight, float threshold) {
-  if (!(weight > threshold)) return 0.0f;
-  const float q = threshold / weight;
-  if (q >= 2.0f / 3.0f) return std::sqrt((1.0f - q) / 3.0f);
-  return 1.0f - std::sqrt(2.0f * q / 3.0f);
-}
-
-HairLayer* new_hair_layer(In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
-                          In<float, -1> weight, float threshold, const std::string& spline, bool paper,
-                          In<int32_t, -1> curve_material, uint32_t id_base) {
+void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
+                    In<float, -1> weight, float threshold, const std::string& spline,
+                    const std::string& distance, In<int32_t, -1> curve_material, uint32_t id_base) {
   const size_t n = points.shape(0);
   if (radius.shape(0) != n || weight.shape(0) != n) throw nb::value_error("one radius and weight per point");
   if (curve_material.shape(0) != counts.shape(0)) throw nb::value_error("one material per curve");
   size_t total = 0;
   for (size_t i = 0; i < counts.shape(0); ++i) total += static_cast<size_t>(std::max(0, counts.data()[i]));
   if (total != n) throw nb::value_error("curve vertex counts do not add up to the number of points");
-  FieldOptions options;
-  // Paper mode: the paper's distance method (section 6.2.1). Both modes sum one
-  // primitive per skeleton curve, so they march the same surface and their images
-  // agree; the literal span-per-primitive reading of eq. 9 bulges at every node.
-  if (paper) options.distance = DistanceMethod::Paper;
-  auto* layer = new HairLayer();
+  // Both distance methods sum one primitive per skeleton curve, so they march the
+  // same surface and their images agree; the literal span-per-primitive reading of
+  // eq. 9 bulges at every node.
+  procedurals::FieldOptions options;
+  options.distance = distance_method(distance);
+  const procedurals::SplineKind kind = spline_kind(spline);
+  HairLayer layer;
   {
     nb::gil_scoped_release release;
-    layer->field = std::make_unique<BlobbyField>(points.data(), counts.data(), counts.shape(0), radius.data(),
-                                                 weight.data(), threshold, spline_kind(spline), options);
-    layer->packets = std::make_unique<PacketBoxScene>(layer->field->boxes());
-    layer->capsules = span_capsules(*layer->field);
-    layer->chunk = march_chunk(layer->capsules);
+    layer.field = std::make_unique<BlobbyField>(points.data(), counts.data(), counts.shape(0), radius.data(),
+                                                weight.data(), threshold, kind, options);
+    layer.packets = std::make_unique<PacketBoxScene>(layer.field->boxes());
+    layer.capsules = span_capsules(*layer.field);
+    layer.chunk = march_chunk(layer.capsules);
   }
-  layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
-  layer->id_base = id_base;
-  return layer;
+  layer.curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
+  layer.id_base = id_base;
+  new (self) HairLayer(std::move(layer));
 }
 
 // The field's spans as round Bezier curves of the isolated-skeleton iso radius:
@@ -72,70 +79,37 @@ HairLayer* new_hair_layer(In<float, -1, 3> points, In<int32_t, -1> counts, In<fl
 nb::tuple round_bezier(const HairLayer& layer) {
   const BlobbyField& f = *layer.field;
   const size_t s = f.span_count();
-  auto* control = new std::vector<float>(16 * s);
-  auto* segments = new std::vector<uint32_t>(s);
-  auto* curve = new std::vector<uint32_t>(s);
+  std::vector<float> control(16 * s);
+  std::vector<uint32_t> segments(s), curve(s);
   for (size_t i = 0; i < s; ++i) {
     const Span& sp = f.span(static_cast<uint32_t>(i));
     for (int c = 0; c < 4; ++c) {
-      float* v = control->data() + 16 * i + 4 * c;
+      float* v = control.data() + 16 * i + 4 * c;
       for (int k = 0; k < 3; ++k) v[k] = static_cast<float>(sp.bez[k][c]);
-      v[3] = static_cast<float>(sp.bez[3][c]) * iso_fraction(static_cast<float>(sp.bez[4][c]), f.threshold());
+      v[3] = static_cast<float>(sp.bez[3][c]) *
+             procedurals::iso_fraction(static_cast<float>(sp.bez[4][c]), f.threshold());
     }
-    (*segments)[i] = static_cast<uint32_t>(4 * i);
-    (*curve)[i] = sp.curve;
+    segments[i] = static_cast<uint32_t>(4 * i);
+    curve[i] = sp.curve;
   }
-  auto own = [](auto* v) {
-    using V = std::remove_pointer_t<decltype(v)>;
-    return nb::capsule(v, [](void* p) noexcept { delete static_cast<V*>(p); });
-  };
-  return nb::make_tuple(
-      nb::ndarray<nb::numpy, float, nb::shape<-1, 4>>(control->data(), {4 * s, 4}, own(control)),
-      nb::ndarray<nb::numpy, uint32_t>(segments->data(), {s}, own(segments)),
-      nb::ndarray<nb::numpy, uint32_t>(curve->data(), {s}, own(curve)));
+  return nb::make_tuple(to_numpy(std::move(control), {4 * s, 4}), to_numpy(std::move(segments)),
+                        to_numpy(std::move(curve)));
 }
 
-nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces,
-                In<float, 4, 3> camera, In<float, 6> frustum, int width, int height, int spp,
-                const std::string& mode, float paper_step, int bisection_steps, float normal_delta,
-                float tolerance, In<float, -1, 3> lights, In<float, 3, 3> head, In<float, -1, 11> materials,
-                Out<float, -1, -1, 4> beauty, Out<float, -1, -1, 3> normal, Out<float, -1, -1, 3> position,
-                Out<float, -1, -1> depth, Out<uint32_t, -1, -1> ids, Out<float, -1, -1, 4> intensity,
-                Out<int32_t, -1, -1> material, int threads, uint32_t seed) {
+// One image: the buffers (row 0 at the top) and the march statistics.
+nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, const Camera& camera,
+                const MarchSettings& march, int width, int height, int spp, In<float, -1, 3> lights,
+                In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads,
+                uint32_t seed) {
+  if (width <= 0 || height <= 0) throw nb::value_error("image size must be positive");
   RenderInputs in;
-  const float* c = camera.data();
-  for (int k = 0; k < 3; ++k) {
-    in.camera.origin[k] = c[k];
-    in.camera.right[k] = c[3 + k];
-    in.camera.up[k] = c[6 + k];
-    in.camera.back[k] = c[9 + k];
-  }
-  const float* fr = frustum.data();
-  in.camera.tan_x = fr[0];
-  in.camera.tan_y = fr[1];
-  in.camera.offset_x = fr[2];
-  in.camera.offset_y = fr[3];
-  in.camera.near_clip = fr[4];
-  in.camera.far_clip = fr[5];
+  in.camera = camera;
   in.width = width;
   in.height = height;
   in.spp = spp;
   in.threads = threads;
   in.seed = seed;
-  if (mode == "paper") {
-    in.march.mode = MarchMode::Paper;
-  } else if (mode == "lipschitz") {
-    in.march.mode = MarchMode::Lipschitz;
-  } else {
-    throw nb::value_error(("unknown mode " + mode).c_str());
-  }
-  if (!(paper_step > 0.0f) || !(normal_delta > 0.0f) || !(tolerance > 0.0f)) {
-    throw nb::value_error("paper_step, normal_delta and tolerance must be positive");
-  }
-  in.march.paper_step = paper_step;
-  in.march.bisection_steps = bisection_steps;
-  in.march.normal_delta = normal_delta;
-  in.march.tolerance = tolerance;
+  in.march = march;
   in.lights.assign(lights.data(), lights.data() + 3 * lights.shape(0));
   const float* h = head.data();
   for (int k = 0; k < 3; ++k) {
@@ -143,32 +117,13 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
     in.head.ey[k] = h[3 + k];
     in.head.ez[k] = h[6 + k];
   }
-  for (size_t m = 0; m < materials.shape(0); ++m) {
-    const float* row = materials.data() + 11 * m;
-    ToonMaterial tm;
-    tm.t_specular = row[0];
-    tm.t_diffuse = row[1];
-    for (int k = 0; k < 3; ++k) {
-      tm.c_specular[k] = row[2 + k];
-      tm.c_diffuse[k] = row[5 + k];
-      tm.c_shade[k] = row[8 + k];
-    }
-    in.materials.push_back(tm);
-  }
+  in.materials = materials;
   in.hair = hair;
   in.surfaces = surfaces;
-  auto check = [&](size_t h0, size_t w0, const char* name) {
-    if (h0 != static_cast<size_t>(height) || w0 != static_cast<size_t>(width)) {
-      throw nb::value_error((std::string(name) + " must have shape (height, width, ...)").c_str());
-    }
-  };
-  check(beauty.shape(0), beauty.shape(1), "beauty");
-  check(normal.shape(0), normal.shape(1), "normal");
-  check(position.shape(0), position.shape(1), "position");
-  check(depth.shape(0), depth.shape(1), "depth");
-  check(ids.shape(0), ids.shape(1), "id");
-  check(intensity.shape(0), intensity.shape(1), "intensity");
-  check(material.shape(0), material.shape(1), "material");
+  const size_t H = static_cast<size_t>(height), W = static_cast<size_t>(width), n = H * W;
+  std::vector<float> beauty(4 * n), normal(3 * n), position(3 * n), depth(n), intensity(4 * n);
+  std::vector<uint32_t> ids(n);
+  std::vector<int32_t> material(n);
   RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
                     ids.data(),    intensity.data(), material.data()};
   MarchStats stats;
@@ -176,37 +131,107 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
     nb::gil_scoped_release release;
     stats = render_image(in, out);
   }
+  nb::dict counts;
+  counts["rays"] = stats.rays;
+  counts["evaluations"] = stats.evaluations;
+  counts["lipschitz"] = stats.lipschitz;
+  counts["steps"] = stats.steps;
+  counts["span_visits"] = stats.span_visits;
   nb::dict result;
-  result["rays"] = stats.rays;
-  result["evaluations"] = stats.evaluations;
-  result["lipschitz"] = stats.lipschitz;
-  result["steps"] = stats.steps;
-  result["span_visits"] = stats.span_visits;
+  result["beauty"] = to_numpy(std::move(beauty), {H, W, 4});
+  result["normal"] = to_numpy(std::move(normal), {H, W, 3});
+  result["position"] = to_numpy(std::move(position), {H, W, 3});
+  result["depth"] = to_numpy(std::move(depth), {H, W});
+  result["ids"] = to_numpy(std::move(ids), {H, W});
+  result["intensity"] = to_numpy(std::move(intensity), {H, W, 4});
+  result["material"] = to_numpy(std::move(material), {H, W});
+  result["stats"] = counts;
   return result;
+}
+
+void bind_values(nb::module_& m) {
+  nb::class_<Camera>(m, "Camera", "A pinhole camera in world space; it looks along -back.")
+      .def(
+          "__init__",
+          [](Camera* self, Vec3 origin, Vec3 right, Vec3 up, Vec3 back, float tan_x, float tan_y,
+             float offset_x, float offset_y, float near_clip, float far_clip) {
+            Camera c;
+            copy3(origin, c.origin), copy3(right, c.right), copy3(up, c.up), copy3(back, c.back);
+            c.tan_x = tan_x, c.tan_y = tan_y, c.offset_x = offset_x, c.offset_y = offset_y;
+            c.near_clip = near_clip, c.far_clip = far_clip;
+            new (self) Camera(c);
+          },
+          nb::kw_only(), nb::arg("origin"), nb::arg("right"), nb::arg("up"), nb::arg("back"),
+          nb::arg("tan_x"), nb::arg("tan_y"), nb::arg("offset_x"), nb::arg("offset_y"), nb::arg("near_clip"),
+          nb::arg("far_clip"),
+          "Unit axes right, up, back; tan_x, tan_y: half extents of the image plane at distance 1; "
+          "offset_x, offset_y: its offset at distance 1; near_clip, far_clip along the view axis.")
+      .def_prop_ro("origin", [](const Camera& c) { return as_vec3(c.origin); })
+      .def_prop_ro("right", [](const Camera& c) { return as_vec3(c.right); })
+      .def_prop_ro("up", [](const Camera& c) { return as_vec3(c.up); })
+      .def_prop_ro("back", [](const Camera& c) { return as_vec3(c.back); })
+      .def_ro("tan_x", &Camera::tan_x)
+      .def_ro("tan_y", &Camera::tan_y)
+      .def_ro("offset_x", &Camera::offset_x)
+      .def_ro("offset_y", &Camera::offset_y)
+      .def_ro("near_clip", &Camera::near_clip)
+      .def_ro("far_clip", &Camera::far_clip);
+
+  nb::class_<ToonMaterial>(m, "ToonMaterial",
+                           "The paper's five toon parameters (eqs. 25, 26), colours scene-linear RGB.")
+      .def(
+          "__init__",
+          [](ToonMaterial* self, float t_specular, float t_diffuse, Vec3 c_specular, Vec3 c_diffuse,
+             Vec3 c_shade) {
+            ToonMaterial t;
+            t.t_specular = t_specular, t.t_diffuse = t_diffuse;
+            copy3(c_specular, t.c_specular), copy3(c_diffuse, t.c_diffuse), copy3(c_shade, t.c_shade);
+            new (self) ToonMaterial(t);
+          },
+          nb::kw_only(), nb::arg("t_specular"), nb::arg("t_diffuse"), nb::arg("c_specular"),
+          nb::arg("c_diffuse"), nb::arg("c_shade"))
+      .def_ro("t_specular", &ToonMaterial::t_specular)
+      .def_ro("t_diffuse", &ToonMaterial::t_diffuse)
+      .def_prop_ro("c_specular", [](const ToonMaterial& t) { return as_vec3(t.c_specular); })
+      .def_prop_ro("c_diffuse", [](const ToonMaterial& t) { return as_vec3(t.c_diffuse); })
+      .def_prop_ro("c_shade", [](const ToonMaterial& t) { return as_vec3(t.c_shade); });
+
+  nb::class_<MarchSettings>(m, "MarchSettings", "How rays are marched through the hair field.")
+      .def(
+          "__init__",
+          [](MarchSettings* self, const std::string& mode, float paper_step, int bisection_steps,
+             float normal_delta, float tolerance) {
+            if (!(paper_step > 0.0f) || !(normal_delta > 0.0f) || !(tolerance > 0.0f))
+              throw nb::value_error("paper_step, normal_delta and tolerance must be positive");
+            MarchSettings s;
+            s.mode = march_mode(mode);
+            s.paper_step = paper_step, s.bisection_steps = bisection_steps;
+            s.normal_delta = normal_delta, s.tolerance = tolerance;
+            new (self) MarchSettings(s);
+          },
+          nb::kw_only(), nb::arg("mode"), nb::arg("paper_step"), nb::arg("bisection_steps"),
+          nb::arg("normal_delta"), nb::arg("tolerance"),
+          "mode 'lipschitz' or 'paper'; paper_step, normal_delta: world units (paper mode); tolerance: hit "
+          "accuracy per unit of ray distance (lipschitz).")
+      .def_prop_ro("mode", [](const MarchSettings& s) { return std::string(march_mode_token(s.mode)); })
+      .def_ro("paper_step", &MarchSettings::paper_step)
+      .def_ro("bisection_steps", &MarchSettings::bisection_steps)
+      .def_ro("normal_delta", &MarchSettings::normal_delta)
+      .def_ro("tolerance", &MarchSettings::tolerance);
 }
 
 }  // namespace
 
 void bind_render(nb::module_& m) {
   m.doc() = "celhair render kernels in C++: the Embree-backed hair marcher and toon shading.";
-  m.def("iso_fraction", &iso_fraction, nb::arg("weight"), nb::arg("threshold"),
-        "x with f_density(x) * weight = threshold (0 where weight <= threshold).");
+  bind_values(m);
 
   nb::class_<HairLayer>(m, "HairLayer",
                         "A blobby hair field with its span boxes as a packet-query Embree scene.")
-      .def(
-          "__init__",
-          [](HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
-             In<float, -1> weight, float threshold, const std::string& spline, bool paper,
-             In<int32_t, -1> curve_material, uint32_t id_base) {
-            HairLayer* made = new_hair_layer(points, counts, radius, weight, threshold, spline, paper,
-                                             curve_material, id_base);
-            new (self) HairLayer(std::move(*made));
-            delete made;
-          },
-          nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
-          nb::arg("spline"), nb::arg("paper"), nb::arg("curve_material"), nb::arg("id_base"),
-          "World-space skeleton arrays; paper=True uses the paper's distance and span primitives.")
+      .def("__init__", &new_hair_layer, nb::arg("points"), nb::arg("counts"), nb::arg("radius"),
+           nb::arg("weight"), nb::arg("threshold"), nb::arg("spline"), nb::arg("distance"),
+           nb::arg("curve_material"), nb::arg("id_base"),
+           "World-space skeleton arrays; distance 'exact' or 'paper' (the paper's distance, section 6.2.1).")
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })
@@ -248,13 +273,11 @@ void bind_render(nb::module_& m) {
            })
       .def_prop_ro("primitive_count", &SurfaceScene::primitive_count);
 
-  m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("frustum"),
-        nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("mode"), nb::arg("paper_step"),
-        nb::arg("bisection_steps"), nb::arg("normal_delta"), nb::arg("tolerance"), nb::arg("lights"),
-        nb::arg("head"), nb::arg("materials"), nb::arg("beauty"), nb::arg("normal"), nb::arg("position"),
-        nb::arg("depth"), nb::arg("ids"), nb::arg("intensity"), nb::arg("material"), nb::arg("threads") = 0,
-        nb::arg("seed") = 0,
-        "Render one image into the given buffers (GIL released, tiles across threads); returns march stats.");
+  m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("march"),
+        nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),
+        nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0,
+        "Render one image (GIL released, tiles across threads): a dict of the buffers beauty (H, W, 4), "
+        "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats.");
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

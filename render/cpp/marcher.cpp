@@ -5,7 +5,7 @@
 
 #include "procedurals/cpp/kernel.hpp"
 
-namespace celhair {
+namespace celhair::render {
 namespace {
 
 struct Ray {
@@ -434,4 +434,4 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   }
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

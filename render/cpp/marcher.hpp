@@ -33,18 +33,20 @@
 #include "procedurals/cpp/span_boxes.hpp"
 #include "render/cpp/span_capsules.hpp"
 
-namespace celhair {
+namespace celhair::render {
 
 enum class MarchMode { Paper = 0, Lipschitz = 1 };
 
+// Set from Python (render/renderer.py derives them from the scene); max_steps is a
+// guard, not a setting.
 struct MarchSettings {
   MarchMode mode = MarchMode::Lipschitz;
-  float paper_step = 1e-3f;    // world units, paper mode's fixed step
-  int bisection_steps = 20;    // paper mode
-  float normal_delta = 1e-5f;  // world units, forward differences (paper mode)
-  float tolerance = 1e-5f;     // hit accuracy per unit of ray distance (lipschitz); the
-                               // smallest step taken is 1/8 of it
-  int max_steps = 1 << 20;     // per ray, a guard against pathological input
+  float paper_step = 0.0f;    // world units, paper mode's fixed step
+  int bisection_steps = 0;    // paper mode
+  float normal_delta = 0.0f;  // world units, forward differences (paper mode)
+  float tolerance = 0.0f;     // hit accuracy per unit of ray distance (lipschitz); the
+                              // smallest step taken is 1/8 of it
+  int max_steps = 1 << 20;    // per ray, a guard against pathological input
 };
 
 struct MarchStats {
@@ -95,4 +97,4 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
                float tfar, const MarchSettings& settings, MarchScratch& scratch, MarchHit& out,
                MarchStats& stats);
 
-}  // namespace celhair
+}  // namespace celhair::render

@@ -7,7 +7,7 @@
 
 #include "celhair/cpp/embree_device.hpp"
 
-namespace celhair {
+namespace celhair::render {
 namespace {
 
 // Passed through rtcIntersect16; RTCIntersectContext must be the first member.
@@ -43,7 +43,8 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
          clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1))) {
       if (ctx->first) {
         if (t0 < ctx->first[lane]) {
-          // Commit the entry as a hit: the ray ends there, so farther boxes are culled.
+          // Closest entry (query_first): commit it as a hit, so the ray ends there and
+          // farther boxes are culled.
           ctx->first[lane] = t0;
           RTCRayN_tfar(rays, n, i) = t0;
           RTCHitN* hit = RTCRayHitN_HitN(args->rayhit, n);
@@ -51,10 +52,11 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
           RTCHitN_primID(hit, n, i) = args->primID;
         }
       } else {
+        // Every box (query_packet): record it and commit no hit, so tfar stays and
+        // traversal goes on through every box the lane crosses.
         ctx->lanes[lane].push_back({args->primID, t0, t1});
       }
     }
-    // No hit is committed: tfar stays, so traversal goes on through every box.
   }
 }
 
@@ -137,4 +139,4 @@ void PacketBoxScene::query_first(const int* valid, RTCRayHit16& rays, const std:
   trace(valid, rays, nullptr, first, capsules);
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

@@ -1,7 +1,8 @@
 // PacketBoxScene: the span boxes of a field as an Embree user geometry answering
-// 16-ray packets (rtcIntersect16 over a 4x4 pixel tile). Like SpanBoxScene's
-// single-ray query, the intersect callback records every overlap of every lane
-// without committing a hit, so traversal visits all boxes each lane crosses.
+// 16-ray packets (rtcIntersect16 over a 4x4 pixel tile), in two ways: query_packet
+// records every overlap of every lane without committing a hit (like SpanBoxScene's
+// single-ray query), so traversal visits all boxes each lane crosses; query_first
+// commits each nearer entry as a hit, so traversal culls the boxes behind it.
 #pragma once
 
 #include <embree3/rtcore.h>
@@ -11,7 +12,7 @@
 #include "procedurals/cpp/span_boxes.hpp"
 #include "render/cpp/span_capsules.hpp"
 
-namespace celhair {
+namespace celhair::render {
 
 class PacketBoxScene {
  public:
@@ -45,4 +46,4 @@ class PacketBoxScene {
   RTCScene scene_ = nullptr;
 };
 
-}  // namespace celhair
+}  // namespace celhair::render

@@ -8,7 +8,7 @@
 
 #include "celhair/cpp/parallel.hpp"
 
-namespace celhair {
+namespace celhair::render {
 namespace {
 
 constexpr int kTile = 4;
@@ -301,4 +301,4 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   return total;
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

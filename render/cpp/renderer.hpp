@@ -24,7 +24,7 @@
 #include "render/cpp/surface_scene.hpp"
 #include "render/cpp/toon_shading.hpp"
 
-namespace celhair {
+namespace celhair::render {
 
 struct Camera {
   float origin[3];
@@ -71,4 +71,4 @@ struct RenderOutputs {
 
 MarchStats render_image(const RenderInputs& in, const RenderOutputs& out);
 
-}  // namespace celhair
+}  // namespace celhair::render

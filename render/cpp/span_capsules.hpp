@@ -14,9 +14,20 @@
 #include <vector>
 
 #include "procedurals/cpp/field.hpp"
+#include "procedurals/cpp/kernel.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
 
-namespace celhair {
+namespace celhair::render {
+
+// The field the renderer marches is procedurals' (the one door from skeletons to it).
+using procedurals::BlobbyField;
+using procedurals::Box;
+using procedurals::BoxHit;
+using procedurals::Contribution;
+using procedurals::density;
+using procedurals::Primitive;
+using procedurals::Span;
+using procedurals::SpanBoxScene;
 
 struct Capsule {
   float a[3];          // chord start
@@ -181,4 +192,4 @@ inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], f
   return t0 <= t1;
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

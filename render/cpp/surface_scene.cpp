@@ -6,7 +6,7 @@
 
 #include "celhair/cpp/embree_device.hpp"
 
-namespace celhair {
+namespace celhair::render {
 
 SurfaceScene::SurfaceScene() {
   scene_ = rtcNewScene(embree_device());
@@ -89,4 +89,4 @@ void SurfaceScene::intersect16(const int* valid, RTCRayHit16& rays) const {
   rtcIntersect16(valid, scene_, &ctx, &rays);
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

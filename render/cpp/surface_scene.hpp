@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace celhair {
+namespace celhair::render {
 
 struct SurfaceInfo {
   int material;
@@ -66,4 +66,4 @@ class SurfaceScene {
   bool committed_ = false;
 };
 
-}  // namespace celhair
+}  // namespace celhair::render

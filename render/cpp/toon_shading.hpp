@@ -21,14 +21,16 @@
 #include <algorithm>
 #include <cmath>
 
-namespace celhair {
+namespace celhair::render {
 
+// Every value comes from Python (render/toon.py), whose defaults are the shader
+// definition's (schemas/shaderDefs.usda); none is defaulted here.
 struct ToonMaterial {
-  float t_specular = 0.9f;
-  float t_diffuse = 0.35f;
+  float t_specular = 0.0f;
+  float t_diffuse = 0.0f;
   float c_specular[3] = {0.0f, 0.0f, 0.0f};  // scene-linear RGB
-  float c_diffuse[3] = {0.5f, 0.5f, 0.5f};
-  float c_shade[3] = {0.25f, 0.25f, 0.25f};
+  float c_diffuse[3] = {0.0f, 0.0f, 0.0f};
+  float c_shade[3] = {0.0f, 0.0f, 0.0f};
 };
 
 struct HeadFrame {
@@ -82,4 +84,4 @@ inline void toon_colour(const ToonIntensities& i, const ToonMaterial& m, float r
   }
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

@@ -8,6 +8,12 @@
 //   transverse term clamped at zero under compression, so the matrix stays positive definite and
 //   the step is stable at frame-rate substeps. An equilibrium (f = 0, v = 0) is a fixed point,
 //   so a balanced groom stays still exactly as under RK4.
+// bdf2 (the default): the same linearised implicit step with the second-order backward
+//   differentiation formula, x' = (4x - x_prev)/3 + (2h/3) v', which damps the slow swinging
+//   far less than backward Euler. It needs the state one substep back: the first substep of a
+//   run (or one after forget_history / a change of step length) is a backward-Euler step.
+// Both implicit integrators stop CG at the caller's relative tolerance or iteration cap
+// (celhair:dynamics:cgTolerance, cgMaxIterations).
 //
 // After each substep every free main mass found inside a collider is moved onto its surface and
 // its velocity into it removed (colliders.hpp).

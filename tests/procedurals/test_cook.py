@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom
 
+from celhair._core.procedurals import iso_fraction
 from celhair.fileio import open_stage
-from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims, iso_fraction
+from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
 from tests.conftest import assert_stage_valid, assert_time_sampled, run_cli
+from tests.procedurals import oracle
 
 SIDE_TAIL = "/Character/Head/Hair/SideTail"
 WISP = "/Character/Head/Hair/Wisp"
@@ -243,3 +245,16 @@ def test_one_cooked_mesh_per_skeleton_prim_in_paper_mode(tmp_path):
         points = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath(f"{proc.GetPath()}/Mesh")).GetPointsAttr().Get())
         centre = sk.points[:, 0].mean()
         assert np.abs(points[:, 0] - centre).max() < 0.02  # each mesh wraps its own skeleton only
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_iso_fraction_solves_the_density_kernel(dtype):
+    weight = np.array([0.2, 0.35, 0.4, 0.5, 0.9, 1.0, 3.0, 50.0], dtype)
+    x = iso_fraction(weight, 0.35)
+    assert x.dtype == dtype
+    surface = weight > 0.35
+    assert np.all(x[~surface] == 0.0)
+    tol = 1e-6 if dtype == np.float32 else 1e-12
+    np.testing.assert_allclose(
+        oracle.density(x[surface].astype(np.float64)) * weight[surface], 0.35, rtol=tol
+    )

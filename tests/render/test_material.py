@@ -54,3 +54,29 @@ def test_a_wrongly_typed_input_fails_validation(tmp_path):
     path.write_text(text)
     findings = [f for f in validate_stage(open_stage(path)) if f.severity == "error"]
     assert any("ShaderSdrCompliance" in f.validator for f in findings), findings
+
+
+def test_the_toon_values_that_reach_cpp_are_the_shader_definitions(tmp_path):
+    """A CelHairToon shader that authors no input renders with shaderDefs.usda's defaults."""
+    from types import SimpleNamespace
+
+    import numpy as np
+    from pxr import Usd, UsdShade
+
+    from celhair.render.colour import ColourPipeline
+    from celhair.render.renderer import core_materials
+    from celhair.render.toon import read_toon_material
+
+    stage = Usd.Stage.CreateInMemory()
+    material = UsdShade.Material.Define(stage, "/Looks/Bare")
+    shader = UsdShade.Shader.Define(stage, "/Looks/Bare/Toon")
+    shader.CreateIdAttr("CelHairToon")
+    material.CreateSurfaceOutput("celhair").ConnectToSource(shader.ConnectableAPI(), "surface")
+    colour = ColourPipeline()
+    (value,) = core_materials(SimpleNamespace(materials=[read_toon_material(material)]), colour)
+    node = Sdr.Registry().GetShaderNodeByIdentifier("CelHairToon")
+    for name in ("t_specular", "t_diffuse"):
+        assert getattr(value, name) == np.float32(node.GetShaderInput(name).GetDefaultValue()), name
+    for name in ("c_specular", "c_diffuse", "c_shade"):
+        srgb = np.array(node.GetShaderInput(name).GetDefaultValue(), np.float32)
+        np.testing.assert_array_equal(getattr(value, name), colour.to_linear(srgb), err_msg=name)

@@ -10,7 +10,7 @@ from pxr import Gf
 from celhair.examples.stage import sway
 from celhair.fileio import open_stage
 from celhair.render.colour import ColourPipeline
-from celhair.render.renderer import RenderOptions, material_table, render_frame
+from celhair.render.renderer import RenderOptions, core_materials, render_frame
 from celhair.render.scene import read_scene
 
 
@@ -58,7 +58,10 @@ def test_eqs_18_to_26_recomputed_from_normals(examples_dir, time):
         np.testing.assert_allclose(frame.intensity[covered][:, k], ref[name], atol=2e-5, err_msg=name)
 
     # eqs. 24-26: thresholds to colours, summed.
-    table = material_table(scene, colour)
+    materials = core_materials(scene, colour)
+    table = np.array(
+        [[t.t_specular, t.t_diffuse, *t.c_specular, *t.c_diffuse, *t.c_shade] for t in materials], np.float32
+    )
     m = frame.material[covered]
     t_spec, t_diff = table[m, 0], table[m, 1]
     c_spec, c_diff, c_shade = table[m, 2:5], table[m, 5:8], table[m, 8:11]

@@ -62,3 +62,8 @@ def rk4_advance(x, v, model, gravity, damping, dt, steps, force_epsilon=0.0):
         x = x + dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
         v = v + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
     return x, v
+
+
+# CG settings tight enough that the implicit integrators' linear solves are exact to
+# round-off, for tests comparing them with closed forms (a run uses the schema's).
+TIGHT_CG = (1e-6, 200)

@@ -11,6 +11,7 @@ import pytest
 from celhair._core import sim as core
 from celhair.sim.colliders import capsule_distance, sphere_distance
 from celhair.sim.simulation import Simulation
+from tests.sim.oracle import TIGHT_CG
 from tests.sim.shots import make_shot, tail_skeletons
 
 
@@ -72,11 +73,11 @@ def chain_over(collider: str, speed: float) -> tuple[core.System, np.ndarray, np
         0.0,
     )
     times = np.linspace(0.0, 0.5, 13)
-    system.set_root_track(times, np.tile(x[:, 0], (times.size, 1)), 0)
+    system.set_root_track(times, np.tile(x[:, 0], (times.size, 1)), "linear")
     height = -0.25 + speed * times  # the collider's centre rises
     if collider == "sphere":
         spheres = np.stack([np.full_like(times, 0.05), 0 * times, height, np.full_like(times, 0.12)], axis=1)
-        system.set_collider_track(times, spheres, np.zeros((times.size, 0)), 0)
+        system.set_collider_track(times, spheres, np.zeros((times.size, 0)), "linear")
 
         def distance(t, pts):
             return sphere_distance(pts, (0.05, 0.0, np.interp(t, times, height)), 0.12)
@@ -84,7 +85,7 @@ def chain_over(collider: str, speed: float) -> tuple[core.System, np.ndarray, np
         a = np.stack([np.full_like(times, -0.2), 0 * times, height], axis=1)
         b = np.stack([np.full_like(times, 0.25), 0 * times, height + 0.05], axis=1)
         capsules = np.concatenate([a, b, np.full((times.size, 1), 0.06)], axis=1)
-        system.set_collider_track(times, np.zeros((times.size, 0)), capsules, 0)
+        system.set_collider_track(times, np.zeros((times.size, 0)), capsules, "linear")
 
         def distance(t, pts):
             h = np.interp(t, times, height)
@@ -102,7 +103,7 @@ def test_no_main_mass_inside_a_collider_after_any_substep(collider, method, dt, 
     contacts = 0
     worst = np.inf
     for k in range(steps):
-        stats = system.advance(x, v, k * dt, (k + 1) * dt, dt, method)
+        stats = system.advance(x, v, k * dt, (k + 1) * dt, dt, method, *TIGHT_CG)
         contacts += stats["contacts"]
         worst = min(worst, distance((k + 1) * dt, x[:, 1:].T).min())
     assert contacts > 0  # the chain really met the collider

@@ -69,9 +69,9 @@ def test_cpp_rk4_matches_the_numpy_rk4():
     x0[model.kinematic] = model.positions[model.kinematic]
     v0 = np.where(model.kinematic[:, None], 0.0, rng.normal(0.0, 0.2, size=x0.shape))
     kin = model.positions[model.kinematic].reshape(1, -1)
-    system.set_root_track(np.array([0.0, 1.0]), np.repeat(kin, 2, axis=0), 0)
+    system.set_root_track(np.array([0.0, 1.0]), np.repeat(kin, 2, axis=0), "linear")
     x, v = np.ascontiguousarray(x0.T), np.ascontiguousarray(v0.T)
-    system.advance(x, v, 0.0, 0.01, 1e-4, "rk4")
+    system.advance(x, v, 0.0, 0.01, 1e-4, "rk4", *oracle.TIGHT_CG)
     want_x, want_v = oracle.rk4_advance(x0, v0, model, G, params.damping, 1e-4, 100)
     np.testing.assert_allclose(x.T, want_x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(v.T, want_v, rtol=0, atol=1e-9 * np.abs(want_v).max())

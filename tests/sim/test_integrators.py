@@ -13,6 +13,7 @@ from celhair.sim.balance import balance_rest_lengths
 from celhair.sim.hair_model import build_model
 from celhair.sim.params import DynamicsParams
 from celhair.sim.simulation import make_system
+from tests.sim.oracle import TIGHT_CG
 
 M, K, REST = 0.05, 20.0, 0.1  # kg, N/m, m
 OMEGA = math.sqrt(K / M)
@@ -33,7 +34,7 @@ def one_spring(damping: float = 0.0, gravity=(0.0, 0.0, 0.0)) -> core.System:
         damping,
         0.0,
     )
-    system.set_root_track(np.array([0.0, 10.0]), np.zeros((2, 3)), 0)
+    system.set_root_track(np.array([0.0, 10.0]), np.zeros((2, 3)), "linear")
     return system
 
 
@@ -44,7 +45,7 @@ def trajectory(system, z0, duration, sample, dt, method="rk4"):
     times = np.arange(0.0, duration + 1e-12, sample)
     out = [x[2, 1]]
     for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        system.advance(x, v, t0, t1, dt, method)
+        system.advance(x, v, t0, t1, dt, method, *TIGHT_CG)
         out.append(x[2, 1])
     return times, np.array(out)
 
@@ -114,7 +115,7 @@ def hair(damping: float, balanced: bool = True):
         balance_rest_lengths(model, g)
     system = make_system(model, params, g)
     kin = model.positions[model.kinematic].reshape(1, -1)
-    system.set_root_track(np.array([0.0, 10.0]), np.repeat(kin, 2, axis=0), 0)
+    system.set_root_track(np.array([0.0, 10.0]), np.repeat(kin, 2, axis=0), "linear")
     x = np.ascontiguousarray(model.positions.T)
     v = np.zeros_like(x)
     # a smooth sideways push, growing along the tail (mostly the first bending mode)
@@ -129,7 +130,7 @@ def test_undamped_energy_drift_is_tiny_and_shrinks_16x_when_dt_halves():
         system, x, v = hair(0.0, balanced=False)
         e0 = sum(system.energy(x, v))
         kinetic0 = system.energy(x, v)[0]
-        system.advance(x, v, 0.0, duration, dt, "rk4")
+        system.advance(x, v, 0.0, duration, dt, "rk4", *TIGHT_CG)
         return abs(sum(system.energy(x, v)) - e0) / kinetic0
 
     assert drift(1e-4, 1.0) < 1e-4

@@ -61,11 +61,11 @@ def test_lane_batched_rk4_matches_the_per_skeleton_rk4_with_moving_roots_and_a_c
     results = []
     for lanes in (True, False):
         system = make_system(model, params, G, lane_batches=lanes)
-        system.set_root_track(times, np.ascontiguousarray(roots), 0)
-        system.set_collider_track(times, np.ascontiguousarray(sphere), np.zeros((3, 0)), 0)
+        system.set_root_track(times, np.ascontiguousarray(roots), "linear")
+        system.set_collider_track(times, np.ascontiguousarray(sphere), np.zeros((3, 0)), "linear")
         x = np.ascontiguousarray(model.positions.T)
         v = np.zeros_like(x)
-        stats = system.advance(x, v, 0.0, 0.04, 1e-4, "rk4")
+        stats = system.advance(x, v, 0.0, 0.04, 1e-4, "rk4", *oracle.TIGHT_CG)
         results.append((x, v, stats))
     (xb, vb, sb), (xs, vs, ss) = results
     assert sb["steps"] == ss["steps"] == 400

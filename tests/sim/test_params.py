@@ -8,6 +8,8 @@ from pxr import Sdf, Usd, UsdGeom
 from celhair.errors import CelHairError
 from celhair.schemas import PLUGIN_DIR
 from celhair.sim.params import DYNAMICS_API, INTEGRATORS, SPRING_KINDS, DynamicsParams, read_params
+from celhair.sim.simulation import Simulation
+from tests.sim.shots import make_shot, sway, tail_skeletons
 
 
 def test_the_api_is_a_documented_single_apply_schema_for_basis_curves():
@@ -56,3 +58,23 @@ def test_bad_values_are_refused_with_the_prim_named(name, value):
     with pytest.raises(CelHairError) as err:
         read_params(prim, "groom.usda")
     assert "groom.usda: /Hair" in str(err.value) and name in str(err.value)
+
+
+def test_the_solver_settings_that_reach_cpp_are_the_schemas():
+    definition = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition(DYNAMICS_API)
+    defaults = DynamicsParams.defaults()
+    assert defaults.cg_tolerance == definition.GetAttributeFallbackValue("celhair:dynamics:cgTolerance")
+    assert defaults.cg_max_iterations == definition.GetAttributeFallbackValue(
+        "celhair:dynamics:cgMaxIterations"
+    )
+    skeletons = tail_skeletons(3)
+    runs = {}
+    for cap in (None, 1):
+        dynamics = {"integrator": "implicitEuler", "rootedNodes": 2} | (
+            {"cgMaxIterations": cap} if cap else {}
+        )
+        stage = make_shot(skeletons, last_frame=4, head=sway(0.08, 0.8), dynamics=dynamics)
+        runs[cap] = Simulation(stage, 0, 4).run()
+    solves = runs[1].steps * len(skeletons.counts)  # one CG solve per substep and skeleton
+    assert runs[1].cg_iterations <= solves  # an authored cap of 1 reached the solver
+    assert runs[None].cg_iterations > runs[None].steps * len(skeletons.counts)  # the schema's cap did

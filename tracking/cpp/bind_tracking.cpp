@@ -4,23 +4,21 @@
 
 #include <vector>
 
+#include "celhair/cpp/nb_helpers.hpp"
 #include "tracking/cpp/fingertips.hpp"
 
-namespace nb = nanobind;
+namespace celhair::tracking {
 
-namespace celhair {
-
-using DepthImage = nb::ndarray<const float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using LabelImage = nb::ndarray<uint8_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using DepthImage = In<float, -1, -1>;
+using LabelImage = Out<uint8_t, -1, -1>;
 
 // Fills `labels` and returns (count, 11) float64 region statistics: seed_u, seed_v,
 // seed_depth, pixels, mean_u, mean_v, mean_depth, u_min, v_min, u_max, v_max.
-static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage depth, LabelImage labels,
-                                                                     float threshold, float rise_tolerance,
-                                                                     float min_depth, float max_depth,
-                                                                     int min_pixels, float max_extent,
-                                                                     float focal, int border, bool separate,
-                                                                     int count, int max_seeds) {
+static nb::ndarray<nb::numpy, double> fingertip_regions(DepthImage depth, LabelImage labels, float threshold,
+                                                        float rise_tolerance, float min_depth,
+                                                        float max_depth, int min_pixels, float max_extent,
+                                                        float focal, int border, bool separate, int count,
+                                                        int max_seeds) {
   const int height = static_cast<int>(depth.shape(0)), width = static_cast<int>(depth.shape(1));
   if (labels.shape(0) != depth.shape(0) || labels.shape(1) != depth.shape(1))
     throw nb::value_error("labels must have the depth image's shape");
@@ -43,15 +41,14 @@ static nb::ndarray<nb::numpy, double, nb::ndim<2>> fingertip_regions(DepthImage 
     nb::gil_scoped_release release;
     stats = find_fingertip_regions(depth.data(), height, width, p, labels.data());
   }
-  auto* table = new std::vector<double>();
-  table->reserve(stats.size() * 11);
+  std::vector<double> table;
+  table.reserve(stats.size() * 11);
   for (const RegionStats& s : stats) {
     const double row[11] = {s.seed_u,     s.seed_v, s.seed_depth, s.pixels, s.mean_u, s.mean_v,
                             s.mean_depth, s.u_min,  s.v_min,      s.u_max,  s.v_max};
-    table->insert(table->end(), row, row + 11);
+    table.insert(table.end(), row, row + 11);
   }
-  nb::capsule owner(table, [](void* v) noexcept { delete static_cast<std::vector<double>*>(v); });
-  return nb::ndarray<nb::numpy, double, nb::ndim<2>>(table->data(), {stats.size(), size_t(11)}, owner);
+  return to_numpy(std::move(table), {stats.size(), size_t(11)});
 }
 
 void bind_tracking(nb::module_& m) {
@@ -64,4 +61,4 @@ void bind_tracking(nb::module_& m) {
         "and returns (count, 11) statistics.");
 }
 
-}  // namespace celhair
+}  // namespace celhair::tracking

@@ -10,7 +10,7 @@
 #include <cmath>
 #include <limits>
 
-namespace celhair {
+namespace celhair::tracking {
 
 namespace {
 
@@ -159,4 +159,4 @@ std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, 
   return out;
 }
 
-}  // namespace celhair
+}  // namespace celhair::tracking

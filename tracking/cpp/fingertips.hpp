@@ -13,7 +13,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace celhair {
+namespace celhair::tracking {
 
 struct FingertipParams {
   float threshold = 0.015f;     // metres past the seed depth
@@ -44,4 +44,4 @@ constexpr uint8_t kRejectedLabel = 255;
 std::vector<RegionStats> find_fingertip_regions(const float* depth, int height, int width,
                                                 const FingertipParams& params, uint8_t* labels);
 
-}  // namespace celhair
+}  // namespace celhair::tracking
