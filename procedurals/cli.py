@@ -6,13 +6,15 @@ from __future__ import annotations
 import argparse
 
 from celhair.errors import CelHairError
+from celhair.frames import FRAMES_HELP
 
 
 def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from celhair.fileio import open_stage
-    from celhair.procedurals.cook import cook, frame_times, parse_frames
+    from celhair.frames import parse_frames
+    from celhair.procedurals.cook import cook, frame_times
     from celhair.schemas.skeleton import skeleton_prims
 
     frames = parse_frames(args.frames) if args.frames else None
@@ -60,7 +62,7 @@ def register(subparsers, formatter) -> None:
     parser.add_argument(
         "--frames",
         default=None,
-        help="frame range A-B (default: the stage's time code range, else default time)",
+        help=f"{FRAMES_HELP} (default: the stage's time code range, else default time)",
     )
     parser.add_argument("--voxel", type=float, default=0.001, help="mesh lattice spacing, in stage units")
     parser.add_argument(

@@ -50,6 +50,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
+from celhair.frames import stage_frames
 from celhair.procedurals.field import Field, check_skeletons
 from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
 
@@ -72,25 +73,6 @@ class CurvesFrame:
     points: np.ndarray  # (P, 3)
     counts: np.ndarray  # (C,)
     widths: np.ndarray  # (P,)
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """``"A-B"`` or ``"A"`` -> (A, B), integer frames, A <= B."""
-    parts = text.split("-")
-    try:
-        if len(parts) == 1:
-            start = end = int(parts[0])
-        elif len(parts) == 2:
-            start, end = int(parts[0]), int(parts[1])
-        else:
-            raise ValueError
-    except ValueError:
-        raise CelHairError(
-            f"--frames {text!r} is not A-B", fix="give whole frames, e.g. --frames 1-49"
-        ) from None
-    if end < start:
-        raise CelHairError(f"--frames {text!r} ends before it starts", fix="give A-B with A <= B")
-    return start, end
 
 
 def iso_fraction(weight: np.ndarray, threshold: float) -> np.ndarray:
@@ -261,14 +243,12 @@ def _author_curves(layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: CurvesFrame, t
 # ---- the job ------------------------------------------------------------------
 
 
-def frame_times(stage: Usd.Stage, frames: tuple[int, int] | None) -> list[Usd.TimeCode]:
-    """The frames to cook: the range given, else the stage's authored range, else default time."""
-    if frames is not None:
-        return [Usd.TimeCode(f) for f in range(frames[0], frames[1] + 1)]
-    if stage.HasAuthoredTimeCodeRange():
-        start, end = int(np.floor(stage.GetStartTimeCode())), int(np.ceil(stage.GetEndTimeCode()))
-        return [Usd.TimeCode(f) for f in range(start, end + 1)]
-    return [Usd.TimeCode.Default()]
+def frame_times(stage: Usd.Stage, frames: list[int] | None) -> list[Usd.TimeCode]:
+    """The frames to cook: those given, else the stage's authored range, else default time."""
+    frames = frames if frames is not None else stage_frames(None, stage)
+    if frames is None:
+        return [Usd.TimeCode.Default()]
+    return [Usd.TimeCode(f) for f in frames]
 
 
 def cook(
@@ -276,7 +256,7 @@ def cook(
     to: str,
     output: str | os.PathLike[str],
     *,
-    frames: tuple[int, int] | None = None,
+    frames: list[int] | None = None,
     voxel: float = DEFAULT_VOXEL,
     mode: str = "default",
     samples: int = 4,

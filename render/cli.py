@@ -6,6 +6,7 @@ import argparse
 import re
 
 from celhair.errors import CelHairError
+from celhair.frames import FRAMES_HELP, PATTERN_HELP
 from celhair.render.image import AOVS
 from celhair.render.renderer import MODES, RenderOptions
 
@@ -105,12 +106,14 @@ def register(subparsers, formatter) -> None:
         "-o",
         "--output",
         default="out/beauty.####.exr",
-        help="EXR path; #### becomes the zero-padded frame number",
+        help=f"EXR path; {PATTERN_HELP}",
     )
     # Flags whose default is looked up in the stage say so themselves (SUPPRESS keeps
     # the formatter from printing "default: None").
     render.add_argument(
-        "--frames", default=argparse.SUPPRESS, help="A-B or A (default: the stage's start..end time codes)"
+        "--frames",
+        default=argparse.SUPPRESS,
+        help=f"{FRAMES_HELP} (default: the stage's start..end time codes, else 1)",
     )
     render.add_argument(
         "--camera", default=argparse.SUPPRESS, help="camera prim path (default: the render settings' camera)"

@@ -11,19 +11,17 @@ first frame) is, so bad input stops the run with one CelHairError.
 from __future__ import annotations
 
 import dataclasses
-import re
 import sys
 from pathlib import Path
 
 from celhair import __version__
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage, prepare_output_folder
+from celhair.frames import frame_path, stage_frames
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import AOVS, write_exr, write_png
 from celhair.render.renderer import RenderOptions, render_frame
 from celhair.render.scene import RenderScene, read_scene
-
-_HASHES = re.compile(r"#+")
 
 
 @dataclasses.dataclass
@@ -33,33 +31,10 @@ class RangeResult:
     failed: list[tuple[float, str]] = dataclasses.field(default_factory=list)
 
 
-def parse_frames(text: str | None, stage) -> list[float]:
-    """``A-B``, ``A`` or None (the stage's start..end time codes, else frame 1)."""
-    if text is None:
-        if stage.HasAuthoredTimeCodeRange():
-            start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
-            return [float(f) for f in range(int(start), int(end) + 1)]
-        return [1.0]
-    match = re.fullmatch(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*)?", text)
-    if not match:
-        raise CelHairError(f"--frames {text!r} is not A-B or A", fix="pass e.g. --frames 1-10 or --frames 5")
-    start = int(match.group(1))
-    end = int(match.group(2)) if match.group(2) is not None else start
-    if end < start:
-        raise CelHairError(f"--frames {text!r} ends before it starts", fix="pass A-B with A <= B")
-    return [float(f) for f in range(start, end + 1)]
-
-
-def frame_path(pattern: str, frame: float, count: int) -> Path:
-    """``pattern`` with its run of '#' replaced by the zero-padded frame number."""
-    if not _HASHES.search(pattern):
-        if count > 1:
-            raise CelHairError(
-                f"-o {pattern} has no #### for the frame number but {count} frames are rendered",
-                fix="put #### in the file name, e.g. -o out/beauty.####.exr",
-            )
-        return Path(pattern)
-    return Path(_HASHES.sub(lambda m: f"{int(frame):0{len(m.group(0))}d}", pattern, count=1))
+def frame_times(spec: str | None, stage) -> list[float]:
+    """The time codes to render: ``spec`` (celhair.frames grammar), else the stage's
+    start..end, else frame 1."""
+    return [float(f) for f in (stage_frames(spec, stage) or [1])]
 
 
 def metadata(scene: RenderScene, options: RenderOptions, colour: ColourPipeline, stage_file: str) -> dict:
@@ -106,7 +81,7 @@ def render_range(
     if not output.lower().endswith(".exr"):
         raise CelHairError(f"-o {output} is not an .exr path", fix="pass e.g. -o out/beauty.####.exr")
     stage = open_stage(stage_path)
-    times = parse_frames(frames, stage)
+    times = frame_times(frames, stage)
     targets = [frame_path(output, t, len(times)) for t in times]
     for target in {t.parent: t for t in targets}.values():  # one check per folder
         prepare_output_folder(target)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import re
 import time
 from pathlib import Path
 
@@ -11,6 +10,7 @@ from tqdm import tqdm
 
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage
+from celhair.frames import FRAMES_HELP, contiguous, parse_frames, stage_frames
 from celhair.sim.params import INTEGRATORS, INTERPOLATIONS
 from celhair.sim.sim_layer import shot_path_for, write_sim_layers
 from celhair.sim.simulation import Simulation
@@ -20,16 +20,6 @@ EPILOG = """example:
   celhair render out/side-tail/sim.shot.usda ...       # the shot with the motion
   celhair sim shot.usda --frames 1-49 -o paper.usdc --integrator rk4   # paper mode (slow)
 """
-
-
-def _frames(text: str) -> tuple[int, int]:
-    match = re.fullmatch(r"\s*(-?\d+)\s*-\s*(-?\d+)\s*", text)
-    if not match:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a frame range like 1-49")
-    first, last = int(match.group(1)), int(match.group(2))
-    if last < first:
-        raise argparse.ArgumentTypeError(f"{text!r}: the last frame comes before the first")
-    return first, last
 
 
 def _positive(text: str) -> float:
@@ -49,8 +39,14 @@ def _run(args: argparse.Namespace) -> int:
         raise CelHairError(
             "output folder does not exist", file=folder, fix="create it or choose another -o path"
         )
+    frames = parse_frames(args.frames) if args.frames is not None else None  # before opening
     stage = open_stage(args.shot)
-    first, last = args.frames if args.frames else (int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode()))
+    frames = frames or stage_frames(None, stage)
+    if frames is None:
+        raise CelHairError(
+            "the shot has no time range to simulate", file=args.shot, fix="pass --frames, e.g. --frames 1-49"
+        )
+    first, last = contiguous(frames, "a simulation")
     overrides = {}
     if args.integrator:
         overrides["integrator"] = args.integrator
@@ -104,10 +100,9 @@ def register(subparsers, formatter) -> None:
     parser.add_argument("shot", metavar="SHOT", help="the shot to simulate (.usda/.usdc/.usd)")
     parser.add_argument(
         "--frames",
-        type=_frames,
         default=None,
-        metavar="A-B",
-        help="frame range, inclusive (None: the shot's time range)",
+        help=f"{FRAMES_HELP}; a plain range, since simulation runs frame by frame (default: the shot's "
+        "time range)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.usdc", help="the sim layer to write")
     parser.add_argument(

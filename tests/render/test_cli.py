@@ -111,3 +111,11 @@ def test_diff(tmp_path):
     small = write_stage(tmp_path / "t.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(16, 16))
     assert run_cli("render", small, "-o", tmp_path / "c.exr", "--frames", "1", "-q").code == 0
     assert_one_line_error(run_cli("diff", tmp_path / "a.exr", tmp_path / "c.exr"), "sizes differ")
+
+
+def test_frame_lists_and_houdini_patterns(tmp_path):
+    stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35)
+    out = tmp_path / "out" / "b.$F3.exr"
+    result = run_cli("render", stage, "-o", out, "--frames", "1,3", "--res", "32x18", "-q")
+    assert result.code == 0, result.err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["b.001.exr", "b.003.exr"]

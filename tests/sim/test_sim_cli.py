@@ -131,4 +131,4 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(example_copy, args, wor
 
 def test_bad_frame_range_is_refused():
     result = run_cli("sim", "shot.usda", "--frames", "5-1", "-o", "x.usdc")
-    assert result.code == 2 and "before the first" in result.err
+    assert result.code == 2 and "ends before it starts" in result.err
