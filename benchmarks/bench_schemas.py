@@ -12,7 +12,8 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from benchmarks.common import ratio
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+from celhair.schemas.skeleton import Skeletons, write_skeletons
+from celhair.usd_specs import define_prim_spec
 
 CURVES = 20_000
 NODES = 12

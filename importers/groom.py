@@ -38,7 +38,8 @@ from celhair.fileio import export_layer
 from celhair.importers.strands import Strands
 from celhair.importers.vrm_springs import SPRING_PARAMETERS, Collider
 from celhair.schemas import DEFAULT_THRESHOLD
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, gf_matrix, write_skeletons
+from celhair.schemas.skeleton import Skeletons, write_skeletons
+from celhair.usd_specs import attribute_spec, define_prim_spec, float_array, gf_matrix, vec3f_array
 
 CHARACTER = "/Character"
 HEAD = "/Character/Head"
@@ -88,32 +89,13 @@ def identifier(text: str) -> str:
     return Tf.MakeValidIdentifier(text.strip() or "Prim")
 
 
-def _attr(
-    spec: Sdf.PrimSpec, name: str, type_name, value, *, uniform=False, custom=False, interpolation=None
-):
-    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-    attr = Sdf.AttributeSpec(spec, name, type_name, variability, custom)
-    attr.default = value
-    if interpolation:
-        attr.SetInfo("interpolation", interpolation)
-    return attr
-
-
 def _ops(spec: Sdf.PrimSpec, names: list[str]) -> None:
-    _attr(spec, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Vt.TokenArray(names), uniform=True)
+    attribute_spec(spec, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Vt.TokenArray(names), uniform=True)
 
 
 def _matrix_op(spec: Sdf.PrimSpec, matrix: np.ndarray) -> None:
-    _attr(spec, "xformOp:transform", Sdf.ValueTypeNames.Matrix4d, gf_matrix(matrix))
+    attribute_spec(spec, "xformOp:transform", Sdf.ValueTypeNames.Matrix4d, gf_matrix(matrix))
     _ops(spec, ["xformOp:transform"])
-
-
-def _floats(values: np.ndarray) -> Vt.FloatArray:
-    return Vt.FloatArray.FromNumpy(np.ascontiguousarray(values, dtype=np.float32).reshape(-1))
-
-
-def _vec3fs(values: np.ndarray) -> Vt.Vec3fArray:
-    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(values, dtype=np.float32).reshape(-1, 3))
 
 
 def _axes_matrix(rotation: np.ndarray) -> np.ndarray:
@@ -143,20 +125,22 @@ def _author_collider(layer: Sdf.Layer, path: str, collider: Collider, head: np.n
     if collider.tail is None or np.linalg.norm(collider.tail - collider.centre) <= 0:
         spec = define_prim_spec(layer, path, "Sphere")
         spec.SetInfo("apiSchemas", api)
-        _attr(spec, "radius", Sdf.ValueTypeNames.Double, r)
-        _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)]))
-        _attr(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*centre.tolist()))
+        attribute_spec(spec, "radius", Sdf.ValueTypeNames.Double, r)
+        attribute_spec(
+            spec, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)])
+        )
+        attribute_spec(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*centre.tolist()))
         _ops(spec, ["xformOp:translate"])
         return
     tail = collider.tail - head
     height = float(np.linalg.norm(tail - centre))
     spec = define_prim_spec(layer, path, "Capsule")
     spec.SetInfo("apiSchemas", api)
-    _attr(spec, "radius", Sdf.ValueTypeNames.Double, r)
-    _attr(spec, "height", Sdf.ValueTypeNames.Double, height)
-    _attr(spec, "axis", Sdf.ValueTypeNames.Token, "Z", uniform=True)
+    attribute_spec(spec, "radius", Sdf.ValueTypeNames.Double, r)
+    attribute_spec(spec, "height", Sdf.ValueTypeNames.Double, height)
+    attribute_spec(spec, "axis", Sdf.ValueTypeNames.Token, "Z", uniform=True)
     h = height / 2 + r
-    _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -h), (r, r, h)]))
+    attribute_spec(spec, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -h), (r, r, h)]))
     _matrix_op(spec, _capsule_frame(centre, tail))
 
 
@@ -206,13 +190,13 @@ def groom_layer(groom: Groom) -> Sdf.Layer:
         character = define_prim_spec(layer, CHARACTER, "Xform")
         character.kind = "component"
         head = define_prim_spec(layer, HEAD, "Xform")
-        _attr(
+        attribute_spec(
             head,
             "xformOp:translate",
             Sdf.ValueTypeNames.Double3,
             Gf.Vec3d(*(head_source @ rotation).tolist()),
         )
-        _attr(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, Gf.Vec3f(0.0, 0.0, 0.0))
+        attribute_spec(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, Gf.Vec3f(0.0, 0.0, 0.0))
         _ops(head, ["xformOp:translate", "xformOp:rotateXYZ"])
         hair = define_prim_spec(layer, HAIR, "Xform")
         if not np.allclose(rotation, np.eye(3)):
@@ -239,40 +223,40 @@ def groom_layer(groom: Groom) -> Sdf.Layer:
                 _matrix_op(spec, m)
             attrs = prim.strands.attributes
             if "color" in attrs:
-                _attr(
+                attribute_spec(
                     spec,
                     "primvars:displayColor",
                     Sdf.ValueTypeNames.Color3fArray,
-                    _vec3fs(attrs["color"]),
+                    vec3f_array(attrs["color"]),
                     interpolation="vertex",
                 )
             if "opacity" in attrs:
-                _attr(
+                attribute_spec(
                     spec,
                     "primvars:displayOpacity",
                     Sdf.ValueTypeNames.FloatArray,
-                    _floats(attrs["opacity"]),
+                    float_array(attrs["opacity"]),
                     interpolation="vertex",
                 )
             if prim.spring_source is not None:
                 for param in SPRING_PARAMETERS:
-                    _attr(
+                    attribute_spec(
                         spec,
                         SPRING_PREFIX + param,
                         Sdf.ValueTypeNames.FloatArray,
-                        _floats(attrs[param]),
+                        float_array(attrs[param]),
                         custom=True,
                         interpolation="vertex",
                     )
-                _attr(
+                attribute_spec(
                     spec,
                     SPRING_PREFIX + "gravityDir",
                     Sdf.ValueTypeNames.Vector3fArray,
-                    _vec3fs(attrs["gravityDir"]),
+                    vec3f_array(attrs["gravityDir"]),
                     custom=True,
                     interpolation="vertex",
                 )
-                _attr(
+                attribute_spec(
                     spec,
                     "celhair:spring:source",
                     Sdf.ValueTypeNames.String,

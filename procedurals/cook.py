@@ -51,7 +51,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
 from celhair.procedurals.field import Field, check_skeletons
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
+from celhair.schemas.skeleton import Skeletons, read_prim, skeleton_prims
+from celhair.usd_specs import attribute_spec, define_prim_spec, overlay_layer, sublayer_path
 
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001
@@ -167,13 +168,8 @@ def _evaluate(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
 def _set(
     layer: Sdf.Layer, spec: Sdf.PrimSpec, name: str, type_name, value, time, *, uniform=False, interp=None
 ):
-    attr = spec.attributes.get(name)
-    if attr is None:
-        attr = Sdf.AttributeSpec(
-            spec, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-        )
-        if interp:
-            attr.SetInfo("interpolation", interp)
+    """Author ``value`` as the default (``time`` None or a uniform attribute) or a time sample."""
+    attr = attribute_spec(spec, name, type_name, uniform=uniform, interpolation=interp)
     if time is None or uniform:
         attr.default = value
     else:
@@ -328,18 +324,11 @@ def cook(
                 progress(1)
         results.append(out_row)
     # 3. Author and write.
-    layer = Sdf.Layer.CreateAnonymous(".usdc")
-    layer.subLayerPaths.append(os.path.relpath(stage_path.resolve(), output.resolve().parent))
-    root = stage.GetRootLayer()
-    layer.defaultPrim = stage.GetDefaultPrim().GetName() if stage.GetDefaultPrim() else root.defaultPrim
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.GetStageUpAxis(stage))
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, UsdGeom.GetStageMetersPerUnit(stage))
     animated = times[0] != Usd.TimeCode.Default()
-    if animated:
-        layer.startTimeCode = times[0].GetValue()
-        layer.endTimeCode = times[-1].GetValue()
-        layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-        layer.framesPerSecond = stage.GetFramesPerSecond()
+    time_range = (times[0].GetValue(), times[-1].GetValue()) if animated else None
+    doc = f"celhair cook --to {to} of {stage_path.name}"
+    layer = overlay_layer(stage, doc=doc, identifier=output.name, time_range=time_range)
+    layer.subLayerPaths.append(sublayer_path(stage_path, output))
     with Sdf.ChangeBlock():
         specs = [_procedural_spec(layer, str(p.GetPath()), to, voxel, mode) for p in prims]
         for time, row in zip(times, results, strict=True):

@@ -85,11 +85,9 @@ def world_arrays(skeletons: Sequence[Skeletons]) -> dict[str, np.ndarray]:
     plus ``prim_of_curve`` (index into ``skeletons`` of every curve)."""
     points, counts, radius, weight, prim_of_curve = [], [], [], [], []
     for i, sk in enumerate(skeletons):
-        m = sk.local_to_world
-        scale = abs(float(np.linalg.det(m[:3, :3]))) ** (1.0 / 3.0)
         points.append(sk.world_points())
         counts.append(sk.counts)
-        radius.append(sk.radius * scale)
+        radius.append(sk.world_radius())
         weight.append(sk.weight)
         prim_of_curve.append(np.full(sk.curve_count, i))
     if not points:

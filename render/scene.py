@@ -12,9 +12,14 @@ blobby fields, the meshes and other gprims as triangles, and the materials.
 - Head frame: the local-to-world axes of the hair's nearest ancestor Xform
   named ``Head`` (the examples' ``/Character/Head``), else the world axes with
   E_z along the stage's up axis. Shading (eqs. 18-26) happens in this frame.
-- Hair: prims with equal threshold and spline blend into one field (the paper's
-  one threshold per hair model); others become separate fields composited by
-  depth. Radii scale with the prim's transform (cube root of its determinant).
+- Hair: the checked world arrays of ``procedurals.field`` (``check_skeletons``,
+  ``world_arrays``: the same door as cook and sim, so a curve the field cannot
+  evaluate is one error line, not a frame). Prims with equal threshold and spline
+  blend into one field (the paper's one threshold per hair model); others become
+  separate fields composited by depth. Radii scale with the prim's transform
+  (``celhair.xform.uniform_scale``). The renderer evaluates one primitive per
+  skeleton in both modes (``--mode paper`` changes the closest-point method and
+  the marching, not the field), so its two modes march the same surface.
 - Meshes: ``UsdGeom.Mesh`` (polygons fanned into triangles), ``Sphere`` and
   ``Cube`` (tessellated), visible and of purpose default or render. Spheres and
   subdivision meshes shade with interpolated vertex normals, meshes with
@@ -31,6 +36,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdLux, UsdRender
 
 from celhair.errors import CelHairError
+from celhair.procedurals.field import check_skeletons, world_arrays
 from celhair.render.camera import PinholeCamera, read_camera
 from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
 from celhair.schemas.skeleton import Skeletons, read_skeletons
@@ -310,6 +316,8 @@ def read_scene(
         for sk in read_skeletons(stage, tc)
         if _visible(stage.GetPrimAtPath(sk.path), tc) and sk.curve_count
     ]
+    for sk in skeletons:
+        check_skeletons(sk, file)
     groups: dict[tuple[float, str], list[tuple[Skeletons, int]]] = {}
     for sk in skeletons:
         bound = bound_toon_material(stage.GetPrimAtPath(sk.path), file)
@@ -321,22 +329,17 @@ def read_scene(
     next_id = 1
     for (threshold, spline), members in groups.items():
         first = next_id
-        points, counts, radius, weight, curve_material = [], [], [], [], []
-        for sk, m in members:
-            scale = abs(float(np.linalg.det(sk.local_to_world[:3, :3]))) ** (1.0 / 3.0)
-            points.append(sk.world_points())
-            counts.append(sk.counts)
-            radius.append(sk.radius * scale)
-            weight.append(sk.weight)
-            curve_material.append(np.full(sk.curve_count, m))
+        for sk, _ in members:
             ids.append((next_id, sk.curve_count, sk.path))
             next_id += sk.curve_count
+        arrays = world_arrays([sk for sk, _ in members])
+        curve_material = [np.full(sk.curve_count, m) for sk, m in members]
         hair.append(
             HairField(
-                points=np.ascontiguousarray(np.concatenate(points), dtype=np.float32),
-                counts=np.concatenate(counts).astype(np.int32),
-                radius=np.concatenate(radius).astype(np.float32),
-                weight=np.concatenate(weight).astype(np.float32),
+                points=arrays["points"],
+                counts=arrays["counts"],
+                radius=arrays["radius"],
+                weight=arrays["weight"],
                 threshold=float(threshold),
                 spline=spline,
                 curve_material=np.concatenate(curve_material).astype(np.int32),

@@ -184,7 +184,7 @@ def display_color(prim: Usd.Prim, time: Usd.TimeCode) -> tuple[float, float, flo
 def author_toon_material(layer: Sdf.Layer, path: str, material: ToonMaterial = ToonMaterial()) -> None:
     """Author a Material with a CelHairToon shader at ``path`` in ``layer`` (Sdf specs).
     Its parent prim must already be defined (a ``def``), else the material is only an over."""
-    from celhair.schemas.skeleton import define_prim_spec
+    from celhair.usd_specs import define_prim_spec
 
     with Sdf.ChangeBlock():
         mat = define_prim_spec(layer, path, "Material")

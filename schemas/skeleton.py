@@ -31,7 +31,7 @@ import dataclasses
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Sdf, Usd, UsdGeom, Vt
 
 from celhair.errors import CelHairError
 from celhair.schemas import (
@@ -45,6 +45,8 @@ from celhair.schemas import (
     THRESHOLD,
     WEIGHT,
 )
+from celhair.usd_specs import attribute_spec, define_prim_spec, float_array, vec3f_array
+from celhair.xform import uniform_scale
 
 # (what is wrong, how to fix it)
 Problem = tuple[str, str]
@@ -114,6 +116,11 @@ class Skeletons:
         """Node positions in world space, (N, 3) float64."""
         m = self.local_to_world
         return self.points @ m[:3, :3] + m[3, :3]
+
+    def world_radius(self) -> np.ndarray:
+        """Node radii in world space, (N,) float64: scaled by the transform's
+        :func:`celhair.xform.uniform_scale`."""
+        return self.radius * uniform_scale(self.local_to_world)
 
     def extent(self) -> np.ndarray:
         """Local bounds of the nodes grown by their radius: (2, 3) float64."""
@@ -311,43 +318,6 @@ def _preview_topology(spline: str) -> tuple[str, str, str]:
     return "cubic", "catmullRom", "pinned"
 
 
-def define_prim_spec(layer: Sdf.Layer, path: str | Sdf.Path, type_name: str = "") -> Sdf.PrimSpec:
-    """A ``def`` prim spec at path (ancestors created as ``over`` where missing)."""
-    spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
-    spec.specifier = Sdf.SpecifierDef
-    if type_name:
-        spec.typeName = type_name
-    return spec
-
-
-def _attr(
-    prim_spec: Sdf.PrimSpec,
-    name: str,
-    type_name: Sdf.ValueTypeName,
-    value,
-    *,
-    uniform: bool = False,
-    interpolation: str | None = None,
-) -> Sdf.AttributeSpec:
-    attr = prim_spec.attributes.get(name)
-    if attr is None:
-        variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-        attr = Sdf.AttributeSpec(prim_spec, name, type_name, variability)
-    if value is not None:
-        attr.default = value
-    if interpolation is not None:
-        attr.SetInfo("interpolation", interpolation)
-    return attr
-
-
-def _vec3f(array: np.ndarray) -> Vt.Vec3fArray:
-    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(array, dtype=np.float32).reshape(-1, 3))
-
-
-def _floats(array: np.ndarray) -> Vt.FloatArray:
-    return Vt.FloatArray.FromNumpy(np.ascontiguousarray(array, dtype=np.float32).reshape(-1))
-
-
 _ARRAY_PROPERTIES = (
     ("curveVertexCounts", Sdf.ValueTypeNames.IntArray, None),
     ("points", Sdf.ValueTypeNames.Point3fArray, None),
@@ -372,14 +342,14 @@ def _template(spline: str, kernel: str) -> Sdf.Layer:
         spec = define_prim_spec(layer, "/T", "BasisCurves")
         spec.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=[BLOBBY_API]))
         curve_type, basis, wrap = _preview_topology(spline)
-        _attr(spec, "type", Sdf.ValueTypeNames.Token, curve_type, uniform=True)
-        _attr(spec, "basis", Sdf.ValueTypeNames.Token, basis, uniform=True)
-        _attr(spec, "wrap", Sdf.ValueTypeNames.Token, wrap, uniform=True)
+        attribute_spec(spec, "type", Sdf.ValueTypeNames.Token, curve_type, uniform=True)
+        attribute_spec(spec, "basis", Sdf.ValueTypeNames.Token, basis, uniform=True)
+        attribute_spec(spec, "wrap", Sdf.ValueTypeNames.Token, wrap, uniform=True)
         for name, type_name, interpolation in _ARRAY_PROPERTIES:
-            _attr(spec, name, type_name, None, interpolation=interpolation)
-        _attr(spec, THRESHOLD, Sdf.ValueTypeNames.Float, DEFAULT_THRESHOLD, uniform=True)
-        _attr(spec, KERNEL, Sdf.ValueTypeNames.Token, kernel, uniform=True)
-        _attr(spec, SPLINE, Sdf.ValueTypeNames.Token, spline, uniform=True)
+            attribute_spec(spec, name, type_name, None, interpolation=interpolation)
+        attribute_spec(spec, THRESHOLD, Sdf.ValueTypeNames.Float, DEFAULT_THRESHOLD, uniform=True)
+        attribute_spec(spec, KERNEL, Sdf.ValueTypeNames.Token, kernel, uniform=True)
+        attribute_spec(spec, SPLINE, Sdf.ValueTypeNames.Token, spline, uniform=True)
         _templates[key] = layer
     return _templates[key]
 
@@ -392,11 +362,11 @@ def _author(layer: Sdf.Layer, sk: Skeletons, extent: np.ndarray) -> None:
         raise CelHairError("could not author the skeleton prim", file=layer.identifier, prim=sk.path)
     values = (
         Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)),
-        _vec3f(sk.points),
-        _vec3f(extent),
-        _floats(2.0 * sk.radius),
-        _floats(sk.radius),
-        _floats(sk.weight),
+        vec3f_array(sk.points),
+        vec3f_array(extent),
+        float_array(2.0 * sk.radius),
+        float_array(sk.radius),
+        float_array(sk.weight),
     )
     for (name, _, _), value in zip(_ARRAY_PROPERTIES, values, strict=True):
         layer.GetAttributeAtPath(path.AppendProperty(name)).default = value
@@ -409,7 +379,7 @@ def write_skeletons(layer: Sdf.Layer, skeletons: Iterable[Skeletons], *, check: 
     Every property is written explicitly (curve type, basis, wrap, primvar
     interpolation, ``widths`` = 2 * radius, ``extent``), so stock tools without
     the plugin read the same values. Parent prims that do not exist yet are
-    created as ``over``; define them first (:func:`define_prim_spec`) to give them
+    created as ``over``; define them first (:func:`celhair.usd_specs.define_prim_spec`) to give them
     a type. With ``check``, bad arrays raise before anything is authored.
     """
     skeletons = list(skeletons)
@@ -483,13 +453,8 @@ def write_point_samples(
         raise CelHairError("time-sampled points are not finite", file=layer.identifier, prim=str(path))
     with Sdf.ChangeBlock():
         spec = layer.GetPrimAtPath(Sdf.Path(path)) or Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
-        points_attr = _attr(spec, "points", Sdf.ValueTypeNames.Point3fArray, None)
-        extent_attr = _attr(spec, "extent", Sdf.ValueTypeNames.Float3Array, None)
+        points_attr = attribute_spec(spec, "points", Sdf.ValueTypeNames.Point3fArray, None)
+        extent_attr = attribute_spec(spec, "extent", Sdf.ValueTypeNames.Float3Array, None)
         for time, frame in zip(times, points, strict=True):
-            layer.SetTimeSample(points_attr.path, float(time), _vec3f(frame))
-            layer.SetTimeSample(extent_attr.path, float(time), _vec3f(points_extent(frame, radius)))
-
-
-def gf_matrix(m: np.ndarray) -> Gf.Matrix4d:
-    """A numpy (4, 4) matrix as Gf.Matrix4d (same row-vector convention)."""
-    return Gf.Matrix4d(*[float(v) for v in np.asarray(m, dtype=np.float64).reshape(16)])
+            layer.SetTimeSample(points_attr.path, float(time), vec3f_array(frame))
+            layer.SetTimeSample(extent_attr.path, float(time), vec3f_array(points_extent(frame, radius)))

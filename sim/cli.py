@@ -76,7 +76,7 @@ def _run(args: argparse.Namespace) -> int:
     with tqdm(total=total, desc="celhair sim", unit="frame", disable=args.quiet or total == 0) as bar:
         result = sim.run(progress=bar.update)
     integrators = sorted({ps.params.integrator for ps in sim.prims})
-    doc = f"celhair sim of {args.shot}, frames {first}-{last} ({', '.join(integrators)})"
+    doc = f"celhair sim of {Path(args.shot).name}, frames {first}-{last} ({', '.join(integrators)})"
     samples, over = write_sim_layers(stage, args.shot, result, args.output, doc)
     if not args.quiet:
         seconds = (last - first) / sim.tcps

@@ -26,6 +26,8 @@ import dataclasses
 import numpy as np
 from pxr import Usd, UsdGeom, UsdPhysics
 
+from celhair.xform import uniform_scale
+
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
 
@@ -75,10 +77,6 @@ def collider_prims(stage: Usd.Stage) -> tuple[list[Usd.Prim], list[Usd.Prim]]:
     return spheres, capsules
 
 
-def _uniform_scale(m: np.ndarray) -> float:
-    return float(abs(np.linalg.det(m[:3, :3])) ** (1.0 / 3.0))
-
-
 def collider_tracks(
     stage: Usd.Stage, caches: list[UsdGeom.XformCache], times: list[Usd.TimeCode], meters_per_unit: float
 ) -> ColliderTracks:
@@ -92,7 +90,7 @@ def collider_tracks(
             m = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
             radius = float(UsdGeom.Sphere(prim).GetRadiusAttr().Get(time))
             sph[f, 4 * s : 4 * s + 3] = m[3, :3] * meters_per_unit
-            sph[f, 4 * s + 3] = radius * _uniform_scale(m) * meters_per_unit
+            sph[f, 4 * s + 3] = radius * uniform_scale(m) * meters_per_unit
         for c, prim in enumerate(capsules):
             capsule = UsdGeom.Capsule(prim)
             m = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
@@ -100,5 +98,5 @@ def collider_tracks(
             axis[_AXES[str(capsule.GetAxisAttr().Get(time))]] = 0.5 * float(capsule.GetHeightAttr().Get(time))
             ends = np.stack([-axis, axis]) @ m[:3, :3] + m[3, :3]
             cap[f, 7 * c : 7 * c + 6] = ends.reshape(-1) * meters_per_unit
-            cap[f, 7 * c + 6] = float(capsule.GetRadiusAttr().Get(time)) * _uniform_scale(m) * meters_per_unit
+            cap[f, 7 * c + 6] = float(capsule.GetRadiusAttr().Get(time)) * uniform_scale(m) * meters_per_unit
     return ColliderTracks([str(p.GetPath()) for p in spheres + capsules], sph, cap)

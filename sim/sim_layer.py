@@ -23,14 +23,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Usd
 
 from celhair.errors import CelHairError
 from celhair.fileio import atomic_output
 from celhair.schemas.skeleton import write_point_samples
 from celhair.sim.simulation import SimResult
-
-_COPIED_METADATA = ("upAxis", "metersPerUnit", "renderSettingsPrimPath")
+from celhair.usd_specs import overlay_layer, wrapper_layer
 
 
 def shot_path_for(out: str | os.PathLike[str]) -> Path:
@@ -39,33 +38,11 @@ def shot_path_for(out: str | os.PathLike[str]) -> Path:
     return out.with_name(out.name.removesuffix(out.suffix) + ".shot.usda")
 
 
-def _copy_metadata(stage: Usd.Stage, layer: Sdf.Layer, first: int, last: int, doc: str) -> None:
-    root = stage.GetRootLayer()
-    layer.documentation = doc
-    for key in _COPIED_METADATA:
-        if root.pseudoRoot.HasInfo(key):
-            layer.pseudoRoot.SetInfo(key, root.pseudoRoot.GetInfo(key))
-    if not layer.pseudoRoot.HasInfo("upAxis"):
-        layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.GetStageUpAxis(stage))
-    if not layer.pseudoRoot.HasInfo("metersPerUnit"):
-        layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, UsdGeom.GetStageMetersPerUnit(stage))
-    if stage.GetDefaultPrim():
-        layer.defaultPrim = stage.GetDefaultPrim().GetName()
-    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-    layer.framesPerSecond = stage.GetFramesPerSecond()
-    layer.startTimeCode = first
-    layer.endTimeCode = last
-
-
-def _relative(target: Path, start: Path) -> str:
-    rel = os.path.relpath(target.resolve(), start.resolve()).replace(os.sep, "/")
-    return rel if rel.startswith("../") else f"./{rel}"
-
-
 def write_sim_layers(
     stage: Usd.Stage, shot: str | os.PathLike[str], result: SimResult, out: str | os.PathLike[str], doc: str
 ) -> tuple[Path, Path]:
-    """Write ``out`` (.usdc, the samples) and ``OUT.shot.usda``; return both paths."""
+    """Write ``out`` (.usdc, the samples) and then ``OUT.shot.usda``; return both paths.
+    ``doc`` goes into both layers and must not name files of this machine."""
     out = Path(out)
     if out.suffix != ".usdc":
         raise CelHairError("the sim layer must be a .usdc file", file=out, fix="name the output OUT.usdc")
@@ -75,16 +52,13 @@ def write_sim_layers(
         raise CelHairError(
             "the output would overwrite the input shot", file=out, fix="choose another -o path"
         )
-    first, last = result.frames[0], result.frames[-1]
-    samples = Sdf.Layer.CreateAnonymous("sim.usdc")
-    _copy_metadata(stage, samples, first, last, doc)
+    frames = (result.frames[0], result.frames[-1])
+    samples = overlay_layer(stage, doc=doc, identifier="sim.usdc", time_range=frames)
     for path, points in result.points.items():
         write_point_samples(samples, path, [float(f) for f in result.frames], points, result.radius[path])
-    over = Sdf.Layer.CreateAnonymous("sim.shot.usda")
-    _copy_metadata(stage, over, first, last, doc)
-    over.subLayerPaths.append(_relative(out, out.parent))
-    over.subLayerPaths.append(_relative(shot, out.parent))
-    with atomic_output(out) as samples_temp, atomic_output(shot_out) as over_temp:
+    over = wrapper_layer(stage, shot_out, out, shot, doc=doc, time_range=frames)
+    # The inner block renames first: the samples land before the shot that names them.
+    with atomic_output(shot_out) as over_temp, atomic_output(out) as samples_temp:
         for layer, temp, target in ((samples, samples_temp, out), (over, over_temp, shot_out)):
             if not layer.Export(str(temp)):
                 raise CelHairError("could not write the layer", file=target, fix="check free disk space")

@@ -24,11 +24,13 @@ from pxr import Usd, UsdGeom
 
 from celhair._core import sim as _core
 from celhair.errors import CelHairError
+from celhair.procedurals.field import check_skeletons
 from celhair.schemas.skeleton import read_prim, skeleton_prims
 from celhair.sim.balance import BalanceReport, balance_rest_lengths
 from celhair.sim.colliders import collider_tracks
 from celhair.sim.hair_model import HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
+from celhair.xform import uniform_scale
 
 BLOWUP_FACTOR = 100.0
 CG_TOLERANCE = 1e-4
@@ -166,10 +168,11 @@ class Simulation:
                 raise CelHairError(what, file=self.file, prim=path, fix=fix)
         start = 1  # index of the first frame in the track
         sk = read_prim(prim, Usd.TimeCode(self.frames[0]), file=self.file, xform_cache=caches[start])
+        check_skeletons(sk, self.file)
         matrices = np.stack([np.array(c.GetLocalToWorldTransform(prim), dtype=np.float64) for c in caches])
         mpu = self.meters_per_unit
         m0 = matrices[start]
-        scale = float(abs(np.linalg.det(m0[:3, :3])) ** (1.0 / 3.0)) * mpu
+        scale = uniform_scale(m0) * mpu
         gravity = -params.gravity * self.up
         model = build_model(
             _transform(sk.points, m0) * mpu,

@@ -26,6 +26,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from celhair.errors import CelHairError
+from celhair.xform import uniform_scale
 
 TRACKING_SPACE = "TrackingSpace"
 
@@ -64,7 +65,7 @@ class Calibration:
 
     def scale(self) -> float:
         """The length scale of the linear part (cube root of |det|)."""
-        return float(abs(np.linalg.det(self.matrix[:3, :3])) ** (1.0 / 3.0))
+        return uniform_scale(self.matrix)
 
     def nudged(self, motion: np.ndarray, dt: float, speed: float = 0.05, turn: float = 0.5) -> Calibration:
         """Moved by a 3D mouse: ``motion`` (6,) deflections in [-1, 1] held for ``dt`` s move

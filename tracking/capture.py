@@ -35,6 +35,7 @@ from celhair.tracking.hid_devices import KNOWN_DEVICES, DeviceState
 from celhair.tracking.hid_events import HidEvent
 from celhair.tracking.strokes import Stroke, StrokeBuilder
 from celhair.tracking.tip_tracker import SmoothingParams, TipTracker
+from celhair.xform import uniform_scale
 
 KEYBOARD = "keyboard"
 
@@ -168,7 +169,7 @@ class Capture:
 
     def radius_scale(self) -> float:
         m = self.calibration.matrix[:3, :3] @ self.world_to_parent[:3, :3]
-        return float(abs(np.linalg.det(m)) ** (1.0 / 3.0))
+        return uniform_scale(m)
 
     def step(self, frame: DepthFrame, events: Iterable[HidEvent] = ()) -> Detection:
         """Process one frame and the events stamped up to its time."""

@@ -27,6 +27,7 @@ from pxr import Sdf, Usd, UsdGeom
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
 from celhair.schemas.skeleton import Skeletons, skeleton_prims, write_skeletons
+from celhair.usd_specs import add_overlay, copy_stage_metadata, sublayer_path
 
 STROKE_NAME = re.compile(r"^Stroke_(\d+)$")
 TRACKED = "Tracked"
@@ -85,12 +86,11 @@ class TrackedLayer:
             self.layer = _open_layer_copy(self.layer_path)
         else:
             self.layer = Sdf.Layer.CreateAnonymous("tracked.usda")
+        shot = None
         if self.shot_path is not None:
             shot = open_stage(self.shot_path)  # clear errors for a bad shot
             self.meters_per_unit = UsdGeom.GetStageMetersPerUnit(shot)
-            self.up_axis = UsdGeom.GetStageUpAxis(shot)
             self.start_time = shot.GetStartTimeCode() if shot.HasAuthoredTimeCodeRange() else None
-            del shot
             wrapper = Sdf.Layer.CreateAnonymous("track-wrapper.usda")
             wrapper.subLayerPaths.append(self.layer.identifier)
             wrapper.subLayerPaths.append(str(self.shot_path))
@@ -98,7 +98,7 @@ class TrackedLayer:
             self.stage.MuteLayer(str(self.layer_path))
             self._wrapper = wrapper
         else:
-            self.meters_per_unit, self.up_axis, self.start_time = 1.0, UsdGeom.Tokens.z, None
+            self.meters_per_unit, self.start_time = 1.0, None
             self.stage = Usd.Stage.Open(self.layer)
         self.time = Usd.TimeCode(time if time is not None else (self.start_time or Usd.TimeCode.Default()))
         self.parent = Sdf.Path(parent or self._default_parent())
@@ -107,7 +107,12 @@ class TrackedLayer:
                 "--parent is not a prim path", prim=str(self.parent), fix="give e.g. /Character/Hair/Tracked"
             )
         if not self.existed:
-            self._new_layer_metadata()
+            copy_stage_metadata(
+                shot,
+                self.layer,
+                doc="Skeleton strokes authored by celhair track from depth-sensor fingertips.",
+                default_prim=str(self.parent).split("/")[1],
+            )
 
     # ---- set-up -----------------------------------------------------------------
 
@@ -118,13 +123,6 @@ class TrackedLayer:
             return str(prim.GetPath().GetParentPath().AppendChild(TRACKED))
         default = self.stage.GetDefaultPrim()
         return str(default.GetPath().AppendChild(TRACKED)) if default else f"/{TRACKED}"
-
-    def _new_layer_metadata(self) -> None:
-        layer = self.layer
-        layer.documentation = "Skeleton strokes authored by celhair track from depth-sensor fingertips."
-        layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, self.up_axis)
-        layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, float(self.meters_per_unit))
-        layer.defaultPrim = str(self.parent).split("/")[1]
 
     def parent_to_world(self) -> np.ndarray:
         """The parent's local-to-world matrix at the tracking time (identity if it is new)."""
@@ -169,8 +167,7 @@ class TrackedLayer:
     # ---- saving -----------------------------------------------------------------
 
     def sublayer_entry(self) -> str:
-        rel = os.path.relpath(self.layer_path, self.shot_path.parent)
-        return rel if rel.startswith("..") else f"./{rel}"
+        return sublayer_path(self.layer_path, self.shot_path)
 
     def save(self, *, sublayer: bool = True) -> bool:
         """Write the tracked layer; add it to the shot's sublayers. Returns whether the shot changed."""
@@ -178,11 +175,8 @@ class TrackedLayer:
         if self.shot_path is None or not sublayer:
             return False
         root = _open_layer_copy(self.shot_path)
-        entry = self.sublayer_entry()
-        present = {os.path.normpath(os.path.join(self.shot_path.parent, p)) for p in root.subLayerPaths}
-        if os.path.normpath(str(self.layer_path)) in present:
+        if not add_overlay(root, self.layer_path, into_path=self.shot_path):
             return False
-        root.subLayerPaths.insert(0, entry)
         export_layer(root, self.shot_path)
         cached = Sdf.Layer.Find(str(self.shot_path))
         if cached is not None:

@@ -9,12 +9,11 @@ Both are Z-up and in metres (``metersPerUnit = 1``). The head sways over 2 s at
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, UsdGeom, Vt
 
-from celhair.schemas.skeleton import define_prim_spec
+from celhair.usd_specs import attribute_spec, define_prim_spec
 
 CHARACTER = "/Character"
 HEAD = "/Character/Head"
@@ -35,18 +34,10 @@ SWAY_PERIOD = 1.0  # seconds
 ROLL_DEGREES = 6.0
 
 
-def _attr(spec: Sdf.PrimSpec, name: str, type_name: Sdf.ValueTypeName, value, *, uniform: bool = False):
-    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-    attr = Sdf.AttributeSpec(spec, name, type_name, variability)
-    if value is not None:
-        attr.default = value
-    return attr
-
-
 def _xform_ops(spec: Sdf.PrimSpec, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> None:
-    _attr(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*translate))
-    _attr(spec, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, Gf.Vec3f(*rotate))
-    _attr(
+    attribute_spec(spec, "xformOp:translate", Sdf.ValueTypeNames.Double3, Gf.Vec3d(*translate))
+    attribute_spec(spec, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, Gf.Vec3f(*rotate))
+    attribute_spec(
         spec,
         "xformOpOrder",
         Sdf.ValueTypeNames.TokenArray,
@@ -72,10 +63,12 @@ def new_groom_layer(identifier: str, doc: str) -> Sdf.Layer:
         head = define_prim_spec(layer, HEAD, "Xform")
         _xform_ops(head, translate=HEAD_CENTRE)
         skull = define_prim_spec(layer, SKULL, "Sphere")
-        _attr(skull, "radius", Sdf.ValueTypeNames.Double, HEAD_RADIUS)
+        attribute_spec(skull, "radius", Sdf.ValueTypeNames.Double, HEAD_RADIUS)
         r = HEAD_RADIUS
-        _attr(skull, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)]))
-        _attr(
+        attribute_spec(
+            skull, "extent", Sdf.ValueTypeNames.Float3Array, Vt.Vec3fArray([(-r, -r, -r), (r, r, r)])
+        )
+        attribute_spec(
             skull,
             "primvars:displayColor",
             Sdf.ValueTypeNames.Color3fArray,
@@ -132,36 +125,33 @@ def new_shot_layer(
         define_prim_spec(layer, "/Cameras", "Scope")
         camera = define_prim_spec(layer, CAMERA, "Camera")
         _xform_ops(camera, translate=tuple(eye), rotate=tuple(_look_at_rotation(eye, target)))
-        _attr(camera, "focalLength", Sdf.ValueTypeNames.Float, 50.0)
-        _attr(camera, "horizontalAperture", Sdf.ValueTypeNames.Float, 36.0)
-        _attr(camera, "verticalAperture", Sdf.ValueTypeNames.Float, 36.0 * resolution[1] / resolution[0])
-        _attr(camera, "clippingRange", Sdf.ValueTypeNames.Float2, Gf.Vec2f(0.05, 100.0))
-        _attr(camera, "projection", Sdf.ValueTypeNames.Token, "perspective", uniform=True)
+        attribute_spec(camera, "focalLength", Sdf.ValueTypeNames.Float, 50.0)
+        attribute_spec(camera, "horizontalAperture", Sdf.ValueTypeNames.Float, 36.0)
+        attribute_spec(
+            camera, "verticalAperture", Sdf.ValueTypeNames.Float, 36.0 * resolution[1] / resolution[0]
+        )
+        attribute_spec(camera, "clippingRange", Sdf.ValueTypeNames.Float2, Gf.Vec2f(0.05, 100.0))
+        attribute_spec(camera, "projection", Sdf.ValueTypeNames.Token, "perspective", uniform=True)
 
         define_prim_spec(layer, "/Lights", "Scope")
         light = define_prim_spec(layer, LIGHT, "DistantLight")
         # A key light from the front, above and to the camera's right.
         _xform_ops(light, rotate=(55.0, 0.0, 25.0))
-        _attr(light, "inputs:intensity", Sdf.ValueTypeNames.Float, 1.0)
-        _attr(light, "inputs:angle", Sdf.ValueTypeNames.Float, 0.53)
+        attribute_spec(light, "inputs:intensity", Sdf.ValueTypeNames.Float, 1.0)
+        attribute_spec(light, "inputs:angle", Sdf.ValueTypeNames.Float, 0.53)
 
         define_prim_spec(layer, "/Render", "Scope")
         settings = define_prim_spec(layer, RENDER_SETTINGS, "RenderSettings")
-        _attr(settings, "resolution", Sdf.ValueTypeNames.Int2, Gf.Vec2i(*resolution), uniform=True)
-        _attr(settings, "pixelAspectRatio", Sdf.ValueTypeNames.Float, 1.0, uniform=True)
+        attribute_spec(settings, "resolution", Sdf.ValueTypeNames.Int2, Gf.Vec2i(*resolution), uniform=True)
+        attribute_spec(settings, "pixelAspectRatio", Sdf.ValueTypeNames.Float, 1.0, uniform=True)
         rel = Sdf.RelationshipSpec(settings, "camera", custom=False, variability=Sdf.VariabilityUniform)
         rel.targetPathList.Prepend(Sdf.Path(CAMERA))
 
         head = Sdf.CreatePrimInLayer(layer, Sdf.Path(HEAD))  # an over of the groom's head
-        translate = _attr(head, "xformOp:translate", Sdf.ValueTypeNames.Double3, None)
-        rotate = _attr(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, None)
+        translate = attribute_spec(head, "xformOp:translate", Sdf.ValueTypeNames.Double3, None)
+        rotate = attribute_spec(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, None)
         for frame in range(FIRST_FRAME, LAST_FRAME + 1):
             tr, rot = sway(frame)
             layer.SetTimeSample(translate.path, float(frame), Gf.Vec3d(*tr))
             layer.SetTimeSample(rotate.path, float(frame), Gf.Vec3f(*rot))
     return layer
-
-
-def relative(path: Path, start: Path) -> str:
-    """A sublayer path as written into a layer: relative, with forward slashes."""
-    return Path(path).relative_to(start).as_posix() if Path(path).is_relative_to(start) else str(path)

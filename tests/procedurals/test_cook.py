@@ -196,7 +196,8 @@ def test_cook_help_lists_every_flag():
 
 
 def test_one_cooked_mesh_per_skeleton_prim_in_paper_mode(tmp_path):
-    from celhair.schemas.skeleton import define_prim_spec, write_skeletons
+    from celhair.schemas.skeleton import write_skeletons
+    from celhair.usd_specs import define_prim_spec
 
     layer = Sdf.Layer.CreateNew(str(tmp_path / "two.usda"))
     layer.pseudoRoot.SetInfo("upAxis", "Z")

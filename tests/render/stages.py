@@ -9,7 +9,8 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
 
 from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+from celhair.schemas.skeleton import Skeletons, write_skeletons
+from celhair.usd_specs import define_prim_spec
 
 CAMERA_DISTANCE = 1.0
 HALF_HEIGHT = 0.04  # image-plane half extent at distance 1 (vertical aperture / focal / 2)

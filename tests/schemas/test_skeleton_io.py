@@ -9,11 +9,11 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 from celhair.errors import CelHairError
 from celhair.schemas.skeleton import (
     Skeletons,
-    define_prim_spec,
     read_skeletons,
     write_point_samples,
     write_skeletons,
 )
+from celhair.usd_specs import define_prim_spec
 
 
 def _random_skeletons(rng: np.random.Generator, path: str, curves: int) -> Skeletons:

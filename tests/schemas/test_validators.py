@@ -7,8 +7,9 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from celhair.schemas import BLOBBY_API, RADIUS, THRESHOLD, WEIGHT
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+from celhair.schemas.skeleton import Skeletons, write_skeletons
 from celhair.schemas.validators import SKELETON_CHECKER, skeleton_findings, validate_stage
+from celhair.usd_specs import define_prim_spec
 
 
 def _stage_with_skeleton() -> Usd.Stage:

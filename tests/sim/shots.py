@@ -9,7 +9,8 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from celhair.examples import side_tail
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, write_skeletons
+from celhair.schemas.skeleton import Skeletons, write_skeletons
+from celhair.usd_specs import define_prim_spec
 
 HEAD = "/Character/Head"
 TAIL = "/Character/Head/Hair/Tail"
