@@ -12,6 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from celhair.cli_types import HelpFormatter
 from celhair.errors import CelHairError
 
 # Modules that define ``register(subparsers)``; areas add theirs here.
@@ -29,12 +30,8 @@ EPILOG = """examples:
   celhair example side-tail -o out/side-tail
   celhair validate out/side-tail/shot.usda
   celhair info out/side-tail/shot.usda
-  eval "export $(celhair env)"   # then: usdview out/side-tail/shot.usda
+  eval "export $(celhair env)"   # then, where installed: usdview out/side-tail/shot.usda
 """
-
-
-class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """Keeps example blocks as written and shows every flag's default."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,14 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="celhair",
         description="Anime-style hair for USD: skeleton-based blobby wisps that split and merge.",
         epilog=EPILOG,
-        formatter_class=_Formatter,
+        formatter_class=HelpFormatter,
     )
     from celhair import __version__
 
     parser.add_argument("--version", action="version", version=f"celhair {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers, _Formatter)
+        importlib.import_module(name).register(subparsers, HelpFormatter)
     return parser
 
 

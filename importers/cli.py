@@ -6,6 +6,7 @@ import argparse
 
 from tqdm import tqdm
 
+from celhair.cli_types import positive_float, positive_int
 from celhair.importers.groom import write_groom
 from celhair.importers.pipeline import ImportOptions, build_groom
 
@@ -27,11 +28,6 @@ EPILOG = """examples:
   celhair import strands00001.data -o groom.usdc --tolerance 0.002 --wisps 60 --per-wisp 9
   celhair import curves.usda -o groom.usda --radius 0.01
 """
-
-
-# "%(default).0s" prints nothing but tells the formatter the help already states
-# its default, so options whose default is "not given" do not read "(default: None)".
-NO_DEFAULT = "%(default).0s"
 
 
 def _axis(text: str) -> str:
@@ -79,47 +75,44 @@ def register(subparsers, formatter) -> None:
         formatter_class=formatter,
     )
     p.add_argument("file", metavar="FILE", help="the file to import (.hair, .data, .vrm/.glb/.gltf, USD)")
-    p.add_argument(
-        "-o", "--output", required=True, help="the groom to write (.usda, .usdc or .usd)" + NO_DEFAULT
-    )
+    p.add_argument("-o", "--output", required=True, help="the groom to write (.usda, .usdc or .usd)")
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--nodes",
-        type=int,
+        type=positive_int,
         default=None,
         metavar="N",
-        help="resample every strand to N nodes evenly spaced by arc length (default: keep the points)"
-        + NO_DEFAULT,
+        help="resample every strand to N nodes evenly spaced by arc length (default: keep the points)",
     )
     group.add_argument(
         "--tolerance",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="D",
-        help="keep the fewest points that stay within D (stage units) of each strand" + NO_DEFAULT,
+        help="keep the fewest points that stay within D (stage units) of each strand",
     )
     p.add_argument(
         "--wisps",
-        type=int,
+        type=positive_int,
         default=None,
         metavar="M",
-        help="gather strands into M wisps (k-means on root and direction) (default: no clustering)"
-        + NO_DEFAULT,
+        help="gather strands into M wisps (k-means on root and direction) (default: no clustering)",
     )
     p.add_argument(
-        "--per-wisp", type=int, default=7, metavar="K", help="representative strands kept per wisp"
+        "--per-wisp", type=positive_int, default=7, metavar="K", help="representative strands kept per wisp"
     )
     p.add_argument("--seed", type=int, default=0, help="seed for clustering and spacing samples")
     p.add_argument(
         "--radius",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="R",
-        help="node radius in stage units for every node (default: from the source, else from strand spacing)"
-        + NO_DEFAULT,
+        help="node radius in stage units for every node (default: from the source, else from strand spacing)",
     )
-    p.add_argument("--weight", type=float, default=1.0, metavar="W", help="node weight for every node")
-    p.add_argument("--threshold", type=float, default=0.5, help="the groom's iso threshold")
+    p.add_argument(
+        "--weight", type=positive_float, default=1.0, metavar="W", help="node weight for every node"
+    )
+    p.add_argument("--threshold", type=positive_float, default=0.5, help="the groom's iso threshold")
     p.add_argument(
         "--up", type=_axis, metavar="{y,z}", default="z", help="up axis of the groom written (y or z)"
     )
@@ -128,15 +121,14 @@ def register(subparsers, formatter) -> None:
         type=_axis,
         metavar="{y,z}",
         default=None,
-        help="up axis of a .hair/.data/USD source (default: z for .hair, y for .data, the stage's)"
-        + NO_DEFAULT,
+        help="up axis of a .hair/.data/USD source (default: z for .hair, y for .data, the stage's)",
     )
     p.add_argument(
         "--scale",
-        type=float,
+        type=positive_float,
         default=None,
         metavar="S",
         help="metres per source unit, written as metersPerUnit (default: 0.01 .hair, 1 .data and "
-        "VRM, the stage's for USD)" + NO_DEFAULT,
+        "VRM, the stage's for USD)",
     )
     p.set_defaults(run=_run)

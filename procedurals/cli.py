@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from celhair.cli_types import non_negative_int, positive_int
 from celhair.errors import CelHairError
 
 
@@ -69,7 +70,7 @@ def register(subparsers, formatter) -> None:
         default="default",
         help="field: default (exact distance, one primitive per skeleton) or paper (eq. 9 per span)",
     )
-    parser.add_argument("--samples", type=int, default=4, help="curves: preview points per span")
-    parser.add_argument("--threads", type=int, default=0, help="worker threads (0: every core)")
+    parser.add_argument("--samples", type=positive_int, default=4, help="curves: preview points per span")
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="worker threads (0: every core)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_run)

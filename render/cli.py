@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import re
 
+from celhair.cli_types import non_negative_float, non_negative_int, positive_int
 from celhair.errors import CelHairError
 from celhair.render.image import AOVS
 from celhair.render.renderer import MODES, RenderOptions
@@ -118,7 +119,9 @@ def register(subparsers, formatter) -> None:
     render.add_argument(
         "--res", default=argparse.SUPPRESS, help="WxH (default: the render settings' resolution)"
     )
-    render.add_argument("--spp", type=int, default=1, help="stratified samples per pixel (antialiasing)")
+    render.add_argument(
+        "--spp", type=positive_int, default=1, help="stratified samples per pixel (antialiasing)"
+    )
     render.add_argument(
         "--mode",
         choices=MODES,
@@ -132,7 +135,7 @@ def register(subparsers, formatter) -> None:
         default=argparse.SUPPRESS,
         help=f"AOVs to write, comma separated, repeatable: {', '.join(AOVS)}, all, none (default: all)",
     )
-    render.add_argument("--threads", type=int, default=0, help="worker threads (0: every core)")
+    render.add_argument("--threads", type=non_negative_int, default=0, help="worker threads (0: every core)")
     render.add_argument("--seed", type=int, default=0, help="seed of the stratified sample jitter")
     render.add_argument(
         "--ocio",
@@ -150,7 +153,7 @@ def register(subparsers, formatter) -> None:
         "diff",
         help="compare two images (OpenImageIO compare); exit 1 when they differ",
         description="Compare two images with OpenImageIO's compare. A pixel fails when a channel differs by\n"
-        "more than --fail; the images match when at most --failpercent %% of pixels fail.\n"
+        "more than --fail; the images match when at most --failpercent % of pixels fail.\n"
         "Exit status: 0 match, 1 differ, 2 bad input.",
         epilog="example:\n"
         "  celhair diff out/beauty.0001.exr baseline/beauty.0001.exr --fail 0.004 --failpercent 0.5",
@@ -158,8 +161,14 @@ def register(subparsers, formatter) -> None:
     )
     diff.add_argument("a", help="first image")
     diff.add_argument("b", help="second image")
-    diff.add_argument("--fail", type=float, default=1e-6, help="per-channel difference that fails a pixel")
-    diff.add_argument("--failpercent", type=float, default=0.0, help="percent of pixels allowed to fail")
-    diff.add_argument("--warn", type=float, default=1e-6, help="per-channel difference that warns")
+    diff.add_argument(
+        "--fail", type=non_negative_float, default=1e-6, help="per-channel difference that fails a pixel"
+    )
+    diff.add_argument(
+        "--failpercent", type=non_negative_float, default=0.0, help="percent of pixels allowed to fail"
+    )
+    diff.add_argument(
+        "--warn", type=non_negative_float, default=1e-6, help="per-channel difference that warns"
+    )
     diff.add_argument("--diff-image", default=argparse.SUPPRESS, help="also write |A - B| to this image")
     diff.set_defaults(run=_run_diff)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 from pxr import Usd, UsdGeom
 
+from celhair.cli_types import finite_float
 from celhair.fileio import atomic_output, open_stage
 from celhair.schemas import plugin_path_line
 from celhair.schemas.skeleton import read_prim, skeleton_prims
@@ -98,13 +98,6 @@ def _run_env(args: argparse.Namespace) -> int:
     return 0
 
 
-def _finite_time(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError("time must be finite")
-    return value
-
-
 def register(subparsers, formatter) -> None:
     p = subparsers.add_parser(
         "validate",
@@ -130,7 +123,7 @@ def register(subparsers, formatter) -> None:
     )
     p.add_argument("stage", metavar="STAGE", help="USD file to inspect")
     p.add_argument(
-        "--time", type=_finite_time, default=None, help="time code to read (default: the default value)"
+        "--time", type=finite_float, default=None, help="time code to read (default: the default time code)"
     )
     p.add_argument("--json", metavar="OUT", default=None, help="also write the summary as JSON to OUT")
     p.set_defaults(run=_run_info)
@@ -140,7 +133,9 @@ def register(subparsers, formatter) -> None:
         help="print the PXR_PLUGINPATH_NAME line for usdview and DCCs",
         description="Print the environment line that makes other USD sessions (usdview, DCCs) load\n"
         "the CelHair schema plugin.",
-        epilog='example:\n  eval "export $(celhair env)" && usdview out/side-tail/shot.usda',
+        epilog="example:\n"
+        '  eval "export $(celhair env)"   # then, where installed: usdview out/side-tail/shot.usda\n'
+        "(usd-core ships no usdview: it comes with a full OpenUSD build or a DCC's bundle)",
         formatter_class=formatter,
     )
     p.set_defaults(run=_run_env)

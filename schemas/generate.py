@@ -17,6 +17,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from celhair.cli_types import HelpFormatter
+
 SCHEMA_DIR = Path(__file__).resolve().parent
 GENERATED = ("generatedSchema.usda", "plugInfo.json")
 
@@ -46,9 +48,7 @@ def generate(out_dir: Path) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--check", action="store_true", help="compare instead of writing; exit 1 when stale")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:

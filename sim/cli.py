@@ -9,6 +9,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from celhair.cli_types import non_negative_float, non_negative_int, positive_float
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage
 from celhair.sim.params import INTEGRATORS, INTERPOLATIONS
@@ -30,13 +31,6 @@ def _frames(text: str) -> tuple[int, int]:
     if last < first:
         raise argparse.ArgumentTypeError(f"{text!r}: the last frame comes before the first")
     return first, last
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be greater than zero")
-    return value
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -107,27 +101,27 @@ def register(subparsers, formatter) -> None:
         type=_frames,
         default=None,
         metavar="A-B",
-        help="frame range, inclusive (None: the shot's time range)",
+        help="frame range, inclusive (default: the shot's time range)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.usdc", help="the sim layer to write")
     parser.add_argument(
         "--integrator",
         choices=INTEGRATORS,
         default=None,
-        help="override celhair:dynamics:integrator; rk4 is paper mode (None: each prim's value)",
+        help="override celhair:dynamics:integrator; rk4 is paper mode (default: each prim's value)",
     )
     parser.add_argument(
         "--time-step",
-        type=_positive,
+        type=positive_float,
         default=None,
         metavar="S",
-        help="override celhair:dynamics:timeStep, seconds (None: each prim's value)",
+        help="override celhair:dynamics:timeStep, seconds (default: each prim's value)",
     )
     parser.add_argument(
         "--interpolation",
         choices=INTERPOLATIONS,
         default=None,
-        help="override how roots and colliders move between frames (None: each prim's value)",
+        help="override how roots and colliders move between frames (default: each prim's value)",
     )
     parser.add_argument(
         "--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)"
@@ -137,12 +131,12 @@ def register(subparsers, formatter) -> None:
     )
     parser.add_argument(
         "--wisp-stiffness",
-        type=float,
+        type=non_negative_float,
         default=None,
         metavar="N_PER_M",
-        help="override celhair:dynamics:wispStiffness; 0 = off (None: each prim's value)",
+        help="override celhair:dynamics:wispStiffness; 0 = off (default: each prim's value)",
     )
-    parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="C++ threads (0 = all cores)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     parser.set_defaults(run=_run)
 

@@ -204,3 +204,72 @@ class Capture:
 
 def preview_name(folder: Path, frame: DepthFrame) -> Path:
     return folder / f"frame_{frame.index:06d}.png"
+
+
+@dataclasses.dataclass
+class CaptureRun:
+    """What a run of the loop gives: the finished strokes and the frames seen."""
+
+    strokes: list[Stroke]
+    frames: int
+    interrupted: bool = False
+
+
+def run_capture(
+    capture: Capture,
+    source,
+    feed: EventFeed,
+    *,
+    preview: Path | None = None,
+    recorder=None,
+    max_frames: int = 0,
+    readers: Iterable = (),
+    say: Callable[[str], None] = lambda line: print(line, file=sys.stderr),
+) -> CaptureRun:
+    """Run the capture loop over ``source``'s frames until it ends, ``capture.quit``
+    or ``max_frames`` (0: all), writing a preview PNG per frame into ``preview`` and
+    every frame and event to ``recorder`` (a ``SessionWriter``). Ctrl-C keeps the
+    strokes so far. The source, the HID ``readers`` and an unfinished recording
+    are closed whatever happens."""
+    import time
+
+    from tqdm import tqdm
+
+    from celhair.tracking.preview import render_preview, write_png
+
+    frames, interrupted = 0, False
+    try:
+        total = len(source) if hasattr(source, "__len__") else None
+        progress = tqdm(source, total=total, desc="track", unit="frame", disable=None, file=sys.stderr)
+        for frame in progress:
+            if source.live:
+                frame.time = time.monotonic()
+            events = feed.until(frame.time)
+            if recorder is not None:
+                frame = recorder.add_frame(frame)  # track what is stored, so replays match
+                for event in events:
+                    recorder.add_event(event)
+            detection = capture.step(frame, events)
+            if preview is not None:
+                write_png(
+                    render_preview(frame, detection, capture.current_camera_points()),
+                    preview_name(preview, frame),
+                )
+            frames += 1
+            if capture.quit or (max_frames and frames >= max_frames):
+                break
+        strokes = capture.end()
+        if recorder is not None:
+            say(f"celhair track: recorded {frames} frames to {recorder.close()}")
+            recorder = None
+    except KeyboardInterrupt:
+        strokes = capture.end()
+        interrupted = True
+        say("celhair track: interrupted; keeping the strokes so far")
+    finally:
+        if recorder is not None:
+            recorder.abort()
+        for reader in readers:
+            reader.stop()
+        source.close()
+    return CaptureRun(strokes, frames, interrupted)

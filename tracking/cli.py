@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import queue
 import sys
-import time
 from pathlib import Path
 
+from celhair.cli_types import finite_float, non_negative_float, non_negative_int, positive_float, positive_int
 from celhair.errors import CelHairError
 
 EXAMPLES = """examples:
@@ -112,13 +112,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _track(args: argparse.Namespace, say) -> int:
     import numpy as np
-    from tqdm import tqdm
 
     from celhair.tracking import calibration as calib
-    from celhair.tracking.capture import Capture, EventFeed, preview_name
+    from celhair.tracking.capture import Capture, EventFeed, run_capture
     from celhair.tracking.depth_source import open_source
     from celhair.tracking.keyboard import KeyboardReader
-    from celhair.tracking.preview import render_preview, write_png
     from celhair.tracking.session_file import SessionSource, SessionWriter
     from celhair.tracking.tracked_layer import TrackedLayer
 
@@ -165,40 +163,17 @@ def _track(args: argparse.Namespace, say) -> int:
         recorder = SessionWriter(args.record, source.intrinsics, source.name)
         for key in devices:
             recorder.add_device(key)
-    frames = 0
-    try:
-        total = len(source) if hasattr(source, "__len__") else None
-        progress = tqdm(source, total=total, desc="track", unit="frame", disable=None, file=sys.stderr)
-        for frame in progress:
-            if source.live:
-                frame.time = time.monotonic()
-            events = feed.until(frame.time)
-            if recorder is not None:
-                frame = recorder.add_frame(frame)  # track what is stored, so replays match
-                for event in events:
-                    recorder.add_event(event)
-            detection = capture.step(frame, events)
-            if preview is not None:
-                write_png(
-                    render_preview(frame, detection, capture.current_camera_points()),
-                    preview_name(preview, frame),
-                )
-            frames += 1
-            if capture.quit or (args.max_frames and frames >= args.max_frames):
-                break
-        strokes = capture.end()
-        if recorder is not None:
-            say(f"celhair track: recorded {frames} frames to {recorder.close()}")
-            recorder = None
-    except KeyboardInterrupt:
-        strokes = capture.end()
-        say("celhair track: interrupted; keeping the strokes so far")
-    finally:
-        if recorder is not None:
-            recorder.abort()
-        for reader in readers:
-            reader.stop()
-        source.close()
+    run = run_capture(
+        capture,
+        source,
+        feed,
+        preview=preview,
+        recorder=recorder,
+        max_frames=args.max_frames,
+        readers=readers,
+        say=say,
+    )
+    strokes, frames = run.strokes, run.frames
     if args.save_calibration and not np.allclose(capture.calibration.matrix, calibration.matrix):
         calib.write_json(capture.calibration, args.save_calibration)
     if preview is not None:
@@ -260,33 +235,50 @@ def register(subparsers, formatter) -> None:
     p.add_argument(
         "--parent", metavar="PRIM", help="parent of the stroke prims (default: beside the first skeleton)"
     )
-    p.add_argument("--time", type=float, help="time code of the parent transform (default: the shot's start)")
-    p.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0: all)")
+    p.add_argument(
+        "--time", type=finite_float, help="time code of the parent transform (default: the shot's start)"
+    )
+    p.add_argument(
+        "--max-frames", type=non_negative_int, default=0, help="stop after this many frames (0: all)"
+    )
     g = p.add_argument_group("fingertips (section 9.1; metres)")
     g.add_argument(
         "--paper", action="store_true", help="paper mode: no tolerance, speckle, border or range checks"
     )
-    g.add_argument("--threshold", type=float, default=0.01, help="depth past the seed where a region stops")
     g.add_argument(
-        "--rise-tolerance", type=float, default=0.001, help="how much nearer an outer pixel may be"
+        "--threshold", type=positive_float, default=0.01, help="depth past the seed where a region stops"
     )
-    g.add_argument("--min-pixels", type=int, default=20, help="smaller regions are speckle")
-    g.add_argument("--max-extent", type=float, default=0.04, help="wider regions are no fingertip")
     g.add_argument(
-        "--border", type=int, default=16, help="regions this near the image edge are rejected (pixels)"
+        "--rise-tolerance",
+        type=non_negative_float,
+        default=0.001,
+        help="how much nearer an outer pixel may be",
+    )
+    g.add_argument("--min-pixels", type=positive_int, default=20, help="smaller regions are speckle")
+    g.add_argument("--max-extent", type=positive_float, default=0.04, help="wider regions are no fingertip")
+    g.add_argument(
+        "--border",
+        type=non_negative_int,
+        default=16,
+        help="regions this near the image edge are rejected (pixels)",
     )
     g.add_argument("--no-separate", action="store_true", help="keep regions that border fingertip 1's")
-    g.add_argument("--min-depth", type=float, default=0.1, help="nearest valid depth")
-    g.add_argument("--max-depth", type=float, default=1.5, help="farthest valid depth (0: none)")
+    g.add_argument("--min-depth", type=non_negative_float, default=0.1, help="nearest valid depth")
+    g.add_argument("--max-depth", type=non_negative_float, default=1.5, help="farthest valid depth (0: none)")
     g = p.add_argument_group("smoothing and strokes")
-    g.add_argument("--window", type=int, default=5, help="frames averaged per fingertip")
+    g.add_argument("--window", type=positive_int, default=5, help="frames averaged per fingertip")
     g.add_argument(
         "--outlier-rule", choices=("mad", "sigma"), default="mad", help="how far samples are dropped"
     )
-    g.add_argument("--outlier-k", type=float, default=4.0, help="the rule's factor")
-    g.add_argument("--spacing", type=float, default=0.01, help="metres the midpoint moves between nodes")
+    g.add_argument("--outlier-k", type=positive_float, default=4.0, help="the rule's factor")
     g.add_argument(
-        "--lost-frames", type=int, default=3, help="headless: frames without two tips that end a stroke"
+        "--spacing", type=positive_float, default=0.01, help="metres the midpoint moves between nodes"
     )
-    g.add_argument("--weight", type=float, default=1.0, help="blobby weight of every node")
+    g.add_argument(
+        "--lost-frames",
+        type=positive_int,
+        default=3,
+        help="headless: frames without two tips that end a stroke",
+    )
+    g.add_argument("--weight", type=positive_float, default=1.0, help="blobby weight of every node")
     p.set_defaults(run=_run)
