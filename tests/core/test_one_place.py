@@ -14,8 +14,14 @@ ROOT = Path(__file__).resolve().parents[2]
 ENGINES = ("procedurals", "render", "sim", "tracking", "importers")
 PACKAGES = ("celhair", "schemas", *ENGINES)
 # What an engine may import besides itself: core modules, schemas, the field door.
-CORE = ("celhair._core", "celhair.errors", "celhair.fileio", "celhair.frames", "celhair.usd_specs")
-CORE = (*CORE, "celhair.xform")
+CORE = (
+    "celhair._core",
+    "celhair.errors",
+    "celhair.fileio",
+    "celhair.frames",
+    "celhair.usd_specs",
+    "celhair.xform",
+)
 ALLOWED = (*CORE, "celhair.cli_types", "celhair.schemas", "celhair.procedurals.field")
 
 
