@@ -48,10 +48,13 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
+from celhair._core import procedurals as core
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
+from celhair.frames import stage_frames
 from celhair.procedurals.field import Field, check_skeletons
-from celhair.schemas.skeleton import Skeletons, define_prim_spec, read_prim, skeleton_prims
+from celhair.schemas.skeleton import Skeletons, read_prim, skeleton_prims
+from celhair.usd_specs import attribute_spec, define_prim_spec, overlay_layer, sublayer_path
 
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001
@@ -72,33 +75,6 @@ class CurvesFrame:
     points: np.ndarray  # (P, 3)
     counts: np.ndarray  # (C,)
     widths: np.ndarray  # (P,)
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """``"A-B"`` or ``"A"`` -> (A, B), integer frames, A <= B."""
-    parts = text.split("-")
-    try:
-        if len(parts) == 1:
-            start = end = int(parts[0])
-        elif len(parts) == 2:
-            start, end = int(parts[0]), int(parts[1])
-        else:
-            raise ValueError
-    except ValueError:
-        raise CelHairError(
-            f"--frames {text!r} is not A-B", fix="give whole frames, e.g. --frames 1-49"
-        ) from None
-    if end < start:
-        raise CelHairError(f"--frames {text!r} ends before it starts", fix="give A-B with A <= B")
-    return start, end
-
-
-def iso_fraction(weight: np.ndarray, threshold: float) -> np.ndarray:
-    """x_iso with f_density(x_iso) * w = threshold (0 where w <= threshold: no surface)."""
-    y = threshold / np.where(weight > 0, weight, np.inf)
-    inner = np.sqrt(np.clip((1.0 - y) / 3.0, 0.0, None))  # 1 - 3x^2 = y, for y >= 2/3
-    outer = 1.0 - np.sqrt(np.clip(y / 1.5, 0.0, None))  # 1.5 (1 - x)^2 = y
-    return np.where(y >= 1.0, 0.0, np.where(y >= 2.0 / 3.0, inner, outer))
 
 
 def _in_parent_space(sk: Skeletons, prim: Usd.Prim, time: Usd.TimeCode) -> Skeletons:
@@ -153,7 +129,11 @@ def cook_curves_frame(field: Field, samples: int = 4) -> CurvesFrame:
     values = np.concatenate([per_span.transpose(0, 2, 1).reshape(-1, 5), ends[:, :, 0]])
     values = values[np.argsort(order, kind="stable")]
     counts = np.bincount(span_curve, minlength=field.core.curve_count) * samples + 1
-    widths = 2.0 * np.maximum(values[:, 3], 0.0) * iso_fraction(values[:, 4], field.threshold)
+    widths = (
+        2.0
+        * np.maximum(values[:, 3], 0.0)
+        * core.iso_fraction(np.ascontiguousarray(values[:, 4]), field.threshold)
+    )
     return CurvesFrame(values[:, :3].astype(np.float32), counts.astype(np.int32), widths.astype(np.float32))
 
 
@@ -167,13 +147,8 @@ def _evaluate(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
 def _set(
     layer: Sdf.Layer, spec: Sdf.PrimSpec, name: str, type_name, value, time, *, uniform=False, interp=None
 ):
-    attr = spec.attributes.get(name)
-    if attr is None:
-        attr = Sdf.AttributeSpec(
-            spec, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-        )
-        if interp:
-            attr.SetInfo("interpolation", interp)
+    """Author ``value`` as the default (``time`` None or a uniform attribute) or a time sample."""
+    attr = attribute_spec(spec, name, type_name, uniform=uniform, interpolation=interp)
     if time is None or uniform:
         attr.default = value
     else:
@@ -261,14 +236,12 @@ def _author_curves(layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: CurvesFrame, t
 # ---- the job ------------------------------------------------------------------
 
 
-def frame_times(stage: Usd.Stage, frames: tuple[int, int] | None) -> list[Usd.TimeCode]:
-    """The frames to cook: the range given, else the stage's authored range, else default time."""
-    if frames is not None:
-        return [Usd.TimeCode(f) for f in range(frames[0], frames[1] + 1)]
-    if stage.HasAuthoredTimeCodeRange():
-        start, end = int(np.floor(stage.GetStartTimeCode())), int(np.ceil(stage.GetEndTimeCode()))
-        return [Usd.TimeCode(f) for f in range(start, end + 1)]
-    return [Usd.TimeCode.Default()]
+def frame_times(stage: Usd.Stage, frames: list[int] | None) -> list[Usd.TimeCode]:
+    """The frames to cook: those given, else the stage's authored range, else default time."""
+    frames = frames if frames is not None else stage_frames(None, stage)
+    if frames is None:
+        return [Usd.TimeCode.Default()]
+    return [Usd.TimeCode(f) for f in frames]
 
 
 def cook(
@@ -276,7 +249,7 @@ def cook(
     to: str,
     output: str | os.PathLike[str],
     *,
-    frames: tuple[int, int] | None = None,
+    frames: list[int] | None = None,
     voxel: float = DEFAULT_VOXEL,
     mode: str = "default",
     samples: int = 4,
@@ -328,18 +301,11 @@ def cook(
                 progress(1)
         results.append(out_row)
     # 3. Author and write.
-    layer = Sdf.Layer.CreateAnonymous(".usdc")
-    layer.subLayerPaths.append(os.path.relpath(stage_path.resolve(), output.resolve().parent))
-    root = stage.GetRootLayer()
-    layer.defaultPrim = stage.GetDefaultPrim().GetName() if stage.GetDefaultPrim() else root.defaultPrim
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.GetStageUpAxis(stage))
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, UsdGeom.GetStageMetersPerUnit(stage))
     animated = times[0] != Usd.TimeCode.Default()
-    if animated:
-        layer.startTimeCode = times[0].GetValue()
-        layer.endTimeCode = times[-1].GetValue()
-        layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-        layer.framesPerSecond = stage.GetFramesPerSecond()
+    time_range = (times[0].GetValue(), times[-1].GetValue()) if animated else None
+    doc = f"celhair cook --to {to} of {stage_path.name}"
+    layer = overlay_layer(stage, doc=doc, identifier=output.name, time_range=time_range)
+    layer.subLayerPaths.append(sublayer_path(stage_path, output))
     with Sdf.ChangeBlock():
         specs = [_procedural_spec(layer, str(p.GetPath()), to, voxel, mode) for p in prims]
         for time, row in zip(times, results, strict=True):

@@ -13,7 +13,9 @@ skeletons and keep their authored length (no tension at rest). Two methods:
 ``paper``
     As in the paper: the least-norm solution through the dense SVD
     pseudo-inverse (singular values below RCOND of the largest dropped);
-    skeletons of one size share a stacked SVD. Dense, so its memory grows with
+    skeletons of one size share a stacked SVD. The SVDs are small, so BLAS runs
+    them on one thread: on a loaded machine threads spinning for BLAS work
+    slowed a whole simulation several times over. Dense, so its memory grows with
     the square of a skeleton's length: a size that cannot fit is refused up
     front with the number.
 ``robust`` (default)
@@ -36,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from celhair.errors import CelHairError
 from celhair.sim.hair_model import KIND_NAMES, PER_NODE, WISP, HairModel
@@ -87,7 +90,8 @@ def _skeleton_system(model: HairModel, g: np.ndarray, masses: np.ndarray, spring
 def pseudo_inverse_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x = A^+ b for stacked A (..., m, n), b (..., m) through the thin SVD: the least-norm
     least-squares solution, singular values below RCOND times the largest dropped."""
-    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    with threadpool_limits(limits=1, user_api="blas"):
+        u, s, vt = np.linalg.svd(A, full_matrices=False)
     keep = s > RCOND * s.max(axis=-1, keepdims=True)
     inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
     coeff = np.einsum("...ji,...j->...i", u, b) * inv

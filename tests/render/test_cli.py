@@ -153,7 +153,9 @@ def test_diff_thresholds_out_of_range_are_bad_input():
 def test_sizes_no_machine_has_are_refused_up_front(tmp_path):
     stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(32, 32))
     out = tmp_path / "r.####.exr"
-    assert_one_line_error(run_cli("render", stage, "-o", out, "--res", "100000x100000", "-q"), "100000x100000")
+    assert_one_line_error(
+        run_cli("render", stage, "-o", out, "--res", "100000x100000", "-q"), "100000x100000"
+    )
     assert_one_line_error(run_cli("render", stage, "-o", out, "--res", "30000x30000", "-q"), "GiB")
     assert_one_line_error(run_cli("render", stage, "-o", out, "--spp", "100000", "-q"), "--spp")
     huge = write_stage(tmp_path / "h.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(100000, 100000))
@@ -172,3 +174,11 @@ def test_a_truncated_frame_is_rendered_again_on_resume(tmp_path):
     assert out.read_bytes() == whole
     again = run_cli("render", stage, "-o", out, "--frames", "1", "-q")
     assert "skipped 1 frame" in again.out
+
+
+def test_frame_lists_and_houdini_patterns(tmp_path):
+    stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.02, 1.0)], 0.35)
+    out = tmp_path / "out" / "b.$F3.exr"
+    result = run_cli("render", stage, "-o", out, "--frames", "1,3", "--res", "32x18", "-q")
+    assert result.code == 0, result.err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["b.001.exr", "b.003.exr"]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from celhair.errors import CelHairError
+from celhair.examples.figures import conditioning, figure_16, figure_17
 from celhair.sim import balance
-from celhair.sim.figures import conditioning, figure_16, figure_17
 from celhair.sim.hair_model import build_model
 from celhair.sim.params import DynamicsParams
 from tests.conftest import run_cli

@@ -14,8 +14,8 @@ for the paper's pseudo-inverse and the robust default.
 
 Run one figure with::
 
-    python -m celhair.sim.figures 17
-    python -m celhair.sim.figures 16
+    python -m celhair.examples.figures 17
+    python -m celhair.examples.figures 16
 """
 
 from __future__ import annotations
@@ -126,9 +126,9 @@ def conditioning(folder: Path) -> list[tuple[str, float, float, float, float]]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m celhair.sim.figures",
+        prog="python -m celhair.examples.figures",
         description="Measure the paper's figure 16 or 17 on the shipped side-tail example.",
-        epilog="example:\n  python -m celhair.sim.figures 17",
+        epilog="example:\n  python -m celhair.examples.figures 17",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("figure", choices=("16", "17"), help="which figure")
