@@ -34,8 +34,17 @@ EPILOG = """examples:
 """
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with usage errors on one line (argparse prints the whole usage
+    first, several lines for most subcommands); exit status 2 as before."""
+
+    def error(self, message: str) -> None:
+        text = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {text}; see {self.prog} --help\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="celhair",
         description="Anime-style hair for USD: skeleton-based blobby wisps that split and merge.",
         epilog=EPILOG,

@@ -16,13 +16,81 @@ from pxr import Sdf, Tf, Usd
 from celhair.errors import CelHairError
 
 
+def _safe_text(value: object) -> str:
+    """The text of one of USD's error records; it can hold bytes of a damaged file
+    that are not UTF-8, and then even reading it raises."""
+    for read in (lambda: value.commentary, lambda: str(value)):
+        try:
+            return str(read())
+        except (UnicodeError, AttributeError):
+            continue
+    return "its parser's message is not valid UTF-8 (the file holds binary damage)"
+
+
 def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    for line in text.splitlines():
-        line = line.strip()
-        if line and not line.startswith(("Error in", "Traceback")):
-            return line.removeprefix("- ")
-    return text or type(exc).__name__
+    try:
+        text = str(exc).strip()
+    except UnicodeError:
+        text = "\n".join(_safe_text(a) for a in exc.args).strip()
+    lines = [line.strip() for line in text.splitlines() if sum(c.isalnum() for c in line) >= 3]
+    for line in lines:
+        if not line.startswith(("Error in", "Traceback")):
+            return line.removeprefix("- ")[:300]
+    return lines[0][:300] if lines else type(exc).__name__
+
+
+def _open_layer(path: str, named_by: str | None) -> Sdf.Layer:
+    """A layer opened on its own (not its sublayers), or a one-line error naming it."""
+    try:
+        layer = Sdf.Layer.FindOrOpen(path)
+    except Tf.ErrorException as exc:
+        reason = _first_line(exc)
+        layer = None
+    else:
+        reason = "missing or unreadable"
+    if layer is None and named_by is None:
+        raise CelHairError(
+            f"not a USD file usd-core can read ({reason})",
+            file=path,
+            fix="pass a valid .usda, .usdc or .usd file",
+        )
+    if layer is None:
+        raise CelHairError(
+            f"the sublayer of {named_by} cannot be opened ({reason})",
+            file=path,
+            fix="fix or remove that subLayerPaths entry",
+        )
+    return layer
+
+
+def check_layer_stack(path: str | os.PathLike[str]) -> None:
+    """Open the root layer and every sublayer below it one by one, so a missing,
+    unreadable or non-USD sublayer, or one that sublayers itself (directly or
+    through others), is one line naming the layer rather than a USD warning and an
+    empty stage."""
+    root = str(Path(path).absolute())
+    stack = [(root, None, ())]
+    while stack:
+        identifier, named_by, ancestors = stack.pop()
+        layer = _open_layer(identifier, named_by)
+        if layer.identifier in ancestors:
+            raise CelHairError(
+                "the layer sublayers itself (a cycle in subLayerPaths)",
+                file=layer.identifier,
+                fix="remove the entry that leads back to this layer",
+            )
+        below = (*ancestors, layer.identifier)
+        for entry in layer.subLayerPaths:
+            if not entry:
+                continue
+            child = Sdf.ComputeAssetPathRelativeToLayer(layer, entry)
+            if child and not Path(child).exists() and "://" not in child and not child.startswith("anon:"):
+                raise CelHairError(
+                    f"the sublayer {entry!r} of this layer does not exist",
+                    file=layer.identifier,
+                    fix="fix or remove that subLayerPaths entry",
+                )
+            stack.append((child or entry, layer.identifier, below))
 
 
 def open_stage(
@@ -34,6 +102,7 @@ def open_stage(
         raise CelHairError("no such file", file=path, fix="check the path")
     if path.is_dir():
         raise CelHairError("is a folder, not a USD file", file=path, fix="pass a .usda, .usdc or .usd file")
+    check_layer_stack(path)
     try:
         stage = Usd.Stage.Open(str(path), load)
     except Tf.ErrorException as exc:
