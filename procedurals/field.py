@@ -54,12 +54,42 @@ from celhair.schemas.skeleton import Skeletons, read_skeletons
 MODES = {"default": ("exact", "curve"), "paper": ("paper", "span")}
 
 
+MAX_COORDINATE = 1e15  # stage units: squared in float32 by the field, so far below 3.4e38 ** 0.5
+MIN_RADIUS_FRACTION = 1e-7  # of a skeleton's size: float32 cannot resolve a smaller surface
+
+
 def check_skeletons(sk: Skeletons, file: str | None = None) -> None:
     """Raise a CelHairError naming the prim for anything the field cannot evaluate:
     the schema's problems (non-finite data, bad counts, radius <= 0), a cubic curve
     of fewer than 2 nodes, or a curve of several nodes and zero length."""
     sk.check(file=file)
     counts = sk.counts
+    if counts.size == 0:
+        raise CelHairError(
+            "has no curves (an empty skeleton prim)",
+            file=file,
+            prim=sk.path,
+            fix="author curveVertexCounts and points, or deactivate the prim",
+        )
+    size = float(np.abs(sk.points).max(initial=0.0))
+    if size > MAX_COORDINATE:
+        raise CelHairError(
+            f"a node lies {size:.3g} units from the origin, past the {MAX_COORDINATE:g} the field's "
+            "float32 arithmetic can square",
+            file=file,
+            prim=sk.path,
+            fix="move the skeleton near the origin or fix its units (metersPerUnit)",
+        )
+    extent = float(np.ptp(sk.points, axis=0).max(initial=0.0)) if sk.points.size else 0.0
+    smallest = float(sk.radius.min(initial=np.inf))
+    if smallest < MIN_RADIUS_FRACTION * max(extent, float(sk.radius.max(initial=0.0))):
+        raise CelHairError(
+            f"radius {smallest:.3g} is below {MIN_RADIUS_FRACTION:g} of the skeleton's size "
+            f"({extent:.3g}): no surface can be found at that scale",
+            file=file,
+            prim=sk.path,
+            fix="author radii of a visible size, or fix the units",
+        )
     if sk.spline != "linear" and counts.size and counts.min() < 2:
         bad = int(np.argmin(counts))
         raise CelHairError(

@@ -356,7 +356,9 @@ def read_scene(
     skeletons: list[Skeletons] = [
         sk
         for sk in read_skeletons(stage, tc)
-        if _visible(stage.GetPrimAtPath(sk.path), tc) and sk.curve_count
+        if _visible(
+            stage.GetPrimAtPath(sk.path), tc
+        )  # an empty prim is refused by the check, as in cook and sim
     ]
     for sk in skeletons:
         check_skeletons(sk, file)

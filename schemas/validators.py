@@ -11,6 +11,7 @@ types, ...); :func:`validate_stage` is the same from Python.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdValidation
@@ -98,10 +99,46 @@ def skeleton_findings(prim: Usd.Prim) -> list[str]:
     return out
 
 
-def _skeleton_checker(prim: Usd.Prim, time_range) -> list:
-    if BLOBBY_API not in prim.GetAppliedSchemas():
+def collider_findings(prim: Usd.Prim) -> list[str]:
+    """Problems of a Sphere or Capsule collider (CollisionAPI): its radius (and a
+    capsule's height) must be finite and above zero at every sample."""
+    from pxr import UsdPhysics
+
+    if not prim.HasAPI(UsdPhysics.CollisionAPI) or not (
+        prim.IsA(UsdGeom.Sphere) or prim.IsA(UsdGeom.Capsule)
+    ):
         return []
+    out = []
+    for name in ("radius", "height") if prim.IsA(UsdGeom.Capsule) else ("radius",):
+        attr = prim.GetAttribute(name)
+        for time in _sample_times(attr):
+            value = attr.Get(time)
+            if value is None or not (math.isfinite(float(value)) and float(value) > 0):
+                at = "" if time.IsDefault() else f" at time {time.GetValue():g}"
+                out.append(f"collider {name} is {value}{at}; author a {name} greater than zero")
+                break
+    return out
+
+
+def xform_findings(prim: Usd.Prim) -> list[str]:
+    """A transform op with a non-finite value at any sample (a NaN head transform)."""
+    if not prim.IsA(UsdGeom.Xformable):
+        return []
+    for op in UsdGeom.Xformable(prim).GetOrderedXformOps():
+        attr = op.GetAttr()
+        for time in _sample_times(attr):
+            value = attr.Get(time)
+            if value is not None and not np.isfinite(np.asarray(value, dtype=np.float64)).all():
+                at = "" if time.IsDefault() else f" at time {time.GetValue():g}"
+                return [f"{attr.GetName()} is not finite{at}; author finite transform values"]
+    return []
+
+
+def _skeleton_checker(prim: Usd.Prim, time_range) -> list:
     site = UsdValidation.ValidationErrorSite(prim.GetStage(), prim.GetPath())
+    messages = collider_findings(prim) + xform_findings(prim)
+    if BLOBBY_API in prim.GetAppliedSchemas():
+        messages += skeleton_findings(prim)
     return [
         UsdValidation.ValidationError(
             name="InvalidSkeleton",
@@ -109,7 +146,7 @@ def _skeleton_checker(prim: Usd.Prim, time_range) -> list:
             errorSites=[site],
             errorMessage=message,
         )
-        for message in skeleton_findings(prim)
+        for message in messages
     ]
 
 

@@ -185,7 +185,7 @@ def _paper_tensions(model, g, skeletons, prim, file):
     return tension, residual, 0.0
 
 
-def _robust_tensions(model, g, skeletons):
+def _robust_tensions(model, g, skeletons, prim, file):
     lengths, k = model.lengths, np.where(model.stiffness > 0, model.stiffness, 1.0)
     tension = np.zeros(model.springs.shape[0])
     residual, tau_used = 0.0, 0.0
@@ -194,10 +194,22 @@ def _robust_tensions(model, g, skeletons):
         if A.shape[0] == 0 or A.shape[1] == 0:
             continue
         for tau in TAU_LADDER:
-            t = regularised_least_norm(A, b, tau)
+            try:
+                t = regularised_least_norm(A, b, tau)
+            except RuntimeError:  # exactly singular at this tau: regularise more
+                t = np.full(A.shape[1], np.nan)
+                continue
             rest = lengths[springs] - t / k[springs]
             if np.isfinite(t).all() and (rest >= REST_FLOOR * lengths[springs]).all():
                 break
+        if not np.isfinite(t).all():
+            raise CelHairError(
+                "balancing gravity (eq. 28) found no finite tensions for a skeleton",
+                file=file,
+                prim=prim,
+                fix="check the skeleton for coincident nodes, or set "
+                "celhair:dynamics:balanceRestLengths = false",
+            )
         tension[springs] = t
         tau_used = max(tau_used, tau)
         r = (A @ t - b).reshape(-1, 3)
@@ -232,7 +244,7 @@ def balance_rest_lengths(
     if method == "paper":
         tension, residual, tau = _paper_tensions(model, g, skeletons, prim, file)
     else:
-        tension, residual, tau = _robust_tensions(model, g, skeletons)
+        tension, residual, tau = _robust_tensions(model, g, skeletons, prim, file)
     rest = lengths - tension / np.where(model.stiffness > 0, model.stiffness, 1.0)
     ratio = rest / np.where(lengths > 0, lengths, 1.0)
     bad = np.flatnonzero(rest <= 0)

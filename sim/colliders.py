@@ -26,6 +26,8 @@ import dataclasses
 import numpy as np
 from pxr import Usd, UsdGeom, UsdPhysics
 
+from celhair.errors import CelHairError
+from celhair.schemas.validators import collider_findings
 from celhair.xform import uniform_scale
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
@@ -82,6 +84,10 @@ def collider_tracks(
 ) -> ColliderTracks:
     """Every collider's world shape at each of the times (one XformCache per time)."""
     spheres, capsules = collider_prims(stage)
+    file = stage.GetRootLayer().identifier
+    for prim in spheres + capsules:
+        for what in collider_findings(prim):
+            raise CelHairError(what, file=file, prim=str(prim.GetPath()))
     F = len(times)
     sph = np.zeros((F, 4 * len(spheres)))
     cap = np.zeros((F, 7 * len(capsules)))
@@ -99,4 +105,14 @@ def collider_tracks(
             ends = np.stack([-axis, axis]) @ m[:3, :3] + m[3, :3]
             cap[f, 7 * c : 7 * c + 6] = ends.reshape(-1) * meters_per_unit
             cap[f, 7 * c + 6] = float(capsule.GetRadiusAttr().Get(time)) * uniform_scale(m) * meters_per_unit
+    for values, prims, width in ((sph, spheres, 4), (cap, capsules, 7)):
+        bad = ~np.isfinite(values).reshape(F, -1, width).all(axis=2) if prims else np.zeros((F, 0), bool)
+        if bad.any():
+            f, k = (int(i[0]) for i in np.nonzero(bad))
+            raise CelHairError(
+                f"the collider's transform or size is not finite at time {times[f].GetValue():g}",
+                file=file,
+                prim=str(prims[k].GetPath()),
+                fix="author finite transforms on the collider and its ancestors",
+            )
     return ColliderTracks([str(p.GetPath()) for p in spheres + capsules], sph, cap)

@@ -28,11 +28,15 @@ from celhair.procedurals.field import check_skeletons
 from celhair.schemas.skeleton import read_prim, skeleton_prims
 from celhair.sim.balance import BalanceReport, balance_rest_lengths
 from celhair.sim.colliders import collider_tracks
-from celhair.sim.hair_model import HairModel, build_model
+from celhair.sim.hair_model import WISP, HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
 from celhair.xform import uniform_scale
 
 BLOWUP_FACTOR = 100.0
+# The guard's stretch limit: no spring within a skeleton may reach this multiple of its rest
+# length (the energy limit scales with the root's speed, so it never fires when the head
+# itself jumps absurdly far; stretch does).
+STRETCH_LIMIT = 10.0
 
 
 def up_vector(stage: Usd.Stage) -> np.ndarray:
@@ -106,6 +110,26 @@ class SimResult:
     contacts: int = 0
 
 
+def _check_distinct_neighbours(sk, file: str | None) -> None:
+    """The simulator's own need beyond the field's check: springs run along every
+    segment, so neighbouring nodes must not coincide (a zero-length spring has no
+    direction). The field itself evaluates such curves."""
+    points, offsets = sk.points, sk.offsets
+    same = ~np.any(np.abs(np.diff(points, axis=0)) > 0, axis=1) if points.shape[0] > 1 else np.zeros(0, bool)
+    same[offsets[1:-1] - 1] = False  # pairs across a curve boundary do not count
+    if same.any():
+        k = int(np.flatnonzero(same)[0])
+        c = int(np.searchsorted(offsets, k, side="right") - 1)
+        first = k - int(offsets[c])
+        raise CelHairError(
+            f"curve {c} has coincident neighbouring nodes ({first} and {first + 1}): a spring between "
+            "them would have no direction",
+            file=file,
+            prim=sk.path,
+            fix="remove the duplicate node before simulating",
+        )
+
+
 class Simulation:
     """Set up every skeleton prim of a stage for frames ``first..last``.
 
@@ -166,7 +190,17 @@ class Simulation:
         start = 1  # index of the first frame in the track
         sk = read_prim(prim, Usd.TimeCode(self.frames[0]), file=self.file, xform_cache=caches[start])
         check_skeletons(sk, self.file)
+        _check_distinct_neighbours(sk, self.file)
         matrices = np.stack([np.array(c.GetLocalToWorldTransform(prim), dtype=np.float64) for c in caches])
+        finite = np.isfinite(matrices).reshape(len(caches), -1).all(axis=1)
+        if not finite.all():
+            code = self.times[int(np.flatnonzero(~finite)[0])] * self.tcps
+            raise CelHairError(
+                f"the prim's transform (the head it follows) is not finite at frame {code:g}",
+                file=self.file,
+                prim=path,
+                fix="author finite transform values on the prim and its ancestors",
+            )
         mpu = self.meters_per_unit
         m0 = matrices[start]
         scale = uniform_scale(m0) * mpu
@@ -235,6 +269,22 @@ class Simulation:
                 file=self.file,
                 prim=ps.path,
                 fix="use celhair:dynamics:integrator = implicitEuler, a smaller timeStep, or softer springs",
+            )
+        # After the energy check: a numerical blow-up is named as one; this catches what the
+        # energy limit, scaled by the root's speed, lets through (a head jumping far).
+        internal = ps.model.kind != WISP
+        i, j = ps.model.springs[internal, 0], ps.model.springs[internal, 1]
+        stretch = np.linalg.norm(ps.x[:, j] - ps.x[:, i], axis=0) / np.maximum(ps.model.rest[internal], 1e-12)
+        if stretch.size and stretch.max() > STRETCH_LIMIT:
+            head = (
+                float(np.abs(np.diff(ps.matrices[:, 3, :3], axis=0)).max(initial=0.0)) * self.meters_per_unit
+            )
+            raise CelHairError(
+                f"strands stretched to {stretch.max():.3g} times their rest length at frame {frame} (the "
+                f"limit is {STRETCH_LIMIT:g}; the head moves up to {head:.3g} m between frames)",
+                file=self.file,
+                prim=ps.path,
+                fix="check the head's animation for jumps, or soften the motion",
             )
 
     def main_points(self, ps: PrimSimulation, track_index: int) -> np.ndarray:
