@@ -26,6 +26,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from celhair.errors import CelHairError
+from celhair.json_values import obj, parse_json
 from celhair.xform import uniform_scale
 
 TRACKING_SPACE = "TrackingSpace"
@@ -90,7 +91,7 @@ def default_calibration(
 def read_json(path: str | Path) -> Calibration:
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = obj(parse_json(path.read_bytes(), path), "calibration", path, optional=False)
         matrix = np.array(data["matrix"], dtype=np.float64)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise CelHairError(

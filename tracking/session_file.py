@@ -24,8 +24,10 @@ import io
 import json
 import os
 import zipfile
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
@@ -96,6 +98,17 @@ class SessionWriter:
             self.temp.unlink()
 
 
+# What reading a damaged archive raises: bad headers, a bad deflate stream, a CRC
+# mismatch, an encrypted member, an unknown compression method.
+DAMAGED = (
+    zipfile.BadZipFile,
+    zipfile.LargeZipFile,
+    zlib.error,
+    OSError,
+    EOFError,
+    NotImplementedError,
+    RuntimeError,
+)
 MAX_META_BYTES = 256 << 20  # session.json: about a million events
 NPY_HEADER_BYTES = 4096  # generous for an .npy header
 
@@ -119,7 +132,7 @@ class SessionSource:
         try:
             self.zip = zipfile.ZipFile(self.path)
             meta = parse_json(self._member("session.json", MAX_META_BYTES), self.path)
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError) as exc:
+        except DAMAGED as exc:
             raise CelHairError(
                 f"not a celhair session file ({exc})", file=self.path, fix="record one with --record FILE"
             ) from None
@@ -165,8 +178,11 @@ class SessionSource:
                 file=self.path,
                 fix="record the session again; this archive is not one celhair wrote",
             )
-        with self.zip.open(info) as member:
-            data = member.read(limit + 1)  # bounded even where the sizes in the archive lie
+        try:
+            with self.zip.open(info) as member:
+                data = member.read(limit + 1)  # bounded even where the sizes in the archive lie
+        except DAMAGED as exc:
+            raise CelHairError(f"{name} is damaged ({exc})", file=self.path, fix="record it again") from None
         if len(data) > limit:
             raise CelHairError(f"{name} inflates past {limit} bytes", file=self.path, fix="record it again")
         return data
@@ -185,7 +201,7 @@ class SessionSource:
                 raise CelHairError(
                     f"{name} is damaged ({exc})", file=self.path, fix="record it again"
                 ) from None
-            except ValueError as exc:  # a pickled object array, a bad header
+            except (ValueError, SyntaxError, TokenError) as exc:  # a pickled object array, a bad header
                 raise CelHairError(
                     f"{name} is not a plain depth array ({str(exc).splitlines()[0]})",
                     file=self.path,

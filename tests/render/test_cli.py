@@ -171,7 +171,10 @@ def test_a_truncated_frame_is_rendered_again_on_resume(tmp_path):
     out.write_bytes(whole[: len(whole) // 2])
     resumed = run_cli("render", stage, "-o", out, "--frames", "1", "-q")
     assert resumed.code == 0 and "skipped" not in resumed.out
-    assert out.read_bytes() == whole
+    reference = tmp_path / "reference.exr"
+    reference.write_bytes(whole)
+    same = run_cli("diff", out, reference, "--fail", "0", "--warn", "0")
+    assert same.code == 0 and "0 of" in same.out
     again = run_cli("render", stage, "-o", out, "--frames", "1", "-q")
     assert "skipped 1 frame" in again.out
 

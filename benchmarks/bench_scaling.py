@@ -1,0 +1,76 @@
+"""How cook, render and sim scale with the length of one skeleton: a single curve of
+10,000, 100,000 (and with ``CELHAIR_BENCH_MAX_NODES=1000000``, 1,000,000) nodes.
+
+Each figure is reported against the 10,000-node run of the same command in the same
+run: ``ratio`` = time(N) / time(10k), and ``per_node_ratio`` = ratio / (N / 10k),
+which stays near 1 when time grows linearly. The curve is a gentle helix hanging
+down (nodes 2 mm apart, radius 2 mm); cook makes a mesh at a 2 mm voxel, render a
+64x36 frame at 1 sample per pixel, sim one frame (1/24 s) with the default bdf2
+integrator, its eq. 28 balance (sparse) included."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SIZES = (10_000, 100_000, 1_000_000)
+SPACING = 0.002
+RADIUS = 0.002
+
+
+def _stage(folder: Path, nodes: int) -> Path:
+    from tests.render.stages import write_stage
+
+    t = np.arange(nodes) * SPACING
+    points = np.stack([0.05 * np.cos(t / 0.3), 0.05 * np.sin(t / 0.3), -t], axis=1)
+    curve = dict(points=points, radius=np.full(nodes, RADIUS), weight=np.ones(nodes))
+    return write_stage(folder / f"curve{nodes}.usda", [curve], 0.5, resolution=(64, 36))
+
+
+def _seconds(fn) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def _cook(stage: Path, out: Path) -> None:
+    from celhair.procedurals.cook import cook
+
+    cook(stage, "mesh", out / f"{stage.stem}.mesh.usdc", voxel=SPACING)
+
+
+def _render(stage: Path, out: Path) -> None:
+    from celhair.render.frames import render_range
+
+    render_range(str(stage), str(out / f"{stage.stem}.####.exr"), frames="1", overwrite=True, progress=False)
+
+
+def _sim(stage: Path, out: Path) -> None:
+    from celhair.fileio import open_stage
+    from celhair.sim.simulation import Simulation
+
+    Simulation(open_stage(stage), 1, 2).run()
+
+
+def run() -> dict:
+    limit = int(os.environ.get("CELHAIR_BENCH_MAX_NODES", "100000"))
+    sizes = [n for n in SIZES if n <= limit]
+    out: dict = {"load_average": os.getloadavg(), "sizes": sizes}
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch)
+        stages = {n: _stage(folder, n) for n in sizes}
+        for name, fn in (("cook", _cook), ("render", _render), ("sim", _sim)):
+            times = {n: _seconds(lambda n=n, fn=fn: fn(stages[n], folder)) for n in sizes}
+            base = times[sizes[0]]
+            out[name] = {
+                str(n): {
+                    "ratio": times[n] / base,
+                    "per_node_ratio": (times[n] / base) / (n / sizes[0]),
+                }
+                for n in sizes
+            }
+    return out
