@@ -3,8 +3,9 @@
 
 Each figure is reported against the 10,000-node run of the same command in the same
 run: ``ratio`` = time(N) / time(10k), and ``per_node_ratio`` = ratio / (N / 10k),
-which stays near 1 when time grows linearly. The curve is a gentle helix hanging
-down (nodes 2 mm apart, radius 2 mm); cook makes a mesh at a 2 mm voxel, render a
+which stays near 1 when time grows linearly. The curve hangs straight down with a
+1 mm wobble (nodes 2 mm apart, radius 2 mm), so its bounding box, and the mesh
+lattice over it, grow with its length only; cook makes a mesh at a 2 mm voxel, render a
 64x36 frame at 1 sample per pixel, sim one frame (1/24 s) with the default bdf2
 integrator, its eq. 28 balance (sparse) included."""
 
@@ -26,7 +27,8 @@ def _stage(folder: Path, nodes: int) -> Path:
     from tests.render.stages import write_stage
 
     t = np.arange(nodes) * SPACING
-    points = np.stack([0.05 * np.cos(t / 0.3), 0.05 * np.sin(t / 0.3), -t], axis=1)
+    wobble = 0.5 * RADIUS * np.sin(t / 0.05)  # a bounding box growing with the length alone
+    points = np.stack([wobble, np.zeros(nodes), -t], axis=1)
     curve = dict(points=points, radius=np.full(nodes, RADIUS), weight=np.ones(nodes))
     return write_stage(folder / f"curve{nodes}.usda", [curve], 0.5, resolution=(64, 36))
 
