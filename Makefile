@@ -38,7 +38,7 @@ $(PY):
 
 $(STAMP): $(BUILD_INPUTS) | $(PY) embree
 	$(PY) -m pip install -q --disable-pip-version-check scikit-build-core nanobind
-	flock build.lock $(PY) -m pip install -q --disable-pip-version-check --no-build-isolation -e '.[dev]'
+	flock build.lock $(PY) -m pip install -q --disable-pip-version-check --no-build-isolation -e '.[dev,farm,opencue]'
 	@touch $(STAMP)
 
 build: embree $(STAMP)
