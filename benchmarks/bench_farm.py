@@ -8,8 +8,11 @@ and per frame, and where it goes:
   processes) and connecting;
 - ``process_start_s``: the fixed cost of one chunk's ``celhair`` process (start,
   imports, opening the stage), timed as a render of frames already written;
+- ``imbalance_s``: the busiest worker's chunk time beyond the mean (a worker
+  idles while the last chunks run elsewhere);
 - ``scheduling_s``: what is left of the farm's wall time beyond the cluster
-  start and the chunks' own wall time spread over the workers.
+  start and the busiest worker's chunk time (Dask's submit, dispatch and
+  result round trips).
 
 The default renders ``FRAMES`` frames so it runs in a few minutes on 2 cores;
 ``python -m benchmarks.bench_farm --frames 48`` is the full 48-frame shot.
@@ -26,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-FRAMES = 12
+FRAMES = 16
 CHUNK = 4
 RESOLUTION = "960x540"
 
@@ -44,7 +47,7 @@ def _render_process(stage: Path, out: Path, frames: str, threads: int) -> float:
 def run(frames: int = FRAMES) -> dict:
     from celhair.cli import build_parser
     from celhair.examples import write_example
-    from celhair.farm.build import build_job
+    from celhair.farm.cli import job_from_args
     from celhair.farm.dask_run import available_cores, connect, run_job
 
     cores = available_cores()
@@ -62,10 +65,8 @@ def run(frames: int = FRAMES) -> dict:
             ["farm", "render", str(stage), "-o", str(tmp / "farm" / "st.####.exr"), "--frames", spec,
              "--res", RESOLUTION, "--chunk", str(CHUNK), "-q"]
         )  # fmt: skip
-        for name in ("frames", "scheduler", "workers", "logs", "opencue", "openjd", "name", "sim"):
-            setattr(args, name, getattr(args, name, None))
         start = time.perf_counter()
-        job = build_job("render", args, args.local_actions)
+        job = job_from_args(args)
         with connect(None, workers=None, retries=2) as client:
             connected = time.perf_counter()
             outcomes = run_job(client, job, retries=2, progress=False)
@@ -73,6 +74,10 @@ def run(frames: int = FRAMES) -> dict:
         failed = sum(len(o.failed) for o in outcomes)
         farm = done - start
         chunk_wall = sum(o.seconds for o in outcomes)
+        busy: dict[str, float] = {}
+        for o in outcomes:
+            busy[o.worker] = busy.get(o.worker, 0.0) + o.seconds
+        busiest = max(busy.values())
         tasks = len(outcomes)
     overhead = farm - baseline
     cluster_start = connected - start
@@ -94,7 +99,8 @@ def run(frames: int = FRAMES) -> dict:
             "process_start_s": round(process_start, 3),
             "process_starts_per_worker_s": round(process_start * tasks / cores, 3),
             "chunks_wall_sum_s": round(chunk_wall, 3),
-            "scheduling_s": round(farm - cluster_start - chunk_wall / cores, 3),
+            "imbalance_s": round(busiest - chunk_wall / cores, 3),
+            "scheduling_s": round(farm - cluster_start - busiest, 3),
         },
         "load_average_before": [round(x, 2) for x in load_before],
         "load_average_after": [round(x, 2) for x in os.getloadavg()],

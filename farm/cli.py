@@ -120,9 +120,9 @@ def _add_farm_flags(parser: argparse.ArgumentParser, *, chunked: bool) -> None:
 OPTIONAL = ("frames", "scheduler", "workers", "logs", "opencue", "openjd", "name", "sim")
 
 
-def _run(args: argparse.Namespace) -> int:
+def job_from_args(args: argparse.Namespace):
+    """Check the farm's flags and build the job that ``args`` ask for."""
     from celhair.farm.build import build_job
-    from celhair.farm.report import print_summary
 
     for name in OPTIONAL:
         setattr(args, name, getattr(args, name, None))
@@ -132,7 +132,13 @@ def _run(args: argparse.Namespace) -> int:
         raise CelHairError(f"--retries {args.retries} is negative", fix="pass --retries 0 or more")
     if args.workers is not None and args.workers < 1:
         raise CelHairError(f"--workers {args.workers} is below 1", fix="pass --workers 1 or more")
-    job = build_job(args.farm_command, args, args.local_actions)
+    return build_job(args.farm_command, args, args.local_actions)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from celhair.farm.report import print_summary
+
+    job = job_from_args(args)
     if args.opencue or args.openjd:
         if args.opencue:
             from celhair.farm.opencue import write_opencue

@@ -44,6 +44,7 @@ class ChunkOutcome:
     failed: dict[int, str]
     host: str = ""
     seconds: float = 0.0
+    worker: str = ""
 
 
 @contextlib.contextmanager
@@ -152,8 +153,9 @@ def _outcome(future, chunk: Chunk) -> ChunkOutcome:
         if exc.result["chunk"] != chunk.name:  # a chunk it waited for failed
             why = f"not run: {exc.result['chunk']} failed ({exc.result['error']})"
             return ChunkOutcome(chunk, {f: why for f in frames})
-        return ChunkOutcome(chunk, exc.result["failed"], exc.result["host"], exc.result["seconds"])
+        result = exc.result
+        return ChunkOutcome(chunk, result["failed"], result["host"], result["seconds"], result["worker"])
     except Exception as exc:  # KilledWorker and the like: the scheduler gave up on it
         why = " ".join(f"{type(exc).__name__}: {exc}".split())
         return ChunkOutcome(chunk, {f: why for f in frames})
-    return ChunkOutcome(chunk, {}, result["host"], result["seconds"])
+    return ChunkOutcome(chunk, {}, result["host"], result["seconds"], result["worker"])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from celhair.farm.chunk import run_chunk
 from celhair.farm.job import Chunk, Layer, chunk_label
-from celhair.frames import format_frames
+from celhair.frames import format_frames, frame_path
 
 # Lines the celhair subcommands print for a failed frame and for bad input.
 _FRAME_FAILED = re.compile(r"^celhair \w+: frame (-?[\d.]+) failed: (.*)$")
@@ -31,14 +31,19 @@ class ChunkFailed(Exception):
         return ChunkFailed, (self.result,)
 
 
-def worker_threads() -> int:
-    """Threads of the Dask worker running this task (1 outside a worker)."""
+def _worker():
     try:
         from distributed import get_worker
 
-        return max(1, int(get_worker().state.nthreads))
-    except (ImportError, ValueError, AttributeError):
-        return 1
+        return get_worker()
+    except (ImportError, ValueError):
+        return None
+
+
+def worker_threads() -> int:
+    """Threads of the Dask worker running this task (1 outside a worker)."""
+    worker = _worker()
+    return max(1, int(worker.state.nthreads)) if worker is not None else 1
 
 
 def _read_attempt(log: Path, offset: int) -> list[str]:
@@ -56,7 +61,7 @@ def frame_errors(lines: list[str], frames: tuple[int, ...], returncode: int) -> 
             errors[int(float(match.group(1)))] = match.group(2)
         elif match := _ERROR.match(line.strip()):
             overall = match.group(1)
-    if returncode != 0 and not overall:
+    if returncode != 0 and not overall and not errors:
         output = [line for line in lines if line.strip() and not line.startswith("==")]
         last = output[-1].strip() if output else ""
         killed = f"killed by signal {-returncode}" if returncode < 0 else f"exit status {returncode}"
@@ -75,8 +80,6 @@ def run_layer_chunk(layer: Layer, chunk: Chunk, *dependencies: object) -> dict:
     run = run_chunk(argv, chunk.log, label=chunk.name)
     errors, overall = frame_errors(_read_attempt(chunk.log, offset), chunk.frames, run.returncode)
     if layer.per_frame_outputs:
-        from celhair.frames import frame_path
-
         count = len(layer.frames)
         missing = [f for f in chunk.frames if not frame_path(layer.per_frame_outputs, f, count).exists()]
     else:
@@ -91,6 +94,7 @@ def run_layer_chunk(layer: Layer, chunk: Chunk, *dependencies: object) -> dict:
         "failed": failed,
         "error": overall or "; ".join(sorted(set(failed.values()))),
         "host": run.host,
+        "worker": getattr(_worker(), "address", ""),
         "seconds": run.seconds,
         "returncode": run.returncode,
     }
