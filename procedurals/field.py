@@ -130,7 +130,7 @@ class Field:
     primitive : {"curve", "span"}, optional
         Overrides the mode's choice of summed primitives.
     threads : int
-        Worker threads for batches; 0 uses every core.
+        Worker threads for batches; 0 uses every CPU the process may use (celhair._core.thread_count()).
     file : str, optional
         Named in errors.
     """

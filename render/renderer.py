@@ -43,7 +43,7 @@ TOLERANCE_PX = 0.4
 class RenderOptions:
     mode: str = "lipschitz"
     spp: int = 1
-    threads: int = 0  # 0: every core
+    threads: int = 0  # 0: every CPU the process may use (affinity, cgroup quota)
     seed: int = 0
     outlines: bool = True
 

@@ -115,7 +115,7 @@ class Simulation:
     first, last : the frame range (time codes); ``first`` is the authored pose.
     overrides : DynamicsParams fields replacing the prims' values (CLI flags).
     file : the shot's file name, for errors.
-    threads : C++ threads (0: all cores).
+    threads : C++ threads (0: every CPU the process may use, celhair._core.thread_count()).
     lane_batches : step skeletons of equal topology together, one per SIMD lane (RK4);
         off only to compare against the per-skeleton path.
     """
