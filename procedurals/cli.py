@@ -73,6 +73,11 @@ def register(subparsers, formatter) -> None:
         help="field: default (exact distance, one primitive per skeleton) or paper (eq. 9 per span)",
     )
     parser.add_argument("--samples", type=positive_int, default=4, help="curves: preview points per span")
-    parser.add_argument("--threads", type=non_negative_int, default=0, help="worker threads (0: every CPU this process may use: affinity mask and cgroup quota)")
+    parser.add_argument(
+        "--threads",
+        type=non_negative_int,
+        default=0,
+        help="worker threads (0: every CPU this process may use: affinity mask and cgroup quota)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_run)

@@ -43,7 +43,9 @@ def _run_render(args: argparse.Namespace) -> int:
     if args.spp < 1:
         raise CelHairError(f"--spp {args.spp} must be at least 1", fix="pass --spp 1 or more")
     if args.threads < 0:
-        raise CelHairError(f"--threads {args.threads} must be >= 0", fix="pass 0 for every CPU this process may use")
+        raise CelHairError(
+            f"--threads {args.threads} must be >= 0", fix="pass 0 for every CPU this process may use"
+        )
     res = getattr(args, "res", None)
     result = render_range(
         args.stage,
@@ -138,7 +140,12 @@ def register(subparsers, formatter) -> None:
         default=argparse.SUPPRESS,
         help=f"AOVs to write, comma separated, repeatable: {', '.join(AOVS)}, all, none (default: all)",
     )
-    render.add_argument("--threads", type=non_negative_int, default=0, help="worker threads (0: every CPU this process may use: affinity mask and cgroup quota)")
+    render.add_argument(
+        "--threads",
+        type=non_negative_int,
+        default=0,
+        help="worker threads (0: every CPU this process may use: affinity mask and cgroup quota)",
+    )
     render.add_argument("--seed", type=int, default=0, help="seed of the stratified sample jitter")
     render.add_argument(
         "--ocio",

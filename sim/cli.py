@@ -131,7 +131,12 @@ def register(subparsers, formatter) -> None:
         metavar="N_PER_M",
         help="override celhair:dynamics:wispStiffness; 0 = off (default: each prim's value)",
     )
-    parser.add_argument("--threads", type=non_negative_int, default=0, help="C++ threads (0: every CPU this process may use: affinity mask and cgroup quota)")
+    parser.add_argument(
+        "--threads",
+        type=non_negative_int,
+        default=0,
+        help="C++ threads (0: every CPU this process may use: affinity mask and cgroup quota)",
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     parser.set_defaults(run=_run)
 
