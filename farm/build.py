@@ -133,8 +133,6 @@ def _render_layer(args, actions, stage, frames, output: Path, logs: Path, depend
 
     if output.suffix.lower() != ".exr":
         raise CelHairError(f"-o {args.output} is not an .exr path", fix="pass e.g. -o out/beauty.####.exr")
-    if args.spp < 1:
-        raise CelHairError(f"--spp {args.spp} must be at least 1", fix="pass --spp 1 or more")
     pattern = str(output)
     targets = {f: frame_path(pattern, f, len(frames)) for f in frames}
     for target in {t.parent: t for t in targets.values()}.values():

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from celhair.errors import CelHairError
+from celhair.cli_types import non_negative_int, positive_int
 
 EPILOG = """examples:
   celhair farm render out/side-tail/sim.shot.usda -o out/render/side-tail.####.exr --frames 1-48 --res 960x540
@@ -78,17 +78,20 @@ def _add_farm_flags(parser: argparse.ArgumentParser, *, chunked: bool) -> None:
     )
     farm.add_argument(
         "--workers",
-        type=int,
+        type=positive_int,
         default=argparse.SUPPRESS,
         help="LocalCluster workers (default: one per available core)",
     )
     if chunked:
         farm.add_argument(
-            "--chunk", type=int, default=4, help="frames per task (a celhair process start costs about 1 s)"
+            "--chunk",
+            type=positive_int,
+            default=4,
+            help="frames per task (a celhair process start costs about 1 s)",
         )
     farm.add_argument(
         "--retries",
-        type=int,
+        type=non_negative_int,
         default=2,
         help="re-runs of a chunk that fails or whose worker dies (Dask's allowed-failures set to match)",
     )
@@ -126,12 +129,6 @@ def job_from_args(args: argparse.Namespace):
 
     for name in OPTIONAL:
         setattr(args, name, getattr(args, name, None))
-    if getattr(args, "chunk", 1) < 1:
-        raise CelHairError(f"--chunk {args.chunk} is below 1", fix="pass --chunk 1 or more")
-    if args.retries < 0:
-        raise CelHairError(f"--retries {args.retries} is negative", fix="pass --retries 0 or more")
-    if args.workers is not None and args.workers < 1:
-        raise CelHairError(f"--workers {args.workers} is below 1", fix="pass --workers 1 or more")
     return build_job(args.farm_command, args, args.local_actions)
 
 

@@ -17,6 +17,7 @@ from pxr import Sdf
 
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer
+from celhair.usd_specs import sublayer_path
 
 LAYER_SUFFIXES = (".usdc", ".usda", ".usd")
 
@@ -69,9 +70,7 @@ def gather_layers(paths: list[str], output: str | os.PathLike[str]) -> Path:
     joined = Sdf.Layer.CreateAnonymous(output.suffix)
     joined.TransferContent(first)
     base = Path(first.realPath).parent
-    joined.subLayerPaths[:] = [
-        os.path.relpath((base / p).resolve(), output.parent).replace(os.sep, "/") for p in first.subLayerPaths
-    ]
+    joined.subLayerPaths[:] = [sublayer_path((base / p).resolve(), output) for p in first.subLayerPaths]
     starts, ends = [], []
     with Sdf.ChangeBlock():
         for layer, file in zip(layers, files, strict=True):

@@ -46,7 +46,6 @@ def test_an_unreachable_scheduler_is_one_line_within_seconds(examples_dir, tmp_p
         (["--frames", "1-x"], ["--frames '1-x' is not a frame spec"]),
         (["--frames", "10-1"], ["ends before it starts"]),
         (["--scheduler", "farm-head:8786"], ["is not a scheduler address", "tcp://HOST:PORT"]),
-        (["--chunk", "0"], ["--chunk 0"]),
         (["--camera", "/Nope"], ["/Nope"]),
     ],
 )
@@ -58,6 +57,21 @@ def test_bad_flags_are_one_line_and_exit_2(examples_dir, tmp_path, args, words):
     assert len(lines) == 1, result.err
     for word in words:
         assert word in lines[0], lines[0]
+
+
+def test_bad_farm_numbers_are_a_usage_error(examples_dir, tmp_path):
+    stage = examples_dir / "side-tail" / "shot.usda"
+    for flag, value in (("--chunk", "0"), ("--workers", "-1"), ("--retries", "-1")):
+        result = run_cli("farm", "render", stage, flag, value)
+        assert result.code == 2, result.err
+        assert (
+            result.err.strip()
+            .splitlines()[-1]
+            .endswith(
+                f"argument {flag}: {value!r} must "
+                + ("be greater than zero" if flag != "--retries" else "not be negative")
+            )
+        ), result.err
 
 
 def test_an_unwritable_output_folder_is_one_line_and_exit_2(examples_dir, tmp_path):
