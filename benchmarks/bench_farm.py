@@ -7,12 +7,19 @@ and per frame, and where it goes:
 - ``cluster_start_s``: starting the LocalCluster (scheduler, nanny and worker
   processes) and connecting;
 - ``process_start_s``: the fixed cost of one chunk's ``celhair`` process (start,
-  imports, opening the stage), timed as a render of frames already written;
+  imports, opening the stage), timed as a render of frames already written
+  (``process_start_cpu_s`` its CPU seconds);
+- ``cluster_cpu_s``: the farm's CPU seconds beyond the baseline's and the
+  chunks' process starts: nanny and worker processes;
 - ``imbalance_s``: the busiest worker's chunk time beyond the mean (a worker
   idles while the last chunks run elsewhere);
 - ``scheduling_s``: what is left of the farm's wall time beyond the cluster
   start and the busiest worker's chunk time (Dask's submit, dispatch and
   result round trips).
+
+Wall times suffer from whatever else runs on the machine (``load_average``);
+``*_cpu_s`` are the CPU seconds (user + system) of all the processes each side
+started, the steadier figure on a shared machine.
 
 The default renders ``FRAMES`` frames so it runs in a few minutes on 2 cores;
 ``python -m benchmarks.bench_farm --frames 48`` is the full 48-frame shot.
@@ -23,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -32,6 +40,12 @@ from pathlib import Path
 FRAMES = 16
 CHUNK = 4
 RESOLUTION = "960x540"
+
+
+def _children_cpu() -> float:
+    """CPU seconds of every descendant process that has exited and been waited for."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _render_process(stage: Path, out: Path, frames: str, threads: int) -> float:
@@ -58,19 +72,25 @@ def run(frames: int = FRAMES) -> dict:
         stage = tmp / "side-tail" / "shot.usda"
         load_before = os.getloadavg()
 
+        cpu = _children_cpu()
         baseline = _render_process(stage, tmp / "local" / "st.####.exr", spec, 0)
+        baseline_cpu = _children_cpu() - cpu
+        cpu = _children_cpu()
         process_start = _render_process(stage, tmp / "local" / "st.####.exr", "1-4", 0)  # all skipped
+        process_start_cpu = _children_cpu() - cpu
 
         args = build_parser().parse_args(
             ["farm", "render", str(stage), "-o", str(tmp / "farm" / "st.####.exr"), "--frames", spec,
              "--res", RESOLUTION, "--chunk", str(CHUNK), "-q"]
         )  # fmt: skip
+        cpu = _children_cpu()
         start = time.perf_counter()
         job = job_from_args(args)
         with connect(None, workers=None, retries=2) as client:
             connected = time.perf_counter()
             outcomes = run_job(client, job, retries=2, progress=False)
             done = time.perf_counter()
+        farm_cpu = _children_cpu() - cpu  # the cluster's processes, waited for once it closed
         failed = sum(len(o.failed) for o in outcomes)
         farm = done - start
         chunk_wall = sum(o.seconds for o in outcomes)
@@ -91,6 +111,9 @@ def run(frames: int = FRAMES) -> dict:
         "baseline_one_process_s": round(baseline, 3),
         "farm_s": round(farm, 3),
         "farm_vs_one_process": round(baseline / farm, 3),
+        "baseline_cpu_s": round(baseline_cpu, 3),
+        "farm_cpu_s": round(farm_cpu, 3),
+        "farm_cpu_vs_one_process": round(farm_cpu / baseline_cpu, 3),
         "overhead_s": round(overhead, 3),
         "overhead_per_task_s": round(overhead / tasks, 3),
         "overhead_per_frame_s": round(overhead / frames, 3),
@@ -98,6 +121,10 @@ def run(frames: int = FRAMES) -> dict:
             "cluster_start_s": round(cluster_start, 3),
             "process_start_s": round(process_start, 3),
             "process_starts_per_worker_s": round(process_start * tasks / cores, 3),
+            "process_start_cpu_s": round(process_start_cpu, 3),
+            # CPU beyond the renders and the chunks' process starts: the nannies, workers and their
+            # heartbeats (the scheduler runs in this process and is not counted).
+            "cluster_cpu_s": round(farm_cpu - baseline_cpu - process_start_cpu * tasks, 3),
             "chunks_wall_sum_s": round(chunk_wall, 3),
             "imbalance_s": round(busiest - chunk_wall / cores, 3),
             "scheduling_s": round(farm - cluster_start - busiest, 3),
