@@ -177,7 +177,7 @@ def _cook_layers(args, actions, frames, output: Path, logs: Path, depends, forwa
     chunks = output.with_name(output.name + ".chunks")
     args.output = str(chunks / f"{output.stem}.{LABEL}{output.suffix}")
     argv = ("cook", *forward(actions, args), "--frames", FRAMES, "--threads", THREADS, QUIET)
-    cook = Layer("cook", argv, tuple(frames), args.chunk, logs, depends_on=depends)
+    cook = Layer("cook", argv, tuple(frames), args.chunk, logs, depends_on=depends, scratch=chunks)
     gather = Layer(
         "gather",
         ("farm", "gather", "-o", str(output), str(chunks)),

@@ -109,6 +109,8 @@ def run_job(client, job: Job, *, retries: int, progress: bool = True) -> list[Ch
     from distributed import as_completed
     from tqdm import tqdm
 
+    for layer in job.layers:
+        _empty_scratch(layer)
     token = uuid.uuid4().hex[:8]
     futures_of: dict[str, list] = {}
     chunk_of: dict[str, Chunk] = {}
@@ -143,6 +145,15 @@ def run_job(client, job: Job, *, retries: int, progress: bool = True) -> list[Ch
             del future
             bar.update(len(chunk.frames) or 1)
     return outcomes
+
+
+def _empty_scratch(layer) -> None:
+    """Remove an earlier run's files from the folder the layer owns."""
+    if layer.scratch is None or not layer.scratch.is_dir():
+        return
+    for path in layer.scratch.iterdir():
+        if path.is_file():
+            path.unlink()
 
 
 def _outcome(future, chunk: Chunk) -> ChunkOutcome:

@@ -40,6 +40,8 @@ class Layer:
     per frame (render), so a chunk can tell written frames from skipped ones;
     ``outputs`` are the files a layer writes as a whole (sim, gather). ``frames``
     are the frames to do; ``skipped`` those whose outputs were already written.
+    ``scratch`` is a folder the layer owns (a cook's chunk layers), emptied before
+    a run so nothing of an earlier run is gathered with it.
     """
 
     name: str
@@ -51,6 +53,7 @@ class Layer:
     per_frame_outputs: str | None = None
     outputs: tuple[Path, ...] = ()
     skipped: tuple[int, ...] = ()
+    scratch: Path | None = None
 
     def chunks(self) -> list[Chunk]:
         """The layer's tasks, in frame order; a layer without frames is one task,

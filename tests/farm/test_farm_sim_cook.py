@@ -70,6 +70,9 @@ def test_farm_cook_splits_by_frame_and_gathers_the_layer_a_local_cook_writes(sma
     from pxr import Sdf
 
     out = tmp_path / "cook" / "curves.usdc"
+    stale = tmp_path / "cook" / "curves.usdc.chunks" / "curves.0000-0000.usdc"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("#usda 1.0\n")  # an earlier run's chunk: not gathered into this one
     result = run(
         [*CELHAIR, "farm", "cook", small_shot, "--to", "curves", "--frames", "1-5", "--chunk", "2",
          "--workers", "2", "-o", out, "-q"]
