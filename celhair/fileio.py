@@ -5,6 +5,7 @@ failed run never leaves a half-written file."""
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import tempfile
 from collections.abc import Iterator
@@ -59,6 +60,14 @@ def _temp_beside(target: Path) -> Path:
     fd, name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
     os.close(fd)
     return Path(name)
+
+
+def stale_temps(target: str | os.PathLike[str]) -> list[Path]:
+    """The temporary files beside ``target`` that a killed writer left (the names
+    ``atomic_output`` gives them), for a re-run that takes over its work."""
+    target = Path(target)
+    pattern = f".{glob.escape(target.stem)}.*.tmp{glob.escape(target.suffix)}"
+    return sorted(target.parent.glob(pattern)) if target.parent.is_dir() else []
 
 
 def prepare_output_folder(target: str | os.PathLike[str]) -> Path:

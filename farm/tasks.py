@@ -8,11 +8,13 @@ failed and why, read from the attempt's log, so the client can report them.
 
 from __future__ import annotations
 
+import contextlib
 import re
 from pathlib import Path
 
 from celhair.farm.chunk import run_chunk
 from celhair.farm.job import Chunk, Layer, chunk_label
+from celhair.fileio import stale_temps
 from celhair.frames import format_frames, frame_path
 
 # Lines the celhair subcommands print for a failed frame and for bad input.
@@ -69,6 +71,16 @@ def frame_errors(lines: list[str], frames: tuple[int, ...], returncode: int) -> 
     return errors, overall
 
 
+def _remove_stale_temps(layer: Layer, chunk: Chunk) -> None:
+    """Temporary frames of an earlier attempt killed mid-write (its process died
+    with its worker): this attempt writes those frames, so they are garbage."""
+    for frame in chunk.frames:
+        target = frame_path(layer.per_frame_outputs, frame, len(layer.frames))
+        for temp in stale_temps(target) + stale_temps(target.with_suffix(".png")):
+            with contextlib.suppress(OSError):
+                temp.unlink()
+
+
 def run_layer_chunk(layer: Layer, chunk: Chunk, *dependencies: object) -> dict:
     """Run one chunk of ``layer`` (``dependencies`` are the results of the chunks it
     waits for: Dask hands them over only once they are done). Returns the chunk's
@@ -76,6 +88,8 @@ def run_layer_chunk(layer: Layer, chunk: Chunk, *dependencies: object) -> dict:
     threads = worker_threads()
     spec = format_frames(list(chunk.frames)) if chunk.frames else ""
     argv = layer.command(spec, threads, chunk_label(chunk.frames))
+    if layer.per_frame_outputs:
+        _remove_stale_temps(layer, chunk)
     offset = chunk.log.stat().st_size if chunk.log.exists() else 0
     run = run_chunk(argv, chunk.log, label=chunk.name)
     errors, overall = frame_errors(_read_attempt(chunk.log, offset), chunk.frames, run.returncode)

@@ -102,5 +102,7 @@ def test_a_worker_sigkilled_mid_chunk_has_its_chunk_rerun_elsewhere_and_no_orpha
 
     local = tmp_path / "local"
     local_render(stage, local, "1-6", res)
-    assert sorted(p.name for p in out.glob("st.*.exr")) == [f"st.{f:04d}.exr" for f in range(1, 7)]
+    # Exactly the files a local run writes: the killed attempt's temporary frame was removed
+    # by the re-run, and nothing half-written ever had a final name.
+    assert sorted(p.name for p in out.iterdir() if p.is_file()) == [f"st.{f:04d}.exr" for f in range(1, 7)]
     assert_identical(out, local, range(1, 7))
