@@ -87,13 +87,14 @@ class DaskServices:
     def _log(self, name: str):
         return open(self.folder / f"{name}.log", "w")
 
-    def start(self, workers: int) -> DaskServices:
+    def start(self, workers: int, allowed_failures: int = 3) -> DaskServices:
         self.folder.mkdir(parents=True, exist_ok=True)
         info = self.folder / "scheduler.json"
+        env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=str(allowed_failures))
         self.scheduler = subprocess.Popen(
             [VENV_BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
              "--scheduler-file", info],
-            stdout=self._log("scheduler"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            stdout=self._log("scheduler"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
         )  # fmt: skip
         wait_until(lambda: info.exists() and info.stat().st_size > 0, 60, "the scheduler file")
         self.address = json.loads(info.read_text())["address"]

@@ -62,9 +62,12 @@ def test_a_worker_sigkilled_mid_chunk_has_its_chunk_rerun_elsewhere_and_no_orpha
     stage = examples_dir / "side-tail" / "shot.usda"
     res = ["--res", "480x270", "--spp", "1"]  # big enough that an EXR write takes a while
     out, logs = tmp_path / "farm", tmp_path / "farm" / "logs"
-    services = dask_services.start(workers=2)
+    # A scheduler that gives up on a task at its first lost worker: the farm raises its
+    # allowed-failures to --retries, or the killed chunk would fail (KilledWorker).
+    services = dask_services.start(workers=2, allowed_failures=0)
     with Client(services.address, timeout=30) as client:
         client.wait_for_workers(2, timeout=60)
+        assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) == 0
         farm = subprocess.Popen(
             [*CELHAIR, "farm", "render", stage, "-o", out / "st.####.exr", "--frames", "1-6", *res,
              "--chunk", "3", "--retries", "2", "--scheduler", services.address, "--logs", logs, "-q"],
@@ -88,6 +91,7 @@ def test_a_worker_sigkilled_mid_chunk_has_its_chunk_rerun_elsewhere_and_no_orpha
             output, _ = farm.communicate(timeout=240)
         finally:
             stop(farm)
+        assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) == 2
     assert farm.returncode == 0, output
     assert "6 frame(s) done" in output and "0 failed" in output, output
 
