@@ -71,6 +71,7 @@ class Layer:
         """The command as one shell line for a farm manager, quoted word by word, with
         the farm's own tokens (``#FRAME_START#``, ``{{Task.Param.Frame}}``) left as
         they are so the farm can substitute them."""
+        # Control characters hold the tokens' places through quoting (no path has them).
         words = [program, *(_fill(a, "\1", threads, "\2") for a in self.argv)]
         line = " ".join(shlex.quote(w) for w in words)
         return line.replace("\1", frames_token).replace("\2", label_token)

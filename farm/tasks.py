@@ -54,7 +54,7 @@ def _read_attempt(log: Path, offset: int) -> list[str]:
         return f.read().splitlines()
 
 
-def frame_errors(lines: list[str], frames: tuple[int, ...], returncode: int) -> tuple[dict[int, str], str]:
+def frame_errors(lines: list[str], returncode: int) -> tuple[dict[int, str], str]:
     """Per-frame errors named in an attempt's output, and the attempt's overall error."""
     errors: dict[int, str] = {}
     overall = ""
@@ -92,7 +92,7 @@ def run_layer_chunk(layer: Layer, chunk: Chunk, *dependencies: object) -> dict:
         _remove_stale_temps(layer, chunk)
     offset = chunk.log.stat().st_size if chunk.log.exists() else 0
     run = run_chunk(argv, chunk.log, label=chunk.name)
-    errors, overall = frame_errors(_read_attempt(chunk.log, offset), chunk.frames, run.returncode)
+    errors, overall = frame_errors(_read_attempt(chunk.log, offset), run.returncode)
     if layer.per_frame_outputs:
         count = len(layer.frames)
         missing = [f for f in chunk.frames if not frame_path(layer.per_frame_outputs, f, count).exists()]

@@ -59,6 +59,6 @@ def test_frame_errors_read_the_local_commands_lines():
         "celhair render: frame 2 failed: shot.usda: /Hair: point 5 is not finite; fix it",
         "celhair render: 1 frame(s) failed: 2",
     ]
-    assert frame_errors(lines, (1, 2, 3), 1) == ({2: "shot.usda: /Hair: point 5 is not finite; fix it"}, "")
-    assert frame_errors(["celhair sim: error: shot.usda: bad"], (1,), 2) == ({}, "shot.usda: bad")
-    assert frame_errors(["rendering..."], (1,), -9) == ({}, "killed by signal 9: rendering...")
+    assert frame_errors(lines, 1) == ({2: "shot.usda: /Hair: point 5 is not finite; fix it"}, "")
+    assert frame_errors(["celhair sim: error: shot.usda: bad"], 2) == ({}, "shot.usda: bad")
+    assert frame_errors(["rendering..."], -9) == ({}, "killed by signal 9: rendering...")
