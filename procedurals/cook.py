@@ -19,6 +19,19 @@ with the geometry as its child, in the skeleton's parent space, into a new layer
 that sublayers the source stage. Every frame is sampled (``points``, topology,
 ``normals``, ``extent``), and the layer is written atomically.
 
+For toon shaders in other tools, cooked meshes also carry, per vertex and frame,
+the normal's latitude and longitude in the head frame (the frame the renderer
+shades in, eqs. 19-23; see render/scene.py):
+
+- ``primvars:celhair:latitude`` = N . E_z (V_latitude, eq. 19), in [-1, 1];
+- ``primvars:celhair:longitude`` = atan2(N . E_y, N . E_x), radians in (-pi, pi]:
+  the horizontal direction whose cosine with the light's is eq. 23;
+- ``primvars:latlong`` (texCoord2f, a UV set): u = longitude / 2 pi + 1/2,
+  v = I_latitude = (latitude + 1) / 2 (eq. 22). The angel ring (eq. 18 with one
+  light) depends on v alone: a band of v around the light's latitude;
+- ``primvars:displayColor``: the skeleton's displayColor, else the preview
+  colour of its bound CelHairToon material.
+
 Minimal USD written for one prim (mesh)::
 
     over "Hair" {
@@ -31,6 +44,10 @@ Minimal USD written for one prim (mesh)::
                 uniform token subdivisionScheme = "none"
                 point3f[] points.timeSamples = {1: [...]}
                 normal3f[] normals.timeSamples = {1: [...]} (interpolation = "vertex")
+                float[] primvars:celhair:latitude.timeSamples = {1: [...]} (interpolation = "vertex")
+                float[] primvars:celhair:longitude.timeSamples = {1: [...]} (interpolation = "vertex")
+                texCoord2f[] primvars:latlong.timeSamples = {1: [...]} (interpolation = "vertex")
+                color3f[] primvars:displayColor = [(0.26, 0.07, 0.03)] (interpolation = "constant")
                 int[] faceVertexCounts.timeSamples = {1: [3, 3, ...]}
                 int[] faceVertexIndices.timeSamples = {1: [...]}
             }
@@ -65,6 +82,29 @@ class MeshFrame:
     points: np.ndarray  # (V, 3) float32, parent space
     normals: np.ndarray  # (V, 3) float32
     faces: np.ndarray  # (F, 3) int32
+
+
+def head_latlong(normals: np.ndarray, to_head: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Latitude N.E_z and longitude atan2(N.E_y, N.E_x) (radians) of parent-space
+    normals (V, 3); ``to_head`` (3, 3) takes a parent-space row vector to head-frame
+    components (parent rotation @ head frame rows transposed)."""
+    n = np.asarray(normals, dtype=np.float64) @ to_head
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    return np.clip(n[:, 2], -1.0, 1.0), np.arctan2(n[:, 1], n[:, 0])
+
+
+def latlong_uv(latitude: np.ndarray, longitude: np.ndarray) -> np.ndarray:
+    """The ``latlong`` UV set (V, 2): u = longitude / 2 pi + 1/2, v = (latitude + 1) / 2."""
+    return np.stack([longitude / (2.0 * np.pi) + 0.5, 0.5 * (latitude + 1.0)], axis=1)
+
+
+def _to_head(stage: Usd.Stage, prim: Usd.Prim, time: Usd.TimeCode) -> np.ndarray:
+    """(3, 3): parent-space row vectors of ``prim`` to head-frame components."""
+    from celhair.render.scene import head_frame
+
+    frame, _ = head_frame(stage, [str(prim.GetPath())], time)
+    parent = np.array(UsdGeom.XformCache(time).GetParentToWorldTransform(prim), dtype=np.float64)[:3, :3]
+    return parent @ np.asarray(frame, dtype=np.float64).T
 
 
 @dataclasses.dataclass
@@ -212,11 +252,38 @@ def _procedural_spec(layer: Sdf.Layer, skeleton_path: str, to: str, voxel: float
     return spec
 
 
-def _author_mesh(layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: MeshFrame, time) -> None:
+def _author_mesh(
+    layer: Sdf.Layer, parent: Sdf.PrimSpec, frame: MeshFrame, time, to_head: np.ndarray, colour
+) -> None:
     spec = layer.GetPrimAtPath(parent.path.AppendChild("Mesh")) or define_prim_spec(
         layer, parent.path.AppendChild("Mesh"), "Mesh"
     )
     names = Sdf.ValueTypeNames
+    latitude, longitude = head_latlong(frame.normals, to_head)
+    for name, type_name, value in (
+        ("primvars:celhair:latitude", names.FloatArray, Vt.FloatArray.FromNumpy(latitude.astype(np.float32))),
+        (
+            "primvars:celhair:longitude",
+            names.FloatArray,
+            Vt.FloatArray.FromNumpy(longitude.astype(np.float32)),
+        ),
+        (
+            "primvars:latlong",
+            names.TexCoord2fArray,
+            Vt.Vec2fArray.FromNumpy(latlong_uv(latitude, longitude).astype(np.float32)),
+        ),
+    ):
+        _set(layer, spec, name, type_name, value, time, interp="vertex")
+    if colour is not None:
+        _set(
+            layer,
+            spec,
+            "primvars:displayColor",
+            names.Color3fArray,
+            Vt.Vec3fArray([Gf.Vec3f(*colour)]),
+            None,
+            interp="constant",
+        )
     _set(layer, spec, "subdivisionScheme", names.Token, "none", None, uniform=True)
     _set(layer, spec, "orientation", names.Token, "rightHanded", None, uniform=True)
     _set(layer, spec, "doubleSided", names.Bool, False, None, uniform=True)
@@ -307,7 +374,10 @@ def cook(
         )
     times = frame_times(stage, frames)
     # 1. Read and check every prim at every frame.
+    from celhair.render.toon import prim_preview_color
+
     skeletons: list[list[Skeletons]] = []
+    to_head: list[list[np.ndarray]] = []
     for time in times:
         row = []
         for prim in prims:
@@ -315,6 +385,8 @@ def cook(
             check_skeletons(sk, file)
             row.append(_in_parent_space(sk, prim, time))
         skeletons.append(row)
+        to_head.append([_to_head(stage, prim, time) for prim in prims] if to == "mesh" else [])
+    colours = [prim_preview_color(prim, times[0], file) for prim in prims]
     # 2. Cook.
     results: list[list[MeshFrame | CurvesFrame]] = []
     for row in skeletons:
@@ -342,11 +414,11 @@ def cook(
         layer.framesPerSecond = stage.GetFramesPerSecond()
     with Sdf.ChangeBlock():
         specs = [_procedural_spec(layer, str(p.GetPath()), to, voxel, mode) for p in prims]
-        for time, row in zip(times, results, strict=True):
+        for time, row, heads in zip(times, results, to_head, strict=True):
             sample_time = time.GetValue() if animated else None
-            for spec, frame in zip(specs, row, strict=True):
+            for k, (spec, frame) in enumerate(zip(specs, row, strict=True)):
                 if to == "mesh":
-                    _author_mesh(layer, spec, frame, sample_time)
+                    _author_mesh(layer, spec, frame, sample_time, heads[k], colours[k])
                 else:
                     _author_curves(layer, spec, frame, sample_time)
     return export_layer(layer, output)

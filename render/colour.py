@@ -26,6 +26,24 @@ DISPLAY_NAMES = ("sRGB - Display", "sRGB")
 VIEW_NAMES = ("Un-tone-mapped", "Standard", "Raw")
 
 
+# ACES2065-1 (AP0, the OCIO v2 aces_interchange role) to CIE XYZ (SMPTE ST 2065-1).
+AP0_TO_XYZ = np.array(
+    [
+        [0.9525523959, 0.0, 0.0000936786],
+        [0.3439664498, 0.7281660966, -0.0721325464],
+        [0.0, 0.0, 1.0088251844],
+    ]
+)
+
+
+def srgb_to_linear(rgb) -> np.ndarray:
+    """sRGB-encoded colours (..., 3) -> linear Rec.709 (IEC 61966-2-1), the space
+    UsdPreviewSurface and ``displayColor`` are read in by Storm, Blender and other
+    Hydra renderers (independent of the render's OCIO config)."""
+    c = np.asarray(rgb, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
 def config_name(override: str | None = None) -> str:
     """The config to use: ``override``, else $OCIO, else the built-in studio config."""
     return override or os.environ.get("OCIO") or DEFAULT_CONFIG
@@ -91,6 +109,20 @@ class ColourPipeline:
         arr = np.ascontiguousarray(np.asarray(rgb, dtype=np.float32).reshape(-1, 3)).copy()
         self._to_display.applyRGB(arr)
         return arr.reshape(np.shape(rgb))
+
+    def linear_chromaticities(self) -> tuple[float, ...] | None:
+        """CIE xy of the scene-linear space's red, green, blue and white (the EXR
+        ``chromaticities`` attribute), through the config's aces_interchange role;
+        None when the config has no such role."""
+        aces = self.config.getColorSpace("aces_interchange")
+        if aces is None:
+            return None
+        to_aces = self.config.getProcessor(self.linear, aces.getName()).getDefaultCPUProcessor()
+        rgbw = np.ascontiguousarray(np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], np.float32))
+        to_aces.applyRGB(rgbw)
+        xyz = rgbw.astype(np.float64) @ AP0_TO_XYZ.T
+        xy = xyz[:, :2] / xyz.sum(axis=1, keepdims=True)
+        return tuple(float(v) for v in xy.reshape(-1))
 
     def describe(self) -> str:
         return f"{self.name} ({self.linear} -> {self.display} / {self.view})"

@@ -180,7 +180,9 @@ def _lights(stage: Usd.Stage, time: Usd.TimeCode, camera: PinholeCamera) -> np.n
     return np.array(directions, dtype=np.float32)
 
 
-def _head_frame(stage: Usd.Stage, hair_prims: list[str], time: Usd.TimeCode) -> tuple[np.ndarray, str]:
+def head_frame(stage: Usd.Stage, hair_prims: list[str], time: Usd.TimeCode) -> tuple[np.ndarray, str]:
+    """The head-local shading frame (rows E_x, E_y, E_z, world space) and the head
+    prim's path ("" for the world frame): see the module docstring."""
     cache = UsdGeom.XformCache(time)
     for path in hair_prims:
         prim = stage.GetPrimAtPath(path).GetParent()
@@ -386,7 +388,7 @@ def read_scene(
         next_id += 1
     if not materials:
         materials.append(ToonMaterial())
-    head, head_path = _head_frame(stage, [sk.path for sk in skeletons], tc)
+    head, head_path = head_frame(stage, [sk.path for sk in skeletons], tc)
     return RenderScene(
         file=file,
         time=float(time),

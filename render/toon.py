@@ -27,13 +27,25 @@ Minimal USD: a material bound to the hair (or to an ancestor of it)::
     }
     def Material "HairToon" {
         token outputs:celhair:surface.connect = </Character/Looks/HairToon/Toon.outputs:surface>
+        token outputs:surface.connect = </Character/Looks/HairToon/Preview.outputs:surface>
         def Shader "Toon" {
             uniform token info:id = "CelHairToon"
             float inputs:t_specular = 0.95
             color3f inputs:c_diffuse = (0.55, 0.3, 0.18)
             token outputs:surface
         }
+        def Shader "Preview" {
+            uniform token info:id = "UsdPreviewSurface"
+            color3f inputs:diffuseColor = (0.262, 0.073, 0.027)
+            token outputs:surface
+        }
     }
+
+Beside the CelHairToon network, every material carries a ``UsdPreviewSurface``
+(``Preview``, diffuseColor = c_diffuse in linear Rec.709) on the universal
+``outputs:surface``, so usdview/Storm, Blender and any Hydra renderer show the
+hair's colour; the same colour is the ``primvars:displayColor`` of the hair
+(:func:`preview_color`).
 
 Prims without a CelHairToon material (the head sphere, meshes) are toon-shaded
 from their ``primvars:displayColor``: c_diffuse = displayColor, c_shade = 0.6 x
@@ -46,12 +58,13 @@ import dataclasses
 import math
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdShade
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 from celhair.errors import CelHairError
 from celhair.schemas.shader_defs import TOON_SHADER_ID
 
 RENDER_CONTEXT = "celhair"
+PREVIEW_SHADER = "Preview"
 
 COLOUR_INPUTS = ("c_specular", "c_diffuse", "c_shade", "outline_color")
 FLOAT_INPUTS = ("t_specular", "t_diffuse", "outline_width")
@@ -181,9 +194,37 @@ def display_color(prim: Usd.Prim, time: Usd.TimeCode) -> tuple[float, float, flo
     return tuple(float(v) for v in np.asarray(value, dtype=np.float64).reshape(-1, 3).mean(axis=0))
 
 
+def preview_color(material: ToonMaterial) -> tuple[float, float, float]:
+    """The material's colour for tools without celhair: c_diffuse in linear Rec.709."""
+    from celhair.render.colour import srgb_to_linear
+
+    return tuple(float(v) for v in srgb_to_linear(material.c_diffuse))
+
+
+def prim_preview_color(prim: Usd.Prim, time: Usd.TimeCode, file: str | None = None):
+    """A prim's colour for tools without celhair: its authored displayColor, else its
+    bound CelHairToon material's preview colour, else None."""
+    primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+    if primvar and primvar.HasAuthoredValue():
+        return display_color(prim, time)
+    material = bound_toon_material(prim, file)
+    return preview_color(material) if material is not None else None
+
+
+def author_display_color(layer: Sdf.Layer, path: str | Sdf.Path, rgb) -> None:
+    """A constant ``primvars:displayColor`` on the prim spec at ``path``."""
+    spec = layer.GetPrimAtPath(path)
+    attr = spec.attributes.get("primvars:displayColor") or Sdf.AttributeSpec(
+        spec, "primvars:displayColor", Sdf.ValueTypeNames.Color3fArray
+    )
+    attr.SetInfo("interpolation", UsdGeom.Tokens.constant)
+    attr.default = Vt.Vec3fArray([Gf.Vec3f(*(float(v) for v in rgb))])
+
+
 def author_toon_material(layer: Sdf.Layer, path: str, material: ToonMaterial = ToonMaterial()) -> None:
-    """Author a Material with a CelHairToon shader at ``path`` in ``layer`` (Sdf specs).
-    Its parent prim must already be defined (a ``def``), else the material is only an over."""
+    """Author a Material with a CelHairToon shader and a UsdPreviewSurface fallback at
+    ``path`` in ``layer`` (Sdf specs). Its parent prim must already be defined (a
+    ``def``), else the material is only an over."""
     from celhair.schemas.skeleton import define_prim_spec
 
     with Sdf.ChangeBlock():
@@ -206,6 +247,17 @@ def author_toon_material(layer: Sdf.Layer, path: str, material: ToonMaterial = T
         Sdf.AttributeSpec(shader, "outputs:surface", Sdf.ValueTypeNames.Token)
         out = Sdf.AttributeSpec(mat, f"outputs:{RENDER_CONTEXT}:surface", Sdf.ValueTypeNames.Token)
         out.connectionPathList.Prepend(Sdf.Path(f"{shader_path}.outputs:surface"))
+        # The fallback every other renderer reads: the universal surface output.
+        preview_path = f"{path}/{PREVIEW_SHADER}"
+        preview = define_prim_spec(layer, preview_path, "Shader")
+        info = Sdf.AttributeSpec(preview, "info:id", Sdf.ValueTypeNames.Token, Sdf.VariabilityUniform)
+        info.default = "UsdPreviewSurface"
+        diffuse = Sdf.AttributeSpec(preview, "inputs:diffuseColor", Sdf.ValueTypeNames.Color3f)
+        diffuse.default = Gf.Vec3f(*preview_color(material))
+        Sdf.AttributeSpec(preview, "inputs:roughness", Sdf.ValueTypeNames.Float).default = 0.8
+        Sdf.AttributeSpec(preview, "outputs:surface", Sdf.ValueTypeNames.Token)
+        out = Sdf.AttributeSpec(mat, "outputs:surface", Sdf.ValueTypeNames.Token)
+        out.connectionPathList.Prepend(Sdf.Path(f"{preview_path}.outputs:surface"))
 
 
 def author_binding(layer: Sdf.Layer, prim_path: str, material_path: str) -> None:

@@ -1,10 +1,13 @@
 """The celHair USD schema: tokens, plugin registration and validators.
 
 ``import celhair`` calls :func:`register_plugin`, so Python users need no
-environment variable. Other USD sessions (usdview, DCCs) find the plugin through
-the line ``celhair env`` prints::
+environment variable. Other USD sessions (usdview, usdchecker, DCCs) find the
+plugin and the CelHairToon shader definition through the line ``celhair env``
+prints (one line)::
 
     PXR_PLUGINPATH_NAME=/path/to/celhair/schemas
+    PXR_SDR_FS_PLUGIN_SEARCH_PATHS=/path/to/celhair/schemas/shaders
+    PXR_SDR_FS_PLUGIN_ALLOWED_EXTS=usda
 """
 
 from __future__ import annotations
@@ -47,6 +50,16 @@ def register_plugin() -> None:
     _registered = True
 
 
+def plugin_environment() -> dict[str, str]:
+    """The environment variables that make other USD sessions load this plugin and
+    find its shader definitions (USD's filesystem Sdr discovery)."""
+    return {
+        "PXR_PLUGINPATH_NAME": str(PLUGIN_DIR),
+        "PXR_SDR_FS_PLUGIN_SEARCH_PATHS": str(PLUGIN_DIR / "shaders"),
+        "PXR_SDR_FS_PLUGIN_ALLOWED_EXTS": "usda",
+    }
+
+
 def plugin_path_line() -> str:
-    """The environment line that makes other USD sessions load this plugin."""
-    return f"PXR_PLUGINPATH_NAME={PLUGIN_DIR}"
+    """The environment line (``NAME=value`` pairs) that ``celhair env`` prints."""
+    return " ".join(f"{k}={v}" for k, v in plugin_environment().items())

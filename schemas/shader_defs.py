@@ -1,10 +1,16 @@
-"""celhair's shader definitions (``shaderDefs.usda``) in USD's shader registry.
+"""celhair's shader definitions (``schemas/shaders/<id>.usda``) in USD's shader registry.
 
 UsdShade's validator ``usdShadeValidators:ShaderSdrCompliance`` looks every
 ``info:id`` up in Sdr and checks input types against the definition, so a
 material using ``CelHairToon`` validates only once the definition is
-registered. :func:`register_shader_definitions` does that (``import celhair``
-calls it); it is idempotent.
+registered. Two ways in:
+
+- other USD sessions (usdview, usdchecker, DCCs): USD's filesystem discovery
+  plugin reads ``PXR_SDR_FS_PLUGIN_SEARCH_PATHS`` (this folder) and
+  ``PXR_SDR_FS_PLUGIN_ALLOWED_EXTS`` (``usda``), which ``celhair env`` prints;
+  it names each node after its file, hence one definition per file;
+- this process: :func:`register_shader_definitions` (``import celhair`` calls
+  it; idempotent) adds the same files' results to the registry.
 """
 
 from __future__ import annotations
@@ -13,24 +19,27 @@ from pathlib import Path
 
 from pxr import Sdr, Usd, UsdShade
 
-SHADER_DEFS = Path(__file__).resolve().parent / "shaderDefs.usda"
+SHADERS_DIR = Path(__file__).resolve().parent / "shaders"
 TOON_SHADER_ID = "CelHairToon"
+SHADER_DEFS = SHADERS_DIR / f"{TOON_SHADER_ID}.usda"
 
 _registered = False
 
 
 def register_shader_definitions() -> None:
-    """Add every Shader prim of ``shaderDefs.usda`` to the Sdr registry (once)."""
+    """Add the Shader prim of every ``shaders/*.usda`` to the Sdr registry (once)."""
     global _registered
     if _registered:
         return
     registry = Sdr.Registry()
-    if registry.GetShaderNodeByIdentifier(TOON_SHADER_ID) is None:
-        stage = Usd.Stage.Open(str(SHADER_DEFS))
+    for path in sorted(SHADERS_DIR.glob("*.usda")):
+        if registry.GetShaderNodeByIdentifier(path.stem) is not None:
+            continue  # found by the filesystem discovery plugin
+        stage = Usd.Stage.Open(str(path))
         for prim in stage.GetPseudoRoot().GetChildren():
             shader = UsdShade.Shader(prim)
             if not shader:
                 continue
-            for result in UsdShade.ShaderDefUtils.GetDiscoveryResults(shader, str(SHADER_DEFS)):
+            for result in UsdShade.ShaderDefUtils.GetDiscoveryResults(shader, str(path)):
                 registry.AddDiscoveryResult(result)
     _registered = True

@@ -2,18 +2,20 @@
 
 Each example is a pair of files in one folder: ``groom.usda`` (the skeletons
 under a head Xform, with a head sphere) and ``shot.usda`` (sublayers the groom;
-camera, light, render settings and a 2 s head sway at 24 fps).
+camera, light, render settings and 2 s of head motion at 24 fps: a sway, or the
+character's turn and nod).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
 from pxr import Sdf
 
 from celhair.errors import CelHairError
-from celhair.examples import side_tail, split_merge
+from celhair.examples import character, side_tail, split_merge
 from celhair.examples.stage import HAIR, add_hair_material, new_groom_layer, new_shot_layer
 from celhair.fileio import export_layer
 from celhair.schemas.skeleton import write_skeletons
@@ -44,10 +46,41 @@ def _split_merge_groom() -> Sdf.Layer:
     return layer
 
 
-# name -> (groom builder, camera eye, camera target, doc)
-EXAMPLES: dict[str, tuple[Callable[[], Sdf.Layer], tuple, tuple, str]] = {
-    "side-tail": (_side_tail_groom, side_tail.CAMERA_EYE, side_tail.CAMERA_TARGET, side_tail.DOC),
-    "split-merge": (_split_merge_groom, split_merge.CAMERA_EYE, split_merge.CAMERA_TARGET, split_merge.DOC),
+def _character_groom() -> Sdf.Layer:
+    layer = new_groom_layer("character-groom.usda", character.DOC)
+    write_skeletons(layer, character.hairstyle())
+    character.author_dynamics(layer)
+    add_hair_material(layer, character.HAIR_LOOK)
+    character.author_body(layer)
+    return layer
+
+
+@dataclasses.dataclass(frozen=True)
+class Example:
+    build_groom: Callable[[], Sdf.Layer]
+    eye: tuple
+    target: tuple
+    doc: str
+    shot: dict = dataclasses.field(default_factory=dict)  # more new_shot_layer arguments
+
+
+EXAMPLES: dict[str, Example] = {
+    "side-tail": Example(_side_tail_groom, side_tail.CAMERA_EYE, side_tail.CAMERA_TARGET, side_tail.DOC),
+    "split-merge": Example(
+        _split_merge_groom, split_merge.CAMERA_EYE, split_merge.CAMERA_TARGET, split_merge.DOC
+    ),
+    "character": Example(
+        _character_groom,
+        character.CAMERA_EYE,
+        character.CAMERA_TARGET,
+        character.DOC,
+        dict(
+            resolution=character.RESOLUTION,
+            motion=character.head_motion,
+            cameras={character.THREE_QUARTER: (character.three_quarter_eye(), character.CAMERA_TARGET)},
+            light_rotate=character.LIGHT_ROTATE,
+        ),
+    ),
 }
 
 
@@ -68,10 +101,15 @@ def write_example(name: str, out_dir: str | Path) -> list[Path]:
             file=out_dir,
             fix="choose a writable -o folder",
         ) from None
-    build_groom, eye, target, doc = EXAMPLES[name]
-    groom = build_groom()
+    example = EXAMPLES[name]
+    groom = example.build_groom()
     shot = new_shot_layer(
-        f"{name}-shot.usda", "./groom.usda", doc.replace("example", "example shot", 1), eye, target
+        f"{name}-shot.usda",
+        "./groom.usda",
+        example.doc.replace("example", "example shot", 1),
+        example.eye,
+        example.target,
+        **example.shot,
     )
     written = [export_layer(groom, out_dir / "groom.usda"), export_layer(shot, out_dir / "shot.usda")]
     return written

@@ -23,7 +23,8 @@ def register(subparsers, formatter) -> None:
         description="Write an example groom.usda and shot.usda modelled on the paper's results:\n"
         "  side-tail    48 skeletons gathered into one side tail (figs. 14-15)\n"
         "  split-merge  one wisp of 7 skeletons, variant set tips = gathered | spread (figs. 12-13)\n"
-        "  all          both, each into a folder of its own under -o",
+        "  character    an anime head: 210 skeletons in bangs, side locks, back hair, twin tails, ahoge\n"
+        "  all          every example, each into a folder of its own under -o",
         epilog="example:\n  celhair example side-tail -o out/side-tail",
         formatter_class=formatter,
     )

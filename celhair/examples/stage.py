@@ -9,6 +9,7 @@ Both are Z-up and in metres (``metersPerUnit = 1``). The head sways over 2 s at
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -85,14 +86,37 @@ def new_groom_layer(identifier: str, doc: str) -> Sdf.Layer:
     return layer
 
 
-def add_hair_material(layer: Sdf.Layer) -> None:
+def add_hair_material(layer: Sdf.Layer, look: dict | None = None) -> None:
     """A CelHairToon material (the paper's toon shading, render/toon.py) bound to the
-    hair Xform, so every skeleton prim under it renders with it."""
-    from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
+    hair Xform, so every skeleton prim under it renders with it. ``look``: ToonMaterial
+    fields that differ from the examples' common look."""
+    from celhair.render.toon import (
+        ToonMaterial,
+        author_binding,
+        author_display_color,
+        author_toon_material,
+        preview_color,
+    )
 
     define_prim_spec(layer, LOOKS, "Scope")
-    author_toon_material(layer, HAIR_MATERIAL, ToonMaterial(t_specular=0.9, t_diffuse=0.3))
+    values = {"t_specular": 0.9, "t_diffuse": 0.3, **(look or {})}
+    material = ToonMaterial(**values)
+    author_toon_material(layer, HAIR_MATERIAL, material)
+    # The same colour as displayColor on every skeleton prim (variants included),
+    # for tools that read neither material.
+    curves = []
+    layer.Traverse(HAIR, lambda path: curves.append(path) if _is_curves(layer, path) else None)
+    with Sdf.ChangeBlock():
+        for path in curves:
+            author_display_color(layer, path, preview_color(material))
     author_binding(layer, HAIR, HAIR_MATERIAL)
+
+
+def _is_curves(layer: Sdf.Layer, path: Sdf.Path) -> bool:
+    if not path.IsPrimPath() and not path.IsPrimVariantSelectionPath():
+        return False
+    spec = layer.GetPrimAtPath(path)
+    return bool(spec) and spec.typeName == "BasisCurves"
 
 
 def sway(time_code: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -114,10 +138,34 @@ def _look_at_rotation(eye: np.ndarray, target: np.ndarray) -> Gf.Vec3f:
     return Gf.Vec3f(90.0 + pitch, 0.0, yaw)
 
 
+def _define_camera(layer: Sdf.Layer, path: str, eye, target, resolution) -> None:
+    eye = np.asarray(eye, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    camera = define_prim_spec(layer, path, "Camera")
+    _xform_ops(camera, translate=tuple(eye), rotate=tuple(_look_at_rotation(eye, target)))
+    _attr(camera, "focalLength", Sdf.ValueTypeNames.Float, 50.0)
+    _attr(camera, "horizontalAperture", Sdf.ValueTypeNames.Float, 36.0)
+    _attr(camera, "verticalAperture", Sdf.ValueTypeNames.Float, 36.0 * resolution[1] / resolution[0])
+    _attr(camera, "clippingRange", Sdf.ValueTypeNames.Float2, Gf.Vec2f(0.05, 100.0))
+    _attr(camera, "projection", Sdf.ValueTypeNames.Token, "perspective", uniform=True)
+
+
 def new_shot_layer(
-    identifier: str, groom_file: str, doc: str, eye, target, resolution=(960, 540)
+    identifier: str,
+    groom_file: str,
+    doc: str,
+    eye,
+    target,
+    resolution=(960, 540),
+    *,
+    motion: Callable[[float], tuple[tuple, tuple]] = sway,
+    cameras: dict[str, tuple] | None = None,
+    light_rotate: tuple[float, float, float] = (55.0, 0.0, 25.0),
 ) -> Sdf.Layer:
-    """A shot layer sublayering ``groom_file`` with camera, light, settings and sway."""
+    """A shot layer sublayering ``groom_file`` with camera, light, settings and head
+    motion (``motion(frame)`` = (translate, rotateXYZ degrees), the sway by default).
+    ``cameras`` adds more cameras: {path: (eye, target)}; ``light_rotate`` turns the
+    key light (rotateXYZ degrees: it shines along its -Z)."""
     layer = Sdf.Layer.CreateAnonymous(identifier)
     _stage_metadata(layer, doc)
     layer.subLayerPaths.append(groom_file)
@@ -126,22 +174,16 @@ def new_shot_layer(
     layer.timeCodesPerSecond = FPS
     layer.framesPerSecond = FPS
     layer.pseudoRoot.SetInfo("renderSettingsPrimPath", RENDER_SETTINGS)
-    eye = np.asarray(eye, dtype=np.float64)
-    target = np.asarray(target, dtype=np.float64)
     with Sdf.ChangeBlock():
         define_prim_spec(layer, "/Cameras", "Scope")
-        camera = define_prim_spec(layer, CAMERA, "Camera")
-        _xform_ops(camera, translate=tuple(eye), rotate=tuple(_look_at_rotation(eye, target)))
-        _attr(camera, "focalLength", Sdf.ValueTypeNames.Float, 50.0)
-        _attr(camera, "horizontalAperture", Sdf.ValueTypeNames.Float, 36.0)
-        _attr(camera, "verticalAperture", Sdf.ValueTypeNames.Float, 36.0 * resolution[1] / resolution[0])
-        _attr(camera, "clippingRange", Sdf.ValueTypeNames.Float2, Gf.Vec2f(0.05, 100.0))
-        _attr(camera, "projection", Sdf.ValueTypeNames.Token, "perspective", uniform=True)
+        _define_camera(layer, CAMERA, eye, target, resolution)
+        for path, (other_eye, other_target) in (cameras or {}).items():
+            _define_camera(layer, path, other_eye, other_target, resolution)
 
         define_prim_spec(layer, "/Lights", "Scope")
         light = define_prim_spec(layer, LIGHT, "DistantLight")
         # A key light from the front, above and to the camera's right.
-        _xform_ops(light, rotate=(55.0, 0.0, 25.0))
+        _xform_ops(light, rotate=light_rotate)
         _attr(light, "inputs:intensity", Sdf.ValueTypeNames.Float, 1.0)
         _attr(light, "inputs:angle", Sdf.ValueTypeNames.Float, 0.53)
 
@@ -156,7 +198,7 @@ def new_shot_layer(
         translate = _attr(head, "xformOp:translate", Sdf.ValueTypeNames.Double3, None)
         rotate = _attr(head, "xformOp:rotateXYZ", Sdf.ValueTypeNames.Float3, None)
         for frame in range(FIRST_FRAME, LAST_FRAME + 1):
-            tr, rot = sway(frame)
+            tr, rot = motion(frame)
             layer.SetTimeSample(translate.path, float(frame), Gf.Vec3d(*tr))
             layer.SetTimeSample(rotate.path, float(frame), Gf.Vec3f(*rot))
     return layer

@@ -69,9 +69,14 @@ def test_info_prints_and_writes_json(examples_dir, tmp_path):
     assert info["curves"] == 48 and info["skeleton_prims"][0]["path"] == "/Character/Head/Hair/SideTail"
 
 
-def test_env_prints_the_plugin_path():
+def test_env_prints_the_plugin_path_and_the_shader_search_path():
     result = run_cli("env")
-    assert result.code == 0 and result.out.strip() == f"PXR_PLUGINPATH_NAME={PLUGIN_DIR}"
+    assert result.code == 0
+    assert result.out.split() == [
+        f"PXR_PLUGINPATH_NAME={PLUGIN_DIR}",
+        f"PXR_SDR_FS_PLUGIN_SEARCH_PATHS={PLUGIN_DIR / 'shaders'}",
+        "PXR_SDR_FS_PLUGIN_ALLOWED_EXTS=usda",
+    ]
 
 
 @pytest.mark.parametrize("command", ["example", "validate", "info", "env"])

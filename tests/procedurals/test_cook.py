@@ -243,3 +243,60 @@ def test_one_cooked_mesh_per_skeleton_prim_in_paper_mode(tmp_path):
         points = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath(f"{proc.GetPath()}/Mesh")).GetPointsAttr().Get())
         centre = sk.points[:, 0].mean()
         assert np.abs(points[:, 0] - centre).max() < 0.02  # each mesh wraps its own skeleton only
+
+
+def test_cooked_mesh_carries_head_frame_latitude_longitude_uvs_and_colour(examples_dir, tmp_path):
+    """Per vertex: latitude = N . E_z and longitude = atan2(N . E_y, N . E_x) in the head
+    frame (here the hair is tilted 90 degrees inside a rolled head, so parent space
+    is not the head frame), the latlong UV set built from them, and displayColor."""
+    shot = tmp_path / "tilted.usda"
+    layer = Sdf.Layer.CreateNew(str(shot))
+    layer.subLayerPaths.append(str(examples_dir / "side-tail" / "shot.usda"))
+    layer.defaultPrim = "Character"
+    layer.pseudoRoot.SetInfo("upAxis", "Z")
+    layer.pseudoRoot.SetInfo("metersPerUnit", 1.0)
+    hair = Sdf.CreatePrimInLayer(layer, "/Character/Head/Hair")
+    Sdf.AttributeSpec(hair, "xformOp:rotateX", Sdf.ValueTypeNames.Float).default = 90.0
+    order = Sdf.AttributeSpec(hair, "xformOpOrder", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+    order.default = ["xformOp:rotateX"]
+    layer.Save()
+    out = tmp_path / "mesh.usdc"
+    frame = 7  # the sway's largest roll
+    res = run_cli(
+        "cook", shot, "--to", "mesh", "--frames", f"{frame}-{frame}", "--voxel", "0.003", "-o", out, "--quiet"
+    )
+    assert res.code == 0, res.err
+    assert_stage_valid(out)
+    stage = open_stage(out)
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(SIDE_TAIL + "Cooked/Mesh"))
+    primvars = UsdGeom.PrimvarsAPI(mesh)
+    normals = np.asarray(mesh.GetNormalsAttr().Get(frame), dtype=np.float64)
+    latitude = np.asarray(primvars.GetPrimvar("celhair:latitude").Get(frame))
+    longitude = np.asarray(primvars.GetPrimvar("celhair:longitude").Get(frame))
+    uv = primvars.GetPrimvar("latlong")
+    assert uv.GetTypeName() == Sdf.ValueTypeNames.TexCoord2fArray and uv.GetInterpolation() == "vertex"
+    uv = np.asarray(uv.Get(frame))
+    assert len(latitude) == len(longitude) == len(uv) == len(normals)
+    # The expected values straight from the composed transforms.
+    parent = np.array(
+        UsdGeom.Xformable(stage.GetPrimAtPath("/Character/Head/Hair")).ComputeLocalToWorldTransform(frame)
+    )
+    head = np.array(
+        UsdGeom.Xformable(stage.GetPrimAtPath("/Character/Head")).ComputeLocalToWorldTransform(frame)
+    )
+    axes = head[:3, :3] / np.linalg.norm(head[:3, :3], axis=1, keepdims=True)
+    assert abs(axes[2] @ [0.0, 0.0, 1.0]) < 0.999  # the head is rolled at this frame
+    world = normals @ parent[:3, :3]
+    world /= np.linalg.norm(world, axis=1, keepdims=True)
+    np.testing.assert_allclose(latitude, world @ axes[2], atol=1e-5)
+    # Longitude compared as a direction (the angle wraps at +-pi).
+    expected = np.arctan2(world @ axes[1], world @ axes[0])
+    np.testing.assert_allclose(np.cos(longitude), np.cos(expected), atol=1e-4)
+    np.testing.assert_allclose(np.sin(longitude), np.sin(expected), atol=1e-4)
+    np.testing.assert_allclose(uv[:, 1], 0.5 * (latitude + 1.0), atol=1e-6)
+    np.testing.assert_allclose(uv[:, 0], longitude / (2 * np.pi) + 0.5, atol=1e-6)
+    assert latitude.min() < -0.9 and latitude.max() > 0.9  # a closed surface sees every latitude
+    colour = primvars.GetPrimvar("displayColor")
+    assert colour.GetInterpolation() == "constant"
+    skeleton_colour = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath(SIDE_TAIL)).GetPrimvar("displayColor").Get()
+    np.testing.assert_allclose(np.asarray(colour.Get()), np.asarray(skeleton_colour))

@@ -69,3 +69,40 @@ def test_curves_read_back_without_the_plugin(examples_dir):
         extent[1] >= expected.points.max(axis=0)
     ).all()
     assert str(PLUGIN_DIR) not in env.get("PXR_PLUGINPATH_NAME", "")
+
+
+STOCK_VALIDATION = textwrap.dedent(
+    """
+    import json, sys
+    from pxr import Usd, UsdValidation
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    errors = UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(sys.argv[1]))
+    print(json.dumps({"validators": len(validators),
+                      "errors": [f"{e.GetName()}: {e.GetMessage()}" for e in errors]}))
+    """
+)
+
+
+def test_stock_validators_pass_with_the_celhair_env_line(examples_dir):
+    """A session that never imports celhair, with only what `celhair env` prints,
+    finds the schema and the CelHairToon definition: USD's validators report nothing."""
+    from celhair.schemas import plugin_environment
+
+    base = {k: v for k, v in os.environ.items() if not k.startswith("PXR_")}
+    for name in ("groom.usda", "shot.usda"):
+        path = examples_dir / "side-tail" / name
+        runs = {}
+        for label, env in (("bare", base), ("celhair env", {**base, **plugin_environment()})):
+            result = subprocess.run(
+                [sys.executable, "-c", STOCK_VALIDATION, str(path)],
+                capture_output=True,
+                text=True,
+                env=env,
+                check=True,
+            )
+            runs[label] = json.loads(result.stdout.strip().splitlines()[-1])
+        # Without the env line the toon shader is unknown (the check can fail) ...
+        assert any("CelHairToon" in e for e in runs["bare"]["errors"])
+        # ... with it, every stock validator passes.
+        assert runs["celhair env"]["validators"] >= 30
+        assert runs["celhair env"]["errors"] == [], runs["celhair env"]["errors"]
