@@ -11,13 +11,18 @@ OUT := out
 # incrementally in build/<wheel tag>.
 BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
 STAMP := $(VENV)/.celhair-installed
+# Blender's Python module for the test that imports cooked meshes into Blender: a
+# venv of its own (bpy pins its own numpy and must match Python 3.11 exactly).
+BPY_VERSION := 4.2.0
+BLENDER_VENV := .venv-blender
+BLENDER_STAMP := $(BLENDER_VENV)/.bpy-$(BPY_VERSION)
 
-.PHONY: all demo test bench build embree schema lint clean help
+.PHONY: all demo test bench build blender embree schema lint clean help
 
 all: test
 
 help:
-	@echo "make demo    write the example stages to $(OUT)/, simulate the side tail, render it, validate everything"
+	@echo "make demo    write the example stages to $(OUT)/, simulate the character, render it, validate everything"
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
@@ -43,21 +48,37 @@ $(STAMP): $(BUILD_INPUTS) | $(PY) embree
 
 build: embree $(STAMP)
 
+$(BLENDER_STAMP):
+	$(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install -q --disable-pip-version-check bpy==$(BPY_VERSION)
+	@touch $(BLENDER_STAMP)
+
+blender: $(BLENDER_STAMP)
+
+# The demo renders every 4th frame of the character's 2 s shot (13 frames at 1280x720,
+# 4 samples per pixel): a few minutes on 2 cores.
+DEMO_FRAMES := 1 5 9 13 17 21 25 29 33 37 41 45 49
+
 demo: build
+	$(CELHAIR) example character -o $(OUT)/character
 	$(CELHAIR) example side-tail -o $(OUT)/side-tail
 	$(CELHAIR) example split-merge -o $(OUT)/split-merge
-	$(CELHAIR) sim $(OUT)/side-tail/shot.usda --frames 1-49 -o $(OUT)/side-tail/sim.usdc
-	$(CELHAIR) validate $(OUT)/side-tail/groom.usda $(OUT)/side-tail/shot.usda \
-	  $(OUT)/side-tail/sim.usdc $(OUT)/side-tail/sim.shot.usda \
+	$(CELHAIR) sim $(OUT)/character/shot.usda --frames 1-49 -o $(OUT)/character/sim.usdc
+	$(CELHAIR) validate $(OUT)/character/groom.usda $(OUT)/character/shot.usda \
+	  $(OUT)/character/sim.usdc $(OUT)/character/sim.shot.usda \
+	  $(OUT)/side-tail/groom.usda $(OUT)/side-tail/shot.usda \
 	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
-	$(CELHAIR) info $(OUT)/side-tail/shot.usda
-	$(CELHAIR) info $(OUT)/split-merge/shot.usda
-	$(CELHAIR) render $(OUT)/side-tail/sim.shot.usda -o $(OUT)/render/side-tail.####.exr --frames 21-24 \
-	  --res 960x540 --spp 4 --png --overwrite
-	@echo "demo: stages written under $(OUT)/; the simulated side tail, frames 21-24, rendered to"
-	@echo "      $(OUT)/render/side-tail.00{21..24}.exr and .png"
+	$(CELHAIR) info $(OUT)/character/sim.shot.usda
+	@for f in $(DEMO_FRAMES); do \
+	  $(CELHAIR) render $(OUT)/character/sim.shot.usda -o $(OUT)/render/character.####.exr --frames $$f \
+	    --res 1280x720 --spp 4 --png --overwrite || exit 1; \
+	done
+	$(PY) -m celhair.render.preview $(OUT)/render/character.00*.png -o $(OUT)/render/character.gif \
+	  --width 480 --fps 6
+	@echo "demo: the character's shot simulated (out/character/sim.usdc), frames $(firstword $(DEMO_FRAMES))-$(lastword $(DEMO_FRAMES))"
+	@echo "      (every 4th) rendered to $(OUT)/render/character.####.exr and .png, preview $(OUT)/render/character.gif"
 
-test: build
+test: build blender
 	$(PY) -m pytest -q
 
 bench: build
@@ -71,4 +92,4 @@ lint: build
 	$(VENV)/bin/ruff format --check .
 
 clean:
-	rm -rf build $(OUT) $(VENV) benchmarks/results
+	rm -rf build $(OUT) $(VENV) $(BLENDER_VENV) benchmarks/results

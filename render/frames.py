@@ -18,6 +18,7 @@ from pathlib import Path
 from celhair import __version__
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage, prepare_output_folder
+from celhair.render import cryptomatte
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import AOVS, write_exr, write_png
 from celhair.render.renderer import RenderOptions, render_frame
@@ -81,6 +82,8 @@ def metadata(scene: RenderScene, options: RenderOptions, colour: ColourPipeline,
         "celhair:ids": [list(x) for x in scene.ids],
         "celhair:materials": [dataclasses.asdict(m) for m in scene.materials],
         "worldToCamera": world_to_camera.astype(np.float32),
+        "oiio:ColorSpace": colour.linear,
+        **({"chromaticities": chroma} if (chroma := colour.linear_chromaticities()) else {}),
     }
 
 
@@ -131,7 +134,13 @@ def render_range(
             scene = read_scene(stage, time, file=stage_path, camera_path=camera, resolution=resolution)
             frame = render_frame(scene, options, colour)
             result.written.append(
-                write_exr(frame, target, metadata(scene, options, colour, stage_path), aovs)
+                write_exr(
+                    frame,
+                    target,
+                    metadata(scene, options, colour, stage_path),
+                    aovs,
+                    cryptomatte.frame_layers(scene, frame),
+                )
             )
             if png:
                 result.written.append(write_png(frame, png_target, colour))

@@ -11,17 +11,25 @@ I_specular I_diffuse I_latitude           the shading intensities of eqs. 18-23
 I_longitude                               (figure 7), pixel-centre samples
 N.X N.Y N.Z                               outward unit normal, world space
 P.X P.Y P.Z                               position, world space (float)
-Z                                         camera-space depth (float; +inf where empty)
+Z                                         camera-space depth (float; EMPTY_DEPTH where
+                                          empty: finite, so differences stay finite)
 id                                        hair curve / surface prim id (float, exact
                                           integers; 0 where empty)
 outline                                   outline coverage
+CryptoObject00.RGBA CryptoObject01.RGBA   Cryptomatte 1.2 (render/cryptomatte.py): 4
+CryptoMaterial00.RGBA ...                 ranks of (id hash, coverage) of prims and of
+                                          materials (float)
 ========================================  ============================================
+
+The colour space of the beauty is named twice: ``oiio:ColorSpace`` (the OCIO
+scene-linear space's name, e.g. ``ACEScg``) and the standard ``chromaticities``
+(CIE xy of its primaries and white point).
 
 Metadata: ``celhair:version``, ``celhair:stage``, ``celhair:frame``,
 ``celhair:camera``, ``celhair:mode``, ``celhair:spp``, ``celhair:resolution``,
 ``celhair:renderSettings``, ``celhair:ocio``, ``celhair:head``, ``celhair:ids``
-(JSON: first id, count, prim), ``celhair:materials`` (JSON), the standard
-``worldToCamera`` matrix and ``Software``.
+(JSON: first id, count, prim), ``celhair:materials`` (JSON), ``celhair:emptyDepth``,
+the Cryptomatte manifests, the standard ``worldToCamera`` matrix and ``Software``.
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ import OpenImageIO as oiio
 
 from celhair.errors import CelHairError
 from celhair.fileio import atomic_output
+
+EMPTY_DEPTH = 1.0e10  # Z where no surface was hit
 
 AOVS = {
     "specular": (("I_specular",), "half"),
@@ -57,7 +67,7 @@ def _aov_data(frame, name: str) -> np.ndarray:
         "longitude": lambda: frame.intensity[..., 3:4],
         "N": lambda: frame.normal,
         "P": lambda: frame.position,
-        "depth": lambda: frame.depth[..., None],
+        "depth": lambda: np.where(np.isfinite(frame.depth), frame.depth, EMPTY_DEPTH)[..., None],
         "id": lambda: frame.ids[..., None].astype(np.float32),
         "outline": lambda: frame.outline[..., None],
     }[name]()
@@ -79,18 +89,32 @@ def _write(buf: oiio.ImageBuf, target: Path, formats: tuple[str, ...]) -> None:
     os.chmod(target, 0o666 & ~umask)
 
 
-def write_exr(frame, target: str | Path, metadata: dict, aovs: tuple[str, ...] = tuple(AOVS)) -> Path:
-    """Write a frame's beauty and the chosen AOVs to a multi-channel EXR, atomically."""
+def write_exr(
+    frame,
+    target: str | Path,
+    metadata: dict,
+    aovs: tuple[str, ...] = tuple(AOVS),
+    layers: list[tuple[list[str], np.ndarray, dict]] = (),
+) -> Path:
+    """Write a frame's beauty, the chosen AOVs and extra float ``layers`` (channel
+    names, pixels (H, W, C), header attributes: the Cryptomatte layers) to a
+    multi-channel EXR, atomically."""
     target = Path(target)
     h, w = frame.depth.shape
     planes = [frame.beauty]
     names = ["R", "G", "B", "A"]
     formats = ["half"] * 4
+    metadata = {**metadata, "celhair:emptyDepth": EMPTY_DEPTH}
     for name in aovs:
         channels, fmt = AOVS[name]
         planes.append(_aov_data(frame, name).astype(np.float32))
         names += channels
         formats += [fmt] * len(channels)
+    for channels, pixels, header in layers:
+        planes.append(pixels.astype(np.float32))
+        names += channels
+        formats += ["float"] * len(channels)
+        metadata.update(header)
     pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1), dtype=np.float32)
     spec = oiio.ImageSpec(w, h, len(names), "float")
     spec.channelnames = tuple(names)
@@ -100,6 +124,8 @@ def write_exr(frame, target: str | Path, metadata: dict, aovs: tuple[str, ...] =
     for key, value in metadata.items():
         if isinstance(value, np.ndarray) and value.shape == (4, 4):
             spec.attribute(key, oiio.TypeDesc("matrix"), tuple(float(v) for v in value.reshape(-1)))
+        elif key == "chromaticities":
+            spec.attribute(key, oiio.TypeDesc("float[8]"), tuple(float(v) for v in value))
         elif isinstance(value, float | np.floating):
             spec.attribute(key, float(value))
         elif isinstance(value, int | np.integer):

@@ -43,10 +43,15 @@ def edge_pixels(depth: np.ndarray, normal: np.ndarray, obj: np.ndarray) -> np.nd
     return edges & np.isfinite(depth)
 
 
-def outline_coverage(edges: np.ndarray, width: float) -> np.ndarray:
-    """Coverage (H, W) of lines of ``width`` pixels centred on the edge pixels."""
+def outline_coverage(
+    edges: np.ndarray, width: float, labels: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Coverage (H, W) of lines of ``width`` pixels centred on the edge pixels, and,
+    given ``labels`` (H, W), the label of the edge pixel each line pixel takes its
+    coverage from (else None)."""
     h, w = edges.shape
     cover = np.zeros((h, w), dtype=np.float32)
+    owner = np.zeros((h, w), dtype=labels.dtype) if labels is not None else None
     reach = int(math.ceil(width / 2.0 + 0.5))
     for dy in range(-reach, reach + 1):
         for dx in range(-reach, reach + 1):
@@ -58,8 +63,13 @@ def outline_coverage(edges: np.ndarray, width: float) -> np.ndarray:
             ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
             xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
             shifted[yd, xd] = edges[ys, xs]
+            if owner is not None:
+                take = shifted & (np.float32(c) > cover)
+                moved = np.zeros_like(labels)
+                moved[yd, xd] = labels[ys, xs]
+                owner[take] = moved[take]
             np.maximum(cover, np.where(shifted, np.float32(c), np.float32(0)), out=cover)
-    return cover
+    return cover, owner
 
 
 def apply_outlines(
@@ -69,21 +79,27 @@ def apply_outlines(
     obj: np.ndarray,
     material: np.ndarray,
     settings: list[tuple[bool, float, np.ndarray]],
-) -> np.ndarray:
+    ids: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
-    coverage (H, W). ``settings[m]`` = (enabled, width px, linear RGB) of material m."""
+    coverage (H, W) and, per pixel, the id (from ``ids``, pixel-centre ids; 0 when
+    not given) of the edge pixel whose line covers it. ``settings[m]`` = (enabled,
+    width px, linear RGB) of material m."""
     edges = edge_pixels(depth, normal, obj)
     total = np.zeros(depth.shape, dtype=np.float32)
     colour = np.zeros(depth.shape + (3,), dtype=np.float32)
+    owner = np.zeros(depth.shape, dtype=np.uint32)
     for m, (enabled, width, rgb) in enumerate(settings):
         mine = edges & (material == m)
         if not enabled or not mine.any():
             continue
-        cover = outline_coverage(mine, width)
+        cover, line_ids = outline_coverage(mine, width, ids)
         take = cover > total
         total[take] = cover[take]
         colour[take] = rgb
+        if line_ids is not None:
+            owner[take] = line_ids[take]
     c = total[..., None]
     beauty[..., :3] = beauty[..., :3] * (1.0 - c) + colour * c
     beauty[..., 3:4] = beauty[..., 3:4] * (1.0 - c) + c
-    return total
+    return total, owner

@@ -28,8 +28,10 @@ import numpy as np
 
 from celhair.errors import CelHairError
 from celhair.render.colour import ColourPipeline
+from celhair.render.cryptomatte import fold_outlines
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
+from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
 PAPER_STEP = 0.02
@@ -45,6 +47,7 @@ class RenderOptions:
     threads: int = 0  # 0: every core
     seed: int = 0
     outlines: bool = True
+    clean_shade: bool = True  # render/shade_regions.py: no shade specks
 
 
 @dataclasses.dataclass
@@ -60,6 +63,11 @@ class FrameImage:
     material: np.ndarray  # (H, W) int32, -1 where empty
     outline: np.ndarray  # (H, W) outline coverage
     stats: dict
+    # Per pixel, ids hit and their coverage (outlines included, summing to alpha):
+    # (H, W, kCoverageSlots) uint32 and float32, id 0 = unused slot.
+    coverage_ids: np.ndarray | None = None
+    coverage: np.ndarray | None = None
+    lit: np.ndarray | None = None  # (H, W) bool, the lit class of eq. 26 as the beauty shows it
 
     @property
     def alpha(self) -> np.ndarray:
@@ -80,6 +88,18 @@ def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
     firsts = np.array([first for first, _, _ in scene.ids] or [1], dtype=np.int64)
     obj = np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1
     return np.where(ids == 0, -1, obj)
+
+
+def id_materials(scene: RenderScene) -> np.ndarray:
+    """Per id (0..max), the index of its material (-1 for id 0)."""
+    count = 1 + sum(n for _, n, _ in scene.ids)
+    lut = np.full(count, -1, dtype=np.int64)
+    for h in scene.hair:
+        lut[h.id_base : h.id_base + len(h.counts)] = h.curve_material
+    for s in scene.surfaces:
+        if len(s.ids):
+            lut[s.ids[0]] = s.material[0]
+    return lut
 
 
 def build_layers(scene: RenderScene, mode: str):
@@ -152,6 +172,9 @@ def render_frame(
     ids = np.zeros((h, w), np.uint32)
     intensity = np.zeros((h, w, 4), np.float32)
     material = np.zeros((h, w), np.int32)
+    coverage_ids = np.zeros((h, w, core.COVERAGE_SLOTS), np.uint32)
+    coverage = np.zeros((h, w, core.COVERAGE_SLOTS), np.float32)
+    table = material_table(scene, colour)
     layers = build_layers(scene, options.mode) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     stats = core.render(
@@ -165,7 +188,7 @@ def render_frame(
         options.mode,
         lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
         head=np.ascontiguousarray(scene.head, dtype=np.float32),
-        materials=material_table(scene, colour),
+        materials=table,
         beauty=beauty,
         normal=normal,
         position=position,
@@ -175,7 +198,14 @@ def render_frame(
         material=material,
         threads=options.threads,
         seed=options.seed,
+        coverage_ids=coverage_ids,
+        coverage=coverage,
         **march_parameters(scene),
+    )
+    lit = (
+        clean_shade_regions(beauty, intensity, material, table)
+        if options.clean_shade
+        else lit_classes(intensity, material, table[:, 1])
     )
     outline = np.zeros((h, w), np.float32)
     if options.outlines:
@@ -183,8 +213,13 @@ def render_frame(
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
         ]
-        outline = apply_outlines(beauty, depth, normal, object_ids(scene, ids), material, settings)
+        outline, owner = apply_outlines(
+            beauty, depth, normal, object_ids(scene, ids), material, settings, ids=ids
+        )
+        fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)
     stats["pixels"] = w * h
     stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
-    return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, stats)
+    return FrameImage(
+        beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
+    )

@@ -101,7 +101,9 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
                 float tolerance, In<float, -1, 3> lights, In<float, 3, 3> head, In<float, -1, 11> materials,
                 Out<float, -1, -1, 4> beauty, Out<float, -1, -1, 3> normal, Out<float, -1, -1, 3> position,
                 Out<float, -1, -1> depth, Out<uint32_t, -1, -1> ids, Out<float, -1, -1, 4> intensity,
-                Out<int32_t, -1, -1> material, int threads, uint32_t seed) {
+                Out<int32_t, -1, -1> material, int threads, uint32_t seed,
+                std::optional<Out<uint32_t, -1, -1, kCoverageSlots>> coverage_ids,
+                std::optional<Out<float, -1, -1, kCoverageSlots>> coverage) {
   RenderInputs in;
   const float* c = camera.data();
   for (int k = 0; k < 3; ++k) {
@@ -171,6 +173,15 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   check(material.shape(0), material.shape(1), "material");
   RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
                     ids.data(),    intensity.data(), material.data()};
+  if (coverage_ids.has_value() != coverage.has_value()) {
+    throw nb::value_error("pass both coverage_ids and coverage, or neither");
+  }
+  if (coverage_ids) {
+    check(coverage_ids->shape(0), coverage_ids->shape(1), "coverage_ids");
+    check(coverage->shape(0), coverage->shape(1), "coverage");
+    out.coverage_ids = coverage_ids->data();
+    out.coverage = coverage->data();
+  }
   MarchStats stats;
   {
     nb::gil_scoped_release release;
@@ -189,6 +200,7 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
 
 void bind_render(nb::module_& m) {
   m.doc() = "celhair render kernels in C++: the Embree-backed hair marcher and toon shading.";
+  m.attr("COVERAGE_SLOTS") = kCoverageSlots;
   m.def("iso_fraction", &iso_fraction, nb::arg("weight"), nb::arg("threshold"),
         "x with f_density(x) * weight = threshold (0 where weight <= threshold).");
 
@@ -253,7 +265,8 @@ void bind_render(nb::module_& m) {
         nb::arg("bisection_steps"), nb::arg("normal_delta"), nb::arg("tolerance"), nb::arg("lights"),
         nb::arg("head"), nb::arg("materials"), nb::arg("beauty"), nb::arg("normal"), nb::arg("position"),
         nb::arg("depth"), nb::arg("ids"), nb::arg("intensity"), nb::arg("material"), nb::arg("threads") = 0,
-        nb::arg("seed") = 0,
+        nb::arg("seed") = 0, nb::arg("coverage_ids").none() = nb::none(),
+        nb::arg("coverage").none() = nb::none(),
         "Render one image into the given buffers (GIL released, tiles across threads); returns march stats.");
 }
 

@@ -182,6 +182,7 @@ class TileRenderer {
         if (smp.hit) {
           for (int k = 0; k < 3; ++k) b[k] += w * rgb[k];
           b[3] += w;
+          if (out_.coverage_ids) add_coverage(pix, smp.id, w);
         }
       }
       if (s <= 0 && (s < 0 || in_.spp == 1)) {
@@ -205,6 +206,20 @@ class TileRenderer {
           out_.material[pix] = -1;
           for (int k = 0; k < 4; ++k) out_.intensity[4 * pix + k] = 0.0f;
         }
+      }
+    }
+  }
+
+  // The sample's share to its id's slot (a pixel belongs to one tile, so to one
+  // thread). Past kCoverageSlots distinct ids the rest goes uncounted.
+  void add_coverage(size_t pix, uint32_t id, float w) {
+    uint32_t* ids = out_.coverage_ids + kCoverageSlots * pix;
+    float* cover = out_.coverage + kCoverageSlots * pix;
+    for (int k = 0; k < kCoverageSlots; ++k) {
+      if (ids[k] == id || ids[k] == 0) {
+        ids[k] = id;
+        cover[k] += w;
+        return;
       }
     }
   }
@@ -287,6 +302,10 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   if (in.materials.empty()) throw std::invalid_argument("at least one material is needed");
   const size_t n = static_cast<size_t>(in.width) * in.height;
   std::fill(out.beauty, out.beauty + 4 * n, 0.0f);
+  if (out.coverage_ids) {
+    std::fill(out.coverage_ids, out.coverage_ids + kCoverageSlots * n, 0u);
+    std::fill(out.coverage, out.coverage + kCoverageSlots * n, 0.0f);
+  }
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;

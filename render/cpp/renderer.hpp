@@ -58,6 +58,8 @@ struct RenderInputs {
   const SurfaceScene* surfaces = nullptr;
 };
 
+constexpr int kCoverageSlots = 6;
+
 // Caller-owned buffers, row-major with row 0 at the top of the image.
 struct RenderOutputs {
   float* beauty;      // H*W*4, scene-linear RGB + alpha (coverage)
@@ -67,6 +69,11 @@ struct RenderOutputs {
   uint32_t* id;       // H*W, 0 where empty
   float* intensity;   // H*W*4: I_specular, I_diffuse, I_latitude, I_longitude
   int32_t* material;  // H*W, -1 where empty
+  // Optional (null: not gathered): per pixel, the ids hit by its samples and the
+  // share of the samples each took (kCoverageSlots slots, first come first
+  // served; 0 id = unused slot). Their sum is the beauty's alpha before outlines.
+  uint32_t* coverage_ids = nullptr;  // H*W*kCoverageSlots
+  float* coverage = nullptr;         // H*W*kCoverageSlots
 };
 
 MarchStats render_image(const RenderInputs& in, const RenderOutputs& out);

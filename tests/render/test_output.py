@@ -9,7 +9,9 @@ import numpy as np
 import OpenImageIO as oiio
 from pxr import Gf, Usd, UsdGeom
 
+from celhair.render import cryptomatte
 from celhair.render.colour import ColourPipeline
+from celhair.render.image import EMPTY_DEPTH
 from celhair.render.toon import ToonMaterial
 from tests.conftest import run_cli
 from tests.render.stages import straight, write_stage
@@ -32,6 +34,12 @@ EXPECTED_CHANNELS = {
     "Z",
     "id",
     "outline",
+    *(
+        f"{layer}{group}.{c}"
+        for layer in ("CryptoObject", "CryptoMaterial")
+        for group in ("00", "01")
+        for c in "RGBA"
+    ),
 }
 
 
@@ -70,7 +78,9 @@ def test_exr_channels_formats_and_metadata(examples_dir, tmp_path):
     p = np.stack([ch["P.X"], ch["P.Y"], ch["P.Z"]], -1)[covered]
     cam = np.c_[p, np.ones(len(p))] @ to_camera
     np.testing.assert_allclose(-cam[:, 2], ch["Z"][covered], rtol=1e-4)
-    assert np.all(np.isinf(ch["Z"][ch["A"] == 0]))
+    # Empty pixels have a large finite depth, so differences of Z stay finite.
+    assert np.isfinite(ch["Z"]).all()
+    assert (ch["Z"][ch["A"] == 0] == EMPTY_DEPTH).all() and (ch["Z"][covered] < 10.0).all()
     hair_ids = ch["id"][covered]
     assert set(np.unique(hair_ids)) <= set(range(1, 50))
     assert (hair_ids <= 48).any() and (hair_ids == 49).any()  # hair and the head sphere
@@ -121,3 +131,69 @@ def test_frame_range_skips_overwrites_and_goes_on_after_a_failure(tmp_path):
     forced = run_cli("render", stage_path, "-o", out, "--frames", "1", "--overwrite", "-q")
     assert forced.code == 0 and "wrote" in forced.out
     assert (tmp_path / "r" / "b.01.exr").stat().st_mtime_ns != stamp
+
+
+def test_exr_names_its_colour_space_with_chromaticities(examples_dir, tmp_path):
+    out = tmp_path / "beauty.####.exr"
+    result = run_cli(
+        "render", examples_dir / "side-tail" / "shot.usda", "-o", out, "--frames", "5", "--res", "32x18", "-q"
+    )
+    assert result.code == 0, result.err
+    spec = oiio.ImageInput.open(str(tmp_path / "beauty.0005.exr")).spec()
+    linear = ColourPipeline().linear
+    assert linear == "ACEScg"  # the studio config's scene_linear
+    # OIIO stores its canonical name of the space (lin_ap1_scene for ACEScg).
+    assert oiio.ColorConfig().equivalent(spec.getattribute("oiio:ColorSpace"), linear)
+    # ACEScg = AP1 primaries, ACES white (S-2014-004).
+    ap1 = (0.713, 0.293, 0.165, 0.830, 0.128, 0.044, 0.32168, 0.33767)
+    np.testing.assert_allclose(spec.getattribute("chromaticities"), ap1, atol=2e-3)
+
+
+def test_murmur3_matches_the_reference_vectors():
+    assert cryptomatte.murmur3_32(b"") == 0
+    assert cryptomatte.murmur3_32(b"hello") == 0x248BFA47
+    assert cryptomatte.murmur3_32(b"The quick brown fox jumps over the lazy dog") == 0x2E4FF723
+    # Cryptomatte ids never have exponent 0 or 255 (no denormals, inf or NaN).
+    for name in ("/Character/Head/Hair/SideTail", "/Character/Head/Skull", "a", "bunny"):
+        value = cryptomatte.hash_as_float(cryptomatte.name_hash(name))
+        assert np.isfinite(value) and (value == 0 or abs(value) >= np.finfo(np.float32).tiny)
+
+
+def test_cryptomatte_decodes_to_prim_names_whose_coverage_sums_to_alpha(examples_dir, tmp_path):
+    out = tmp_path / "beauty.####.exr"
+    stage = examples_dir / "side-tail" / "shot.usda"
+    result = run_cli("render", stage, "-o", out, "--frames", "13", "--res", "96x54", "--spp", "4", "-q")
+    assert result.code == 0, result.err
+    buf = oiio.ImageBuf(str(tmp_path / "beauty.0013.exr"))
+    spec = buf.spec()
+    px = buf.get_pixels(oiio.FLOAT)
+    channels = list(spec.channelnames)
+    alpha = px[..., channels.index("A")]
+    for layer, expected in (
+        ("CryptoObject", {"/Character/Head/Hair/SideTail", "/Character/Head/Skull"}),
+        ("CryptoMaterial", {"/Character/Looks/HairToon", "/Character/Head/Skull"}),
+    ):
+        key = f"cryptomatte/{cryptomatte.layer_key(layer)}"
+        assert spec.getattribute(f"{key}/name") == layer
+        assert spec.getattribute(f"{key}/hash") == "MurmurHash3_32"
+        assert spec.getattribute(f"{key}/conversion") == "uint32_to_float32"
+        header = {f"{key}/manifest": spec.getattribute(f"{key}/manifest")}
+        manifest = json.loads(header[f"{key}/manifest"])
+        assert set(manifest) == expected
+        for name, value in manifest.items():
+            assert int(value, 16) == cryptomatte.name_hash(name)
+        mattes = cryptomatte.decode(channels, px, header, layer)
+        total = sum(mattes.values())
+        # Coverages sum to alpha (half precision), outlines included.
+        np.testing.assert_allclose(total, alpha, atol=2e-3)
+        assert all(m.max() > 0.99 for m in mattes.values())
+        # At least two ranks carry coverage (where hair meets the head), highest first.
+        rank0 = px[..., channels.index(f"{layer}00.G")]
+        rank1 = px[..., channels.index(f"{layer}00.A")]
+        assert (rank0 > 0).sum() > 20 and (rank1 > 0).sum() > 0
+        assert (rank0 >= rank1).all()
+        if layer == "CryptoObject":
+            # The hair matte lies where the pixel-centre id is a hair curve.
+            hair = mattes["/Character/Head/Hair/SideTail"]
+            ids = px[..., channels.index("id")]
+            assert (hair[(ids >= 1) & (ids <= 48) & (alpha > 0.999)] > 0.5).mean() > 0.95

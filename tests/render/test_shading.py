@@ -48,7 +48,8 @@ def test_eqs_18_to_26_recomputed_from_normals(examples_dir, time):
     assert len(scene.lights) == 1
 
     colour = ColourPipeline()
-    frame = render_frame(scene, RenderOptions(outlines=False), colour)
+    # The paper's equations exactly: without the shade-speck cleanup (shade_regions.py).
+    frame = render_frame(scene, RenderOptions(outlines=False, clean_shade=False), colour)
     covered = frame.ids > 0
     assert covered.sum() > 1000
     n = frame.normal[covered].astype(np.float64)
