@@ -17,7 +17,10 @@ BPY_VERSION := 4.2.0
 BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.bpy-$(BPY_VERSION)
 
-.PHONY: all demo test bench build blender embree schema lint clean help
+# C++ sources checked by clang-format (the committed .clang-format; Debian's clang-format 14).
+CXX_SOURCES = $(shell git ls-files '*.cpp' '*.hpp' 2>/dev/null)
+
+.PHONY: all demo test bench build blender embree clang-format schema lint clean help
 
 all: test
 
@@ -26,7 +29,7 @@ help:
 	@echo "make test    run the test suite"
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
-	@echo "make lint    ruff check and ruff format --check"
+	@echo "make lint    ruff check, ruff format --check and clang-format --dry-run on the C++ (make test runs it first)"
 
 embree:
 	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
@@ -35,6 +38,16 @@ embree:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libembree-dev >/dev/null; \
 	  else \
 	    echo "celhair needs Embree 3; run: sudo apt-get install libembree-dev"; exit 1; \
+	  fi; \
+	fi
+
+clang-format:
+	@if ! command -v clang-format >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing clang-format with apt-get"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang-format >/dev/null; \
+	  else \
+	    echo "celhair's lint checks the C++ with clang-format; run: sudo apt-get install clang-format"; exit 1; \
 	  fi; \
 	fi
 
@@ -78,7 +91,7 @@ demo: build
 	@echo "demo: the character's shot simulated (out/character/sim.usdc), frames $(firstword $(DEMO_FRAMES))-$(lastword $(DEMO_FRAMES))"
 	@echo "      (every 4th) rendered to $(OUT)/render/character.####.exr and .png, preview $(OUT)/render/character.gif"
 
-test: build blender
+test: lint blender
 	$(PY) -m pytest -q
 
 bench: build
@@ -87,9 +100,10 @@ bench: build
 schema: build
 	$(PY) -m celhair.schemas.generate
 
-lint: build
+lint: build clang-format
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	clang-format --dry-run --Werror $(CXX_SOURCES)
 
 clean:
 	rm -rf build $(OUT) $(VENV) $(BLENDER_VENV) benchmarks/results

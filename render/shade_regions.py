@@ -43,7 +43,8 @@ def _interior(material: np.ndarray, m: int, edges: np.ndarray | None) -> np.ndar
 
 
 def lit_classes(intensity: np.ndarray, material: np.ndarray, t_diffuse) -> np.ndarray:
-    """(H, W) bool: pixel-centre class of eq. 26, True = lit (I_diffuse > t_diffuse)."""
+    """(H, W) bool: pixel-centre class of eq. 26, True = lit (I_diffuse > t_diffuse);
+    ``t_diffuse`` per material."""
     t = np.asarray(t_diffuse, dtype=np.float32)
     return (material >= 0) & (intensity[..., 1] > t[np.clip(material, 0, len(t) - 1)])
 
@@ -60,25 +61,25 @@ def count_blotches(lit: np.ndarray, material: np.ndarray, edges: np.ndarray | No
 
 
 def clean_shade_regions(
-    beauty: np.ndarray, intensity: np.ndarray, material: np.ndarray, table: np.ndarray
+    beauty: np.ndarray, intensity: np.ndarray, material: np.ndarray, materials
 ) -> np.ndarray:
     """Recolour small interior lit/shade specks in place (premultiplied ``beauty``);
-    ``table`` is the marcher's material table (t_specular, t_diffuse, c_specular,
-    c_diffuse, c_shade; scene linear). Returns the lit classes after the change."""
-    lit = lit_classes(intensity, material, table[:, 1])
+    ``materials`` are the marcher's ToonMaterial values (t_specular, t_diffuse,
+    c_specular, c_diffuse, c_shade; scene linear). Returns the lit classes after."""
+    lit = lit_classes(intensity, material, [m.t_diffuse for m in materials])
     flipped = np.zeros_like(lit)
-    for m, row in enumerate(table):
+    for m, toon in enumerate(materials):
         mine = material == m
         if not mine.any():
             continue
-        t_specular = row[0]
-        c_specular, c_diffuse, c_shade = row[2:5], row[5:8], row[8:11]
+        c_specular = np.asarray(toon.c_specular, dtype=np.float32)
         interior = _interior(material, m, None)
-        for cls, colour in ((mine & ~lit, c_diffuse), (mine & lit, c_shade)):
+        for cls, colour in ((mine & ~lit, toon.c_diffuse), (mine & lit, toon.c_shade)):
             flip = _small_interior_regions(cls, interior, MIN_REGION)
             if not flip.any():
                 continue
-            highlight = (intensity[..., 0] > t_specular)[flip][:, None]
+            colour = np.asarray(colour, dtype=np.float32)
+            highlight = (intensity[..., 0] > toon.t_specular)[flip][:, None]
             alpha = beauty[..., 3][flip][:, None]
             beauty[..., :3][flip] = alpha * (colour[None, :] + np.where(highlight, c_specular[None, :], 0.0))
             flipped |= flip

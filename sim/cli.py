@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from celhair.cli_types import non_negative_float, non_negative_int, positive_float
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage
 from celhair.frames import FRAMES_HELP, contiguous, parse_frames, stage_frames
@@ -20,13 +21,6 @@ EPILOG = """example:
   celhair render out/side-tail/sim.shot.usda ...       # the shot with the motion
   celhair sim shot.usda --frames 1-49 -o paper.usdc --integrator rk4   # paper mode (slow)
 """
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be greater than zero")
-    return value
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -72,7 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     with tqdm(total=total, desc="celhair sim", unit="frame", disable=args.quiet or total == 0) as bar:
         result = sim.run(progress=bar.update)
     integrators = sorted({ps.params.integrator for ps in sim.prims})
-    doc = f"celhair sim of {args.shot}, frames {first}-{last} ({', '.join(integrators)})"
+    doc = f"celhair sim of {Path(args.shot).name}, frames {first}-{last} ({', '.join(integrators)})"
     samples, over = write_sim_layers(stage, args.shot, result, args.output, doc)
     if not args.quiet:
         seconds = (last - first) / sim.tcps
@@ -109,20 +103,20 @@ def register(subparsers, formatter) -> None:
         "--integrator",
         choices=INTEGRATORS,
         default=None,
-        help="override celhair:dynamics:integrator; rk4 is paper mode (None: each prim's value)",
+        help="override celhair:dynamics:integrator; rk4 is paper mode (default: each prim's value)",
     )
     parser.add_argument(
         "--time-step",
-        type=_positive,
+        type=positive_float,
         default=None,
         metavar="S",
-        help="override celhair:dynamics:timeStep, seconds (None: each prim's value)",
+        help="override celhair:dynamics:timeStep, seconds (default: each prim's value)",
     )
     parser.add_argument(
         "--interpolation",
         choices=INTERPOLATIONS,
         default=None,
-        help="override how roots and colliders move between frames (None: each prim's value)",
+        help="override how roots and colliders move between frames (default: each prim's value)",
     )
     parser.add_argument(
         "--no-balance", action="store_true", help="do not balance rest lengths (paper fig. 17)"
@@ -132,12 +126,12 @@ def register(subparsers, formatter) -> None:
     )
     parser.add_argument(
         "--wisp-stiffness",
-        type=float,
+        type=non_negative_float,
         default=None,
         metavar="N_PER_M",
-        help="override celhair:dynamics:wispStiffness; 0 = off (None: each prim's value)",
+        help="override celhair:dynamics:wispStiffness; 0 = off (default: each prim's value)",
     )
-    parser.add_argument("--threads", type=int, default=0, help="C++ threads (0 = all cores)")
+    parser.add_argument("--threads", type=non_negative_int, default=0, help="C++ threads (0 = all cores)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     parser.set_defaults(run=_run)
 

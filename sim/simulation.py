@@ -24,16 +24,15 @@ from pxr import Usd, UsdGeom
 
 from celhair._core import sim as _core
 from celhair.errors import CelHairError
+from celhair.procedurals.field import check_skeletons
 from celhair.schemas.skeleton import read_prim, skeleton_prims
 from celhair.sim.balance import BalanceReport, balance_rest_lengths
 from celhair.sim.colliders import collider_tracks
 from celhair.sim.hair_model import HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
+from celhair.xform import uniform_scale
 
 BLOWUP_FACTOR = 100.0
-CG_TOLERANCE = 1e-4
-CG_MAX_ITERATIONS = 100
-_INTERP_CODE = {"linear": 0, "cubicHermite": 1}
 
 
 def up_vector(stage: Usd.Stage) -> np.ndarray:
@@ -166,10 +165,11 @@ class Simulation:
                 raise CelHairError(what, file=self.file, prim=path, fix=fix)
         start = 1  # index of the first frame in the track
         sk = read_prim(prim, Usd.TimeCode(self.frames[0]), file=self.file, xform_cache=caches[start])
+        check_skeletons(sk, self.file)
         matrices = np.stack([np.array(c.GetLocalToWorldTransform(prim), dtype=np.float64) for c in caches])
         mpu = self.meters_per_unit
         m0 = matrices[start]
-        scale = float(abs(np.linalg.det(m0[:3, :3])) ** (1.0 / 3.0)) * mpu
+        scale = uniform_scale(m0) * mpu
         gravity = -params.gravity * self.up
         model = build_model(
             _transform(sk.points, m0) * mpu,
@@ -187,7 +187,7 @@ class Simulation:
         local = _untransform(model.positions / mpu, m0)
         kin = model.kinematic
         track = np.stack([_transform(local[kin], m) * mpu for m in matrices])  # (F, K, 3)
-        interp = _INTERP_CODE[params.root_interpolation]
+        interp = params.root_interpolation
         system.set_root_track(self.times, np.ascontiguousarray(track.reshape(len(matrices), -1)), interp)
         if params.collisions and not self.colliders.empty:
             system.set_collider_track(
@@ -199,7 +199,7 @@ class Simulation:
         x = np.ascontiguousarray(model.positions.T)
         # Start moving rigidly with the head: the root interpolant's velocity at the first frame.
         ahead = _transform(local, matrices[start + 1]) * mpu
-        if interp == _INTERP_CODE["linear"]:
+        if interp == "linear":
             velocity = (ahead - model.positions) / (self.times[start + 1] - self.times[start])
         else:
             behind = _transform(local, matrices[start - 1]) * mpu
@@ -261,8 +261,8 @@ class Simulation:
                     t1,
                     ps.params.dt,
                     ps.params.integrator,
-                    CG_TOLERANCE,
-                    CG_MAX_ITERATIONS,
+                    ps.params.cg_tolerance,
+                    ps.params.cg_max_iterations,
                     self.threads,
                 )
                 result.steps += stats["steps"]

@@ -51,10 +51,10 @@ from celhair.examples.stage import (
     HEAD_CENTRE,
     LOOKS,
     SKULL,
-    _attr,
     _xform_ops,
 )
-from celhair.schemas.skeleton import Skeletons, define_prim_spec
+from celhair.schemas.skeleton import Skeletons
+from celhair.usd_specs import attribute_spec, define_prim_spec, prepend_api_schema
 
 HEAD_AXES = (0.082, 0.092, 0.100)  # cranium semi-axes (x ear to ear, y face to back, z), metres
 THRESHOLD = 0.35
@@ -359,14 +359,20 @@ def _mesh(layer: Sdf.Layer, path: str, points, counts, indices, colour, translat
     spec = define_prim_spec(layer, path, "Mesh")
     names = Sdf.ValueTypeNames
     _xform_ops(spec, translate=translate)
-    _attr(spec, "points", names.Point3fArray, Vt.Vec3fArray.FromNumpy(np.asarray(points, np.float32)))
-    _attr(spec, "faceVertexCounts", names.IntArray, Vt.IntArray.FromNumpy(np.asarray(counts, np.int32)))
-    _attr(spec, "faceVertexIndices", names.IntArray, Vt.IntArray.FromNumpy(np.asarray(indices, np.int32)))
-    _attr(spec, "subdivisionScheme", names.Token, "catmullClark", uniform=True)
-    _attr(spec, "orientation", names.Token, "rightHanded", uniform=True)
+    attribute_spec(
+        spec, "points", names.Point3fArray, Vt.Vec3fArray.FromNumpy(np.asarray(points, np.float32))
+    )
+    attribute_spec(
+        spec, "faceVertexCounts", names.IntArray, Vt.IntArray.FromNumpy(np.asarray(counts, np.int32))
+    )
+    attribute_spec(
+        spec, "faceVertexIndices", names.IntArray, Vt.IntArray.FromNumpy(np.asarray(indices, np.int32))
+    )
+    attribute_spec(spec, "subdivisionScheme", names.Token, "catmullClark", uniform=True)
+    attribute_spec(spec, "orientation", names.Token, "rightHanded", uniform=True)
     lo, hi = np.min(points, axis=0), np.max(points, axis=0)
-    _attr(spec, "extent", names.Float3Array, Vt.Vec3fArray([Gf.Vec3f(*lo), Gf.Vec3f(*hi)]))
-    _attr(spec, "primvars:displayColor", names.Color3fArray, Vt.Vec3fArray([Gf.Vec3f(*colour)]))
+    attribute_spec(spec, "extent", names.Float3Array, Vt.Vec3fArray([Gf.Vec3f(*lo), Gf.Vec3f(*hi)]))
+    attribute_spec(spec, "primvars:displayColor", names.Color3fArray, Vt.Vec3fArray([Gf.Vec3f(*colour)]))
 
 
 def _cylinder(radius: float, z0: float, z1: float, lon: int = 32, rings: int = 8):
@@ -398,14 +404,6 @@ SKIN_SHADE = (0.93, 0.7, 0.64)
 EYE_COLOUR = (0.22, 0.16, 0.35)
 
 
-def _prepend_api(spec: Sdf.PrimSpec, name: str) -> None:
-    api = spec.GetInfo("apiSchemas") if spec.HasInfo("apiSchemas") else Sdf.TokenListOp()
-    items = list(api.prependedItems)
-    if name not in items:
-        api.prependedItems = [*items, name]
-    spec.SetInfo("apiSchemas", api)
-
-
 def author_body(layer: Sdf.Layer) -> None:
     """Face, eyes, neck and shoulders meshes with a skin toon material, and the colliders."""
     from celhair.render.toon import ToonMaterial, author_binding, author_toon_material
@@ -432,8 +430,8 @@ def author_body(layer: Sdf.Layer) -> None:
         skull.attributes["radius"].default = float(min(HEAD_AXES))
         r = float(min(HEAD_AXES))
         skull.attributes["extent"].default = Vt.Vec3fArray([(-r, -r, -r), (r, r, r)])
-        _attr(skull, "purpose", names.Token, "guide", uniform=True)
-        _prepend_api(skull, "PhysicsCollisionAPI")
+        attribute_spec(skull, "purpose", names.Token, "guide", uniform=True)
+        prepend_api_schema(skull, "PhysicsCollisionAPI")
         for path, axis, radius, height, z in (
             (
                 NECK_COLLIDER,
@@ -446,17 +444,17 @@ def author_body(layer: Sdf.Layer) -> None:
         ):
             spec = define_prim_spec(layer, path, "Capsule")
             _xform_ops(spec, translate=(HEAD_CENTRE[0], HEAD_CENTRE[1], HEAD_CENTRE[2] + z))
-            _attr(spec, "axis", names.Token, axis, uniform=True)
-            _attr(spec, "radius", names.Double, float(radius))
-            _attr(spec, "height", names.Double, float(height))
+            attribute_spec(spec, "axis", names.Token, axis, uniform=True)
+            attribute_spec(spec, "radius", names.Double, float(radius))
+            attribute_spec(spec, "height", names.Double, float(height))
             half = 0.5 * height + radius
             ext = [(-radius, -radius, -radius), (radius, radius, radius)]
             k = "XYZ".index(axis)
             ext[0] = tuple(-half if i == k else v for i, v in enumerate(ext[0]))
             ext[1] = tuple(half if i == k else v for i, v in enumerate(ext[1]))
-            _attr(spec, "extent", names.Float3Array, Vt.Vec3fArray(ext))
-            _attr(spec, "purpose", names.Token, "guide", uniform=True)
-            _prepend_api(spec, "PhysicsCollisionAPI")
+            attribute_spec(spec, "extent", names.Float3Array, Vt.Vec3fArray(ext))
+            attribute_spec(spec, "purpose", names.Token, "guide", uniform=True)
+            prepend_api_schema(spec, "PhysicsCollisionAPI")
     skin = ToonMaterial(
         t_specular=1.0,
         t_diffuse=0.22,
@@ -475,16 +473,18 @@ def author_dynamics(layer: Sdf.Layer) -> None:
     with Sdf.ChangeBlock():
         for name, values in DYNAMICS.items():
             spec = layer.GetPrimAtPath(f"{HAIR}/{name}")
-            _prepend_api(spec, "CelHairDynamicsAPI")
-            _attr(spec, "celhair:dynamics:balanceRestLengths", Sdf.ValueTypeNames.Bool, True, uniform=True)
-            _attr(
+            prepend_api_schema(spec, "CelHairDynamicsAPI")
+            attribute_spec(
+                spec, "celhair:dynamics:balanceRestLengths", Sdf.ValueTypeNames.Bool, True, uniform=True
+            )
+            attribute_spec(
                 spec,
                 "celhair:dynamics:rootedNodes",
                 Sdf.ValueTypeNames.Int,
                 values["rootedNodes"],
                 uniform=True,
             )
-            _attr(
+            attribute_spec(
                 spec,
                 "celhair:dynamics:wispStiffness",
                 Sdf.ValueTypeNames.Double,

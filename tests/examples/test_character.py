@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdPhysics, UsdRender
 
+from celhair._core.procedurals import iso_fraction
 from celhair.examples import character, write_example
 from celhair.fileio import open_stage
-from celhair.procedurals.cook import cook_curves_frame, iso_fraction
+from celhair.procedurals.cook import cook_curves_frame
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import read_skeletons
 from celhair.sim.colliders import collider_prims
