@@ -70,7 +70,7 @@ blender: $(BLENDER_STAMP)
 
 # The demo renders every 4th frame of the character's 2 s shot (13 frames at 1280x720,
 # 4 samples per pixel): a few minutes on 2 cores.
-DEMO_FRAMES := 1 5 9 13 17 21 25 29 33 37 41 45 49
+DEMO_FRAMES := 1-49x4
 
 demo: build
 	$(CELHAIR) example character -o $(OUT)/character
@@ -82,14 +82,12 @@ demo: build
 	  $(OUT)/side-tail/groom.usda $(OUT)/side-tail/shot.usda \
 	  $(OUT)/split-merge/groom.usda $(OUT)/split-merge/shot.usda
 	$(CELHAIR) info $(OUT)/character/sim.shot.usda
-	@for f in $(DEMO_FRAMES); do \
-	  $(CELHAIR) render $(OUT)/character/sim.shot.usda -o $(OUT)/render/character.####.exr --frames $$f \
-	    --res 1280x720 --spp 4 --png --overwrite || exit 1; \
-	done
+	$(CELHAIR) render $(OUT)/character/sim.shot.usda -o $(OUT)/render/character.####.exr \
+	  --frames $(DEMO_FRAMES) --res 1280x720 --spp 4 --png --overwrite
 	$(PY) -m celhair.render.preview $(OUT)/render/character.00*.png -o $(OUT)/render/character.gif \
 	  --width 480 --fps 6
-	@echo "demo: the character's shot simulated (out/character/sim.usdc), frames $(firstword $(DEMO_FRAMES))-$(lastword $(DEMO_FRAMES))"
-	@echo "      (every 4th) rendered to $(OUT)/render/character.####.exr and .png, preview $(OUT)/render/character.gif"
+	@echo "demo: the character's shot simulated ($(OUT)/character/sim.usdc), frames $(DEMO_FRAMES) rendered"
+	@echo "      to $(OUT)/render/character.####.exr and .png, preview $(OUT)/render/character.gif"
 
 test: lint blender
 	$(PY) -m pytest -q

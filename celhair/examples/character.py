@@ -83,7 +83,7 @@ DYNAMICS = {
     "SideRight": {"rootedNodes": 2, "wispStiffness": 4.0},
     "Back": {"rootedNodes": 2, "wispStiffness": 4.0},
     "TwinTails": {"rootedNodes": 2, "wispStiffness": 2.0},
-    "Ahoge": {"rootedNodes": 2, "wispStiffness": 0.0},
+    "Ahoge": {"rootedNodes": 4, "wispStiffness": 0.0},
 }
 
 CAMERA_EYE = (0.0, -1.05, 1.515)

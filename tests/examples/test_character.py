@@ -143,3 +143,19 @@ def test_shot_turns_and_nods_with_two_cameras_at_16_by_9(character_dir):
         assert aperture == pytest.approx(16 / 9)
     lights = [p for p in stage.Traverse() if p.GetTypeName() == "DistantLight"]
     assert lights
+
+
+def test_style_keeps_its_shape_under_gravity_and_sags_without_balancing(character_dir):
+    """With a still head (the groom alone), balanced rest lengths hold every prim's
+    authored pose; without the balance the same parameters let the hair sag."""
+    from celhair.sim.simulation import Simulation
+
+    stage = open_stage(character_dir / "groom.usda")
+    balanced = Simulation(stage, 0, 2).run().points
+    sagged = Simulation(stage, 0, 2, overrides={"balance_rest_lengths": False}).run().points
+    for name in character.PRIM_NAMES:
+        path = f"{HAIR}/{name}"
+        still = np.linalg.norm(balanced[path] - balanced[path][0], axis=2).max()
+        assert still < 1e-4, f"{path} moved {still:.2e} m with a still head"
+    tail = f"{HAIR}/TwinTails"
+    assert np.linalg.norm(sagged[tail] - sagged[tail][0], axis=2).max() > 1e-3
