@@ -4,7 +4,13 @@ neighbouring pixels' centre samples jump in depth, normal or object.
 Between two 4-neighbours p, q an edge is found when they show different objects
 (a hair prim, a mesh, or nothing), when their depths differ by more than
 ``DEPTH_JUMP`` of the nearer depth, or when their normals part by more than
-``CREASE_DEGREES`` (where two wisps meet in a crease). The line goes on the
+``CREASE_DEGREES`` (where two wisps meet in a crease), or, given the camera,
+when their depths differ by more than a continuous surface could:
+``SLOPE_JUMP_PX`` pixel footprints times (1 + the flatter of the two surfaces'
+depth slopes, tan of the angle between normal and view ray). That finds one
+wisp passing just in front of another of the same prim, thin tips included,
+while a smooth surface seen at a grazing angle (a steep slope) draws no line.
+The line goes on the
 nearer pixel; its material's ``outline_width`` (pixels) and ``outline_color``
 set the line, which is drawn with a coverage that falls off linearly over the
 last pixel (``clip(width / 2 + 0.5 - distance, 0, 1)``) and composited over the
@@ -19,12 +25,28 @@ import numpy as np
 
 DEPTH_JUMP = 0.03
 CREASE_DEGREES = 60.0
+SLOPE_JUMP_PX = 3.0
 
 
-def edge_pixels(depth: np.ndarray, normal: np.ndarray, obj: np.ndarray) -> np.ndarray:
-    """Boolean (H, W): pixels on the near side of a depth, normal or object jump."""
+def edge_pixels(
+    depth: np.ndarray,
+    normal: np.ndarray,
+    obj: np.ndarray,
+    position: np.ndarray | None = None,
+    pixel_angle: float | None = None,
+    camera_origin: np.ndarray | None = None,
+) -> np.ndarray:
+    """Boolean (H, W): pixels on the near side of a depth, normal, object or (given
+    ``position`` (H, W, 3), ``pixel_angle``, a pixel's footprint per unit depth, and
+    ``camera_origin``) slope-relative depth jump."""
     edges = np.zeros(depth.shape, dtype=bool)
     cos_crease = math.cos(math.radians(CREASE_DEGREES))
+    slope = None
+    if position is not None:
+        view = position - np.asarray(camera_origin, dtype=np.float32)
+        view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
+        c = np.clip(np.abs(np.sum(normal * view, axis=-1)), 1e-3, 1.0)
+        slope = np.sqrt(1.0 - c * c) / c
     for axis in (0, 1):
         a = [slice(None), slice(None)]
         b = [slice(None), slice(None)]
@@ -37,6 +59,9 @@ def edge_pixels(depth: np.ndarray, normal: np.ndarray, obj: np.ndarray) -> np.nd
             both = np.isfinite(za) & np.isfinite(zb)
             jump |= both & (np.abs(za - zb) > DEPTH_JUMP * near)
             jump |= both & (np.sum(normal[a] * normal[b], axis=-1) < cos_crease)
+            if slope is not None:
+                allowed = SLOPE_JUMP_PX * pixel_angle * near * (1.0 + np.minimum(slope[a], slope[b]))
+                jump |= both & (np.abs(za - zb) > allowed)
         a_near = za <= zb
         edges[a] |= jump & a_near
         edges[b] |= jump & ~a_near
@@ -80,12 +105,15 @@ def apply_outlines(
     material: np.ndarray,
     settings: list[tuple[bool, float, np.ndarray]],
     ids: np.ndarray | None = None,
+    position: np.ndarray | None = None,
+    pixel_angle: float | None = None,
+    camera_origin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
     coverage (H, W) and, per pixel, the id (from ``ids``, pixel-centre ids; 0 when
     not given) of the edge pixel whose line covers it. ``settings[m]`` = (enabled,
     width px, linear RGB) of material m."""
-    edges = edge_pixels(depth, normal, obj)
+    edges = edge_pixels(depth, normal, obj, position, pixel_angle, camera_origin)
     total = np.zeros(depth.shape, dtype=np.float32)
     colour = np.zeros(depth.shape + (3,), dtype=np.float32)
     owner = np.zeros(depth.shape, dtype=np.uint32)

@@ -229,7 +229,16 @@ def render_frame(
             for m in scene.materials
         ]
         outline, owner = apply_outlines(
-            beauty, depth, normal, object_ids(scene, ids), material, settings, ids=ids
+            beauty,
+            depth,
+            normal,
+            object_ids(scene, ids),
+            material,
+            settings,
+            ids=ids,
+            position=position,
+            pixel_angle=2.0 * scene.camera.tan_x / scene.width,
+            camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
         )
         fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)

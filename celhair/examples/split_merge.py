@@ -41,7 +41,7 @@ def skeletons(variant: str) -> Skeletons:
     s = np.linspace(0.0, 1.0, NODES)
     angle = np.arange(SKELETONS - 1) * 2.0 * np.pi / (SKELETONS - 1)
     offsets = np.concatenate([[[0.0, 0.0]], np.stack([np.cos(angle), np.sin(angle)], axis=1)])
-    gathered = 0.004 + 0.016 * np.sin(np.pi * np.minimum(s * 1.3, 1.0)) ** 0.8
+    gathered = 0.003 + 0.009 * np.sin(np.pi * np.minimum(s * 1.3, 1.0)) ** 0.8
     spread = np.tile(gathered, (SKELETONS, 1))
     if variant == "spread":
         tip = np.clip((s - 0.45) / 0.55, 0.0, 1.0) ** 1.5
@@ -50,7 +50,7 @@ def skeletons(variant: str) -> Skeletons:
     elif variant != "gathered":
         raise ValueError(f"unknown variant {variant!r}")
     points = bundle(centre_curve(), offsets, spread)
-    radius = np.tile(0.013 * (1.0 - 0.5 * s), SKELETONS)
+    radius = np.tile(0.016 * (1.0 - 0.5 * s), SKELETONS)
     return Skeletons(
         path=f"{HAIR}/{PRIM_NAME}",
         points=points,
