@@ -63,7 +63,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 from celhair._core import procedurals as core
 from celhair.errors import CelHairError
@@ -72,6 +72,7 @@ from celhair.frames import stage_frames
 from celhair.procedurals.field import Field, check_skeletons
 from celhair.schemas.skeleton import Skeletons, read_prim, skeleton_prims
 from celhair.usd_specs import attribute_spec, define_prim_spec, overlay_layer, sublayer_path
+from celhair.xform import head_frame
 
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001
@@ -101,10 +102,24 @@ def latlong_uv(latitude: np.ndarray, longitude: np.ndarray) -> np.ndarray:
     return np.stack([longitude / (2.0 * np.pi) + 0.5, 0.5 * (latitude + 1.0)], axis=1)
 
 
+def _preview_color(prim: Usd.Prim, time: Usd.TimeCode):
+    """The colour tools without celhair show for a skeleton prim: its displayColor,
+    else the diffuseColor of its bound material's UsdPreviewSurface, else None."""
+    primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+    if primvar and primvar.HasAuthoredValue():
+        values = np.asarray(primvar.ComputeFlattened(time), dtype=np.float64).reshape(-1, 3)
+        return tuple(float(v) for v in values.mean(axis=0)) if len(values) else None
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    source = material.ComputeSurfaceSource()[0] if material else None
+    if not source or source.GetShaderId() != "UsdPreviewSurface":
+        return None
+    diffuse = source.GetInput("diffuseColor")
+    value = diffuse.Get(time) if diffuse else None
+    return tuple(float(v) for v in value) if value is not None else None
+
+
 def _to_head(stage: Usd.Stage, prim: Usd.Prim, time: Usd.TimeCode) -> np.ndarray:
     """(3, 3): parent-space row vectors of ``prim`` to head-frame components."""
-    from celhair.render.scene import head_frame
-
     frame, _ = head_frame(stage, [str(prim.GetPath())], time)
     parent = np.array(UsdGeom.XformCache(time).GetParentToWorldTransform(prim), dtype=np.float64)[:3, :3]
     return parent @ np.asarray(frame, dtype=np.float64).T
@@ -347,8 +362,6 @@ def cook(
         )
     times = frame_times(stage, frames)
     # 1. Read and check every prim at every frame.
-    from celhair.render.toon import prim_preview_color
-
     skeletons: list[list[Skeletons]] = []
     to_head: list[list[np.ndarray]] = []
     for time in times:
@@ -359,7 +372,7 @@ def cook(
             row.append(_in_parent_space(sk, prim, time))
         skeletons.append(row)
         to_head.append([_to_head(stage, prim, time) for prim in prims] if to == "mesh" else [])
-    colours = [prim_preview_color(prim, times[0], file) for prim in prims]
+    colours = [_preview_color(prim, times[0]) for prim in prims]
     # 2. Cook.
     results: list[list[MeshFrame | CurvesFrame]] = []
     for row in skeletons:

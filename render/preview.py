@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
+from celhair.cli_types import HelpFormatter, positive_float, positive_int
 from celhair.errors import CelHairError
 from celhair.fileio import atomic_output
 
@@ -65,12 +66,14 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m celhair.render.preview",
         description="Write rendered PNG frames as an animated GIF (OpenImageIO).",
         epilog="example:\n  python -m celhair.render.preview out/render/character.*.png -o preview.gif",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument("frames", nargs="+", type=Path, help="PNG frames, in order")
     parser.add_argument("-o", "--output", type=Path, required=True, help="the .gif to write")
-    parser.add_argument("--width", type=int, default=480, help="width in pixels (height keeps the aspect)")
-    parser.add_argument("--fps", type=float, default=12.0, help="frames per second")
+    parser.add_argument(
+        "--width", type=positive_int, default=480, help="width in pixels (height keeps the aspect)"
+    )
+    parser.add_argument("--fps", type=positive_float, default=12.0, help="frames per second")
     args = parser.parse_args(argv)
     try:
         path = write_preview(sorted(args.frames), args.output, args.width, args.fps)

@@ -40,6 +40,7 @@ from celhair.procedurals.field import check_skeletons, world_arrays
 from celhair.render.camera import PinholeCamera, read_camera
 from celhair.render.toon import ToonMaterial, bound_toon_material, display_color
 from celhair.schemas.skeleton import Skeletons, read_skeletons
+from celhair.xform import head_frame
 
 SPHERE_SEGMENTS = (96, 48)  # longitude x latitude steps of a tessellated Sphere
 
@@ -184,23 +185,6 @@ def _lights(stage: Usd.Stage, time: Usd.TimeCode, camera: PinholeCamera) -> np.n
     if not directions:
         directions.append(camera.back.copy())  # a headlight
     return np.array(directions, dtype=np.float32)
-
-
-def head_frame(stage: Usd.Stage, hair_prims: list[str], time: Usd.TimeCode) -> tuple[np.ndarray, str]:
-    """The head-local shading frame (rows E_x, E_y, E_z, world space) and the head
-    prim's path ("" for the world frame): see the module docstring."""
-    cache = UsdGeom.XformCache(time)
-    for path in hair_prims:
-        prim = stage.GetPrimAtPath(path).GetParent()
-        while prim and not prim.IsPseudoRoot():
-            if prim.GetName().lower() == "head" and prim.IsA(UsdGeom.Xformable):
-                m = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)[:3, :3]
-                frame = m / np.linalg.norm(m, axis=1, keepdims=True)
-                return frame.astype(np.float32), str(prim.GetPath())
-            prim = prim.GetParent()
-    if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y:
-        return np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float32), ""
-    return np.eye(3, dtype=np.float32), ""
 
 
 def _sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:

@@ -203,16 +203,6 @@ def preview_color(material: ToonMaterial) -> tuple[float, float, float]:
     return tuple(float(v) for v in srgb_to_linear(material.c_diffuse))
 
 
-def prim_preview_color(prim: Usd.Prim, time: Usd.TimeCode, file: str | None = None):
-    """A prim's colour for tools without celhair: its authored displayColor, else its
-    bound CelHairToon material's preview colour, else None."""
-    primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
-    if primvar and primvar.HasAuthoredValue():
-        return display_color(prim, time)
-    material = bound_toon_material(prim, file)
-    return preview_color(material) if material is not None else None
-
-
 def author_display_color(layer: Sdf.Layer, path: str | Sdf.Path, rgb) -> None:
     """A constant ``primvars:displayColor`` on the prim spec at ``path``."""
     from celhair.usd_specs import attribute_spec
