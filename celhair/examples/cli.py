@@ -25,7 +25,7 @@ def register(subparsers, formatter) -> None:
         "  split-merge  one wisp of 7 skeletons, variant set tips = gathered | spread (figs. 12-13)\n"
         "  character    an anime head: 210 skeletons in bangs, side locks, back hair, twin tails, ahoge\n"
         "  all          every example, each into a folder of its own under -o",
-        epilog="example:\n  celhair example side-tail -o out/side-tail",
+        epilog="example:\n  celhair example character -o out/character\n  celhair example all -o out",
         formatter_class=formatter,
     )
     parser.add_argument("name", choices=[*EXAMPLES, "all"], help="which example")
