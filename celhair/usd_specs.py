@@ -69,6 +69,15 @@ def attribute_spec(
     return attr
 
 
+def prepend_api_schema(spec: Sdf.PrimSpec, name: str) -> None:
+    """Prepend the applied API schema ``name`` to the prim spec (once)."""
+    api = spec.GetInfo("apiSchemas") if spec.HasInfo("apiSchemas") else Sdf.TokenListOp()
+    items = list(api.prependedItems)
+    if name not in items:
+        api.prependedItems = [*items, name]
+    spec.SetInfo("apiSchemas", api)
+
+
 def vec3f_array(values: np.ndarray) -> Vt.Vec3fArray:
     """(N, 3) numbers as a Vt.Vec3fArray (float32)."""
     return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(values, dtype=np.float32).reshape(-1, 3))

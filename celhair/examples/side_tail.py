@@ -15,6 +15,7 @@ from pxr import Sdf
 from celhair.examples.bundle import bundle, sunflower_disc
 from celhair.examples.stage import HAIR, HEAD_RADIUS, SKULL
 from celhair.schemas.skeleton import Skeletons
+from celhair.usd_specs import prepend_api_schema
 
 SKELETONS = 48
 NODES = 12
@@ -57,20 +58,12 @@ def skeletons() -> Skeletons:
     )
 
 
-def _prepend_api(spec: Sdf.PrimSpec, name: str) -> None:
-    api = spec.GetInfo("apiSchemas") if spec.HasInfo("apiSchemas") else Sdf.TokenListOp()
-    items = list(api.prependedItems)
-    if name not in items:
-        api.prependedItems = [*items, name]
-    spec.SetInfo("apiSchemas", api)
-
-
 def author_dynamics(layer: Sdf.Layer) -> None:
     """Apply CelHairDynamicsAPI to the tail and make the head sphere a collider."""
     with Sdf.ChangeBlock():
         tail = layer.GetPrimAtPath(PRIM)
-        _prepend_api(tail, "CelHairDynamicsAPI")
+        prepend_api_schema(tail, "CelHairDynamicsAPI")
         for name, (type_name, value) in DYNAMICS.items():
             attr = Sdf.AttributeSpec(tail, name, type_name, Sdf.VariabilityUniform)
             attr.default = value
-        _prepend_api(layer.GetPrimAtPath(SKULL), "PhysicsCollisionAPI")
+        prepend_api_schema(layer.GetPrimAtPath(SKULL), "PhysicsCollisionAPI")
