@@ -206,6 +206,51 @@ double lower_bound_distance(const Span& span, const double p[3]) {
   return std::max(box_distance(span, p), chord_distance(span, p) - span.hull_offset);
 }
 
+double segment_lower_bound_distance(const Span& s, const double a[3], const double b[3]) {
+  // Closest points of p(u) = a + u d1 and q(v) = v0 + v d2, u, v in [0, 1]
+  // (Ericson, Real-Time Collision Detection, 5.1.9).
+  double d1[3], r[3];
+  for (int k = 0; k < 3; ++k) {
+    d1[k] = b[k] - a[k];
+    r[k] = a[k] - s.v0[k];
+  }
+  const double* d2 = s.chord_dir;
+  const double aa = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+  const double e = s.chord_len2;
+  const double f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2];
+  const double tiny = 1e-30;
+  double u = 0.0, v = 0.0;
+  if (aa <= tiny) {
+    v = e > tiny ? std::clamp(f / e, 0.0, 1.0) : 0.0;
+  } else {
+    const double c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2];
+    if (e <= tiny) {
+      u = std::clamp(-c / aa, 0.0, 1.0);
+    } else {
+      const double bd = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2];
+      const double denom = aa * e - bd * bd;
+      u = denom > 0.0 ? std::clamp((bd * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      v = (bd * u + f) / e;
+      if (v < 0.0) {
+        v = 0.0;
+        u = std::clamp(-c / aa, 0.0, 1.0);
+      } else if (v > 1.0) {
+        v = 1.0;
+        u = std::clamp((bd - c) / aa, 0.0, 1.0);
+      }
+    }
+  }
+  double d2sum = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    const double w = r[k] + u * d1[k] - v * d2[k];
+    d2sum += w * w;
+  }
+  // The closest points carry rounding error, which can only make the distance too
+  // large: shrink it by a margin far above that error.
+  const double scale = std::sqrt(aa) + std::sqrt(e) + std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+  return std::sqrt(d2sum) - s.hull_offset - 1e-9 * scale;
+}
+
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
   if (s.is_point) return make(s, p, 0.0);
   const Poly poly(s, p);

@@ -44,6 +44,11 @@ double box_distance(const Span& span, const double p[3]);
 // less the hull's offset from it.
 double lower_bound_distance(const Span& span, const double p[3]);
 
+// A lower bound of the distance from every point of the segment [a, b] to the span:
+// the distance between the segment and the span's chord (two segments, a convex
+// problem solved in closed form) less the hull's offset from the chord.
+double segment_lower_bound_distance(const Span& span, const double a[3], const double b[3]);
+
 // Whether lower_bound_distance(span, p) < limit, without square roots.
 inline bool may_be_within(const Span& s, const double p[3], double limit) {
 #if defined(__SSE2__)

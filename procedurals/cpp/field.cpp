@@ -358,7 +358,7 @@ float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t*
     corners[0][k] = a[k];
     corners[1][k] = b[k];
   }
-  return lipschitz_region(lo, hi, corners, 2, spans, n_spans);
+  return lipschitz_region(lo, hi, corners, 2, spans, n_spans, true);
 }
 
 float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans,
@@ -370,18 +370,22 @@ float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uin
   }
   for (int c = 0; c < 8; ++c)
     for (int k = 0; k < 3; ++k) corners[c][k] = (c >> k) & 1 ? dhi[k] : dlo[k];
-  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans);
+  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans, false);
 }
 
 // Each span within reach contributes slope * |grad x| + |w'| f_density * |grad t*|
 // with x = D / r (see spline.cpp for the bounds). The region's distance interval to
 // a span: below, the gap between the region's box and the span's control-point
-// box; above, the farthest region corner from one of three span points (distance
+// box, and for a segment (corners[0], corners[1]) also its distance to the span's
+// chord less the hull (segment_lower_bound_distance: near a tube, where the boxes
+// overlap, this keeps x_lo near the true D / r and the slope bound near the kernel's
+// actual slope there); above, the farthest region corner from one of three span points (distance
 // to a fixed point is convex, so it peaks at a corner). In Curve mode a curve is
 // one primitive whose closest point lies on one span at a time: the largest of its
 // spans' bounds, not their sum.
 float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3],
-                                    int n_corners, const uint32_t* spans, size_t n_spans) const {
+                                    int n_corners, const uint32_t* spans, size_t n_spans,
+                                    bool segment) const {
   double total = 0.0;
   double curve_max = 0.0;
   uint32_t curve = std::numeric_limits<uint32_t>::max();
@@ -392,7 +396,9 @@ float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], cons
       const double gap = std::max(std::max(s.lo[k] - hi[k], 0.0), lo[k] - s.hi[k]);
       lo2 += gap * gap;
     }
-    const double d_lo = std::sqrt(lo2);
+    double d_lo = std::sqrt(lo2);
+    if (segment && d_lo < s.r_max)
+      d_lo = std::max(d_lo, segment_lower_bound_distance(s, corners[0], corners[1]));
     const double x_lo = d_lo / s.r_max;
     if (x_lo >= 1.0) continue;
     double d_hi = std::numeric_limits<double>::infinity();

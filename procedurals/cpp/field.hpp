@@ -133,8 +133,9 @@ class BlobbyField {
                      const uint32_t* reach, size_t n_reach, Contribution& out) const;
   // Grid cell holding p, or SIZE_MAX outside the grid (same rounding as candidates).
   size_t cell_of(const float p[3]) const;
+  // `segment`: the region is the segment corners[0] corners[1] (its box is lo, hi).
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
-                         const uint32_t* spans, size_t n_spans) const;
+                         const uint32_t* spans, size_t n_spans, bool segment) const;
   // Curve mode, p in grid cell `cell` (cell_of): f (and grad f where grad is not
   // null) from the cell's curve groups, the same value as candidates() + value().
   float eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const;
