@@ -345,7 +345,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     // point covers it (the same bound L holds on the whole window). Otherwise
     // the march goes back to the proven end.
     constexpr float kOver = 1.35f;
-    bool speculative = false, may_speculate = true;
+    bool speculative = false, may_speculate = true, lipschitz_phase = false;
     float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
@@ -354,7 +354,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       // skip a sliver thinner than that.
       const float eps = 0.125f * settings.tolerance * std::max(t, 1e-3f);
       float bound0 = INFINITY, shape = 0.0f;
-      if (capsules) {
+      // Once the kernel bound has failed to give a useful step and the last step was
+      // Lipschitz-limited, the ray is closing on a surface: the bound would fail
+      // again, so the march goes straight to the Lipschitz step.
+      if (capsules && !lipschitz_phase) {
         kernel_reach(*capsules, active, pa, dir, scratch.reach);
         shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
       }
@@ -389,13 +392,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             continue;
           }
         }
-        if (capsules && shape < b - t) {
+        if (capsules && !lipschitz_phase && shape < b - t) {
           kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
           float ignored;
           shape = std::max(shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, ignored));
         }
       }
       float next;
+      lipschitz_phase = false;
       if (shape >= b - t) {
         next = b;
       } else if (shape > 8.0f * eps) {
@@ -411,6 +415,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           window *= 2.0f;
         } else {
           next = t + std::max(std::max(safe, shape), eps);
+          lipschitz_phase = known;
           const float over = t + std::min(kOver * safe, window);
           if (may_speculate && safe > shape && safe > eps && over > next && over < b) {
             speculative = true;
