@@ -9,7 +9,7 @@ from celhair.cli_types import non_negative_float, non_negative_int, positive_int
 from celhair.errors import CelHairError
 from celhair.frames import FRAMES_HELP, PATTERN_HELP
 from celhair.render.image import AOVS
-from celhair.render.renderer import MODES, RenderOptions
+from celhair.render.renderer import FIELDS, MODES, RenderOptions
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -52,7 +52,12 @@ def _run_render(args: argparse.Namespace) -> int:
         camera=getattr(args, "camera", None),
         resolution=_resolution(res) if res else None,
         options=RenderOptions(
-            mode=args.mode, spp=args.spp, threads=args.threads, seed=args.seed, outlines=not args.no_outlines
+            mode=args.mode,
+            field=args.field,
+            spp=args.spp,
+            threads=args.threads,
+            seed=args.seed,
+            outlines=not args.no_outlines,
         ),
         png=args.png,
         aovs=_aovs(getattr(args, "aov", None)),
@@ -99,7 +104,8 @@ def register(subparsers, formatter) -> None:
         "Camera and resolution default to the stage's UsdRender.Settings.",
         epilog="example:\n"
         "  celhair render out/side-tail/shot.usda -o out/render/beauty.####.exr --frames 1-3 --png\n"
-        "  celhair render shot.usda --mode paper --res 480x270 --spp 4 --aov N,depth,id",
+        "  celhair render shot.usda --mode paper --res 480x270 --spp 4 --aov N,depth,id\n"
+        "  celhair render shot.usda --mode paper --field span --res 480x270",
         formatter_class=formatter,
     )
     render.add_argument("stage", help="the USD stage to render")
@@ -130,6 +136,13 @@ def register(subparsers, formatter) -> None:
         choices=MODES,
         default="lipschitz",
         help="lipschitz: segment tracing + analytic normals; paper: fixed steps, bisection, eq. 17",
+    )
+    render.add_argument(
+        "--field",
+        choices=tuple(FIELDS),
+        default="skeleton",
+        help="summed primitives: skeleton (one per curve) or span (eq. 9 literally, bulging at nodes; "
+        "with --mode paper: the paper's exact pipeline)",
     )
     render.add_argument("--png", action="store_true", help="also write a PNG preview through OpenColorIO")
     render.add_argument(

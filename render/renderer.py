@@ -13,6 +13,21 @@ on its scale):
   differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
 - ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
 
+Which field is marched is a separate choice, ``field`` (``--field``), the same in
+both modes:
+
+- ``skeleton`` (default): one primitive per skeleton curve, D the distance to the
+  whole curve (procedurals' ``primitive="curve"``): an isolated skeleton is a
+  smooth tube of its interpolated radius; skeletons blend with each other.
+- ``span``: eq. 9 read literally, one kernel per span (procedurals'
+  ``primitive="span"``): the two spans meeting at a node both reach a point near
+  it, so an isolated skeleton bulges at its nodes, as ``cook --mode paper`` shows.
+
+``--mode paper --field span`` is the paper's exact pipeline (its distance method
+of section 6.2.1, its field, fixed steps and bisection, eq. 17 normals);
+``--mode paper`` alone marches the paper's way through the default field, which
+is what the paper-versus-lipschitz comparisons use.
+
 The paper gives no step size. 0.02 of the thinnest iso radius is the coarsest
 that matches the lipschitz images on the examples (IoU >= 0.999): at 0.05 and
 0.1 rays grazing the thin tips step over them (they cross a tube along a chord
@@ -33,6 +48,7 @@ from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
 
 MODES = ("lipschitz", "paper")
+FIELDS = {"skeleton": "curve", "span": "span"}  # --field: procedurals' primitive
 PAPER_STEP = 0.02
 BISECTION_STEPS = 20
 NORMAL_DELTA = 1e-3
@@ -42,6 +58,7 @@ TOLERANCE_PX = 0.4
 @dataclasses.dataclass(frozen=True)
 class RenderOptions:
     mode: str = "lipschitz"
+    field: str = "skeleton"  # FIELDS
     spp: int = 1
     threads: int = 0  # 0: every core
     seed: int = 0
@@ -109,8 +126,9 @@ def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
     return np.where(ids == 0, -1, obj)
 
 
-def build_layers(scene: RenderScene, mode: str):
-    """The C++ hair layers of a scene (one per blended field)."""
+def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
+    """The C++ hair layers of a scene (one per blended field): ``mode`` picks the
+    distance method (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
     from celhair._core import render as core
 
     return [
@@ -122,6 +140,7 @@ def build_layers(scene: RenderScene, mode: str):
             h.threshold,
             h.spline,
             "paper" if mode == "paper" else "exact",
+            FIELDS[field],
             h.curve_material,
             h.id_base,
         )
@@ -172,11 +191,13 @@ def render_frame(
 
     if options.mode not in MODES:
         raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
+    if options.field not in FIELDS:
+        raise CelHairError(f"unknown field {options.field!r}", fix=f"choose one of: {', '.join(FIELDS)}")
     if options.spp < 1:
         raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
-    layers = build_layers(scene, options.mode) if layers is None else layers
+    layers = build_layers(scene, options.mode, options.field) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     out = core.render(
         layers,

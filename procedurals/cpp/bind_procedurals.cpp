@@ -14,6 +14,7 @@
 #include "celhair/cpp/nb_helpers.hpp"
 #include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/field.hpp"
+#include "procedurals/cpp/field_options.hpp"
 #include "procedurals/cpp/kernel.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
 
@@ -76,23 +77,6 @@ static nb::tuple query_points(const SpanBoxScene& scene, FloatRows3 points, int 
   ids.reserve(static_cast<size_t>(offsets[n]));
   for (auto& v : per_point) ids.insert(ids.end(), v.begin(), v.end());
   return nb::make_tuple(to_numpy(std::move(offsets)), to_numpy(std::move(ids)));
-}
-
-static FieldOptions field_options(const std::string& distance, const std::string& primitive) {
-  FieldOptions o;
-  if (distance == "exact")
-    o.distance = DistanceMethod::Exact;
-  else if (distance == "paper")
-    o.distance = DistanceMethod::Paper;
-  else
-    throw nb::value_error(("unknown distance method " + distance + "; use exact or paper").c_str());
-  if (primitive == "curve")
-    o.primitive = Primitive::Curve;
-  else if (primitive == "span")
-    o.primitive = Primitive::Span;
-  else
-    throw nb::value_error(("unknown primitive " + primitive + "; use curve or span").c_str());
-  return o;
 }
 
 static nb::ndarray<nb::numpy, float> field_values(const BlobbyField& field, FloatRows3 points, int threads) {

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "celhair/cpp/nb_helpers.hpp"
+#include "procedurals/cpp/field_options.hpp"
 #include "render/cpp/renderer.hpp"
 
 namespace celhair::render {
@@ -38,27 +39,19 @@ MarchMode march_mode(const std::string& token) {
 }
 const char* march_mode_token(MarchMode mode) { return mode == MarchMode::Paper ? "paper" : "lipschitz"; }
 
-// The field's distance method: "exact" (default) or "paper" (section 6.2.1).
-procedurals::DistanceMethod distance_method(const std::string& token) {
-  if (token == "exact") return procedurals::DistanceMethod::Exact;
-  if (token == "paper") return procedurals::DistanceMethod::Paper;
-  throw nb::value_error(("unknown distance method " + token + "; use exact or paper").c_str());
-}
-
 void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
                     In<float, -1> weight, float threshold, const std::string& spline,
-                    const std::string& distance, In<int32_t, -1> curve_material, uint32_t id_base) {
+                    const std::string& distance, const std::string& primitive, In<int32_t, -1> curve_material,
+                    uint32_t id_base) {
   const size_t n = points.shape(0);
   if (radius.shape(0) != n || weight.shape(0) != n) throw nb::value_error("one radius and weight per point");
   if (curve_material.shape(0) != counts.shape(0)) throw nb::value_error("one material per curve");
   size_t total = 0;
   for (size_t i = 0; i < counts.shape(0); ++i) total += static_cast<size_t>(std::max(0, counts.data()[i]));
   if (total != n) throw nb::value_error("curve vertex counts do not add up to the number of points");
-  // Both distance methods sum one primitive per skeleton curve, so they march the
-  // same surface and their images agree; the literal span-per-primitive reading of
-  // eq. 9 bulges at every node.
-  procedurals::FieldOptions options;
-  options.distance = distance_method(distance);
+  // Either distance method with either field: "curve" (one primitive per skeleton,
+  // render --field skeleton) or "span" (eq. 9 read literally, --field span).
+  const procedurals::FieldOptions options = procedurals::field_options(distance, primitive);
   const procedurals::SplineKind kind = spline_kind(spline);
   HairLayer layer;
   {
@@ -230,8 +223,9 @@ void bind_render(nb::module_& m) {
                         "A blobby hair field with its span boxes as a packet-query Embree scene.")
       .def("__init__", &new_hair_layer, nb::arg("points"), nb::arg("counts"), nb::arg("radius"),
            nb::arg("weight"), nb::arg("threshold"), nb::arg("spline"), nb::arg("distance"),
-           nb::arg("curve_material"), nb::arg("id_base"),
-           "World-space skeleton arrays; distance 'exact' or 'paper' (the paper's distance, section 6.2.1).")
+           nb::arg("primitive"), nb::arg("curve_material"), nb::arg("id_base"),
+           "World-space skeleton arrays; distance 'exact' or 'paper' (the paper's distance, section 6.2.1); "
+           "primitive 'curve' (one per skeleton curve) or 'span' (one per span: eq. 9 read literally).")
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })

@@ -5,6 +5,9 @@
 // evaluated over exactly those spans (paper section 6.3: spans whose box does not
 // hold the point contribute 0). Gaps between boxes are skipped. Two modes:
 //
+// Either mode marches whichever field the layer was built with (render --field:
+// one primitive per skeleton curve, or one per span as eq. 9 reads literally).
+//
 // - Paper (section 6.1, eq. 17): fixed steps of `paper_step`, bisection
 //   (`bisection_steps` halvings) between the last outside and first inside sample,
 //   and normals by forward differences of step `normal_delta` (eq. 17).
@@ -20,7 +23,9 @@
 //   is very pessimistic; the march takes the longer of the two safe steps. The
 //   kernel step bounds each span's distance along the ray by the supporting line
 //   of its convex lower bound, so a ray running along a tube keeps long steps,
-//   and Lipschitz steps are over-relaxed (1.35x, checked at their end). Once
+//   and Lipschitz steps are over-relaxed (1.35x, checked at their end). A step
+//   that the Lipschitz bound limited after an evaluation means the ray is closing
+//   on a surface, where the kernel bound fails again: the next step skips it. Once
 //   f >= 0 the bracket [outside, inside] is refined by the Illinois variant of
 //   regula falsi to `tolerance * t`, and the normal is the analytic gradient,
 //   N = -grad f / |grad f| (f grows inwards).

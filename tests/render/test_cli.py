@@ -31,6 +31,7 @@ def test_help_lists_every_flag():
         "--res",
         "--spp",
         "--mode",
+        "--field",
         "--png",
         "--aov",
         "--threads",
@@ -40,6 +41,7 @@ def test_help_lists_every_flag():
     ):
         assert flag in result.out
     assert "default: lipschitz" in result.out
+    assert "default: skeleton" in result.out
     assert run_cli("diff", "--help").code == 0
 
 
