@@ -55,6 +55,7 @@ def _run_render(args: argparse.Namespace) -> int:
             mode=args.mode,
             field=args.field,
             spp=args.spp,
+            adaptive=args.adaptive,
             threads=args.threads,
             seed=args.seed,
             outlines=not args.no_outlines,
@@ -105,7 +106,8 @@ def register(subparsers, formatter) -> None:
         epilog="example:\n"
         "  celhair render out/side-tail/shot.usda -o out/render/beauty.####.exr --frames 1-3 --png\n"
         "  celhair render shot.usda --mode paper --res 480x270 --spp 4 --aov N,depth,id\n"
-        "  celhair render shot.usda --mode paper --field span --res 480x270",
+        "  celhair render shot.usda --mode paper --field span --res 480x270\n"
+        "  celhair render shot.usda --spp 4 --adaptive",
         formatter_class=formatter,
     )
     render.add_argument("stage", help="the USD stage to render")
@@ -130,6 +132,12 @@ def register(subparsers, formatter) -> None:
     )
     render.add_argument(
         "--spp", type=positive_int, default=1, help="stratified samples per pixel (antialiasing)"
+    )
+    render.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="1 sample per pixel, then the --spp samples only where neighbours differ in object, "
+        "outline or shading class",
     )
     render.add_argument(
         "--mode",

@@ -60,6 +60,8 @@ class RenderOptions:
     mode: str = "lipschitz"
     field: str = "skeleton"  # FIELDS
     spp: int = 1
+    # 1 sample per pixel, then ``spp`` only where neighbours differ (render/cpp/renderer.hpp)
+    adaptive: bool = False
     threads: int = 0  # 0: every core
     seed: int = 0
     outlines: bool = True
@@ -212,6 +214,8 @@ def render_frame(
         materials=core_materials(scene, colour),
         threads=options.threads,
         seed=options.seed,
+        adaptive=options.adaptive,
+        objects=[first for first, _, _ in scene.ids],
     )
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
@@ -224,5 +228,8 @@ def render_frame(
         outline = apply_outlines(beauty, depth, normal, object_ids(scene, ids), material, settings)
     stats = dict(stats)
     stats["pixels"] = w * h
-    stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    if options.adaptive and options.spp > 1:
+        stats["samples"] = w * h + stats["refined_pixels"] * options.spp
+    else:
+        stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
     return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, stats)

@@ -12,6 +12,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <array>
 #include <optional>
 #include <string>
@@ -92,8 +93,8 @@ nb::tuple round_bezier(const HairLayer& layer) {
 // One image: the buffers (row 0 at the top) and the march statistics.
 nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, const Camera& camera,
                 const MarchSettings& march, int width, int height, int spp, In<float, -1, 3> lights,
-                In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads,
-                uint32_t seed) {
+                In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads, uint32_t seed,
+                bool adaptive, const std::vector<uint32_t>& objects) {
   if (width <= 0 || height <= 0) throw nb::value_error("image size must be positive");
   RenderInputs in;
   in.camera = camera;
@@ -102,6 +103,10 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   in.spp = spp;
   in.threads = threads;
   in.seed = seed;
+  in.adaptive = adaptive;
+  in.object_firsts = objects;
+  if (!std::is_sorted(in.object_firsts.begin(), in.object_firsts.end()))
+    throw nb::value_error("objects must be ascending first ids");
   in.march = march;
   in.lights.assign(lights.data(), lights.data() + 3 * lights.shape(0));
   const float* h = head.data();
@@ -130,6 +135,7 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   counts["lipschitz"] = stats.lipschitz;
   counts["steps"] = stats.steps;
   counts["span_visits"] = stats.span_visits;
+  counts["refined_pixels"] = stats.refined_pixels;
   nb::dict result;
   result["beauty"] = to_numpy(std::move(beauty), {H, W, 4});
   result["normal"] = to_numpy(std::move(normal), {H, W, 3});
@@ -269,9 +275,12 @@ void bind_render(nb::module_& m) {
 
   m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("march"),
         nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),
-        nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0,
+        nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0, nb::arg("adaptive") = false,
+        nb::arg("objects") = std::vector<uint32_t>(),
         "Render one image (GIL released, tiles across threads): a dict of the buffers beauty (H, W, 4), "
-        "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats.");
+        "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats. "
+        "adaptive: spp samples only where a pixel's centre differs from a neighbour's (objects: the "
+        "ascending first id of each object, which tells objects apart).");
 }
 
 }  // namespace celhair::render

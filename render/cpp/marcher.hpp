@@ -55,13 +55,15 @@ struct MarchSettings {
 };
 
 struct MarchStats {
-  uint64_t rays = 0;         // rays marched (those that crossed at least one box)
-  uint64_t evaluations = 0;  // field value / gradient evaluations
-  uint64_t lipschitz = 0;    // Lipschitz bound evaluations
-  uint64_t steps = 0;        // marching steps (refinement iterations included)
-  uint64_t span_visits = 0;  // candidate spans handed to the field, summed over evaluations
+  uint64_t rays = 0;            // rays marched (those that crossed at least one box)
+  uint64_t evaluations = 0;     // field value / gradient evaluations
+  uint64_t lipschitz = 0;       // Lipschitz bound evaluations
+  uint64_t steps = 0;           // marching steps (refinement iterations included)
+  uint64_t span_visits = 0;     // candidate spans handed to the field, summed over evaluations
+  uint64_t refined_pixels = 0;  // the renderer's: pixels adaptive sampling gave spp samples
   void add(const MarchStats& o) {
     span_visits += o.span_visits;
+    refined_pixels += o.refined_pixels;
     rays += o.rays;
     evaluations += o.evaluations;
     lipschitz += o.lipschitz;

@@ -12,6 +12,9 @@ namespace celhair::render {
 namespace {
 
 constexpr int kTile = 4;
+// Adaptive sampling's depth jump and crease, as render/outlines.py draws its lines.
+constexpr float kDepthJump = 0.03f;
+constexpr float kCreaseCosine = 0.5f;  // cos 60 degrees
 
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
@@ -58,15 +61,77 @@ class TileRenderer {
  public:
   TileRenderer(const RenderInputs& in, const RenderOutputs& out) : in_(in), out_(out) {}
 
+  // Uniform sampling: the AOV pass at the pixel centres (with spp > 1), then spp
+  // samples averaged into the beauty. Adaptive sampling's first pass: the centre
+  // sample alone, as both beauty and AOVs.
   void tile(int x0, int y0) {
-    const int aov_pass = in_.spp > 1 ? -1 : 0;
-    for (int s = aov_pass; s < in_.spp; ++s) trace(x0, y0, s);
+    if (in_.spp == 1 || in_.adaptive) {
+      trace(x0, y0, -1, nullptr, 1.0f, true);
+      return;
+    }
+    trace(x0, y0, -1, nullptr, 0.0f, true);
+    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, nullptr, 1.0f / in_.spp, false);
+  }
+
+  // Adaptive sampling's second pass (after every tile's first): the pixels whose
+  // centre sample differs from a 4-neighbour's (needs_samples) get the spp
+  // stratified samples of uniform sampling in place of the centre sample.
+  void refine(int x0, int y0) {
+    bool mask[16];
+    bool any = false;
+    for (int i = 0; i < 16; ++i) {
+      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      mask[i] = px < in_.width && py < in_.height && needs_samples(px, py);
+      if (mask[i]) {
+        std::fill(out_.beauty + 4 * (static_cast<size_t>(py) * in_.width + px),
+                  out_.beauty + 4 * (static_cast<size_t>(py) * in_.width + px) + 4, 0.0f);
+        ++stats.refined_pixels;
+      }
+      any = any || mask[i];
+    }
+    if (!any) return;
+    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, mask, 1.0f / in_.spp, false);
   }
 
   MarchStats stats;
 
  private:
-  void trace(int x0, int y0, int s) {
+  // Whether the centre samples of pixels a and b (AOVs of the first pass) differ in
+  // what changes the colour or draws an outline (outlines.py): coverage, object,
+  // material, toon shading class (highlight or not, lit or shade), a depth jump or a
+  // normal crease.
+  bool differ(size_t a, size_t b) const {
+    const uint32_t ia = out_.id[a], ib = out_.id[b];
+    if ((ia == 0) != (ib == 0)) return true;
+    if (ia == 0) return false;
+    const auto& firsts = in_.object_firsts;
+    if (std::upper_bound(firsts.begin(), firsts.end(), ia) !=
+        std::upper_bound(firsts.begin(), firsts.end(), ib))
+      return true;
+    if (out_.material[a] != out_.material[b]) return true;
+    auto shading_class = [&](size_t p) {
+      const int m = std::clamp(out_.material[p], 0, static_cast<int>(in_.materials.size()) - 1);
+      const ToonMaterial& mat = in_.materials[m];
+      return 2 * (out_.intensity[4 * p] > mat.t_specular) + (out_.intensity[4 * p + 1] > mat.t_diffuse);
+    };
+    if (shading_class(a) != shading_class(b)) return true;
+    const float za = out_.depth[a], zb = out_.depth[b];
+    if (std::fabs(za - zb) > kDepthJump * std::min(za, zb)) return true;
+    const float* na = out_.normal + 3 * a;
+    const float* nb = out_.normal + 3 * b;
+    return na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < kCreaseCosine;
+  }
+
+  bool needs_samples(int px, int py) const {
+    const size_t p = static_cast<size_t>(py) * in_.width + px;
+    return (px > 0 && differ(p, p - 1)) || (px + 1 < in_.width && differ(p, p + 1)) ||
+           (py > 0 && differ(p, p - in_.width)) || (py + 1 < in_.height && differ(p, p + in_.width));
+  }
+
+  // One 16-ray packet of sample s (s < 0: the pixel centres) over the tile's pixels
+  // (those in `mask`, all when null): its colour added to the beauty with `weight`
+  // (none when 0), its hit written to the AOVs when `aov`.
+  void trace(int x0, int y0, int s, const bool* mask, float weight, bool aov) {
     const Camera& cam = in_.camera;
     alignas(64) int valid[16];
     alignas(64) RTCRayHit16 rays;
@@ -75,7 +140,7 @@ class TileRenderer {
     Sample samples[16];
     for (int i = 0; i < 16; ++i) {
       const int px = x0 + i % kTile, py = y0 + i / kTile;
-      valid[i] = (px < in_.width && py < in_.height) ? -1 : 0;
+      valid[i] = (px < in_.width && py < in_.height && (!mask || mask[i])) ? -1 : 0;
       float sx = 0.5f, sy = 0.5f;
       if (valid[i]) sample_offset(in_, px, py, s, sx, sy);
       const float u = ((px + sx) / in_.width) * 2.0f - 1.0f;
@@ -176,15 +241,12 @@ class TileRenderer {
         }
         toon_colour(inten, in_.materials[m], rgb);
       }
-      if (s >= 0) {
-        const float w = 1.0f / in_.spp;
+      if (weight > 0.0f && smp.hit) {
         float* b = out_.beauty + 4 * pix;
-        if (smp.hit) {
-          for (int k = 0; k < 3; ++k) b[k] += w * rgb[k];
-          b[3] += w;
-        }
+        for (int k = 0; k < 3; ++k) b[k] += weight * rgb[k];
+        b[3] += weight;
       }
-      if (s <= 0 && (s < 0 || in_.spp == 1)) {
+      if (aov) {
         const float* d = dirs[i];
         if (smp.hit) {
           for (int k = 0; k < 3; ++k) {
@@ -290,7 +352,8 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
-  parallel_for(static_cast<size_t>(tiles_x) * tiles_y, in.threads, 8, [&](size_t begin, size_t end) {
+  const size_t tiles = static_cast<size_t>(tiles_x) * tiles_y;
+  parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
     TileRenderer renderer(in, out);
     for (size_t t = begin; t < end; ++t) {
       renderer.tile(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
@@ -298,6 +361,16 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
     std::lock_guard<std::mutex> lock(total_mutex);
     total.add(renderer.stats);
   });
+  if (in.adaptive && in.spp > 1) {
+    parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
+      TileRenderer renderer(in, out);
+      for (size_t t = begin; t < end; ++t) {
+        renderer.refine(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+      }
+      std::lock_guard<std::mutex> lock(total_mutex);
+      total.add(renderer.stats);
+    });
+  }
   return total;
 }
 

@@ -11,6 +11,15 @@
 // spp = 1 the one sample is the pixel centre. The AOVs (normal, position, depth,
 // id, intensities, material) are point samples at the pixel centre (an extra ray
 // per pixel when spp > 1), so they stay exact values.
+//
+// Adaptive sampling (RenderInputs::adaptive, spp > 1): a first pass traces the
+// pixel centres alone, as beauty and AOVs; a second pass, once every centre is
+// known, gives the spp stratified samples above (in place of the centre sample)
+// only to pixels whose centre differs from a 4-neighbour's in coverage, object,
+// material, toon shading class, depth jump or normal crease (what changes the
+// flat toon colour or draws an outline). Elsewhere the colour is one flat class
+// colour, which the centre sample already holds. The AOVs are the centre samples
+// as with uniform sampling, so outlines are the same.
 #pragma once
 
 #include <cstdint>
@@ -56,6 +65,10 @@ struct RenderInputs {
   std::vector<ToonMaterial> materials;
   std::vector<const HairLayer*> hair;
   const SurfaceScene* surfaces = nullptr;
+  // Adaptive sampling (with spp > 1): the pixel centres first, then spp samples only
+  // where a pixel's centre sample differs from a neighbour's (renderer.cpp).
+  bool adaptive = false;
+  std::vector<uint32_t> object_firsts;  // ascending first id of each object (for adaptive sampling)
 };
 
 // Caller-owned buffers, row-major with row 0 at the top of the image.

@@ -32,6 +32,7 @@ def test_help_lists_every_flag():
         "--spp",
         "--mode",
         "--field",
+        "--adaptive",
         "--png",
         "--aov",
         "--threads",
