@@ -16,8 +16,12 @@ the hair rays of the 1080p frame (marked ``extrapolated``). Figures are ratios
 against paper mode and against the native curves, measured in this run; times
 exclude building the fields (reported separately). Wall and CPU seconds are both
 given: on a shared machine CPU seconds (all threads) are the steadier figure, and
-``load_average`` says how shared it was. ``targets`` restates issue 4's three
-speed targets against this run's figures.
+``load_average`` says how shared it was. ``targets`` restates the speed targets
+(issues 4 and 12) against this run's figures. For the full head it also measures
+adaptive antialiasing at 1080p (``--spp 4 --adaptive`` against 1 spp, and its
+beauty against a uniform 4 spp render: the share of pixels off by more than
+``celhair diff``'s CI threshold 0.004, allowed 0.5 %) and the editor's coarse
+pass (480x270, 1 spp) in frames per second.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from benchmarks.common import best_of, ratio
 
 RESOLUTION = (1920, 1080)
+COARSE = (480, 270)
 PAPER_SCALE = 8
 HEAD_SKELETONS = 1200
 HEAD_NODES = 12
@@ -103,7 +108,8 @@ def _native_surfaces(scene, layers):
     return surfaces
 
 
-def _measure(scene, mode: str, repeat: int) -> dict:
+def _measure(scene, mode: str, repeat: int, keep: list | None = None, **render_options) -> dict:
+    """Times one mode (``native``: Embree's round curves); ``keep`` receives the last frame."""
     from celhair.render.renderer import RenderOptions, build_layers, build_surfaces, render_frame
 
     start = time.perf_counter()
@@ -113,7 +119,7 @@ def _measure(scene, mode: str, repeat: int) -> dict:
     else:
         surfaces, hair = build_surfaces(scene), layers
     build = time.perf_counter() - start
-    options = RenderOptions(mode="lipschitz" if mode == "native" else mode, outlines=False)
+    options = RenderOptions(mode="lipschitz" if mode == "native" else mode, outlines=False, **render_options)
     frames, cpu = [], []
 
     def once():
@@ -123,6 +129,8 @@ def _measure(scene, mode: str, repeat: int) -> dict:
 
     seconds = best_of(once, repeat)
     frame = frames[-1]
+    if keep is not None:
+        keep.append(frame)
     st = frame.stats
     rays = max(st["rays"], 1)
     hair_pixels = int(((frame.ids > 0) & (frame.ids <= scene.hair_curve_count)).sum())
@@ -139,10 +147,28 @@ def _measure(scene, mode: str, repeat: int) -> dict:
         "steps_per_ray": st["steps"] / rays,
         "spans_per_evaluation": st["span_visits"] / max(st["evaluations"], 1),
         "marched_rays_per_second": st["rays"] / seconds if st["rays"] else None,
+        "refined_pixels": st.get("refined_pixels", 0),
     }
 
 
-def _groom(shot: Path, name: str) -> dict:
+def _adaptive(full, lip: dict) -> dict:
+    """--spp 4 --adaptive against 1 spp (cost) and against uniform 4 spp (quality)."""
+    uniform, adaptive = [], []
+    uni = _measure(full, "lipschitz", 1, uniform, spp=4)
+    ada = _measure(full, "lipschitz", 2, adaptive, spp=4, adaptive=True)
+    off = np.abs(adaptive[0].beauty - uniform[0].beauty).max(axis=-1)
+    return {
+        "uniform_4spp": uni,
+        "adaptive_4spp": ada,
+        "adaptive_vs_1spp_cpu": ada["cpu_seconds"] / lip["cpu_seconds"],
+        "uniform_4spp_vs_1spp_cpu": uni["cpu_seconds"] / lip["cpu_seconds"],
+        "refined_percent": 100.0 * ada["refined_pixels"] / ada["pixels"],
+        "percent_off_uniform_by_0.004": 100.0 * float((off > 0.004).mean()),
+        "percent_off_uniform_at_all": 100.0 * float((off > 0.0).mean()),
+    }
+
+
+def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     from celhair.fileio import open_stage
     from celhair.render.scene import read_scene
 
@@ -181,8 +207,20 @@ def _groom(shot: Path, name: str) -> dict:
         "lipschitz_cpu_seconds_per_1080p_frame": lip["cpu_seconds"],
         "under_2_seconds": lip["seconds"] < 2.0,
         "lipschitz_at_least_30x_paper": ratios["lipschitz_vs_paper_same_resolution"] >= 30.0,
-        "lipschitz_at_least_as_fast_as_native": ratios["lipschitz_vs_native_round_bezier"] >= 1.0,
+        "lipschitz_vs_native_cpu": ratios["lipschitz_vs_native_round_bezier_cpu"],
+        "lipschitz_at_least_0.3x_native": ratios["lipschitz_vs_native_round_bezier_cpu"] >= 0.3,
+        "lipschitz_at_least_0.6x_native": ratios["lipschitz_vs_native_round_bezier_cpu"] >= 0.6,
     }
+    if extras:
+        out["adaptive"] = _adaptive(full, lip)
+        out["targets"]["adaptive_at_most_1.5x_1spp"] = out["adaptive"]["adaptive_vs_1spp_cpu"] <= 1.5
+        out["targets"]["adaptive_within_diff_ci_tolerance"] = (
+            out["adaptive"]["percent_off_uniform_by_0.004"] <= 0.5
+        )
+        coarse = read_scene(stage, 1.0, file=str(shot), resolution=COARSE)
+        out["coarse_480x270"] = _measure(coarse, "lipschitz", 3)
+        out["coarse_frames_per_second"] = 1.0 / out["coarse_480x270"]["seconds"]
+        out["targets"]["coarse_at_least_10_fps"] = out["coarse_frames_per_second"] >= 10.0
     print(
         f"{name}: lipschitz {lip['seconds']:.3f} s/frame, native {native['seconds']:.3f} s/frame, "
         f"paper ~{paper_seconds:.1f} s/frame (extrapolated)",
@@ -206,5 +244,5 @@ def run() -> dict:
             "threads": os.cpu_count(),
             "load_average": os.getloadavg()[0],
             "side-tail": _groom(tmp / "side-tail" / "shot.usda", "side-tail"),
-            "full-head": _groom(head, "full-head"),
+            "full-head": _groom(head, "full-head", extras=True),
         }
