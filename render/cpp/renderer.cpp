@@ -82,9 +82,14 @@ class TileRenderer {
     for (int i = 0; i < 16; ++i) {
       const int px = x0 + i % kTile, py = y0 + i / kTile;
       mask[i] = px < in_.width && py < in_.height && needs_samples(px, py);
-      if (mask[i]) {
-        std::fill(out_.beauty + 4 * (static_cast<size_t>(py) * in_.width + px),
-                  out_.beauty + 4 * (static_cast<size_t>(py) * in_.width + px) + 4, 0.0f);
+      if (mask[i]) {  // the samples replace the centre sample, in the beauty and the coverage
+        const size_t pix = static_cast<size_t>(py) * in_.width + px;
+        std::fill(out_.beauty + 4 * pix, out_.beauty + 4 * pix + 4, 0.0f);
+        if (out_.coverage_ids) {
+          std::fill(out_.coverage_ids + kCoverageSlots * pix, out_.coverage_ids + kCoverageSlots * (pix + 1),
+                    0u);
+          std::fill(out_.coverage + kCoverageSlots * pix, out_.coverage + kCoverageSlots * (pix + 1), 0.0f);
+        }
         ++stats.refined_pixels;
       }
       any = any || mask[i];
@@ -245,6 +250,7 @@ class TileRenderer {
         float* b = out_.beauty + 4 * pix;
         for (int k = 0; k < 3; ++k) b[k] += weight * rgb[k];
         b[3] += weight;
+        if (out_.coverage_ids) add_coverage(pix, smp.id, weight);
       }
       if (aov) {
         const float* d = dirs[i];
@@ -267,6 +273,20 @@ class TileRenderer {
           out_.material[pix] = -1;
           for (int k = 0; k < 4; ++k) out_.intensity[4 * pix + k] = 0.0f;
         }
+      }
+    }
+  }
+
+  // The sample's share to its id's slot (a pixel belongs to one tile, so to one
+  // thread). Past kCoverageSlots distinct ids the rest goes uncounted.
+  void add_coverage(size_t pix, uint32_t id, float w) {
+    uint32_t* ids = out_.coverage_ids + kCoverageSlots * pix;
+    float* cover = out_.coverage + kCoverageSlots * pix;
+    for (int k = 0; k < kCoverageSlots; ++k) {
+      if (ids[k] == id || ids[k] == 0) {
+        ids[k] = id;
+        cover[k] += w;
+        return;
       }
     }
   }
@@ -349,6 +369,10 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   if (in.materials.empty()) throw std::invalid_argument("at least one material is needed");
   const size_t n = static_cast<size_t>(in.width) * in.height;
   std::fill(out.beauty, out.beauty + 4 * n, 0.0f);
+  if (out.coverage_ids) {
+    std::fill(out.coverage_ids, out.coverage_ids + kCoverageSlots * n, 0u);
+    std::fill(out.coverage, out.coverage + kCoverageSlots * n, 0.0f);
+  }
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
