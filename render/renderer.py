@@ -13,6 +13,21 @@ on its scale):
   differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
 - ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
 
+Which field is marched is a separate choice, ``field`` (``--field``), the same in
+both modes:
+
+- ``skeleton`` (default): one primitive per skeleton curve, D the distance to the
+  whole curve (procedurals' ``primitive="curve"``): an isolated skeleton is a
+  smooth tube of its interpolated radius; skeletons blend with each other.
+- ``span``: eq. 9 read literally, one kernel per span (procedurals'
+  ``primitive="span"``): the two spans meeting at a node both reach a point near
+  it, so an isolated skeleton bulges at its nodes, as ``cook --mode paper`` shows.
+
+``--mode paper --field span`` is the paper's exact pipeline (its distance method
+of section 6.2.1, its field, fixed steps and bisection, eq. 17 normals);
+``--mode paper`` alone marches the paper's way through the default field, which
+is what the paper-versus-lipschitz comparisons use.
+
 The paper gives no step size. 0.02 of the thinnest iso radius is the coarsest
 that matches the lipschitz images on the examples (IoU >= 0.999): at 0.05 and
 0.1 rays grazing the thin tips step over them (they cross a tube along a chord
@@ -35,6 +50,7 @@ from celhair.render.scene import RenderScene
 from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
+FIELDS = {"skeleton": "curve", "span": "span"}  # --field: procedurals' primitive
 PAPER_STEP = 0.02
 BISECTION_STEPS = 20
 NORMAL_DELTA = 1e-3
@@ -44,7 +60,10 @@ TOLERANCE_PX = 0.4
 @dataclasses.dataclass(frozen=True)
 class RenderOptions:
     mode: str = "lipschitz"
+    field: str = "skeleton"  # FIELDS
     spp: int = 1
+    # 1 sample per pixel, then ``spp`` only where neighbours differ (render/cpp/renderer.hpp)
+    adaptive: bool = False
     threads: int = 0  # 0: every CPU the process may use (affinity, cgroup quota)
     seed: int = 0
     outlines: bool = True
@@ -129,8 +148,9 @@ def id_materials(scene: RenderScene) -> np.ndarray:
     return lut
 
 
-def build_layers(scene: RenderScene, mode: str):
-    """The C++ hair layers of a scene (one per blended field)."""
+def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
+    """The C++ hair layers of a scene (one per blended field): ``mode`` picks the
+    distance method (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
     from celhair._core import render as core
 
     return [
@@ -142,6 +162,7 @@ def build_layers(scene: RenderScene, mode: str):
             h.threshold,
             h.spline,
             "paper" if mode == "paper" else "exact",
+            FIELDS[field],
             h.curve_material,
             h.id_base,
         )
@@ -192,12 +213,14 @@ def render_frame(
 
     if options.mode not in MODES:
         raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
+    if options.field not in FIELDS:
+        raise CelHairError(f"unknown field {options.field!r}", fix=f"choose one of: {', '.join(FIELDS)}")
     if options.spp < 1:
         raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
     materials = core_materials(scene, colour)
-    layers = build_layers(scene, options.mode) if layers is None else layers
+    layers = build_layers(scene, options.mode, options.field) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     out = core.render(
         layers,
@@ -212,6 +235,8 @@ def render_frame(
         materials=materials,
         threads=options.threads,
         seed=options.seed,
+        adaptive=options.adaptive,
+        objects=[first for first, _, _ in scene.ids],
         coverage=True,
     )
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
@@ -243,7 +268,10 @@ def render_frame(
         fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)
     stats["pixels"] = w * h
-    stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    if options.adaptive and options.spp > 1:
+        stats["samples"] = w * h + stats["refined_pixels"] * options.spp
+    else:
+        stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
     return FrameImage(
         beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
     )
