@@ -5,6 +5,7 @@ failed run never leaves a half-written file."""
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import signal
 import tempfile
@@ -142,6 +143,14 @@ def _temp_beside(target: Path) -> Path:
     return Path(name)
 
 
+def stale_temps(target: str | os.PathLike[str]) -> list[Path]:
+    """The temporary files beside ``target`` that a killed writer left (the names
+    ``atomic_output`` gives them), for a re-run that takes over its work."""
+    target = Path(target)
+    pattern = f".{glob.escape(target.stem)}.*.tmp{glob.escape(target.suffix)}"
+    return sorted(target.parent.glob(pattern)) if target.parent.is_dir() else []
+
+
 def _process_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -153,24 +162,18 @@ def _process_alive(pid: int) -> bool:
 
 
 def remove_stale_temps(target: str | os.PathLike[str]) -> list[Path]:
-    """Delete the temporaries of ``target`` left by processes that no longer run (a
-    run killed between writing and renaming); returns what was removed."""
+    """Delete the temporaries of ``target`` whose writing process no longer runs (a
+    run killed between writing and renaming; live writers' files stay); returns
+    what was removed."""
     target = Path(target)
-    folder = target.parent if str(target.parent) else Path(".")
     removed = []
-    pattern = f".{glob_escape(target.stem)}.pid*.tmp{glob_escape(target.suffix)}"
-    for temp in folder.glob(pattern):
-        pid_text = temp.name[len(f".{target.stem}.pid") :].split(".", 1)[0]
+    for temp in stale_temps(target):
+        pid_text = temp.name[len(f".{target.stem}.") :].split(".", 1)[0].removeprefix("pid")
         if pid_text.isdigit() and int(pid_text) != os.getpid() and not _process_alive(int(pid_text)):
             with contextlib.suppress(OSError):
                 temp.unlink()
                 removed.append(temp)
     return removed
-
-
-def glob_escape(text: str) -> str:
-    """``text`` with glob's special characters matched literally."""
-    return "".join(f"[{c}]" if c in "*?[" else c for c in text)
 
 
 def rename_into_place(temp: Path, target: Path) -> None:

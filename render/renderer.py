@@ -13,6 +13,21 @@ on its scale):
   differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
 - ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
 
+Which field is marched is a separate choice, ``field`` (``--field``), the same in
+both modes:
+
+- ``skeleton`` (default): one primitive per skeleton curve, D the distance to the
+  whole curve (procedurals' ``primitive="curve"``): an isolated skeleton is a
+  smooth tube of its interpolated radius; skeletons blend with each other.
+- ``span``: eq. 9 read literally, one kernel per span (procedurals'
+  ``primitive="span"``): the two spans meeting at a node both reach a point near
+  it, so an isolated skeleton bulges at its nodes, as ``cook --mode paper`` shows.
+
+``--mode paper --field span`` is the paper's exact pipeline (its distance method
+of section 6.2.1, its field, fixed steps and bisection, eq. 17 normals);
+``--mode paper`` alone marches the paper's way through the default field, which
+is what the paper-versus-lipschitz comparisons use.
+
 The paper gives no step size. 0.02 of the thinnest iso radius is the coarsest
 that matches the lipschitz images on the examples (IoU >= 0.999): at 0.05 and
 0.1 rays grazing the thin tips step over them (they cross a tube along a chord
@@ -29,10 +44,13 @@ import numpy as np
 from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
+from celhair.render.cryptomatte import fold_outlines
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
+from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
+FIELDS = {"skeleton": "curve", "span": "span"}  # --field: procedurals' primitive
 PAPER_STEP = 0.02
 BISECTION_STEPS = 20
 NORMAL_DELTA = 1e-3
@@ -45,10 +63,14 @@ MAX_SPP = 4096  # samples per pixel (--help states it)
 @dataclasses.dataclass(frozen=True)
 class RenderOptions:
     mode: str = "lipschitz"
+    field: str = "skeleton"  # FIELDS
     spp: int = 1
+    # 1 sample per pixel, then ``spp`` only where neighbours differ (render/cpp/renderer.hpp)
+    adaptive: bool = False
     threads: int = 0  # 0: every CPU the process may use (affinity, cgroup quota)
     seed: int = 0
     outlines: bool = True
+    clean_shade: bool = True  # render/shade_regions.py: no shade specks
 
 
 @dataclasses.dataclass
@@ -64,6 +86,11 @@ class FrameImage:
     material: np.ndarray  # (H, W) int32, -1 where empty
     outline: np.ndarray  # (H, W) outline coverage
     stats: dict
+    # Per pixel, ids hit and their coverage (outlines included, summing to alpha):
+    # (H, W, kCoverageSlots) uint32 and float32, id 0 = unused slot.
+    coverage_ids: np.ndarray | None = None
+    coverage: np.ndarray | None = None
+    lit: np.ndarray | None = None  # (H, W) bool, the lit class of eq. 26 as the beauty shows it
 
     @property
     def alpha(self) -> np.ndarray:
@@ -112,8 +139,21 @@ def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
     return np.where(ids == 0, -1, obj)
 
 
-def build_layers(scene: RenderScene, mode: str):
-    """The C++ hair layers of a scene (one per blended field)."""
+def id_materials(scene: RenderScene) -> np.ndarray:
+    """Per id (0..max), the index of its material (-1 for id 0)."""
+    count = 1 + sum(n for _, n, _ in scene.ids)
+    lut = np.full(count, -1, dtype=np.int64)
+    for h in scene.hair:
+        lut[h.id_base : h.id_base + len(h.counts)] = h.curve_material
+    for s in scene.surfaces:
+        if len(s.ids):
+            lut[s.ids[0]] = s.material[0]
+    return lut
+
+
+def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
+    """The C++ hair layers of a scene (one per blended field): ``mode`` picks the
+    distance method (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
     from celhair._core import render as core
 
     return [
@@ -125,6 +165,7 @@ def build_layers(scene: RenderScene, mode: str):
             h.threshold,
             h.spline,
             "paper" if mode == "paper" else "exact",
+            FIELDS[field],
             h.curve_material,
             h.id_base,
         )
@@ -175,11 +216,14 @@ def render_frame(
 
     if options.mode not in MODES:
         raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
+    if options.field not in FIELDS:
+        raise CelHairError(f"unknown field {options.field!r}", fix=f"choose one of: {', '.join(FIELDS)}")
     if not 1 <= options.spp <= MAX_SPP:
         raise CelHairError(f"--spp {options.spp} must be 1 to {MAX_SPP}", fix=f"pass --spp 1 to {MAX_SPP}")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
-    layers = build_layers(scene, options.mode) if layers is None else layers
+    materials = core_materials(scene, colour)
+    layers = build_layers(scene, options.mode, options.field) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     out = core.render(
         layers,
@@ -191,20 +235,46 @@ def render_frame(
         options.spp,
         lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
         head=np.ascontiguousarray(scene.head, dtype=np.float32),
-        materials=core_materials(scene, colour),
+        materials=materials,
         threads=options.threads,
         seed=options.seed,
+        adaptive=options.adaptive,
+        objects=[first for first, _, _ in scene.ids],
+        coverage=True,
     )
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
+    coverage_ids, coverage = out["coverage_ids"], out["coverage"]
+    lit = (
+        clean_shade_regions(beauty, intensity, material, materials)
+        if options.clean_shade
+        else lit_classes(intensity, material, [m.t_diffuse for m in materials])
+    )
     outline = np.zeros((h, w), np.float32)
     if options.outlines:
         settings = [
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
         ]
-        outline = apply_outlines(beauty, depth, normal, object_ids(scene, ids), material, settings)
+        outline, owner = apply_outlines(
+            beauty,
+            depth,
+            normal,
+            object_ids(scene, ids),
+            material,
+            settings,
+            ids=ids,
+            position=position,
+            pixel_angle=2.0 * scene.camera.tan_x / scene.width,
+            camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
+        )
+        fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)
     stats["pixels"] = w * h
-    stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
-    return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, stats)
+    if options.adaptive and options.spp > 1:
+        stats["samples"] = w * h + stats["refined_pixels"] * options.spp
+    else:
+        stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    return FrameImage(
+        beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
+    )

@@ -23,8 +23,9 @@ def register(subparsers, formatter) -> None:
         description="Write an example groom.usda and shot.usda modelled on the paper's results:\n"
         "  side-tail    48 skeletons gathered into one side tail (figs. 14-15)\n"
         "  split-merge  one wisp of 7 skeletons, variant set tips = gathered | spread (figs. 12-13)\n"
-        "  all          both, each into a folder of its own under -o",
-        epilog="example:\n  celhair example side-tail -o out/side-tail",
+        "  character    an anime head: 210 skeletons in bangs, side locks, back hair, twin tails, ahoge\n"
+        "  all          every example, each into a folder of its own under -o",
+        epilog="example:\n  celhair example character -o out/character\n  celhair example all -o out",
         formatter_class=formatter,
     )
     parser.add_argument("name", choices=[*EXAMPLES, "all"], help="which example")

@@ -13,7 +13,7 @@ from celhair.cli import build_parser
 from celhair.cli_types import finite_float, non_negative_int, positive_float, positive_int
 from tests.conftest import run_cli
 
-COMMANDS = ("example", "validate", "info", "env", "import", "track", "cook", "sim", "render", "diff")
+COMMANDS = ("example", "validate", "info", "env", "import", "track", "cook", "sim", "render", "diff", "farm")
 
 
 def test_the_parser_registers_exactly_these_subcommands():
