@@ -41,7 +41,7 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:
         text = " ".join(message.split())
-        self.exit(2, f"{self.prog}: error: {text}; see {self.prog} --help\n")
+        self.exit(2, f"{self.prog}: error: {text}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
