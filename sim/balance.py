@@ -135,7 +135,10 @@ def regularised_least_norm(A, b: np.ndarray, tau: float) -> np.ndarray:
     normal = (A @ A.T).tocsc()
     sigma_max2 = float(abs(normal).sum(axis=1).max()) if normal.nnz else 1.0
     matrix = (normal + (tau * tau * sigma_max2) * sparse.identity(normal.shape[0], format="csc")).tocsc()
-    lu = splu(matrix)
+    # Symmetric positive (semi)definite: a symmetric minimum-degree ordering without
+    # pivoting keeps the fill of a chain's banded matrix linear in its length (COLAMD,
+    # splu's default, filled 1.5 times more and ran out of memory at 100,000 nodes).
+    lu = splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     t = A.T @ lu.solve(b)
     if tau == 0.0:  # refine t itself: the normal equations alone square the condition number
         for _ in range(REFINEMENTS):
