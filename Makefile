@@ -12,7 +12,7 @@ OUT := out
 BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
 STAMP := $(VENV)/.celhair-installed
 
-.PHONY: all demo test bench build embree schema lint clean help
+.PHONY: all demo test bench build embree editor-deps schema lint clean help
 
 all: test
 
@@ -57,7 +57,29 @@ demo: build
 	@echo "demo: stages written under $(OUT)/; the simulated side tail, frames 21-24, rendered to"
 	@echo "      $(OUT)/render/side-tail.00{21..24}.exr and .png"
 
-test: build
+# The editor's window and its tests: Qt's system libraries and an X server (Debian), and
+# PySide6 / pytest-qt / pytest-xvfb (the `editor` extra) in the venv.
+EDITOR_APT := libegl1 libgl1 libgl1-mesa-dri libx11-6 libdbus-1-3 libfontconfig1 libfreetype6 \
+  libglib2.0-0 libxkbcommon0 fonts-dejavu-core xvfb xauth libxcb-cursor0 libxcb-icccm4 \
+  libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0 libxkbcommon-x11-0
+EDITOR_STAMP := $(VENV)/.celhair-editor-installed
+
+editor-deps: build $(EDITOR_STAMP)
+
+$(EDITOR_STAMP): pyproject.toml | $(PY)
+	@missing=$$(for p in $(EDITOR_APT); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing Qt's libraries and Xvfb with apt-get:" $$missing; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else \
+	    echo "the editor needs Qt's libraries and Xvfb; run: sudo apt-get install" $$missing; exit 1; \
+	  fi; \
+	fi
+	$(PY) -m pip install -q --disable-pip-version-check 'PySide6-Essentials>=6.6' 'pytest-qt>=4.4' 'pytest-xvfb>=3.0'
+	@touch $(EDITOR_STAMP)
+
+test: build editor-deps
 	$(PY) -m pytest -q
 
 bench: build

@@ -85,7 +85,7 @@ class ToonMaterial:
         )
 
 
-def _toon_shader(material: UsdShade.Material) -> UsdShade.Shader | None:
+def toon_shader(material: UsdShade.Material) -> UsdShade.Shader | None:
     """The CelHairToon shader a material uses: its celhair surface output's source,
     else the first CelHairToon shader inside it."""
     output = material.GetSurfaceOutput(RENDER_CONTEXT)
@@ -145,7 +145,7 @@ def _input_value(shader: UsdShade.Shader, name: str, default, file: str | None):
 def read_toon_material(material: UsdShade.Material, file: str | None = None) -> ToonMaterial:
     """The ToonMaterial of a UsdShade.Material; raise a CelHairError when it has no
     CelHairToon shader or an input has the wrong type or value."""
-    shader = _toon_shader(material)
+    shader = toon_shader(material)
     if shader is None:
         raise CelHairError(
             f"material has no Shader with info:id = {TOON_SHADER_ID!r}",

@@ -1,0 +1,104 @@
+"""Where the editor's layer goes in a stage's layer stack.
+
+The edit layer sits directly above the groom (the layer that ``def``-ines the
+skeleton prims): weaker than any simulation layer, so a simulated shot still
+plays its time samples, and stronger than the groom, so edits win over it. The
+one change to a layer the user gave is one relative entry in the
+``subLayerPaths`` of the layer that sublayers the groom, just before the
+groom's entry. When the groom is the stage's root layer itself (a groom opened
+directly), nothing sublayers it: the edit layer then sublayers the groom and
+becomes the stage's root instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+from pxr import Sdf, Usd, UsdGeom
+
+from celhair.errors import CelHairError
+from celhair.schemas.skeleton import skeleton_prims
+
+
+@dataclasses.dataclass
+class Placement:
+    """The groom layer and the layer whose subLayerPaths gets the edit layer's entry
+    (None when the groom is the root and the edit layer sublayers it)."""
+
+    groom: Sdf.Layer
+    parent: Sdf.Layer | None
+    groom_entry: int  # index of the groom's entry in parent.subLayerPaths
+
+
+def groom_layer(stage: Usd.Stage, file: str) -> Sdf.Layer:
+    """The layer holding the ``def`` spec of the stage's first skeleton prim."""
+    prims = skeleton_prims(stage)
+    if not prims:
+        raise CelHairError(
+            "has no skeleton prims (BasisCurves with CelHairBlobbyAPI)",
+            file=file,
+            fix="open a groom or a shot that sublayers one (celhair example side-tail, celhair import)",
+        )
+    for spec in prims[0].GetPrimStack():
+        if spec.specifier == Sdf.SpecifierDef and spec.typeName:
+            return spec.layer
+    raise CelHairError("the skeleton prim has no def spec", file=file, prim=str(prims[0].GetPath()))
+
+
+def _resolved(layer: Sdf.Layer, entry: str) -> str:
+    return os.path.normpath(Sdf.ComputeAssetPathRelativeToLayer(layer, entry))
+
+
+def find_placement(stage: Usd.Stage, file: str) -> Placement:
+    """Find the groom and the layer of the root layer stack that sublayers it."""
+    groom = groom_layer(stage, file)
+    target = os.path.normpath(groom.realPath or groom.identifier)
+    if groom == stage.GetRootLayer():
+        return Placement(groom, None, -1)
+    for layer in stage.GetLayerStack(includeSessionLayers=False):
+        for index, entry in enumerate(layer.subLayerPaths):
+            if _resolved(layer, entry) == target:
+                return Placement(groom, layer, index)
+    raise CelHairError(
+        "the groom is not a sublayer of the shot's layer stack (it is referenced or payloaded)",
+        file=groom.identifier,
+        fix="sublayer the groom into the shot, or open the groom itself",
+    )
+
+
+def relative_entry(path: Path, folder: Path) -> str:
+    """A sublayer entry for ``path`` relative to ``folder`` (``./x`` or ``../x``)."""
+    rel = os.path.relpath(path, folder)
+    return rel if rel.startswith("..") else f"./{rel}"
+
+
+def new_layer_like(stage: Usd.Stage, path: Path, doc: str) -> Sdf.Layer:
+    """An empty layer at ``path`` (not yet written) carrying the stage's metadata."""
+    layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension(path.suffix.lstrip(".") or "usda"), str(path))
+    if layer is None:
+        raise CelHairError(
+            "cannot create the edit layer", file=path, fix="pass --layer a .usda or .usdc path"
+        )
+    layer.documentation = doc
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.GetStageUpAxis(stage))
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, float(UsdGeom.GetStageMetersPerUnit(stage)))
+    for source in stage.GetLayerStack(includeSessionLayers=False):
+        if source.HasDefaultPrim():
+            layer.defaultPrim = source.defaultPrim
+            break
+    return layer
+
+
+def insert_above(parent: Sdf.Layer, groom_entry: int, layer_path: Path) -> str | None:
+    """Insert ``layer_path``'s relative entry into ``parent.subLayerPaths`` just before
+    the groom's entry, unless it is there already; return the entry added or None."""
+    folder = Path(parent.realPath).parent
+    wanted = os.path.normpath(str(layer_path))
+    for entry in parent.subLayerPaths:
+        if _resolved(parent, entry) == wanted:
+            return None
+    entry = relative_entry(layer_path, folder)
+    parent.subLayerPaths.insert(groom_entry, entry)
+    return entry
