@@ -134,9 +134,12 @@ def render_frame(
     *,
     layers=None,
     surfaces=None,
+    cancel=None,
 ) -> FrameImage:
     """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
-    prebuilt (build_layers, build_surfaces) to time the marching alone."""
+    prebuilt (build_layers, build_surfaces) to time the marching alone. A
+    ``_core.render.CancelToken`` in ``cancel`` stops the render between tiles
+    (``stats["cancelled"]``; the image is then partial and has no outlines)."""
     from celhair._core import render as core
 
     if options.mode not in MODES:
@@ -175,10 +178,11 @@ def render_frame(
         material=material,
         threads=options.threads,
         seed=options.seed,
+        cancel=cancel,
         **march_parameters(scene),
     )
     outline = np.zeros((h, w), np.float32)
-    if options.outlines:
+    if options.outlines and not stats["cancelled"]:
         settings = [
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials

@@ -101,7 +101,7 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
                 float tolerance, In<float, -1, 3> lights, In<float, 3, 3> head, In<float, -1, 11> materials,
                 Out<float, -1, -1, 4> beauty, Out<float, -1, -1, 3> normal, Out<float, -1, -1, 3> position,
                 Out<float, -1, -1> depth, Out<uint32_t, -1, -1> ids, Out<float, -1, -1, 4> intensity,
-                Out<int32_t, -1, -1> material, int threads, uint32_t seed) {
+                Out<int32_t, -1, -1> material, int threads, uint32_t seed, CancelToken* cancel) {
   RenderInputs in;
   const float* c = camera.data();
   for (int k = 0; k < 3; ++k) {
@@ -171,6 +171,8 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   check(material.shape(0), material.shape(1), "material");
   RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
                     ids.data(),    intensity.data(), material.data()};
+  CancelToken own_token;
+  in.cancel = cancel ? cancel : &own_token;
   MarchStats stats;
   {
     nb::gil_scoped_release release;
@@ -182,12 +184,23 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   result["lipschitz"] = stats.lipschitz;
   result["steps"] = stats.steps;
   result["span_visits"] = stats.span_visits;
+  result["tiles"] = in.cancel->tiles_done.load();
+  result["tiles_total"] = static_cast<uint64_t>((width + kTile - 1) / kTile) * ((height + kTile - 1) / kTile);
+  result["cancelled"] = in.cancel->is_cancelled();
+  result["tiles_after_cancel"] = in.cancel->tiles_after_cancel();
   return result;
 }
 
 }  // namespace
 
 void bind_render(nb::module_& m) {
+  nb::class_<CancelToken>(m, "CancelToken",
+                          "Cancels a render from another thread: the tile loop checks it before each tile.")
+      .def(nb::init<>())
+      .def("cancel", &CancelToken::cancel, "Ask the render to stop (safe from any thread).")
+      .def_prop_ro("cancelled", &CancelToken::is_cancelled)
+      .def_prop_ro("tiles_done", [](const CancelToken& t) { return t.tiles_done.load(); });
+
   m.doc() = "celhair render kernels in C++: the Embree-backed hair marcher and toon shading.";
   m.def("iso_fraction", &iso_fraction, nb::arg("weight"), nb::arg("threshold"),
         "x with f_density(x) * weight = threshold (0 where weight <= threshold).");
@@ -253,7 +266,7 @@ void bind_render(nb::module_& m) {
         nb::arg("bisection_steps"), nb::arg("normal_delta"), nb::arg("tolerance"), nb::arg("lights"),
         nb::arg("head"), nb::arg("materials"), nb::arg("beauty"), nb::arg("normal"), nb::arg("position"),
         nb::arg("depth"), nb::arg("ids"), nb::arg("intensity"), nb::arg("material"), nb::arg("threads") = 0,
-        nb::arg("seed") = 0,
+        nb::arg("seed") = 0, nb::arg("cancel").none() = nb::none(),
         "Render one image into the given buffers (GIL released, tiles across threads); returns march stats.");
 }
 

@@ -11,8 +11,6 @@
 namespace celhair {
 namespace {
 
-constexpr int kTile = 4;
-
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
   x *= 0x7feb352dU;
@@ -290,10 +288,13 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
+  CancelToken uncancellable;
+  CancelToken& token = in.cancel ? *in.cancel : uncancellable;
   parallel_for(static_cast<size_t>(tiles_x) * tiles_y, in.threads, 8, [&](size_t begin, size_t end) {
     TileRenderer renderer(in, out);
-    for (size_t t = begin; t < end; ++t) {
+    for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
       renderer.tile(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+      token.tiles_done.fetch_add(1, std::memory_order_relaxed);
     }
     std::lock_guard<std::mutex> lock(total_mutex);
     total.add(renderer.stats);

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "procedurals/cpp/field.hpp"
+#include "render/cpp/cancel_token.hpp"
 #include "render/cpp/marcher.hpp"
 #include "render/cpp/packet_boxes.hpp"
 #include "render/cpp/span_capsules.hpp"
@@ -25,6 +26,8 @@
 #include "render/cpp/toon_shading.hpp"
 
 namespace celhair {
+
+constexpr int kTile = 4;  // tiles are kTile x kTile pixels (one 16-ray packet)
 
 struct Camera {
   float origin[3];
@@ -56,6 +59,7 @@ struct RenderInputs {
   std::vector<ToonMaterial> materials;
   std::vector<const HairLayer*> hair;
   const SurfaceScene* surfaces = nullptr;
+  CancelToken* cancel = nullptr;  // checked before each tile; counts the tiles done
 };
 
 // Caller-owned buffers, row-major with row 0 at the top of the image.

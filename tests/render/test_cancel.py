@@ -1,0 +1,66 @@
+"""Cancelling a render between tiles: the viewport's way of dropping a stale frame."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from benchmarks.bench_render import full_head_groom
+from celhair.fileio import open_stage
+from celhair.render.renderer import RenderOptions, render_frame
+from celhair.render.scene import read_scene
+
+THREADS = 2
+
+
+def _scene(tmp_path, resolution=(960, 540)):
+    shot = full_head_groom(tmp_path)
+    return read_scene(open_stage(shot), 1.0, file=str(shot), resolution=resolution)
+
+
+def test_uncancelled_render_counts_every_tile(tmp_path):
+    scene = _scene(tmp_path, (64, 36))
+    stats = render_frame(scene, RenderOptions(threads=THREADS)).stats
+    assert stats["tiles"] == stats["tiles_total"] == 16 * 9
+    assert stats["cancelled"] is False and stats["tiles_after_cancel"] == 0
+
+
+def test_cancel_stops_a_full_head_refine_within_a_tile_per_thread(tmp_path):
+    from celhair._core import render as core
+
+    scene = _scene(tmp_path)
+    token = core.CancelToken()
+    result = {}
+    worker = threading.Thread(
+        target=lambda: result.update(frame=render_frame(scene, RenderOptions(threads=THREADS), cancel=token))
+    )
+    worker.start()
+    deadline = time.monotonic() + 120
+    while token.tiles_done < 200 and worker.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.002)
+    token.cancel()
+    worker.join(120)
+    assert not worker.is_alive()
+    frame = result["frame"]
+    stats = frame.stats
+    assert stats["cancelled"] is True
+    assert stats["tiles"] < stats["tiles_total"]
+    # only the tiles in flight when the cancel came finished after it: one per thread at most
+    assert stats["tiles_after_cancel"] <= THREADS
+    assert not frame.outline.any()  # a cancelled frame is not post-processed
+    # tiles never started stay empty: fewer covered pixels than the full render has
+    full = render_frame(scene, RenderOptions(threads=THREADS, outlines=False))
+    assert (frame.alpha > 0).sum() < (full.alpha > 0).sum()
+    assert np.array_equal(frame.alpha[frame.alpha > 0], full.alpha[frame.alpha > 0])
+
+
+def test_a_token_cancelled_before_the_render_renders_nothing(tmp_path):
+    from celhair._core import render as core
+
+    scene = _scene(tmp_path, (64, 36))
+    token = core.CancelToken()
+    token.cancel()
+    stats = render_frame(scene, RenderOptions(threads=THREADS), cancel=token).stats
+    assert stats["tiles"] == 0 and stats["cancelled"] and stats["tiles_after_cancel"] == 0
