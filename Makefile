@@ -12,7 +12,7 @@ OUT := out
 BUILD_INPUTS := pyproject.toml CMakeLists.txt $(shell find celhair procedurals render sim tracking -name '*.cpp' -o -name '*.hpp' 2>/dev/null)
 STAMP := $(VENV)/.celhair-installed
 
-.PHONY: all demo test bench build embree editor-deps schema lint clean help
+.PHONY: all demo test bench build embree editor-deps editor-screenshot schema lint clean help
 
 all: test
 
@@ -22,6 +22,7 @@ help:
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
 	@echo "make lint    ruff check and ruff format --check"
+	@echo "make editor-screenshot  the README's picture of celhair edit, under Xvfb"
 
 embree:
 	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
@@ -78,6 +79,11 @@ $(EDITOR_STAMP): pyproject.toml | $(PY)
 	fi
 	$(PY) -m pip install -q --disable-pip-version-check 'PySide6-Essentials>=6.6' 'pytest-qt>=4.4' 'pytest-xvfb>=3.0'
 	@touch $(EDITOR_STAMP)
+
+# The README's picture of the editor: the side tail under Xvfb, committed as editor/images/editor.png.
+editor-screenshot: editor-deps
+	$(CELHAIR) example side-tail -o $(OUT)/side-tail
+	xvfb-run -a $(CELHAIR) edit $(OUT)/side-tail/shot.usda --size 640x360 --screenshot editor/images/editor.png
 
 test: build editor-deps
 	$(PY) -m pytest -q

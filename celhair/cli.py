@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "celhair.procedurals.cli",
     "celhair.sim.cli",
     "celhair.render.cli",
+    "celhair.editor.cli",
 )
 
 EPILOG = """examples:

@@ -76,7 +76,11 @@ def relative_entry(path: Path, folder: Path) -> str:
 
 def new_layer_like(stage: Usd.Stage, path: Path, doc: str) -> Sdf.Layer:
     """An empty layer at ``path`` (not yet written) carrying the stage's metadata."""
-    layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension(path.suffix.lstrip(".") or "usda"), str(path))
+    layer = Sdf.Layer.Find(str(path))  # left in memory by an earlier session that never saved
+    if layer is not None:
+        layer.Clear()
+    else:
+        layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension(path.suffix.lstrip(".") or "usda"), str(path))
     if layer is None:
         raise CelHairError(
             "cannot create the edit layer", file=path, fix="pass --layer a .usda or .usdc path"

@@ -12,6 +12,7 @@ HID devices are read beside them.
     realsense            the first attached Intel RealSense camera (realsense_source.py)
     realsense:FILE.bag   a RealSense recording
     session:FILE         a celhair session file: frames and HID events (session_file.py)
+    kinect / kinect:N    a Kinect v1 through libfreenect (kinect_source.py)
     synthetic            two fingertips on scripted paths (synthetic_source.py)
 """
 
@@ -25,7 +26,7 @@ from celhair.errors import CelHairError
 from celhair.tracking.depth_frame import DepthFrame, Intrinsics
 from celhair.tracking.hid_events import HidEvent
 
-SOURCE_FORMS = "seq:DIR, realsense, realsense:FILE.bag, session:FILE or synthetic"
+SOURCE_FORMS = "seq:DIR, realsense, realsense:FILE.bag, session:FILE, kinect or synthetic"
 
 
 class DepthSource(Protocol):
@@ -60,6 +61,12 @@ def open_source(spec: str, *, intrinsics_file: str | None = None) -> DepthSource
         if not arg:
             raise CelHairError("session: needs a file", fix="write --source session:FILE")
         return SessionSource(Path(arg))
+    if kind == "kinect":
+        from celhair.tracking.kinect_source import KinectSource
+
+        if arg and not arg.isdigit():
+            raise CelHairError(f"kinect:{arg} is not a device index", fix="write --source kinect or kinect:1")
+        return KinectSource(int(arg or 0))
     if kind == "synthetic":
         from celhair.tracking.synthetic_source import SyntheticSource
 

@@ -146,5 +146,5 @@ def test_realsense_missing_package_is_one_line(monkeypatch, tmp_path):
 
 
 def test_unknown_source_is_refused(tmp_path):
-    result = run_cli("track", "--source", "kinect", "--layer", tmp_path / "t.usda")
+    result = run_cli("track", "--source", "webcam", "--layer", tmp_path / "t.usda")
     assert result.code == 2 and "unknown depth source" in result.err

@@ -1,0 +1,153 @@
+"""Editor benchmark: the viewport latencies of ``celhair edit``, each beside a plain
+``celhair render`` of the same frame (``render_frame`` of ``read_scene``) in this run.
+
+- ``edit_to_refined``: on the side tail at 960x540, a Session edit (move a node)
+  until its refined frame is rendered (read the stage, render, display pixels),
+  as the window does with no idle wait; target 100 ms.
+- ``coarse_updates_per_second``: the full-head benchmark groom's coarse pass
+  (1/4 resolution of 960x540) per second, target >= 10; ``refined_seconds``:
+  its refined 960x540 frame, target < 1 s.
+- ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
+  orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
+  the longest gap of the event loop; target 30 ms.
+
+Latency is wall-clock by nature: read it with ``load_average`` and against the
+``render_seconds`` baseline of the same run.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import best_of, ratio
+
+RESOLUTION = (960, 540)
+TAIL = "/Character/Head/Hair/SideTail"
+
+
+def _render_seconds(shot: Path, resolution) -> float:
+    from celhair.fileio import open_stage
+    from celhair.render.renderer import render_frame
+    from celhair.render.scene import read_scene
+
+    stage = open_stage(shot)
+    return best_of(lambda: render_frame(read_scene(stage, 1.0, file=str(shot), resolution=resolution)))
+
+
+def _edit_to_refined(shot: Path) -> float:
+    from celhair.editor import Session
+    from celhair.render.colour import ColourPipeline
+    from celhair.render.image import display_pixels
+    from celhair.render.renderer import render_frame
+    from celhair.render.scene import read_scene
+
+    colour = ColourPipeline()
+    with Session(shot) as session:
+        session.select(TAIL, 0, 5)
+
+        def once():
+            session.move((0.0, 0.0, 0.001))
+            scene = read_scene(session.stage, 1.0, file=str(shot), resolution=RESOLUTION)
+            display_pixels(render_frame(scene, colour=colour).beauty, colour)
+
+        return best_of(once)
+
+
+def _coarse_and_refined(shot: Path) -> tuple[float, float]:
+    from celhair.editor.render_worker import coarse_scene
+    from celhair.fileio import open_stage
+    from celhair.render.renderer import render_frame
+    from celhair.render.scene import read_scene
+
+    stage = open_stage(shot)
+    coarse = best_of(
+        lambda: render_frame(coarse_scene(read_scene(stage, 1.0, file=str(shot), resolution=RESOLUTION)))
+    )
+    return coarse, _render_seconds(shot, RESOLUTION)
+
+
+def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from PySide6.QtCore import QElapsedTimer, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from celhair.editor import Session
+    from celhair.editor.window import EditorWindow
+
+    app = QApplication.instance() or QApplication(["bench"])
+    session = Session(shot)
+    window = EditorWindow(session, size=RESOLUTION)
+    window.ask_on_close = False
+    window.show()
+    clock = QElapsedTimer()
+    clock.start()
+    gaps, last = [], [clock.elapsed()]
+
+    def tick():
+        now = clock.elapsed()
+        gaps.append(now - last[0])
+        last[0] = now
+
+    ticker = QTimer()
+    ticker.timeout.connect(tick)
+    ticker.start(5)
+    orbit = QTimer()
+    orbit.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
+    orbit.start(100)
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        app.processEvents()
+        time.sleep(0.001)
+    orbit.stop()
+    ticker.stop()
+    window.worker.stop()
+    window.close()
+    session.close()
+    gaps = np.array(gaps[5:] or [0])
+    return {"longest_ui_stall_ms": float(gaps.max()), "median_tick_ms": float(np.median(gaps))}
+
+
+def run() -> dict:
+    import celhair  # noqa: F401
+    from benchmarks.bench_render import full_head_groom
+    from celhair.examples import write_example
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_example("side-tail", tmp / "side-tail")
+        tail = tmp / "side-tail" / "shot.usda"
+        (tmp / "full-head").mkdir()
+        head = full_head_groom(tmp / "full-head")
+        tail_render = _render_seconds(tail, RESOLUTION)
+        tail_edit = _edit_to_refined(tail)
+        head_coarse, head_refined = _coarse_and_refined(head)
+        stall = _longest_stall(head)
+        result = {
+            "resolution": f"{RESOLUTION[0]}x{RESOLUTION[1]}",
+            "threads": os.cpu_count(),
+            "load_average": os.getloadavg()[0],
+            "side-tail": {
+                "render_seconds": tail_render,
+                "edit_to_refined_seconds": tail_edit,
+                "edit_to_refined_vs_render": ratio(tail_edit, tail_render),
+            },
+            "full-head": {
+                "render_seconds": head_refined,
+                "coarse_seconds": head_coarse,
+                "coarse_updates_per_second": 1.0 / head_coarse,
+                "coarse_vs_render": ratio(head_refined, head_coarse),
+                **stall,
+            },
+        }
+        result["targets"] = {
+            "edit_to_refined_under_100_ms": tail_edit < 0.1,
+            "coarse_at_least_10_per_second": 1.0 / head_coarse >= 10.0,
+            "refined_under_1_s": head_refined < 1.0,
+            "ui_stall_under_30_ms": stall["longest_ui_stall_ms"] < 30.0,
+        }
+        return result

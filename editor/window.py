@@ -1,0 +1,841 @@
+"""The ``celhair edit`` window: a live cel-look viewport over a :class:`Session`.
+
+The widgets only draw and forward input; every edit is a Session call, recorded
+on a ``QUndoStack`` (one command per Session step). The picture is celhair's
+renderer in a worker thread (``render_worker.py``): a coarse pass at 1/4
+resolution right after a change, the refined pass once the user has been idle
+for ``REFINE_AFTER_MS``; a change cancels the render in flight. A QPainter
+overlay draws each skeleton through its spline, the nodes as circles of their
+blobby radius, the selection highlighted.
+
+Mouse and keys (Blender's middle-mouse navigation):
+
+==========================  ===============================================
+middle drag                 orbit around the head (leaves the shot camera)
+Shift + middle drag         pan
+wheel                       zoom
+left click / Shift+click    select a node / add or remove it
+left drag on empty space    box select (Shift adds)
+left drag on a node         move the selection in the view plane;
+                            hold X, Y or Z while dragging to move along that axis
+Ctrl + wheel                scale the selected nodes' radius (x1.1 a step)
+A                           select every node of the skeletons touched
+I                           insert a node after the selected one (at a tip: extend)
+Delete / Backspace          delete the selected nodes
+Shift+D                     duplicate the selected skeletons
+M                           mirror the selected skeletons across the head
+N                           draw a skeleton: click points (on the plane through the
+                            head facing the view), Enter ends it, Esc cancels
+F                           frame the selection (or the whole hair)
+C                           view through the shot camera / the orbit camera
+O / H                       toggle the overlay / the hair
+T                           show the fingertip dock (a depth source draws strokes;
+                            Space starts / ends a stroke with a live source)
+Ctrl+Z / Ctrl+Shift+Z       undo / redo
+Ctrl+S                      save the edit layer
+==========================  ===============================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QPointF, QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import (
+    QAction,
+    QColor,
+    QImage,
+    QKeySequence,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QUndoCommand,
+    QUndoStack,
+)
+from PySide6.QtWidgets import (
+    QApplication,
+    QCheckBox,
+    QColorDialog,
+    QDockWidget,
+    QDoubleSpinBox,
+    QFormLayout,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from celhair.editor.fingertip_dock import FingertipDock
+from celhair.editor.orbit_camera import OrbitCamera
+from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, coarse_scene
+from celhair.editor.session import Session
+from celhair.errors import CelHairError
+from celhair.render.camera import PinholeCamera
+from celhair.render.renderer import RenderOptions
+from celhair.render.scene import RenderScene, read_scene
+
+REFINE_AFTER_MS = 120
+PICK_PIXELS = 7.0
+DRAG_START_PIXELS = 3.0
+WHEEL_RADIUS_FACTOR = 1.1
+BACKGROUND = QColor(58, 60, 66)
+SELECTED = QColor(255, 170, 40)
+NODE = QColor(120, 200, 255, 70)
+CURVE = QColor(255, 255, 255, 150)
+
+
+def unproject(camera: PinholeCamera, x: float, y: float, depth: float, width: int, height: int) -> np.ndarray:
+    """The world point at view depth ``depth`` under pixel (x, y) (the inverse of project)."""
+    a = ((x / width) * 2.0 - 1.0) * camera.tan_x + camera.offset_x
+    b = (1.0 - (y / height) * 2.0) * camera.tan_y + camera.offset_y
+    return camera.origin + depth * (a * camera.right + b * camera.up - camera.back)
+
+
+def view_depth(camera: PinholeCamera, points: np.ndarray) -> np.ndarray:
+    return -((np.asarray(points, float).reshape(-1, 3) - camera.origin) @ camera.back)
+
+
+@dataclasses.dataclass
+class OverlayNodes:
+    """Every node as the overlay draws and picks it."""
+
+    refs: list[tuple[str, int, int]]
+    world: np.ndarray  # (N, 3)
+    pixels: np.ndarray  # (N, 2)
+    radius_px: np.ndarray  # (N,)
+    depth: np.ndarray  # (N,)
+    curves: list[np.ndarray]  # spline polylines in pixels
+
+
+class SessionCommand(QUndoCommand):
+    """One Session step on the QUndoStack; it is already applied when pushed."""
+
+    def __init__(self, window: EditorWindow, label: str) -> None:
+        super().__init__(label)
+        self._window = window
+        self._applied = True
+
+    def redo(self) -> None:
+        if self._applied:  # the edit happened before the push
+            self._applied = False
+            return
+        self._window.session.redo()
+        self._window.changed()
+
+    def undo(self) -> None:
+        self._window.session.undo()
+        self._window.changed()
+
+
+class Viewport(QWidget):
+    """Draws the latest render and the overlay; forwards input to the window."""
+
+    def __init__(self, window: EditorWindow) -> None:
+        super().__init__()
+        self.window_ = window
+        self.setMouseTracking(False)
+        self.setFocusPolicy(Qt.StrongFocus)
+        self.setMinimumSize(160, 90)
+
+    def paintEvent(self, _event) -> None:
+        w = self.window_
+        painter = QPainter(self)
+        painter.fillRect(self.rect(), BACKGROUND)
+        if w.image is not None:
+            painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
+            painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
+        painter.setRenderHint(QPainter.Antialiasing, True)
+        if w.show_overlay and w.nodes is not None:
+            self._paint_overlay(painter, w.nodes, set(w.session.selection))
+        if w.box is not None:
+            painter.setPen(QPen(SELECTED, 1, Qt.DashLine))
+            painter.drawRect(QRectF(w.box[0], w.box[1]).normalized())
+        live = w.fingertips.live_stroke
+        if len(live) >= 1:
+            painter.setPen(QPen(SELECTED, 2))
+            pixels = w.camera().project(live, self.width(), self.height())
+            for a, b in zip(pixels, pixels[1:], strict=False):
+                painter.drawLine(QPointF(*a), QPointF(*b))
+        if w.drawing is not None:
+            painter.setPen(QPen(SELECTED, 2))
+            pts = [QPointF(*p) for p in w.drawing_pixels()]
+            for a, b in zip(pts, pts[1:], strict=False):
+                painter.drawLine(a, b)
+            for p in pts:
+                painter.drawEllipse(p, 4, 4)
+        painter.end()
+        w.painted()
+
+    def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
+        painter.setPen(QPen(CURVE, 1.2))
+        for line in nodes.curves:
+            if len(line) < 2:
+                continue
+            path = QPainterPath(QPointF(*line[0]))
+            for p in line[1:]:
+                path.lineTo(QPointF(*p))
+            painter.drawPath(path)
+        painter.setBrush(Qt.NoBrush)
+        for ref, (x, y), r, d in zip(nodes.refs, nodes.pixels, nodes.radius_px, nodes.depth, strict=True):
+            if d <= 0:
+                continue
+            chosen = ref in selected
+            painter.setPen(QPen(SELECTED if chosen else NODE, 2.0 if chosen else 1.0))
+            painter.drawEllipse(QPointF(x, y), max(r, 2.0), max(r, 2.0))
+
+    def mousePressEvent(self, event) -> None:
+        self.window_.mouse_press(event)
+
+    def mouseMoveEvent(self, event) -> None:
+        self.window_.mouse_move(event)
+
+    def mouseReleaseEvent(self, event) -> None:
+        self.window_.mouse_release(event)
+
+    def wheelEvent(self, event) -> None:
+        self.window_.wheel(event)
+
+    def keyPressEvent(self, event) -> None:
+        if not self.window_.key_press(event):
+            super().keyPressEvent(event)
+
+    def keyReleaseEvent(self, event) -> None:
+        self.window_.key_release(event)
+
+    def resizeEvent(self, _event) -> None:
+        self.window_.changed(camera_only=True)
+
+
+class EditorWindow(QMainWindow):
+    """The editor window on one Session (see the module docstring)."""
+
+    rendered = Signal(object)
+    render_failed = Signal(str)
+
+    def __init__(
+        self, session: Session, *, size: tuple[int, int] | None = None, screenshot: Path | None = None
+    ):
+        super().__init__()
+        self.session = session
+        self.screenshot = screenshot
+        self.ask_on_close = screenshot is None  # scripts and tests close without the question
+        self.undo_stack = QUndoStack(self)
+        self.show_overlay = True
+        self.show_hair = True
+        self.show_outlines = True
+        self.use_shot_camera = True
+        self.image: QImage | None = None
+        self.nodes: OverlayNodes | None = None
+        self.box: tuple[QPointF, QPointF] | None = None
+        self.drawing: list[np.ndarray] | None = None
+        self.last_refined: RenderResult | None = None
+        self.last_error: str | None = None
+        self.render_seconds: dict[str, float] = {}
+        self.generation = 0
+        self._refined_generation = -1
+        self._screenshot_taken = False
+        self._drag: dict | None = None
+        self._nav: tuple[str, QPointF] | None = None
+        self._axis_lock: int | None = None
+        self.simulation_layers = session.show_rest_pose()
+        self._scene_cache: tuple[int, RenderScene] | None = None
+        self._content_generation = 0
+
+        self.setWindowTitle(f"celhair edit: {session.path.name} -> {session.edit_layer.name}")
+        self.viewport = Viewport(self)
+        self.setCentralWidget(self.viewport)
+        self._build_panel()
+        self.fingertips = FingertipDock(self)
+        self.addDockWidget(Qt.RightDockWidgetArea, self.fingertips)
+        self.fingertips.hide()
+        self._build_actions()
+        self.status = QLabel()
+        self.statusBar().addWidget(self.status, 1)
+
+        first = session.read_skeletons()
+        scene = read_scene(session.stage, self._time(), file=str(session.path))
+        center, radius = self._bounds(first)
+        self.orbit = OrbitCamera.from_pinhole(scene.camera, center, up_axis=self._up_axis())
+        self.shot_size = (scene.width, scene.height)
+        width, height = size or (scene.width, scene.height)
+        self.viewport.resize(width, height)
+        self.viewport.setMinimumSize(width, height)
+        self.viewport.setMaximumSize(width, height)
+
+        self._refine_timer = QTimer(self)
+        self._refine_timer.setSingleShot(True)
+        self._refine_timer.timeout.connect(self._submit_refined)
+        self.rendered.connect(self._on_rendered, Qt.QueuedConnection)
+        self.render_failed.connect(self._on_render_failed, Qt.QueuedConnection)
+        self.worker = RenderWorker(self.rendered.emit, lambda job, exc: self.render_failed.emit(str(exc)))
+        self.changed()
+
+    # ---- set-up -----------------------------------------------------------------
+
+    def _time(self) -> float:
+        t = self.session.time
+        return 1.0 if t.IsDefault() else float(t.GetValue())
+
+    def _up_axis(self) -> str:
+        from pxr import UsdGeom
+
+        return "Y" if UsdGeom.GetStageUpAxis(self.session.stage) == UsdGeom.Tokens.y else "Z"
+
+    @staticmethod
+    def _bounds(skeletons) -> tuple[np.ndarray, float]:
+        pts = np.concatenate([sk.world_points() for sk in skeletons]) if skeletons else np.zeros((1, 3))
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return 0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo)) + 1e-3
+
+    def _build_panel(self) -> None:
+        dock = QDockWidget("Groom", self)
+        dock.setFeatures(QDockWidget.NoDockWidgetFeatures)
+        panel = QWidget()
+        form = QFormLayout()
+        self._spin: dict[str, QDoubleSpinBox] = {}
+
+        def spin(name: str, lo: float, hi: float, step: float, apply) -> QDoubleSpinBox:
+            box = QDoubleSpinBox()
+            box.setDecimals(4)
+            box.setRange(lo, hi)
+            box.setSingleStep(step)
+            box.setKeyboardTracking(False)
+            box.valueChanged.connect(lambda v, apply=apply: self._panel_edit(apply, v))
+            form.addRow(name, box)
+            self._spin[name] = box
+            return box
+
+        spin("threshold", 0.001, 100.0, 0.01, lambda v: self.session.set_threshold(v))
+        spin("radius", 0.0001, 10.0, 0.001, lambda v: self.session.set_radius(v))
+        spin("weight", -10.0, 10.0, 0.05, lambda v: self.session.set_weight(v))
+        for name in ("t_specular", "t_diffuse"):
+            spin(name, 0.0, 1.0, 0.01, lambda v, name=name: self.session.set_material_input(name, v))
+        self._colour_buttons: dict[str, QPushButton] = {}
+        for name in ("c_specular", "c_diffuse", "c_shade"):
+            button = QPushButton()
+            button.clicked.connect(lambda _=False, name=name: self._pick_colour(name))
+            form.addRow(name, button)
+            self._colour_buttons[name] = button
+        self._outline_box = QCheckBox("outline")
+        self._outline_box.toggled.connect(
+            lambda v: self._panel_edit(lambda v: self.session.set_material_input("outline", v), v)
+        )
+        form.addRow(self._outline_box)
+        self._toggles: dict[str, QCheckBox] = {}
+        for name, label in (
+            ("show_overlay", "overlay"),
+            ("show_hair", "hair"),
+            ("show_outlines", "outlines (viewport)"),
+            ("use_shot_camera", "shot camera"),
+        ):
+            box = QCheckBox(label)
+            box.setChecked(getattr(self, name))
+            box.toggled.connect(lambda v, name=name: self._toggle(name, v))
+            form.addRow(box)
+            self._toggles[name] = box
+        layout = QVBoxLayout(panel)
+        layout.addLayout(form)
+        layout.addStretch(1)
+        dock.setWidget(panel)
+        self.addDockWidget(Qt.RightDockWidgetArea, dock)
+        self._updating_panel = False
+
+    def _build_actions(self) -> None:
+        def action(text: str, shortcut, slot) -> QAction:
+            act = QAction(text, self)
+            act.setShortcut(QKeySequence(shortcut))
+            act.setShortcutContext(Qt.WindowShortcut)
+            act.triggered.connect(slot)
+            self.addAction(act)
+            return act
+
+        undo = self.undo_stack.createUndoAction(self, "Undo")
+        undo.setShortcut(QKeySequence.Undo)
+        redo = self.undo_stack.createRedoAction(self, "Redo")
+        redo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
+        self.addActions([undo, redo])
+        action("Save", QKeySequence.Save, self.save)
+        menu = self.menuBar().addMenu("&Edit")
+        menu.addActions([undo, redo])
+
+    # ---- state changes ----------------------------------------------------------
+
+    def changed(self, *, camera_only: bool = False) -> None:
+        """Something the picture depends on changed: new overlay, coarse pass now,
+        refined pass when idle (the render in flight is cancelled)."""
+        if not hasattr(self, "worker"):
+            return
+        if not camera_only:
+            self._content_generation += 1
+            self._sync_panel()
+        self.generation += 1
+        self._scene_cache = None
+        self.last_refined = None
+        try:
+            self._update_overlay()
+            self.worker.submit(
+                RenderJob(self.generation, "coarse", coarse_scene(self._scene()), self._options())
+            )
+        except CelHairError as exc:
+            self.report(exc)
+        self._refine_timer.start(REFINE_AFTER_MS)
+        self._show_status()
+        self.viewport.update()
+
+    def _options(self) -> RenderOptions:
+        return RenderOptions(outlines=self.show_outlines)
+
+    def camera(self) -> PinholeCamera:
+        """The camera the viewport shows at its current size."""
+        return self._scene().camera
+
+    def _scene(self) -> RenderScene:
+        if self._scene_cache is not None and self._scene_cache[0] == self.generation:
+            return self._scene_cache[1]
+        w, h = self.viewport.width(), self.viewport.height()
+        scene = read_scene(self.session.stage, self._time(), file=str(self.session.path), resolution=(w, h))
+        if not self.use_shot_camera:
+            scene = dataclasses.replace(scene, camera=self.orbit.pinhole(w, h))
+        if not self.show_hair:
+            scene = dataclasses.replace(scene, hair=[])
+        self._scene_cache = (self.generation, scene)
+        return scene
+
+    def _submit_refined(self) -> None:
+        if self._drag is not None or self._nav is not None:
+            self._refine_timer.start(REFINE_AFTER_MS)  # not idle yet
+            return
+        try:
+            self.worker.submit(RenderJob(self.generation, "refined", self._scene(), self._options()))
+        except CelHairError as exc:
+            self.report(exc)
+
+    def _on_rendered(self, result: RenderResult) -> None:
+        if result.job.generation != self.generation:
+            return  # a stale frame
+        h, w = result.rgba.shape[:2]
+        self._rgba = np.ascontiguousarray(result.rgba)
+        self.image = QImage(self._rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
+        self.render_seconds[result.job.kind] = result.seconds
+        if result.job.kind == "refined":
+            self.last_refined = result
+            self._refined_generation = result.job.generation
+        self._show_status()
+        self.viewport.update()
+
+    def _on_render_failed(self, message: str) -> None:
+        self.report(CelHairError(message))
+
+    def painted(self) -> None:
+        """After a paint: take the screenshot once the refined frame is on screen."""
+        if (
+            self.screenshot is not None
+            and not self._screenshot_taken
+            and self.last_refined is not None
+            and self._refined_generation == self.generation
+        ):
+            self._screenshot_taken = True
+            QTimer.singleShot(0, self._take_screenshot)
+
+    def _take_screenshot(self) -> None:
+        from celhair.fileio import atomic_output
+
+        with atomic_output(self.screenshot) as temp:
+            if not self.grab().save(str(temp), "PNG"):
+                raise CelHairError("could not write the screenshot", file=self.screenshot)
+        self.close()
+
+    def refined_ready(self) -> bool:
+        return self.last_refined is not None and self._refined_generation == self.generation
+
+    def _show_status(self) -> None:
+        parts = [f"{len(self.session.selection)} node(s) selected"]
+        parts += [f"{kind} {1000 * s:.0f} ms" for kind, s in sorted(self.render_seconds.items())]
+        if self.session.dirty:
+            parts.append("unsaved edits")
+        if self.simulation_layers and self.session.undo_labels:
+            names = ", ".join(Path(p).name for p in self.simulation_layers)
+            parts.append(f"{names} is stale after these edits: re-run celhair sim")
+        self.status.setText("  |  ".join(parts))
+
+    def report(self, error: Exception) -> None:
+        """Show a bad request in a dialog (non-blocking); nothing is lost."""
+        self.last_error = str(error)
+        box = QMessageBox(QMessageBox.Warning, "celhair edit", str(error), QMessageBox.Ok, self)
+        box.setAttribute(Qt.WA_DeleteOnClose)
+        box.open()
+
+    def _sync_panel(self) -> None:
+        """Show the selection's and the material's current values in the panel."""
+        self._updating_panel = True
+        try:
+            paths = self.session.skeleton_paths()
+            if paths:
+                self._spin["threshold"].setValue(self.session.skeletons(paths[0]).threshold)
+            for name in ("radius", "weight"):
+                self._spin[name].setEnabled(bool(self.session.selection))
+            if self.session.selection:
+                ref = self.session.selection[0]
+                sk = self.session.skeletons(ref[0])
+                index = sk.offsets[ref[1]] + ref[2]
+                self._spin["radius"].setValue(float(sk.radius[index]))
+                self._spin["weight"].setValue(float(sk.weight[index]))
+            try:
+                values = self.session.material_inputs()
+            except CelHairError:
+                values = {}
+            for name in ("t_specular", "t_diffuse"):
+                if name in values:
+                    self._spin[name].setValue(float(values[name]))
+            for name, button in self._colour_buttons.items():
+                if name in values:
+                    r, g, b = (int(round(255 * min(max(v, 0.0), 1.0))) for v in values[name])
+                    button.setStyleSheet(f"background-color: rgb({r}, {g}, {b});")
+            if "outline" in values:
+                self._outline_box.setChecked(bool(values["outline"]))
+        finally:
+            self._updating_panel = False
+
+    def _panel_edit(self, apply, value) -> None:
+        if self._updating_panel:
+            return
+        self.edit("panel", lambda: apply(value))
+
+    def _pick_colour(self, name: str) -> None:
+        current = self.session.material_inputs()[name]
+        colour = QColorDialog.getColor(QColor.fromRgbF(*current), self, name)
+        if colour.isValid():
+            self.edit(name, lambda: self.session.set_material_input(name, colour.getRgbF()[:3]))
+
+    def _toggle(self, name: str, value: bool) -> None:
+        setattr(self, name, value)
+        self.changed(camera_only=name == "use_shot_camera")
+
+    def edit(self, label: str, apply) -> bool:
+        """Run a Session edit; push it on the undo stack when it made a step."""
+        before = len(self.session.undo_labels)
+        try:
+            apply()
+        except CelHairError as exc:
+            self.report(exc)
+            return False
+        if len(self.session.undo_labels) > before:
+            self.undo_stack.push(SessionCommand(self, self.session.undo_labels[-1]))
+        self.changed()
+        return True
+
+    def save(self) -> None:
+        try:
+            self.session.save()
+        except CelHairError as exc:
+            self.report(exc)
+        self._show_status()
+
+    # ---- overlay and picking ----------------------------------------------------
+
+    def _update_overlay(self) -> None:
+        from celhair.procedurals.cook import cook_curves_frame
+        from celhair.procedurals.field import Field
+
+        camera = self.camera()
+        w, h = self.viewport.width(), self.viewport.height()
+        focal = 0.5 * h / camera.tan_y
+        refs, world, radius, curves = [], [], [], []
+        for sk in self.session.read_skeletons():
+            wp = sk.world_points()
+            scale = abs(np.linalg.det(sk.local_to_world[:3, :3])) ** (1.0 / 3.0)
+            world.append(wp)
+            radius.append(sk.radius * scale)
+            refs += [(sk.path, c, n) for c in range(sk.curve_count) for n in range(int(sk.counts[c]))]
+            try:
+                frame = cook_curves_frame(Field([sk]), samples=6)
+                lines = np.split(frame.points, np.cumsum(frame.counts)[:-1])
+            except CelHairError:
+                lines = [wp[sk.curve(c)] for c in range(sk.curve_count)]
+            curves += [camera.project(line, w, h) for line in lines if len(line)]
+        world = np.concatenate(world) if world else np.zeros((0, 3))
+        depth = view_depth(camera, world)
+        radius = np.concatenate(radius) if radius else np.zeros(0)
+        self.nodes = OverlayNodes(
+            refs,
+            world,
+            camera.project(world, w, h) if len(world) else np.zeros((0, 2)),
+            focal * radius / np.maximum(depth, 1e-9),
+            depth,
+            curves,
+        )
+
+    def pick(self, x: float, y: float) -> int | None:
+        """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
+        nodes = self.nodes
+        if nodes is None or not len(nodes.refs):
+            return None
+        d = np.hypot(nodes.pixels[:, 0] - x, nodes.pixels[:, 1] - y)
+        reach = np.maximum(nodes.radius_px, PICK_PIXELS)
+        d = np.where((d <= reach) & (nodes.depth > 0), d, np.inf)
+        best = int(np.argmin(d))
+        return best if math.isfinite(d[best]) else None
+
+    # ---- input ------------------------------------------------------------------
+
+    def mouse_press(self, event) -> None:
+        pos = event.position()
+        shift = bool(event.modifiers() & Qt.ShiftModifier)
+        if event.button() == Qt.MiddleButton:
+            self._nav = ("pan" if shift else "orbit", pos)
+            if self.use_shot_camera:
+                self._toggles["use_shot_camera"].setChecked(False)
+            return
+        if event.button() != Qt.LeftButton:
+            return
+        if self.drawing is not None:
+            self._add_drawing_point(pos)
+            return
+        hit = self.pick(pos.x(), pos.y())
+        if hit is None:
+            self.box = (pos, pos)
+            self._box_add = shift
+            return
+        ref = self.nodes.refs[hit]
+        if shift:
+            if ref in self.session.selection:
+                self.session.selection = [r for r in self.session.selection if r != ref]
+            else:
+                self.session.select(*ref, add=True)
+        elif ref not in self.session.selection:
+            self.session.select(*ref)
+        self._drag = {"ref": ref, "press": pos, "depth": float(self.nodes.depth[hit]), "started": False}
+        self._sync_panel()
+        self._show_status()
+        self.viewport.update()
+
+    def mouse_move(self, event) -> None:
+        pos = event.position()
+        if self._nav is not None:
+            kind, last = self._nav
+            dx, dy = pos.x() - last.x(), pos.y() - last.y()
+            if kind == "orbit":
+                self.orbit.orbit(dx, dy)
+            else:
+                self.orbit.pan(dx, dy, self.viewport.height())
+            self._nav = (kind, pos)
+            self.changed(camera_only=True)
+            return
+        if self.box is not None:
+            self.box = (self.box[0], pos)
+            self.viewport.update()
+            return
+        drag = self._drag
+        if drag is None or drag["ref"] not in self.session.selection:
+            return
+        if not drag["started"]:
+            if math.hypot(pos.x() - drag["press"].x(), pos.y() - drag["press"].y()) < DRAG_START_PIXELS:
+                return
+            drag["started"] = True
+            self.session.begin_step("move")
+        self._drag_to(pos)
+
+    def _drag_to(self, pos: QPointF) -> None:
+        drag = self._drag
+        camera = self.camera()
+        w, h = self.viewport.width(), self.viewport.height()
+        target = unproject(camera, pos.x(), pos.y(), drag["depth"], w, h)
+        delta = target - self.session.node_position(drag["ref"])
+        if self._axis_lock is not None:
+            keep = np.zeros(3)
+            keep[self._axis_lock] = delta[self._axis_lock]
+            delta = keep
+        try:
+            self.session.move(delta)
+        except CelHairError as exc:
+            self.report(exc)
+        self.changed()
+
+    def mouse_release(self, event) -> None:
+        pos = event.position()
+        if event.button() == Qt.MiddleButton:
+            self._nav = None
+            return
+        if self.box is not None:
+            rect = QRectF(self.box[0], pos).normalized()
+            self.box = None
+            if self.nodes is not None:
+                inside = [
+                    ref
+                    for ref, (x, y), d in zip(
+                        self.nodes.refs, self.nodes.pixels, self.nodes.depth, strict=True
+                    )
+                    if d > 0 and rect.contains(QPointF(x, y))
+                ]
+                self.session.select_many(inside, add=self._box_add)
+            self._sync_panel()
+            self._show_status()
+            self.viewport.update()
+            return
+        drag, self._drag = self._drag, None
+        if drag is not None and drag["started"]:
+            before = len(self.session.undo_labels)
+            self.session.end_step()
+            if len(self.session.undo_labels) > before:
+                self.undo_stack.push(SessionCommand(self, "move"))
+            self.changed()
+
+    def wheel(self, event) -> None:
+        steps = event.angleDelta().y() / 120.0
+        if not steps:
+            return
+        if event.modifiers() & Qt.ControlModifier:
+            self.edit("radius", lambda: self.session.scale_radius(WHEEL_RADIUS_FACTOR**steps))
+            return
+        if self.use_shot_camera:
+            self._toggles["use_shot_camera"].setChecked(False)
+        self.orbit.zoom(steps)
+        self.changed(camera_only=True)
+
+    def key_press(self, event) -> bool:
+        key, mods = event.key(), event.modifiers()
+        axis = {Qt.Key_X: 0, Qt.Key_Y: 1, Qt.Key_Z: 2}.get(key)
+        if axis is not None and self._drag is not None and not mods & Qt.ControlModifier:
+            self._axis_lock = axis
+            return True
+        if mods & Qt.ControlModifier:
+            return False
+        if self.drawing is not None:
+            if key in (Qt.Key_Return, Qt.Key_Enter):
+                self._finish_drawing()
+            elif key == Qt.Key_Escape:
+                self.drawing = None
+                self.viewport.update()
+            return True
+        if key == Qt.Key_Space:
+            return self.fingertips.toggle_drawing()
+        if key == Qt.Key_T:
+            self.fingertips.setVisible(not self.fingertips.isVisible())
+        elif key == Qt.Key_F:
+            self.frame_selection()
+        elif key in (Qt.Key_Delete, Qt.Key_Backspace):
+            self.edit("delete", self.session.delete_selected)
+        elif key == Qt.Key_I:
+            self.edit("insert node", lambda: self.session.insert_node())
+        elif key == Qt.Key_D and mods & Qt.ShiftModifier:
+            self.edit("duplicate", lambda: self.session.duplicate_selected())
+        elif key == Qt.Key_M:
+            self.edit("mirror", self.session.mirror_selected)
+        elif key == Qt.Key_A:
+            for prim, curve in {(p, c) for p, c, _ in self.session.selection}:
+                self.session.select(prim, curve, add=True)
+            self.viewport.update()
+        elif key == Qt.Key_N:
+            self.drawing = []
+            self.viewport.update()
+        elif key == Qt.Key_C:
+            self._toggles["use_shot_camera"].setChecked(not self.use_shot_camera)
+        elif key == Qt.Key_O:
+            self._toggles["show_overlay"].setChecked(not self.show_overlay)
+        elif key == Qt.Key_H:
+            self._toggles["show_hair"].setChecked(not self.show_hair)
+        else:
+            return False
+        return True
+
+    def key_release(self, event) -> None:
+        if event.key() in (Qt.Key_X, Qt.Key_Y, Qt.Key_Z):
+            self._axis_lock = None
+
+    def frame_selection(self) -> None:
+        """Aim the orbit camera at the selected nodes (all nodes when none is selected)."""
+        if self.session.selection:
+            world = np.array([self.session.node_position(r) for r in self.session.selection])
+            pad = 0.05
+        else:
+            world = self.nodes.world if self.nodes is not None else np.zeros((1, 3))
+            pad = 0.0
+        lo, hi = world.min(axis=0), world.max(axis=0)
+        self.orbit.frame(0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo)) + pad * self.orbit.distance)
+        if self.use_shot_camera:
+            self._toggles["use_shot_camera"].setChecked(False)
+        else:
+            self.changed(camera_only=True)
+
+    # ---- drawing a new skeleton ---------------------------------------------------
+
+    def _add_drawing_point(self, pos: QPointF) -> None:
+        origin, _ = self.session.head_frame()
+        depth = float(view_depth(self.camera(), origin)[0])
+        w, h = self.viewport.width(), self.viewport.height()
+        self.drawing.append(unproject(self.camera(), pos.x(), pos.y(), depth, w, h))
+        self.viewport.update()
+
+    def drawing_pixels(self) -> np.ndarray:
+        if not self.drawing:
+            return np.zeros((0, 2))
+        return self.camera().project(np.array(self.drawing), self.viewport.width(), self.viewport.height())
+
+    def _finish_drawing(self) -> None:
+        points, self.drawing = self.drawing, None
+        if points and len(points) >= 2:
+            radius = self._spin["radius"].value() if self.session.selection else None
+            if not radius:
+                sk = self.session.skeletons(self.session.skeleton_paths()[0])
+                radius = float(np.median(sk.radius))
+            self.edit("new skeleton", lambda: self.session.new_skeleton(points, radius))
+        self.viewport.update()
+
+    # ---- closing ----------------------------------------------------------------
+
+    def closeEvent(self, event) -> None:
+        if self.ask_on_close and self.session.dirty:
+            answer = QMessageBox.question(
+                self,
+                "celhair edit",
+                f"Save the edits to {self.session.edit_layer.name}?",
+                QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel,
+            )
+            if answer == QMessageBox.Cancel:
+                event.ignore()
+                return
+            if answer == QMessageBox.Save:
+                try:
+                    self.session.save()
+                except CelHairError as exc:
+                    self.report(exc)
+                    event.ignore()
+                    return
+        self.fingertips.stop()
+        self.worker.stop()
+        event.accept()
+
+
+def run_window(
+    session: Session,
+    *,
+    size: tuple[int, int] | None = None,
+    screenshot: Path | None = None,
+    timeout: float = 300.0,
+) -> int:
+    """Show the window until it closes; with ``screenshot``, until the refined frame is saved
+    (or ``timeout`` seconds pass: then an error)."""
+    app = QApplication.instance() or QApplication(["celhair edit"])
+    window = EditorWindow(session, size=size, screenshot=screenshot)
+    window.show()
+    started = time.monotonic()
+    if screenshot is not None:
+        timer = QTimer()
+        timer.timeout.connect(lambda: time.monotonic() - started > timeout and window.close())
+        timer.start(500)
+    app.exec()
+    if screenshot is not None and not window._screenshot_taken:
+        raise CelHairError(
+            f"the refined viewport did not finish within {timeout:g} s",
+            file=session.path,
+            fix="try a smaller --size",
+        )
+    if window.last_error and screenshot is not None:
+        raise CelHairError(window.last_error, file=session.path)
+    return 0

@@ -1,0 +1,278 @@
+"""The editor window, driven with real mouse and key events under a real X server
+(Xvfb through pytest-xvfb), on real example stages and the real renderer."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pytestqt")
+
+from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
+from PySide6.QtGui import QWheelEvent  # noqa: E402
+from PySide6.QtWidgets import QApplication  # noqa: E402
+
+from celhair.editor import Session  # noqa: E402
+from celhair.editor.window import EditorWindow  # noqa: E402
+from celhair.render.image import read_image  # noqa: E402
+from tests.conftest import run_cli  # noqa: E402
+
+TAIL = "/Character/Head/Hair/SideTail"
+SIZE = (320, 180)
+WAIT_MS = 120_000
+
+
+@pytest.fixture
+def shot(example_copy):
+    folder = example_copy("side-tail")
+    groom = (folder / "groom.usda").read_bytes()
+    yield folder / "shot.usda"
+    assert (folder / "groom.usda").read_bytes() == groom, "the groom changed"
+
+
+@pytest.fixture
+def window(qtbot, shot):
+    session = Session(shot)
+    win = EditorWindow(session, size=SIZE)
+    win.ask_on_close = False
+    qtbot.addWidget(win)
+    win.show()
+    win.activateWindow()
+    qtbot.waitActive(win)  # window shortcuts (Ctrl+Z, Ctrl+S) need the active window
+    qtbot.waitUntil(win.refined_ready, timeout=WAIT_MS)
+    yield win
+    win.worker.stop()
+    session.close()
+
+
+def _node_pixel(win: EditorWindow, ref) -> QPoint:
+    camera = win.camera()
+    x, y = camera.project(win.session.node_position(ref)[None], *SIZE)[0]
+    return QPoint(int(round(x)), int(round(y)))
+
+
+def _clickable(win: EditorWindow, curve: int) -> tuple[str, int, int]:
+    """A node of ``curve`` (not its root) that a click on its own pixel picks (the side
+    tail's 48 skeletons overlap on screen, so most nodes hide behind others)."""
+    for index, ref in enumerate(win.nodes.refs):
+        if ref[0] != TAIL or ref[1] < curve or ref[2] == 0:
+            continue
+        p = _node_pixel(win, ref)
+        if 8 < p.x() < SIZE[0] - 40 and 8 < p.y() < SIZE[1] - 20 and win.pick(p.x(), p.y()) == index:
+            return ref
+    raise AssertionError("no clickable node")
+
+
+def _edit_layer_points(win: EditorWindow) -> np.ndarray:
+    spec = win.session.layer.GetPrimAtPath(TAIL)
+    return np.array(spec.attributes["points"].default, dtype=np.float64)
+
+
+def test_drag_puts_the_node_under_the_cursor_and_undo_restores_the_layer(qtbot, window):
+    empty = window.session.layer.ExportToString()
+    ref = _clickable(window, 2)
+    start = _node_pixel(window, ref)
+    camera = window.camera()
+    before = window.session.read_skeletons()[0]
+    depth = float(-((window.session.node_position(ref) - camera.origin) @ camera.back))
+    end = start + QPoint(25, -12)
+    viewport = window.viewport
+    qtbot.mousePress(viewport, Qt.LeftButton, pos=start)
+    assert window.session.selection == [ref]
+    qtbot.mouseMove(viewport, pos=start + QPoint(10, -5))
+    qtbot.mouseMove(viewport, pos=end)
+    qtbot.mouseRelease(viewport, Qt.LeftButton, pos=end)
+    assert window.undo_stack.count() == 1
+
+    points = _edit_layer_points(window)
+    sk = window.session.skeletons(TAIL)
+    index = sk.offsets[ref[1]] + ref[2]
+    world = points[index] @ sk.local_to_world[:3, :3] + sk.local_to_world[3, :3]
+    # the node sits under the cursor's pixel, at the depth it was grabbed at
+    np.testing.assert_allclose(camera.project(world[None], *SIZE)[0], [end.x(), end.y()], atol=1e-3)
+    assert float(-((world - camera.origin) @ camera.back)) == pytest.approx(depth, rel=1e-5)
+    others = np.delete(np.arange(len(points)), index)
+    np.testing.assert_allclose(points[others], before.points[others], atol=1e-7)
+
+    qtbot.keyClick(viewport, Qt.Key_Z, Qt.ControlModifier)
+    assert window.session.layer.ExportToString() == empty
+    qtbot.keyClick(viewport, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
+    np.testing.assert_allclose(_edit_layer_points(window)[index], points[index])
+
+
+def _wheel(widget, pos: QPoint, notches: int, modifiers) -> None:
+    event = QWheelEvent(
+        QPointF(pos),
+        QPointF(widget.mapToGlobal(pos)),
+        QPoint(0, 0),
+        QPoint(0, 120 * notches),
+        Qt.NoButton,
+        modifiers,
+        Qt.NoScrollPhase,
+        False,
+    )
+    QApplication.sendEvent(widget, event)
+
+
+def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
+    ref = _clickable(window, 0)
+    pos = _node_pixel(window, ref)
+    qtbot.mouseClick(window.viewport, Qt.LeftButton, pos=pos)
+    assert window.session.selection == [ref]
+    sk = window.session.skeletons(TAIL)
+    index = sk.offsets[ref[1]] + ref[2]
+    radius = sk.radius[index]
+    _wheel(window.viewport, pos, 2, Qt.ControlModifier)
+    spec = window.session.layer.GetPrimAtPath(TAIL)
+    authored = np.array(spec.attributes["primvars:celhair:radius"].default)
+    assert authored[index] == pytest.approx(radius * 1.1**2, rel=1e-5)
+    assert np.array(spec.attributes["widths"].default)[index] == pytest.approx(2 * radius * 1.1**2, rel=1e-5)
+    others = np.delete(np.arange(len(authored)), index)
+    np.testing.assert_allclose(authored[others], sk.radius[others], rtol=1e-6)
+
+
+def test_keys_insert_delete_mirror_and_undo_all(qtbot, window):
+    empty = window.session.layer.ExportToString()
+    counts = window.session.skeletons(TAIL).counts.copy()
+    viewport = window.viewport
+    _, curve, node = ref = _clickable(window, 1)
+    qtbot.mouseClick(viewport, Qt.LeftButton, pos=_node_pixel(window, ref))
+    qtbot.keyClick(viewport, Qt.Key_I)
+    assert window.session.skeletons(TAIL).counts[curve] == counts[curve] + 1
+    assert window.session.selection == [(TAIL, curve, node + 1)]
+    qtbot.keyClick(viewport, Qt.Key_M)
+    assert window.session.skeletons(TAIL).curve_count == counts.size + 1
+    qtbot.keyClick(viewport, Qt.Key_Delete)
+    assert window.session.skeletons(TAIL).curve_count == counts.size
+    assert window.undo_stack.count() == 3
+    for _ in range(3):
+        qtbot.keyClick(viewport, Qt.Key_Z, Qt.ControlModifier)
+    assert window.session.layer.ExportToString() == empty
+    np.testing.assert_array_equal(window.session.skeletons(TAIL).counts, counts)
+
+
+def test_box_select_then_frame_and_orbit_keep_rendering(qtbot, window):
+    viewport = window.viewport
+    qtbot.mousePress(viewport, Qt.LeftButton, pos=QPoint(1, 1))
+    qtbot.mouseMove(viewport, pos=QPoint(SIZE[0] - 2, SIZE[1] - 2))
+    qtbot.mouseRelease(viewport, Qt.LeftButton, pos=QPoint(SIZE[0] - 2, SIZE[1] - 2))
+    visible = int(
+        ((window.nodes.pixels >= 1) & (window.nodes.pixels <= np.array(SIZE) - 2)).all(axis=1).sum()
+    )
+    assert len(window.session.selection) == visible > 0
+    qtbot.keyClick(viewport, Qt.Key_F)
+    assert not window.use_shot_camera
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+    # the framed selection's nodes are all inside the view
+    pixels = window.nodes.pixels
+    assert ((pixels >= 0) & (pixels <= np.array(SIZE))).all()
+    qtbot.mousePress(viewport, Qt.MiddleButton, pos=QPoint(100, 90))
+    qtbot.mouseMove(viewport, pos=QPoint(140, 80))
+    qtbot.mouseRelease(viewport, Qt.MiddleButton, pos=QPoint(140, 80))
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+    assert window.session.undo_labels == []  # navigation is not an edit
+
+
+def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
+    from celhair.render.colour import ColourPipeline
+    from celhair.render.frames import metadata
+    from celhair.render.image import write_exr
+
+    result = window.last_refined
+    scene = result.job.scene
+    assert (scene.width, scene.height) == SIZE and scene.camera.path == "/Cameras/Main"
+    view = write_exr(
+        result.frame,
+        tmp_path / "viewport.exr",
+        metadata(scene, result.job.options, ColourPipeline(), str(shot)),
+    )
+    rendered = run_cli(
+        "render", shot, "-o", tmp_path / "render.####.exr", "--frames", "1", "--res", "320x180", "-q"
+    )
+    assert rendered.code == 0, rendered.err
+    diff = run_cli("diff", view, tmp_path / "render.0001.exr")
+    assert diff.code == 0, diff.out + diff.err
+    pixels, _ = read_image(view)
+    assert (pixels[..., 3] > 0.5).mean() > 0.02  # the hair and head are in the picture
+
+
+def test_panel_threshold_and_material_edit_the_layer(qtbot, window):
+    window._spin["threshold"].setValue(0.3)
+    window._spin["t_diffuse"].setValue(0.5)
+    spec = window.session.layer.GetPrimAtPath(TAIL)
+    assert spec.attributes["celhair:threshold"].default == pytest.approx(0.3)
+    assert window.session.material_inputs()["t_diffuse"] == pytest.approx(0.5)
+    assert window.undo_stack.count() == 2
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
+def test_screenshot_command_saves_the_whole_window(shot, tmp_path):
+    png = tmp_path / "editor.png"
+    env = dict(os.environ)
+    cmd = [sys.executable, "-m", "celhair", "edit", str(shot), "--screenshot", str(png), "--size", "320x180"]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    pixels, spec = read_image(png)
+    assert spec.width > SIZE[0] and spec.height > SIZE[1]  # viewport plus panel and status bar
+    assert pixels[..., :3].std() > 0.05
+    assert not (shot.parent / "edits.usda").exists()  # nothing edited, nothing written
+
+
+def test_bad_input_on_the_command_line_is_one_line_and_exit_2(shot, tmp_path):
+    not_usd = tmp_path / "not.usda"
+    not_usd.write_text("hello\n")
+    result = run_cli("edit", not_usd, "--screenshot", tmp_path / "x.png")
+    assert result.code == 2 and len(result.err.strip().splitlines()) == 1
+    assert "not a USD file" in result.err
+    locked = shot.parent / "locked.usda"
+    locked.write_text("#usda 1.0\n")
+    os.chmod(locked, 0o444)
+    result = run_cli("edit", shot, "--layer", locked, "--screenshot", tmp_path / "x.png")
+    assert result.code == 2 and "read-only" in result.err and len(result.err.strip().splitlines()) == 1
+    assert locked.read_text() == "#usda 1.0\n"
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_help_lists_every_flag_and_an_example():
+    result = run_cli("edit", "--help")
+    assert result.code == 0
+    for flag in ("--layer", "--size", "--screenshot", "--timeout", "example:"):
+        assert flag in result.out
+
+
+def test_fingertip_dock_replays_a_session_into_undoable_strokes(qtbot, window, pedal_session):
+    from celhair.editor.fingertip_drawing import FingertipDrawing
+
+    curves = window.session.skeletons(TAIL).curve_count
+    qtbot.keyClick(window.viewport, Qt.Key_T)
+    assert window.fingertips.isVisible()
+    window.fingertips.source_edit.setText(f"session:{pedal_session}")
+    qtbot.mouseClick(window.fingertips.open_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: not window.fingertips.running(), timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: window.fingertips.strokes_committed == 2, timeout=WAIT_MS)
+    assert window.fingertips.image.pixmap() is not None and not window.fingertips.image.pixmap().isNull()
+    assert window.undo_stack.count() == 2
+    sk = window.session.skeletons(TAIL)
+    assert sk.curve_count == curves + 2
+    # the same strokes as the headless replay
+    drawn = window.session.read_skeletons()[0]
+    window.undo_stack.undo()
+    window.undo_stack.undo()
+    assert window.session.skeletons(TAIL).curve_count == curves
+    replay = FingertipDrawing(window.session, f"session:{pedal_session}")
+    replay.run()
+    replay.close()
+    np.testing.assert_array_equal(window.session.read_skeletons()[0].points, drawn.points)
+
+
+def test_fingertip_dock_reports_a_source_that_cannot_open(qtbot, window, tmp_path):
+    window.fingertips.show()
+    window.fingertips.source_edit.setText(f"seq:{tmp_path / 'missing'}")
+    qtbot.mouseClick(window.fingertips.open_button, Qt.LeftButton)
+    assert window.last_error and "no such folder" in window.last_error
+    assert not window.fingertips.running() and window.session.undo_labels == []
