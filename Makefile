@@ -58,11 +58,11 @@ demo: build
 	@echo "demo: stages written under $(OUT)/; the simulated side tail, frames 21-24, rendered to"
 	@echo "      $(OUT)/render/side-tail.00{21..24}.exr and .png"
 
-# The editor's window and its tests: Qt's system libraries and an X server (Debian), and
+# The editor's window and its tests: Qt's system libraries, an X server and libfreenect (Kinect) from Debian, and
 # PySide6 / pytest-qt / pytest-xvfb (the `editor` extra) in the venv.
 EDITOR_APT := libegl1 libgl1 libgl1-mesa-dri libx11-6 libdbus-1-3 libfontconfig1 libfreetype6 \
   libglib2.0-0 libxkbcommon0 fonts-dejavu-core xvfb xauth libxcb-cursor0 libxcb-icccm4 \
-  libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0 libxkbcommon-x11-0
+  libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0 libxkbcommon-x11-0 libfreenect0.5
 EDITOR_STAMP := $(VENV)/.celhair-editor-installed
 
 editor-deps: build $(EDITOR_STAMP)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -93,23 +92,27 @@ def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
         gaps.append(now - last[0])
         last[0] = now
 
+    renders = []
+    window.rendered.connect(lambda result: renders.append(result.job.kind))
     ticker = QTimer()
     ticker.timeout.connect(tick)
     ticker.start(5)
     orbit = QTimer()
     orbit.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
     orbit.start(100)
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        app.processEvents()
-        time.sleep(0.001)
+    QTimer.singleShot(int(1000 * seconds), app.quit)
+    app.exec()
     orbit.stop()
     ticker.stop()
     window.worker.stop()
     window.close()
     session.close()
     gaps = np.array(gaps[5:] or [0])
-    return {"longest_ui_stall_ms": float(gaps.max()), "median_tick_ms": float(np.median(gaps))}
+    return {
+        "longest_ui_stall_ms": float(gaps.max()),
+        "median_tick_ms": float(np.median(gaps)),
+        "frames_rendered_meanwhile": len(renders),
+    }
 
 
 def run() -> dict:
@@ -134,13 +137,13 @@ def run() -> dict:
             "side-tail": {
                 "render_seconds": tail_render,
                 "edit_to_refined_seconds": tail_edit,
-                "edit_to_refined_vs_render": ratio(tail_edit, tail_render),
+                "edit_to_refined_over_render": tail_edit / tail_render,
             },
             "full-head": {
                 "render_seconds": head_refined,
                 "coarse_seconds": head_coarse,
                 "coarse_updates_per_second": 1.0 / head_coarse,
-                "coarse_vs_render": ratio(head_refined, head_coarse),
+                "coarse_speedup_over_render": ratio(head_refined, head_coarse),
                 **stall,
             },
         }

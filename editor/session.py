@@ -173,6 +173,10 @@ class Session:
         """The edit layer's path."""
         return self._layer_path
 
+    def sublayering_path(self) -> Path:
+        """The file of the layer that sublayers the edit layer (the shot to re-simulate)."""
+        return Path(self._parent.realPath) if self._parent is not None else self._layer_path
+
     @property
     def layer(self) -> Sdf.Layer:
         """The edit layer itself (the only layer edits are authored into)."""
@@ -231,6 +235,16 @@ class Session:
             if layer not in (self._layer, self.groom)
             and any(layer.GetNumTimeSamplesForPath(n) for n in names)
         ]
+
+    def simulated_frames(self) -> tuple[int, int] | None:
+        """The first and last frame the simulation layers sample, or None without any."""
+        times = [
+            t
+            for layer in self.simulation_layers()
+            for p in self.skeleton_paths()
+            for t in layer.ListTimeSamplesForPath(Sdf.Path(p).AppendProperty("points"))
+        ]
+        return (int(min(times)), int(max(times))) if times else None
 
     def show_rest_pose(self) -> list[str]:
         """Mute the simulation layers on this stage (never on disk), so every frame shows

@@ -40,11 +40,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, Qt, QTimer, Signal
+from PySide6.QtCore import QPointF, QProcess, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
     QColor,
@@ -67,6 +68,8 @@ from PySide6.QtWidgets import (
     QMainWindow,
     QMessageBox,
     QPushButton,
+    QSlider,
+    QToolBar,
     QVBoxLayout,
     QWidget,
 )
@@ -83,6 +86,8 @@ from celhair.render.scene import RenderScene, read_scene
 REFINE_AFTER_MS = 120
 PICK_PIXELS = 7.0
 DRAG_START_PIXELS = 3.0
+SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
+DENSE_NODES = 4000  # above this many nodes the overlay draws node polylines
 WHEEL_RADIUS_FACTOR = 1.1
 BACKGROUND = QColor(58, 60, 66)
 SELECTED = QColor(255, 170, 40)
@@ -111,6 +116,20 @@ class OverlayNodes:
     radius_px: np.ndarray  # (N,)
     depth: np.ndarray  # (N,)
     curves: list[np.ndarray]  # spline polylines in pixels
+    path: QPainterPath | None = None  # the same polylines, ready to paint
+
+
+def _polyline_path(curves: list[np.ndarray]) -> QPainterPath:
+    """One QPainterPath through every polyline (built once per camera change, not per paint)."""
+    path = QPainterPath()
+    for line in curves:
+        if len(line) < 2:
+            continue
+        points = line.tolist()
+        path.moveTo(*points[0])
+        for x, y in points[1:]:
+            path.lineTo(x, y)
+    return path
 
 
 class SessionCommand(QUndoCommand):
@@ -151,7 +170,7 @@ class Viewport(QWidget):
             painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
             painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
         painter.setRenderHint(QPainter.Antialiasing, True)
-        if w.show_overlay and w.nodes is not None:
+        if w.show_overlay and w.nodes is not None and w.view_frame is None:
             self._paint_overlay(painter, w.nodes, set(w.session.selection))
         if w.box is not None:
             painter.setPen(QPen(SELECTED, 1, Qt.DashLine))
@@ -174,13 +193,8 @@ class Viewport(QWidget):
 
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setPen(QPen(CURVE, 1.2))
-        for line in nodes.curves:
-            if len(line) < 2:
-                continue
-            path = QPainterPath(QPointF(*line[0]))
-            for p in line[1:]:
-                path.lineTo(QPointF(*p))
-            painter.drawPath(path)
+        if nodes.path is not None:
+            painter.drawPath(nodes.path)
         painter.setBrush(Qt.NoBrush)
         for ref, (x, y), r, d in zip(nodes.refs, nodes.pixels, nodes.radius_px, nodes.depth, strict=True):
             if d <= 0:
@@ -244,7 +258,12 @@ class EditorWindow(QMainWindow):
         self._nav: tuple[str, QPointF] | None = None
         self._axis_lock: int | None = None
         self.simulation_layers = session.show_rest_pose()
+        self.view_frame: float | None = None  # None: the rest pose, which edits change
+        self.resim: QProcess | None = None
+        self.resim_output: Path | None = None
         self._scene_cache: tuple[int, RenderScene] | None = None
+        self._base_scene: tuple[tuple, RenderScene] | None = None
+        self._overlay_world: tuple[int, dict] | None = None
         self._content_generation = 0
 
         self.setWindowTitle(f"celhair edit: {session.path.name} -> {session.edit_layer.name}")
@@ -255,6 +274,7 @@ class EditorWindow(QMainWindow):
         self.addDockWidget(Qt.RightDockWidgetArea, self.fingertips)
         self.fingertips.hide()
         self._build_actions()
+        self._build_timeline()
         self.status = QLabel()
         self.statusBar().addWidget(self.status, 1)
 
@@ -279,6 +299,8 @@ class EditorWindow(QMainWindow):
     # ---- set-up -----------------------------------------------------------------
 
     def _time(self) -> float:
+        if self.view_frame is not None:
+            return self.view_frame
         t = self.session.time
         return 1.0 if t.IsDefault() else float(t.GetValue())
 
@@ -364,6 +386,115 @@ class EditorWindow(QMainWindow):
         menu = self.menuBar().addMenu("&Edit")
         menu.addActions([undo, redo])
 
+    def _build_timeline(self) -> None:
+        """Frames of the shot: scrub or play what the stage holds (its sim layers too);
+        the rest pose button goes back to what edits change."""
+        stage = self.session.stage
+        if stage.HasAuthoredTimeCodeRange():
+            self.frames = (int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode()))
+        else:
+            self.frames = self.session.simulated_frames() or (1, 1)
+        bar = QToolBar("Timeline", self)
+        bar.setMovable(False)
+        self.rest_button = QPushButton("rest pose")
+        self.rest_button.setCheckable(True)
+        self.rest_button.setChecked(True)
+        self.rest_button.toggled.connect(
+            lambda on: self.show_frame(None) if on else self.show_frame(self.slider.value())
+        )
+        self.play_button = QPushButton("play")
+        self.play_button.setCheckable(True)
+        self.play_button.toggled.connect(self._play)
+        self.slider = QSlider(Qt.Horizontal)
+        self.slider.setRange(*self.frames)
+        self.slider.valueChanged.connect(lambda f: self.show_frame(float(f)))
+        self.frame_label = QLabel()
+        self.resim_button = QPushButton("re-simulate")
+        self.resim_button.setEnabled(False)
+        self.resim_button.clicked.connect(self.resimulate)
+        for widget in (self.rest_button, self.play_button, self.slider, self.frame_label, self.resim_button):
+            bar.addWidget(widget)
+        self.addToolBar(Qt.BottomToolBarArea, bar)
+        self._play_timer = QTimer(self)
+        self._play_timer.timeout.connect(self._next_frame)
+        self._show_frame_label()
+
+    def _show_frame_label(self) -> None:
+        self.frame_label.setText("rest pose" if self.view_frame is None else f"frame {self.view_frame:g}")
+
+    def show_frame(self, frame: float | None) -> None:
+        """Show the stage at ``frame`` with its simulation, or the rest pose (None)."""
+        if frame == self.view_frame:
+            return
+        stage = self.session.stage
+        for path in self.simulation_layers:
+            layer_id = next(
+                (layer.identifier for layer in stage.GetLayerStack(False) if layer.realPath == path), path
+            )
+            (stage.MuteLayer if frame is None else stage.UnmuteLayer)(layer_id)
+        self.view_frame = frame
+        self.rest_button.blockSignals(True)
+        self.rest_button.setChecked(frame is None)
+        self.rest_button.blockSignals(False)
+        self._show_frame_label()
+        self.changed(camera_only=True)
+
+    def _play(self, on: bool) -> None:
+        if on:
+            fps = self.session.stage.GetFramesPerSecond() or 24.0
+            self._play_timer.start(int(1000 / fps))
+        else:
+            self._play_timer.stop()
+
+    def _next_frame(self) -> None:
+        first, last = self.frames
+        value = self.slider.value() + 1
+        self.slider.setValue(first if value > last else value)
+
+    def resimulate(self) -> None:
+        """Save the edits, then run ``celhair sim`` on the shot in its own process (the UI
+        stays live; its progress shows in the status bar) into a new sim layer."""
+        if self.resim is not None or not self.simulation_layers:
+            return
+        try:
+            self.session.save()
+        except CelHairError as exc:
+            self.report(exc)
+            return
+        old = Path(self.simulation_layers[0])
+        self.resim_output = old.with_name(f"{old.stem}.edited.usdc")
+        shot = self.session.sublayering_path()
+        self.resim = QProcess(self)
+        self.resim.setProcessChannelMode(QProcess.MergedChannels)
+        self.resim.readyReadStandardOutput.connect(self._resim_progress)
+        self.resim.finished.connect(self._resim_finished)
+        first, last = self.session.simulated_frames() or self.frames
+        self.resim.start(
+            sys.executable,
+            ["-m", "celhair", "sim", str(shot), "--frames", f"{first}-{last}", "-o", str(self.resim_output)],
+        )
+        self.resim_button.setEnabled(False)
+        self.resim_message = "re-simulating"
+        self._show_status()
+
+    def _resim_progress(self) -> None:
+        text = bytes(self.resim.readAllStandardOutput()).decode(errors="replace")
+        lines = [line for line in text.replace("\r", "\n").splitlines() if line.strip()]
+        if lines:
+            self.resim_message = lines[-1].strip()[:80]
+            self._show_status()
+
+    def _resim_finished(self, code: int, _status) -> None:
+        self.resim = None
+        if code == 0:
+            self.resim_message = (
+                f"wrote {self.resim_output.name} and {self.resim_output.with_suffix('.shot.usda').name}"
+            )
+        else:
+            self.report(CelHairError(f"celhair sim failed: {self.resim_message}", file=self.resim_output))
+            self.resim_message = ""
+        self._show_status()
+
     # ---- state changes ----------------------------------------------------------
 
     def changed(self, *, camera_only: bool = False) -> None:
@@ -396,14 +527,22 @@ class EditorWindow(QMainWindow):
         return self._scene().camera
 
     def _scene(self) -> RenderScene:
+        """The scene to render: the stage read once per content change (and size, frame,
+        hair toggle), with the orbit camera swapped in per camera move."""
         if self._scene_cache is not None and self._scene_cache[0] == self.generation:
             return self._scene_cache[1]
         w, h = self.viewport.width(), self.viewport.height()
-        scene = read_scene(self.session.stage, self._time(), file=str(self.session.path), resolution=(w, h))
+        key = (self._content_generation, w, h, self.view_frame, self.show_hair)
+        if self._base_scene is None or self._base_scene[0] != key:
+            scene = read_scene(
+                self.session.stage, self._time(), file=str(self.session.path), resolution=(w, h)
+            )
+            if not self.show_hair:
+                scene = dataclasses.replace(scene, hair=[])
+            self._base_scene = (key, scene)
+        scene = self._base_scene[1]
         if not self.use_shot_camera:
             scene = dataclasses.replace(scene, camera=self.orbit.pinhole(w, h))
-        if not self.show_hair:
-            scene = dataclasses.replace(scene, hair=[])
         self._scene_cache = (self.generation, scene)
         return scene
 
@@ -459,9 +598,14 @@ class EditorWindow(QMainWindow):
         parts += [f"{kind} {1000 * s:.0f} ms" for kind, s in sorted(self.render_seconds.items())]
         if self.session.dirty:
             parts.append("unsaved edits")
-        if self.simulation_layers and self.session.undo_labels:
+        stale = bool(self.simulation_layers and self.session.undo_labels)
+        if stale:
             names = ", ".join(Path(p).name for p in self.simulation_layers)
-            parts.append(f"{names} is stale after these edits: re-run celhair sim")
+            parts.append(f"{names} is stale after these edits: re-simulate")
+        if hasattr(self, "resim_button"):
+            self.resim_button.setEnabled(stale and self.resim is None)
+        if getattr(self, "resim_message", ""):
+            parts.append(self.resim_message)
         self.status.setText("  |  ".join(parts))
 
     def report(self, error: Exception) -> None:
@@ -519,6 +663,7 @@ class EditorWindow(QMainWindow):
 
     def edit(self, label: str, apply) -> bool:
         """Run a Session edit; push it on the undo stack when it made a step."""
+        self.show_frame(None)  # edits change the rest pose: show it
         before = len(self.session.undo_labels)
         try:
             apply()
@@ -539,37 +684,58 @@ class EditorWindow(QMainWindow):
 
     # ---- overlay and picking ----------------------------------------------------
 
-    def _update_overlay(self) -> None:
+    def _overlay_geometry(self) -> dict:
+        """World-space nodes and spline polylines, read once per content change."""
+        if self._overlay_world is not None and self._overlay_world[0] == self._content_generation:
+            return self._overlay_world[1]
         from celhair.procedurals.cook import cook_curves_frame
         from celhair.procedurals.field import Field
 
-        camera = self.camera()
-        w, h = self.viewport.width(), self.viewport.height()
-        focal = 0.5 * h / camera.tan_y
-        refs, world, radius, curves = [], [], [], []
-        for sk in self.session.read_skeletons():
+        refs, world, radius, lines, counts = [], [], [], [], []
+        skeletons = self.session.read_skeletons()
+        samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
+        for sk in skeletons:
             wp = sk.world_points()
             scale = abs(np.linalg.det(sk.local_to_world[:3, :3])) ** (1.0 / 3.0)
             world.append(wp)
             radius.append(sk.radius * scale)
             refs += [(sk.path, c, n) for c in range(sk.curve_count) for n in range(int(sk.counts[c]))]
-            try:
-                frame = cook_curves_frame(Field([sk]), samples=6)
-                lines = np.split(frame.points, np.cumsum(frame.counts)[:-1])
-            except CelHairError:
-                lines = [wp[sk.curve(c)] for c in range(sk.curve_count)]
-            curves += [camera.project(line, w, h) for line in lines if len(line)]
-        world = np.concatenate(world) if world else np.zeros((0, 3))
-        depth = view_depth(camera, world)
-        radius = np.concatenate(radius) if radius else np.zeros(0)
+            frame = None
+            if samples > 1:
+                try:
+                    frame = cook_curves_frame(Field([sk]), samples=samples)
+                except CelHairError:  # e.g. a zero-length curve mid-edit: show its nodes
+                    frame = None
+            lines.append(wp if frame is None else frame.points)
+            counts.append(sk.counts if frame is None else frame.counts)
+        geometry = {
+            "refs": refs,
+            "world": np.concatenate(world) if world else np.zeros((0, 3)),
+            "radius": np.concatenate(radius) if radius else np.zeros(0),
+            "lines": np.concatenate(lines) if lines else np.zeros((0, 3)),
+            "counts": np.concatenate(counts).astype(np.int64) if counts else np.zeros(0, np.int64),
+        }
+        self._overlay_world = (self._content_generation, geometry)
+        return geometry
+
+    def _update_overlay(self) -> None:
+        """Project the overlay geometry for the current camera (numpy, one call each)."""
+        g = self._overlay_geometry()
+        camera = self.camera()
+        w, h = self.viewport.width(), self.viewport.height()
+        depth = view_depth(camera, g["world"])
+        pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
+        line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
+        curves = np.split(line_pixels, np.cumsum(g["counts"])[:-1]) if len(g["counts"]) else []
         self.nodes = OverlayNodes(
-            refs,
-            world,
-            camera.project(world, w, h) if len(world) else np.zeros((0, 2)),
-            focal * radius / np.maximum(depth, 1e-9),
+            g["refs"],
+            g["world"],
+            pixels,
+            (0.5 * h / camera.tan_y) * g["radius"] / np.maximum(depth, 1e-9),
             depth,
             curves,
         )
+        self.nodes.path = _polyline_path(curves)
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
@@ -597,6 +763,7 @@ class EditorWindow(QMainWindow):
         if self.drawing is not None:
             self._add_drawing_point(pos)
             return
+        self.show_frame(None)
         hit = self.pick(pos.x(), pos.y())
         if hit is None:
             self.box = (pos, pos)
@@ -808,6 +975,9 @@ class EditorWindow(QMainWindow):
                     event.ignore()
                     return
         self.fingertips.stop()
+        if self.resim is not None:
+            self.resim.kill()
+            self.resim.waitForFinished(5000)
         self.worker.stop()
         event.accept()
 

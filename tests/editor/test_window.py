@@ -276,3 +276,89 @@ def test_fingertip_dock_reports_a_source_that_cannot_open(qtbot, window, tmp_pat
     qtbot.mouseClick(window.fingertips.open_button, Qt.LeftButton)
     assert window.last_error and "no such folder" in window.last_error
     assert not window.fingertips.running() and window.session.undo_labels == []
+
+
+@pytest.fixture
+def sim_window(qtbot, shot):
+    """The window on a simulated shot: a sim layer sampled at frames 1-3 (the rest pose
+    sinking 1 mm a frame) sublayered over the shot, as celhair sim lays it out."""
+    from pxr import Sdf, Usd
+
+    from celhair.fileio import open_stage
+    from celhair.schemas.skeleton import read_prim, write_point_samples
+
+    stage = open_stage(shot)
+    rest = read_prim(stage.GetPrimAtPath(TAIL), Usd.TimeCode.Default())
+    sim = Sdf.Layer.CreateNew(str(shot.parent / "sim.usdc"))
+    frames = np.stack([rest.points + [0.0, 0.0, -0.001 * k] for k in range(3)])
+    write_point_samples(sim, TAIL, [1.0, 2.0, 3.0], frames, rest.radius)
+    sim.Save()
+    wrapper = Sdf.Layer.CreateNew(str(shot.parent / "sim.shot.usda"))
+    wrapper.subLayerPaths = ["./sim.usdc", "./shot.usda"]
+    wrapper.startTimeCode, wrapper.endTimeCode = 1, 3
+    wrapper.Save()
+    sim_bytes = (shot.parent / "sim.usdc").read_bytes()
+    session = Session(shot.parent / "sim.shot.usda")
+    win = EditorWindow(session, size=SIZE)
+    win.ask_on_close = False
+    qtbot.addWidget(win)
+    win.show()
+    win.activateWindow()
+    qtbot.waitActive(win)
+    qtbot.waitUntil(win.refined_ready, timeout=WAIT_MS)
+    yield win
+    win.worker.stop()
+    session.close()
+    assert (shot.parent / "sim.usdc").read_bytes() == sim_bytes, "the sim layer changed"
+
+
+def _hair_points(win):
+    return win.last_refined.job.scene.hair[0].points
+
+
+def test_timeline_plays_the_sim_and_edits_show_the_rest_pose(qtbot, sim_window):
+    win = sim_window
+    rest = win.session.skeletons(TAIL).world_points()
+    np.testing.assert_allclose(_hair_points(win), rest, atol=1e-6)  # the rest pose first
+    win.slider.setValue(3)
+    assert win.view_frame == 3.0 and not win.rest_button.isChecked()
+    qtbot.waitUntil(win.refined_ready, timeout=WAIT_MS)
+    from pxr import UsdGeom
+
+    local = win.session.skeletons(TAIL).points + [0, 0, -0.002]  # the sim's frame 3
+    m = np.array(UsdGeom.XformCache(3.0).GetLocalToWorldTransform(win.session.stage.GetPrimAtPath(TAIL)))
+    np.testing.assert_allclose(_hair_points(win), local @ m[:3, :3] + m[3, :3], atol=1e-5)
+    qtbot.mouseClick(win.play_button, Qt.LeftButton)
+    qtbot.waitUntil(lambda: win.view_frame == 1.0, timeout=WAIT_MS)  # it wrapped around
+    qtbot.mouseClick(win.play_button, Qt.LeftButton)
+    assert not win._play_timer.isActive()
+    # an edit goes back to the rest pose and makes the sim stale
+    assert not win.resim_button.isEnabled()
+    win.session.select(TAIL, 0, 4)
+    win.edit("radius", lambda: win.session.scale_radius(1.5))
+    assert win.view_frame is None and win.rest_button.isChecked()
+    assert "sim.usdc is stale" in win.status.text() and win.resim_button.isEnabled()
+    qtbot.waitUntil(win.refined_ready, timeout=WAIT_MS)
+    assert win.last_refined.job.scene.hair[0].radius.max() > 0
+
+
+def test_resimulate_writes_a_new_sim_layer_from_the_edits(qtbot, sim_window):
+    from celhair.fileio import open_stage
+
+    win = sim_window
+    win.session.select(TAIL, 0, None)
+    win.edit("move", lambda: win.session.move((0.0, 0.0, 0.01)))
+    qtbot.mouseClick(win.resim_button, Qt.LeftButton)
+    assert win.resim is not None and win.session.edit_layer.exists()  # saved first
+    qtbot.waitUntil(lambda: win.resim is None, timeout=600_000)
+    assert win.last_error is None, win.last_error
+    out = win.session.edit_layer.parent / "sim.edited.usdc"
+    assert out.is_file() and out.with_suffix(".shot.usda").is_file()
+    assert "wrote sim.edited.usdc" in win.status.text()
+    stage = open_stage(out.with_suffix(".shot.usda"))
+    attr = stage.GetPrimAtPath(TAIL).GetAttribute("points")
+    assert attr.GetTimeSamples() == [1.0, 2.0, 3.0]
+    # the new simulation starts from the edited rest pose (rooted nodes follow the head)
+    edited = np.array(win.session.skeletons(TAIL).points)
+    first = np.array(attr.Get(1.0))
+    np.testing.assert_allclose(first[0], edited[0], atol=1e-5)
