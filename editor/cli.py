@@ -6,6 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
+from celhair.cli_types import positive_float
 from celhair.errors import CelHairError
 
 
@@ -84,6 +85,9 @@ def register(subparsers, formatter) -> None:
         help="wait for the refined viewport, save the whole window to this PNG and exit",
     )
     edit.add_argument(
-        "--timeout", type=float, default=300.0, help="seconds --screenshot waits for the refined viewport"
+        "--timeout",
+        type=positive_float,
+        default=300.0,
+        help="seconds --screenshot waits for the refined viewport",
     )
     edit.set_defaults(run=_run_edit)

@@ -16,10 +16,11 @@ import dataclasses
 import os
 from pathlib import Path
 
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Sdf, Usd
 
 from celhair.errors import CelHairError
 from celhair.schemas.skeleton import skeleton_prims
+from celhair.usd_specs import add_overlay, copy_stage_metadata
 
 
 @dataclasses.dataclass
@@ -29,7 +30,6 @@ class Placement:
 
     groom: Sdf.Layer
     parent: Sdf.Layer | None
-    groom_entry: int  # index of the groom's entry in parent.subLayerPaths
 
 
 def groom_layer(stage: Usd.Stage, file: str) -> Sdf.Layer:
@@ -56,11 +56,11 @@ def find_placement(stage: Usd.Stage, file: str) -> Placement:
     groom = groom_layer(stage, file)
     target = os.path.normpath(groom.realPath or groom.identifier)
     if groom == stage.GetRootLayer():
-        return Placement(groom, None, -1)
+        return Placement(groom, None)
     for layer in stage.GetLayerStack(includeSessionLayers=False):
-        for index, entry in enumerate(layer.subLayerPaths):
+        for entry in layer.subLayerPaths:
             if _resolved(layer, entry) == target:
-                return Placement(groom, layer, index)
+                return Placement(groom, layer)
     raise CelHairError(
         "the groom is not a sublayer of the shot's layer stack (it is referenced or payloaded)",
         file=groom.identifier,
@@ -68,14 +68,10 @@ def find_placement(stage: Usd.Stage, file: str) -> Placement:
     )
 
 
-def relative_entry(path: Path, folder: Path) -> str:
-    """A sublayer entry for ``path`` relative to ``folder`` (``./x`` or ``../x``)."""
-    rel = os.path.relpath(path, folder)
-    return rel if rel.startswith("..") else f"./{rel}"
-
-
 def new_layer_like(stage: Usd.Stage, path: Path, doc: str) -> Sdf.Layer:
-    """An empty layer at ``path`` (not yet written) carrying the stage's metadata."""
+    """An empty layer at ``path`` (not yet written) carrying the stage's metadata
+    (``usd_specs.copy_stage_metadata``; the default prim of the first layer of the
+    stack that names one, so a wrapper shot without one still gives it)."""
     layer = Sdf.Layer.Find(str(path))  # left in memory by an earlier session that never saved
     if layer is not None:
         layer.Clear()
@@ -85,24 +81,19 @@ def new_layer_like(stage: Usd.Stage, path: Path, doc: str) -> Sdf.Layer:
         raise CelHairError(
             "cannot create the edit layer", file=path, fix="pass --layer a .usda or .usdc path"
         )
-    layer.documentation = doc
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, UsdGeom.GetStageUpAxis(stage))
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, float(UsdGeom.GetStageMetersPerUnit(stage)))
-    for source in stage.GetLayerStack(includeSessionLayers=False):
-        if source.HasDefaultPrim():
-            layer.defaultPrim = source.defaultPrim
-            break
+    default_prim = next(
+        (
+            source.defaultPrim
+            for source in stage.GetLayerStack(includeSessionLayers=False)
+            if source.HasDefaultPrim()
+        ),
+        None,
+    )
+    copy_stage_metadata(stage, layer, doc=doc, default_prim=default_prim)
     return layer
 
 
-def insert_above(parent: Sdf.Layer, groom_entry: int, layer_path: Path) -> str | None:
-    """Insert ``layer_path``'s relative entry into ``parent.subLayerPaths`` just before
-    the groom's entry, unless it is there already; return the entry added or None."""
-    folder = Path(parent.realPath).parent
-    wanted = os.path.normpath(str(layer_path))
-    for entry in parent.subLayerPaths:
-        if _resolved(parent, entry) == wanted:
-            return None
-    entry = relative_entry(layer_path, folder)
-    parent.subLayerPaths.insert(groom_entry, entry)
-    return entry
+def insert_above(parent: Sdf.Layer, groom: Sdf.Layer, layer_path: Path) -> bool:
+    """Insert ``layer_path``'s relative entry into ``parent.subLayerPaths`` directly
+    above the groom's entry (in memory), unless it is a sublayer already."""
+    return add_overlay(parent, layer_path, above=groom)

@@ -34,13 +34,15 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
-from celhair.editor.edit_layer import find_placement, insert_above, new_layer_like, relative_entry
+from celhair.editor.edit_layer import find_placement, insert_above, new_layer_like
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
 from celhair.procedurals.field import check_skeletons
 from celhair.render.toon import COLOUR_INPUTS, toon_shader
 from celhair.schemas import RADIUS, THRESHOLD, WEIGHT
 from celhair.schemas.skeleton import Skeletons, points_extent, read_prim, skeleton_prims
+from celhair.usd_specs import float_array, sublayer_path, vec3f_array
+from celhair.xform import uniform_scale
 
 DEFAULT_LAYER = "edits.usda"
 REST = Usd.TimeCode.Default()
@@ -86,16 +88,17 @@ class Session:
         self._parent = placement.parent
         self._entry_added: str | None = None
         if placement.parent is None:  # a groom opened directly: the edit layer sublayers it
-            entry = relative_entry(Path(placement.groom.realPath), self._layer_path.parent)
-            if not any(
+            groom_file = placement.groom.realPath
+            if os.path.normpath(groom_file) not in {
                 os.path.normpath(Sdf.ComputeAssetPathRelativeToLayer(self._layer, e))
-                == os.path.normpath(placement.groom.realPath)
                 for e in self._layer.subLayerPaths
-            ):
-                self._layer.subLayerPaths.append(entry)
+            }:
+                self._layer.subLayerPaths.append(sublayer_path(groom_file, self._layer_path))
             stage = Usd.Stage.Open(self._layer)
         else:
-            self._entry_added = insert_above(placement.parent, placement.groom_entry, self._layer_path)
+            before = list(placement.parent.subLayerPaths)
+            if insert_above(placement.parent, placement.groom, self._layer_path):
+                self._entry_added = next(e for e in placement.parent.subLayerPaths if e not in before)
         self.stage = stage
         self.groom = placement.groom
         self.time = Usd.TimeCode(stage.GetStartTimeCode()) if stage.HasAuthoredTimeCodeRange() else REST
@@ -394,16 +397,14 @@ class Session:
             if "counts" in fields:
                 curves.GetCurveVertexCountsAttr().Set(Vt.IntArray.FromNumpy(sk.counts.astype(np.int32)))
             if "points" in fields:
-                curves.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(sk.points.astype(np.float32)))
+                curves.GetPointsAttr().Set(vec3f_array(sk.points))
             if "radius" in fields:
-                prim.GetAttribute(RADIUS).Set(Vt.FloatArray.FromNumpy(sk.radius.astype(np.float32)))
-                curves.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy((2.0 * sk.radius).astype(np.float32)))
+                prim.GetAttribute(RADIUS).Set(float_array(sk.radius))
+                curves.GetWidthsAttr().Set(float_array(2.0 * sk.radius))
             if "weight" in fields:
-                prim.GetAttribute(WEIGHT).Set(Vt.FloatArray.FromNumpy(sk.weight.astype(np.float32)))
+                prim.GetAttribute(WEIGHT).Set(float_array(sk.weight))
             if {"points", "radius", "counts"} & set(fields):
-                curves.GetExtentAttr().Set(
-                    Vt.Vec3fArray.FromNumpy(points_extent(sk.points, sk.radius).astype(np.float32))
-                )
+                curves.GetExtentAttr().Set(vec3f_array(points_extent(sk.points, sk.radius)))
 
     def _to_local(self, sk: Skeletons, world: np.ndarray) -> np.ndarray:
         m = sk.local_to_world
@@ -586,7 +587,7 @@ class Session:
                 f"a skeleton needs at least two nodes ({world.shape[0]} given)", fix="give two or more points"
             )
         n = world.shape[0]
-        scale = abs(np.linalg.det(sk.local_to_world[:3, :3])) ** (1.0 / 3.0)
+        scale = uniform_scale(sk.local_to_world)
         rad = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,)) / scale
         wgt = np.broadcast_to(np.asarray(weight, dtype=np.float64), (n,)).copy()
         self._append_curves(path, [(self._to_local(sk, world), rad.copy(), wgt)], "new skeleton")

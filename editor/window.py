@@ -19,7 +19,7 @@ left drag on empty space    box select (Shift adds)
 left drag on a node         move the selection in the view plane;
                             hold X, Y or Z while dragging to move along that axis
 Ctrl + wheel                scale the selected nodes' radius (x1.1 a step)
-A                           select every node of the skeletons touched
+A / Shift+A                 select the whole skeletons / prims of the selected nodes
 I                           insert a node after the selected one (at a tip: extend)
 Delete / Backspace          delete the selected nodes
 Shift+D                     duplicate the selected skeletons
@@ -696,9 +696,8 @@ class EditorWindow(QMainWindow):
         samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
         for sk in skeletons:
             wp = sk.world_points()
-            scale = abs(np.linalg.det(sk.local_to_world[:3, :3])) ** (1.0 / 3.0)
             world.append(wp)
-            radius.append(sk.radius * scale)
+            radius.append(sk.world_radius())
             refs += [(sk.path, c, n) for c in range(sk.curve_count) for n in range(int(sk.counts[c]))]
             frame = None
             if samples > 1:
@@ -895,8 +894,11 @@ class EditorWindow(QMainWindow):
         elif key == Qt.Key_M:
             self.edit("mirror", self.session.mirror_selected)
         elif key == Qt.Key_A:
-            for prim, curve in {(p, c) for p, c, _ in self.session.selection}:
+            whole_prims = bool(mods & Qt.ShiftModifier)
+            for prim, curve in {(p, None if whole_prims else c) for p, c, _ in self.session.selection}:
                 self.session.select(prim, curve, add=True)
+            self._sync_panel()
+            self._show_status()
             self.viewport.update()
         elif key == Qt.Key_N:
             self.drawing = []

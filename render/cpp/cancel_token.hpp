@@ -8,7 +8,7 @@
 #include <atomic>
 #include <cstdint>
 
-namespace celhair {
+namespace celhair::render {
 
 struct CancelToken {
   std::atomic<bool> cancelled{false};
@@ -25,4 +25,4 @@ struct CancelToken {
   }
 };
 
-}  // namespace celhair
+}  // namespace celhair::render

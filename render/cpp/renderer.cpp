@@ -8,7 +8,7 @@
 
 #include "celhair/cpp/parallel.hpp"
 
-namespace celhair {
+namespace celhair::render {
 namespace {
 
 uint32_t hash32(uint32_t x) {
@@ -302,4 +302,4 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   return total;
 }
 
-}  // namespace celhair
+}  // namespace celhair::render

@@ -25,7 +25,7 @@
 #include "render/cpp/surface_scene.hpp"
 #include "render/cpp/toon_shading.hpp"
 
-namespace celhair {
+namespace celhair::render {
 
 constexpr int kTile = 4;  // tiles are kTile x kTile pixels (one 16-ray packet)
 
@@ -75,4 +75,4 @@ struct RenderOutputs {
 
 MarchStats render_image(const RenderInputs& in, const RenderOutputs& out);
 
-}  // namespace celhair
+}  // namespace celhair::render

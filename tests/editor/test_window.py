@@ -145,6 +145,8 @@ def test_keys_insert_delete_mirror_and_undo_all(qtbot, window):
     qtbot.keyClick(viewport, Qt.Key_I)
     assert window.session.skeletons(TAIL).counts[curve] == counts[curve] + 1
     assert window.session.selection == [(TAIL, curve, node + 1)]
+    qtbot.keyClick(viewport, Qt.Key_A)  # the whole skeleton of the selected node
+    assert len(window.session.selection) == counts[curve] + 1
     qtbot.keyClick(viewport, Qt.Key_M)
     assert window.session.skeletons(TAIL).curve_count == counts.size + 1
     qtbot.keyClick(viewport, Qt.Key_Delete)
