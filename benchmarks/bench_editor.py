@@ -1,9 +1,10 @@
 """Editor benchmark: the viewport latencies of ``celhair edit``, each beside a plain
 ``celhair render`` of the same frame (``render_frame`` of ``read_scene``) in this run.
 
-- ``edit_to_refined``: on the side tail at 960x540, a Session edit (move a node)
-  until its refined frame is rendered (read the stage, render, display pixels),
-  as the window does with no idle wait; target 100 ms.
+- ``edit_to_refined``: on the side tail at 960x540, the real window (Qt's
+  offscreen platform): a radius edit until its refined frame is in (the edit,
+  the stage read, the coarse pass, then the refined pass on the worker thread);
+  target 100 ms.
 - ``coarse_updates_per_second``: the full-head benchmark groom's coarse pass
   (1/4 resolution of 960x540) per second, target >= 10; ``refined_seconds``:
   its refined 960x540 frame, target < 1 s.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,23 +40,41 @@ def _render_seconds(shot: Path, resolution) -> float:
     return best_of(lambda: render_frame(read_scene(stage, 1.0, file=str(shot), resolution=resolution)))
 
 
-def _edit_to_refined(shot: Path) -> float:
+def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
+    """The real window (offscreen): a radius edit until its refined frame is in (through
+    the worker thread: coarse pass, then refined)."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from PySide6.QtWidgets import QApplication
+
     from celhair.editor import Session
-    from celhair.render.colour import ColourPipeline
-    from celhair.render.image import display_pixels
-    from celhair.render.renderer import render_frame
-    from celhair.render.scene import read_scene
+    from celhair.editor.window import EditorWindow
 
-    colour = ColourPipeline()
-    with Session(shot) as session:
-        session.select(TAIL, 0, 5)
+    app = QApplication.instance() or QApplication(["bench"])
+    app.setQuitOnLastWindowClosed(False)  # several windows, one after another
+    session = Session(shot)
+    window = EditorWindow(session, size=RESOLUTION)
+    window.ask_on_close = False
+    window.show()
 
-        def once():
-            session.move((0.0, 0.0, 0.001))
-            scene = read_scene(session.stage, 1.0, file=str(shot), resolution=RESOLUTION)
-            display_pixels(render_frame(scene, colour=colour).beauty, colour)
+    def wait_refined() -> None:
+        deadline = time.monotonic() + 120
+        while not window.refined_ready() and time.monotonic() < deadline:
+            app.processEvents()
+            time.sleep(0.0005)
 
-        return best_of(once)
+    wait_refined()
+    session.select(TAIL, 0, 5)
+    best, coarse = float("inf"), float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        window.edit("radius", lambda: session.scale_radius(1.01))
+        wait_refined()
+        best = min(best, time.perf_counter() - start)
+        coarse = min(coarse, window.render_seconds.get("coarse", float("inf")))
+    window.worker.stop()
+    window.close()
+    session.close()
+    return {"edit_to_refined_seconds": best, "coarse_seconds": coarse}
 
 
 def _coarse_and_refined(shot: Path) -> tuple[float, float]:
@@ -79,6 +99,7 @@ def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
     from celhair.editor.window import EditorWindow
 
     app = QApplication.instance() or QApplication(["bench"])
+    app.setQuitOnLastWindowClosed(False)  # several windows, one after another
     session = Session(shot)
     window = EditorWindow(session, size=RESOLUTION)
     window.ask_on_close = False
@@ -127,7 +148,8 @@ def run() -> dict:
         (tmp / "full-head").mkdir()
         head = full_head_groom(tmp / "full-head")
         tail_render = _render_seconds(tail, RESOLUTION)
-        tail_edit = _edit_to_refined(tail)
+        edit = _edit_to_refined(tail)
+        tail_edit = edit["edit_to_refined_seconds"]
         head_coarse, head_refined = _coarse_and_refined(head)
         stall = _longest_stall(head)
         result = {
@@ -137,6 +159,7 @@ def run() -> dict:
             "side-tail": {
                 "render_seconds": tail_render,
                 "edit_to_refined_seconds": tail_edit,
+                "edit_coarse_seconds": edit["coarse_seconds"],
                 "edit_to_refined_over_render": tail_edit / tail_render,
             },
             "full-head": {

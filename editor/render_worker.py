@@ -8,6 +8,9 @@ tile), so a stale frame stops within a few tiles and the newest one starts.
 Results come back through ``on_done`` on the worker thread; the window turns
 them into a queued Qt signal.
 
+The Embree scenes of the hair and meshes are built once per scene content and
+reused by the coarse and refined passes and by camera moves.
+
 Passes: ``coarse`` renders at 1/``COARSE_DIVISOR`` of the resolution (drawn
 scaled up), ``refined`` at full resolution, asked for once the user is idle.
 """
@@ -23,7 +26,7 @@ import numpy as np
 
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import display_pixels
-from celhair.render.renderer import FrameImage, RenderOptions, render_frame
+from celhair.render.renderer import FrameImage, RenderOptions, build_layers, build_surfaces, render_frame
 from celhair.render.scene import RenderScene
 
 COARSE_DIVISOR = 4
@@ -75,6 +78,7 @@ class RenderWorker:
         self._token = None
         self._stopping = False
         self.cancelled_stats: list[dict] = []  # stats of cancelled renders (for tests and benchmarks)
+        self._built: tuple | None = None  # (key, layers, surfaces) of the last scene content
         self._thread = threading.Thread(target=self._run, name="celhair-viewport-render", daemon=True)
         self._thread.start()
 
@@ -106,6 +110,21 @@ class RenderWorker:
             self._lock.notify()
         self._thread.join(timeout)
 
+    def _geometry(self, job: RenderJob):
+        """The Embree scenes of the job's hair and surfaces, built once per scene content:
+        coarse and refined passes and camera moves share the same lists, so they reuse
+        them (only the march changes with the camera and resolution)."""
+        key = (id(job.scene.hair), id(job.scene.surfaces), job.options.mode)
+        if self._built is None or self._built[0] != key:
+            # the scene objects are kept with the key, so their ids cannot be reused meanwhile
+            self._built = (
+                key,
+                build_layers(job.scene, job.options.mode),
+                build_surfaces(job.scene),
+                job.scene,
+            )
+        return self._built[1], self._built[2]
+
     def _run(self) -> None:
         while True:
             with self._lock:
@@ -116,7 +135,10 @@ class RenderWorker:
                 job, self._pending = self._pending, None
                 token = self._token = self._core.CancelToken()
             try:
-                frame = render_frame(job.scene, job.options, self._colour, cancel=token)
+                layers, surfaces = self._geometry(job)
+                frame = render_frame(
+                    job.scene, job.options, self._colour, layers=layers, surfaces=surfaces, cancel=token
+                )
                 rgba = None
                 if not frame.stats["cancelled"]:
                     rgba = (display_pixels(frame.beauty, self._colour) * 255.0 + 0.5).astype(np.uint8)

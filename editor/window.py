@@ -3,8 +3,9 @@
 The widgets only draw and forward input; every edit is a Session call, recorded
 on a ``QUndoStack`` (one command per Session step). The picture is celhair's
 renderer in a worker thread (``render_worker.py``): a coarse pass at 1/4
-resolution right after a change, the refined pass once the user has been idle
-for ``REFINE_AFTER_MS``; a change cancels the render in flight. A QPainter
+resolution right after a change, then the refined pass, at once when nothing is
+being dragged, else once the drag ends (or the cursor has rested for
+``REFINE_AFTER_MS``); a change cancels the render in flight. A QPainter
 overlay draws each skeleton through its spline, the nodes as circles of their
 blobby radius, the selection highlighted.
 
@@ -253,6 +254,9 @@ class EditorWindow(QMainWindow):
         self.render_seconds: dict[str, float] = {}
         self.generation = 0
         self._refined_generation = -1
+        self._refine_submitted = -1
+        self._coarse_shown = -1
+        self._rest_generation = -1
         self._screenshot_taken = False
         self._drag: dict | None = None
         self._nav: tuple[str, QPointF] | None = None
@@ -290,7 +294,7 @@ class EditorWindow(QMainWindow):
 
         self._refine_timer = QTimer(self)
         self._refine_timer.setSingleShot(True)
-        self._refine_timer.timeout.connect(self._submit_refined)
+        self._refine_timer.timeout.connect(self._rested)
         self.rendered.connect(self._on_rendered, Qt.QueuedConnection)
         self.render_failed.connect(self._on_render_failed, Qt.QueuedConnection)
         self.worker = RenderWorker(self.rendered.emit, lambda job, exc: self.render_failed.emit(str(exc)))
@@ -546,10 +550,21 @@ class EditorWindow(QMainWindow):
         self._scene_cache = (self.generation, scene)
         return scene
 
+    def _interacting(self) -> bool:
+        return self._drag is not None or self._nav is not None
+
+    def _rested(self) -> None:
+        """Nothing changed for REFINE_AFTER_MS, even mid-drag: refine."""
+        self._rest_generation = self.generation
+        self._submit_refined()
+
     def _submit_refined(self) -> None:
-        if self._drag is not None or self._nav is not None:
-            self._refine_timer.start(REFINE_AFTER_MS)  # not idle yet
+        if self._interacting() and self._rest_generation != self.generation:
             return
+        if self._refine_submitted == self.generation or self._coarse_shown != self.generation:
+            return  # refined already asked for, or the coarse pass (which asks) is still out
+        self._refine_submitted = self.generation
+        self._refine_timer.stop()
         try:
             self.worker.submit(RenderJob(self.generation, "refined", self._scene(), self._options()))
         except CelHairError as exc:
@@ -565,6 +580,9 @@ class EditorWindow(QMainWindow):
         if result.job.kind == "refined":
             self.last_refined = result
             self._refined_generation = result.job.generation
+        else:
+            self._coarse_shown = result.job.generation
+            self._submit_refined()  # at once unless a drag goes on
         self._show_status()
         self.viewport.update()
 

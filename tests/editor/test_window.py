@@ -364,3 +364,30 @@ def test_resimulate_writes_a_new_sim_layer_from_the_edits(qtbot, sim_window):
     edited = np.array(win.session.skeletons(TAIL).points)
     first = np.array(attr.Get(1.0))
     np.testing.assert_allclose(first[0], edited[0], atol=1e-5)
+
+
+def test_closing_with_unsaved_edits_asks_and_saves(qtbot, window):
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QMessageBox
+
+    window.session.select(TAIL, 0, 2)
+    window.edit("radius", lambda: window.session.scale_radius(1.2))
+    window.ask_on_close = True
+    asked = []
+
+    def answer(button):
+        box = QApplication.activeModalWidget()
+        if not isinstance(box, QMessageBox):
+            QTimer.singleShot(50, lambda: answer(button))
+            return
+        asked.append(box.text())
+        box.button(button).click()
+
+    QTimer.singleShot(50, lambda: answer(QMessageBox.Cancel))
+    window.close()
+    assert window.isVisible() and asked and "edits.usda" in asked[0]  # Cancel keeps it open
+    assert not window.session.edit_layer.exists()
+    QTimer.singleShot(50, lambda: answer(QMessageBox.Save))
+    window.close()
+    assert not window.isVisible() and len(asked) == 2
+    assert window.session.edit_layer.exists() and not window.session.dirty
