@@ -109,6 +109,7 @@ class RenderWorker:
                 self._token.cancel()
             self._lock.notify()
         self._thread.join(timeout)
+        self._built = None  # free the Embree scenes now, not at interpreter exit
 
     def _geometry(self, job: RenderJob):
         """The Embree scenes of the job's hair and surfaces, built once per scene content:
