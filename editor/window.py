@@ -88,7 +88,7 @@ REFINE_AFTER_MS = 120
 PICK_PIXELS = 7.0
 DRAG_START_PIXELS = 3.0
 SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
-DENSE_NODES = 4000  # above this many nodes the overlay draws node polylines
+DENSE_NODES = 4000  # above this many nodes the overlay draws node polylines, circles only when selected
 WHEEL_RADIUS_FACTOR = 1.1
 BACKGROUND = QColor(58, 60, 66)
 SELECTED = QColor(255, 170, 40)
@@ -117,20 +117,23 @@ class OverlayNodes:
     radius_px: np.ndarray  # (N,)
     depth: np.ndarray  # (N,)
     curves: list[np.ndarray]  # spline polylines in pixels
-    path: QPainterPath | None = None  # the same polylines, ready to paint
+    paths: list[QPainterPath] = dataclasses.field(default_factory=list)  # the polylines, ready to paint
+    dense: bool = False  # too many nodes to draw each circle: dots, circles for the selection only
 
 
-def _polyline_path(curves: list[np.ndarray]) -> QPainterPath:
-    """One QPainterPath through every polyline (built once per camera change, not per paint)."""
-    path = QPainterPath()
+def _polyline_paths(curves: list[np.ndarray]) -> list[QPainterPath]:
+    """One QPainterPath per polyline, built once per camera change, not per paint (Qt
+    strokes many small paths far faster than one path of many subpaths)."""
+    paths = []
     for line in curves:
         if len(line) < 2:
             continue
         points = line.tolist()
-        path.moveTo(*points[0])
+        path = QPainterPath(QPointF(*points[0]))
         for x, y in points[1:]:
             path.lineTo(x, y)
-    return path
+        paths.append(path)
+    return paths
 
 
 class SessionCommand(QUndoCommand):
@@ -193,16 +196,23 @@ class Viewport(QWidget):
         w.painted()
 
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
-        painter.setPen(QPen(CURVE, 1.2))
-        if nodes.path is not None:
-            painter.drawPath(nodes.path)
+        painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
+        painter.setPen(QPen(CURVE, 0 if nodes.dense else 1.2))  # width 0: Qt's fast cosmetic lines
+        for path in nodes.paths:
+            painter.drawPath(path)
         painter.setBrush(Qt.NoBrush)
-        for ref, (x, y), r, d in zip(nodes.refs, nodes.pixels, nodes.radius_px, nodes.depth, strict=True):
-            if d <= 0:
-                continue
-            chosen = ref in selected
-            painter.setPen(QPen(SELECTED if chosen else NODE, 2.0 if chosen else 1.0))
-            painter.drawEllipse(QPointF(x, y), max(r, 2.0), max(r, 2.0))
+        painter.setPen(QPen(NODE, 1.0))
+        if not nodes.dense:
+            for ref, (x, y), r, d in zip(nodes.refs, nodes.pixels, nodes.radius_px, nodes.depth, strict=True):
+                if d > 0 and ref not in selected:
+                    painter.drawEllipse(QPointF(x, y), max(r, 2.0), max(r, 2.0))
+        painter.setPen(QPen(SELECTED, 2.0))
+        index = {ref: i for i, ref in enumerate(nodes.refs)} if selected else {}
+        for ref in selected:
+            i = index.get(ref)
+            if i is not None and nodes.depth[i] > 0:
+                r = max(float(nodes.radius_px[i]), 2.0)
+                painter.drawEllipse(QPointF(*nodes.pixels[i]), r, r)
 
     def mousePressEvent(self, event) -> None:
         self.window_.mouse_press(event)
@@ -752,7 +762,8 @@ class EditorWindow(QMainWindow):
             depth,
             curves,
         )
-        self.nodes.path = _polyline_path(curves)
+        self.nodes.dense = len(g["refs"]) > DENSE_NODES
+        self.nodes.paths = _polyline_paths(curves)
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
