@@ -25,8 +25,9 @@ I                           insert a node after the selected one (at a tip: exte
 Delete / Backspace          delete the selected nodes
 Shift+D                     duplicate the selected skeletons
 M                           mirror the selected skeletons across the head
-N                           draw a skeleton: click points (on the plane through the
-                            head facing the view), Enter ends it, Esc cancels
+N                           draw a skeleton: click points (on the hair or head surface
+                            under the cursor, else on the plane through the head facing
+                            the view), Enter ends it, Esc cancels
 F                           frame the selection (or the whole hair)
 C                           view through the shot camera / the orbit camera
 O / H                       toggle the overlay / the hair
@@ -963,11 +964,32 @@ class EditorWindow(QMainWindow):
 
     # ---- drawing a new skeleton ---------------------------------------------------
 
+    def surface_point(self, x: float, y: float) -> np.ndarray | None:
+        """The world point of the hair or head surface under pixel (x, y), from the
+        refined frame's position AOV (None where that pixel shows nothing)."""
+        if self.last_refined is None:
+            return None
+        frame = self.last_refined.frame
+        h, w = frame.depth.shape
+        px, py = int(x * w / self.viewport.width()), int(y * h / self.viewport.height())
+        if (
+            not (0 <= px < w and 0 <= py < h)
+            or not np.isfinite(frame.depth[py, px])
+            or frame.ids[py, px] == 0
+        ):
+            return None
+        return frame.position[py, px].astype(np.float64)
+
     def _add_drawing_point(self, pos: QPointF) -> None:
-        origin, _ = self.session.head_frame()
-        depth = float(view_depth(self.camera(), origin)[0])
-        w, h = self.viewport.width(), self.viewport.height()
-        self.drawing.append(unproject(self.camera(), pos.x(), pos.y(), depth, w, h))
+        """A point of the new skeleton: on the hair or head surface under the cursor, else
+        on the plane through the head facing the view."""
+        point = self.surface_point(pos.x(), pos.y())
+        if point is None:
+            origin, _ = self.session.head_frame()
+            depth = float(view_depth(self.camera(), origin)[0])
+            w, h = self.viewport.width(), self.viewport.height()
+            point = unproject(self.camera(), pos.x(), pos.y(), depth, w, h)
+        self.drawing.append(point)
         self.viewport.update()
 
     def drawing_pixels(self) -> np.ndarray:

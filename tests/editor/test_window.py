@@ -391,3 +391,25 @@ def test_closing_with_unsaved_edits_asks_and_saves(qtbot, window):
     window.close()
     assert not window.isVisible() and len(asked) == 2
     assert window.session.edit_layer.exists() and not window.session.dirty
+
+
+def test_drawing_a_skeleton_by_clicks_on_the_surface_and_the_head_plane(qtbot, window):
+    viewport = window.viewport
+    curves = window.session.skeletons(TAIL).curve_count
+    frame = window.last_refined.frame
+    hit = np.argwhere(frame.ids > 0)[len(np.argwhere(frame.ids > 0)) // 2]  # a pixel showing hair or head
+    empty = QPoint(5, SIZE[1] - 5)
+    assert frame.ids[empty.y(), empty.x()] == 0
+    qtbot.keyClick(viewport, Qt.Key_N)
+    qtbot.mouseClick(viewport, Qt.LeftButton, pos=QPoint(int(hit[1]), int(hit[0])))
+    qtbot.mouseClick(viewport, Qt.LeftButton, pos=empty)
+    qtbot.keyClick(viewport, Qt.Key_Return)
+    sk = window.session.skeletons(TAIL)
+    assert sk.curve_count == curves + 1 and window.undo_stack.count() == 1
+    drawn = sk.world_points()[sk.curve(curves)]
+    np.testing.assert_allclose(drawn[0], frame.position[hit[0], hit[1]], atol=1e-5)  # on the surface
+    origin, _ = window.session.head_frame()
+    camera = window.camera()
+    head_depth = float(-((origin - camera.origin) @ camera.back))
+    assert float(-((drawn[1] - camera.origin) @ camera.back)) == pytest.approx(head_depth, rel=1e-5)
+    np.testing.assert_allclose(camera.project(drawn[1:2], *SIZE)[0], [empty.x(), empty.y()], atol=1e-3)
