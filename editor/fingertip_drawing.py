@@ -12,8 +12,10 @@ one is committed as one undoable ``Session.new_skeleton`` on a skeleton prim
 tips, radius = half their distance.
 
 Triggers: a recorded session replays its pedal / 3D-mouse events; a live source
-draws while the space bar (``toggle_drawing``) says so; a replay without
-triggers draws while both tips are seen (``celhair track``'s headless mode).
+draws while an attached pedal or 3D mouse button is held (read as ``celhair
+track`` reads them), else while the space bar (``toggle_drawing``) says so; a
+replay without triggers draws while both tips are seen (``celhair track``'s
+headless mode).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from celhair.tracking.depth_frame import DepthFrame
 from celhair.tracking.depth_source import open_source
 from celhair.tracking.fingertips import Detection
 from celhair.tracking.hid_events import HidEvent
+from celhair.tracking.hid_reader import open_known_devices
 from celhair.tracking.session_file import SessionSource
 from celhair.tracking.strokes import Stroke
 
@@ -56,12 +59,15 @@ class FingertipDrawing:
         )
         self.source = open_source(source)
         self.live_events: queue.Queue | None = None
+        self.readers = []  # live pedal / 3D mouse readers
         devices, keyboard = [], False
         if isinstance(self.source, SessionSource):
             devices = self.source.devices
             keyboard = any(e.device == KEYBOARD for e in self.source.events)
         elif self.source.live:
             self.live_events, keyboard = queue.Queue(), True
+            self.readers = open_known_devices(self.live_events, say or (lambda line: None))
+            devices = [reader.model.key for reader in self.readers]
         self.feed = EventFeed(self.source.events, self.live_events)
         self.capture = Capture(
             self.calibration,
@@ -127,4 +133,6 @@ class FingertipDrawing:
         return refs
 
     def close(self) -> None:
+        for reader in self.readers:
+            reader.stop()
         self.source.close()

@@ -70,25 +70,6 @@ def _params(args: argparse.Namespace):
     return CaptureParams(tips.check(), smoothing, spacing=args.spacing, lost_frames=args.lost_frames)
 
 
-def _open_hid(say) -> tuple[list, queue.Queue]:
-    """Readers for every attached known device (none when hidapi finds nothing)."""
-    from celhair.tracking.hid_reader import HidapiTransport, HidReader, known_attached
-
-    events: queue.Queue = queue.Queue()
-    readers = []
-    for info, model in known_attached():
-        try:
-            transport = HidapiTransport(info, model)
-        except CelHairError as exc:
-            say(f"celhair track: {exc}")
-            continue
-        say(f"celhair track: using {model.name}")
-        reader = HidReader(transport, model, events, say=say)
-        reader.start()
-        readers.append(reader)
-    return readers, events
-
-
 def _run(args: argparse.Namespace) -> int:
     if args.list_devices:
         return _list_devices()
@@ -136,7 +117,10 @@ def _track(args: argparse.Namespace, say) -> int:
         devices = source.devices
         keyboard = any(e.device == "keyboard" for e in source.events)
     elif source.live and args.hid == "auto":
-        readers, live_events = _open_hid(say)
+        from celhair.tracking.hid_reader import open_known_devices
+
+        live_events = queue.Queue()
+        readers = open_known_devices(live_events, say)
         devices = [r.model.key for r in readers]
         if not readers and sys.stdin.isatty():
             keyboard = True

@@ -189,3 +189,21 @@ def describe_devices(devices: list[dict]) -> list[str]:
         known = f"  [{model.name}, {model.layout} reports]" if model else ""
         lines.append(f"{key.upper()}  {maker} {product}  {path}{known}")
     return lines
+
+
+def open_known_devices(events: queue.Queue, say: Callable[[str], None]) -> list[HidReader]:
+    """Started readers, feeding ``events``, for every attached known device (pedal, 3D
+    mouse); none when hidapi finds nothing. A device that cannot be opened is named
+    with its fix (the udev rule) and skipped."""
+    readers = []
+    for info, model in known_attached():
+        try:
+            transport = HidapiTransport(info, model)
+        except CelHairError as exc:
+            say(f"celhair track: {exc}")
+            continue
+        say(f"celhair track: using {model.name}")
+        reader = HidReader(transport, model, events, say=say)
+        reader.start()
+        readers.append(reader)
+    return readers
