@@ -40,9 +40,8 @@ def _render_seconds(shot: Path, resolution) -> float:
     return best_of(lambda: render_frame(read_scene(stage, 1.0, file=str(shot), resolution=resolution)))
 
 
-def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
-    """The real window (offscreen): a radius edit until its refined frame is in (through
-    the worker thread: coarse pass, then refined)."""
+def _open_window(shot: Path):
+    """The real editor window on Qt's offscreen platform: (app, session, window)."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtWidgets import QApplication
 
@@ -55,6 +54,13 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
     window = EditorWindow(session, size=RESOLUTION)
     window.ask_on_close = False
     window.show()
+    return app, session, window
+
+
+def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
+    """The real window (offscreen): a radius edit until its refined frame is in (through
+    the worker thread: coarse pass, then refined)."""
+    app, session, window = _open_window(shot)
 
     def wait_refined() -> None:
         deadline = time.monotonic() + 120
@@ -91,19 +97,9 @@ def _coarse_and_refined(shot: Path) -> tuple[float, float]:
 
 
 def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
-    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtCore import QElapsedTimer, QTimer
-    from PySide6.QtWidgets import QApplication
 
-    from celhair.editor import Session
-    from celhair.editor.window import EditorWindow
-
-    app = QApplication.instance() or QApplication(["bench"])
-    app.setQuitOnLastWindowClosed(False)  # several windows, one after another
-    session = Session(shot)
-    window = EditorWindow(session, size=RESOLUTION)
-    window.ask_on_close = False
-    window.show()
+    app, session, window = _open_window(shot)
     clock = QElapsedTimer()
     clock.start()
     gaps, last = [], [clock.elapsed()]

@@ -596,15 +596,15 @@ class Session:
     def _selected_curves(self) -> dict[str, list[int]]:
         return {path: sorted({c for c, _ in picks}) for path, picks in self._selected_by_prim().items()}
 
-    def duplicate_selected(self, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
-        """Copy the curves holding selected nodes, offset in world space; selects the copies."""
-        self._require_selection("duplicate")
-        offset = np.asarray(offset, dtype=np.float64).reshape(3)
-        with self.step("duplicate"):
+    def _copy_selected_curves(self, label: str, world_map) -> None:
+        """Append a copy of each curve holding selected nodes, its world points passed
+        through ``world_map`` ((N, 3) -> (N, 3)); selects the copies."""
+        self._require_selection(label)
+        with self.step(label):
             added = []
             for path, curve_ids in self._selected_curves().items():
                 sk = self.skeletons(path)
-                world = sk.world_points() + offset
+                world = world_map(sk.world_points())
                 copies = [
                     (
                         self._to_local(sk, world[sk.curve(c)]),
@@ -613,33 +613,23 @@ class Session:
                     )
                     for c in curve_ids
                 ]
-                self._append_curves(path, copies, "duplicate")
+                self._append_curves(path, copies, label)
                 added += self.selection
         self.selection = added
+
+    def duplicate_selected(self, offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Copy the curves holding selected nodes, offset in world space; selects the copies."""
+        offset = np.asarray(offset, dtype=np.float64).reshape(3)
+        self._copy_selected_curves("duplicate", lambda world: world + offset)
 
     def mirror_selected(self) -> None:
         """Mirror the curves holding selected nodes across the head's sagittal plane (through
         the head's origin, normal to its E_x) as new curves; selects the mirrored copies."""
-        self._require_selection("mirror")
         origin, frame = self.head_frame()
         normal = frame[0]
-        with self.step("mirror"):
-            added = []
-            for path, curve_ids in self._selected_curves().items():
-                sk = self.skeletons(path)
-                world = sk.world_points()
-                mirrored = world - 2.0 * ((world - origin) @ normal)[:, None] * normal
-                copies = [
-                    (
-                        self._to_local(sk, mirrored[sk.curve(c)]),
-                        sk.radius[sk.curve(c)].copy(),
-                        sk.weight[sk.curve(c)].copy(),
-                    )
-                    for c in curve_ids
-                ]
-                self._append_curves(path, copies, "mirror")
-                added += self.selection
-        self.selection = added
+        self._copy_selected_curves(
+            "mirror", lambda world: world - 2.0 * ((world - origin) @ normal)[:, None] * normal
+        )
 
     # ---- material ---------------------------------------------------------------
 

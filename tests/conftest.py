@@ -84,3 +84,25 @@ def example_copy(examples_dir, tmp_path):
         return dest
 
     return copy
+
+
+PEDAL = "05f3:00ff"  # the Infinity IN-USB-2 foot pedal's vendor:product
+
+
+@pytest.fixture(scope="session")
+def pedal_session(tmp_path_factory):
+    """A session file recorded from synthetic frames with pedal presses: left down
+    0.4-1.2 s (one stroke) and 1.6-2.5 s (another)."""
+    from celhair.tracking.hid_events import HidEvent
+    from celhair.tracking.session_file import SessionWriter
+    from celhair.tracking.synthetic_source import SyntheticSource
+
+    path = tmp_path_factory.mktemp("session") / "pedal.session.zip"
+    source = SyntheticSource(noise=0.0005, holes=0.01, seed=5)
+    writer = SessionWriter(path, source.intrinsics, source.name)
+    writer.add_device(PEDAL)
+    for frame in source:
+        writer.add_frame(frame)
+    for t, b in ((0.4, 1), (1.2, 0), (1.6, 1), (2.5, 0)):
+        writer.add_event(HidEvent(t, PEDAL, bytes([b, 0])))
+    return writer.close()

@@ -13,8 +13,9 @@ from pxr import Sdf, Usd
 from celhair.editor import Session
 from celhair.errors import CelHairError
 from celhair.fileio import open_stage
-from celhair.schemas.skeleton import read_prim, write_point_samples
+from celhair.schemas.skeleton import read_prim
 from tests.conftest import assert_stage_valid
+from tests.editor.stages import write_sim_layers
 
 TAIL = "/Character/Head/Hair/SideTail"
 
@@ -31,17 +32,7 @@ def shot(example_copy):
 
 @pytest.fixture
 def sim_shot(shot):
-    """A simulation layer as ``celhair sim`` lays it out (sim.usdc with time-sampled points,
-    sim.shot.usda sublayering it over the shot), sampled at frames 1-3 from the rest pose."""
-    rest = _rest(shot)
-    sim = Sdf.Layer.CreateNew(str(shot.parent / "sim.usdc"))
-    frames = np.stack([rest.points + [0.0, 0.0, -0.001 * t] for t in range(3)])
-    write_point_samples(sim, TAIL, [1.0, 2.0, 3.0], frames, rest.radius)
-    sim.Save()
-    wrapper = Sdf.Layer.CreateNew(str(shot.parent / "sim.shot.usda"))
-    wrapper.subLayerPaths = ["./sim.usdc", "./shot.usda"]
-    wrapper.Save()
-    return shot.parent / "sim.shot.usda"
+    return write_sim_layers(shot)
 
 
 def _rest(path: Path, prim: str = TAIL):

@@ -284,21 +284,9 @@ def test_fingertip_dock_reports_a_source_that_cannot_open(qtbot, window, tmp_pat
 def sim_window(qtbot, shot):
     """The window on a simulated shot: a sim layer sampled at frames 1-3 (the rest pose
     sinking 1 mm a frame) sublayered over the shot, as celhair sim lays it out."""
-    from pxr import Sdf, Usd
+    from tests.editor.stages import write_sim_layers
 
-    from celhair.fileio import open_stage
-    from celhair.schemas.skeleton import read_prim, write_point_samples
-
-    stage = open_stage(shot)
-    rest = read_prim(stage.GetPrimAtPath(TAIL), Usd.TimeCode.Default())
-    sim = Sdf.Layer.CreateNew(str(shot.parent / "sim.usdc"))
-    frames = np.stack([rest.points + [0.0, 0.0, -0.001 * k] for k in range(3)])
-    write_point_samples(sim, TAIL, [1.0, 2.0, 3.0], frames, rest.radius)
-    sim.Save()
-    wrapper = Sdf.Layer.CreateNew(str(shot.parent / "sim.shot.usda"))
-    wrapper.subLayerPaths = ["./sim.usdc", "./shot.usda"]
-    wrapper.startTimeCode, wrapper.endTimeCode = 1, 3
-    wrapper.Save()
+    write_sim_layers(shot)
     sim_bytes = (shot.parent / "sim.usdc").read_bytes()
     session = Session(shot.parent / "sim.shot.usda")
     win = EditorWindow(session, size=SIZE)

@@ -7,31 +7,11 @@ import shutil
 
 import numpy as np
 import OpenImageIO as oiio
-import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from celhair.fileio import open_stage
 from celhair.schemas.skeleton import read_skeletons
-from celhair.tracking.hid_events import HidEvent
-from celhair.tracking.session_file import SessionWriter
-from celhair.tracking.synthetic_source import SyntheticSource
 from tests.conftest import assert_stage_valid, run_cli
-
-PEDAL = "05f3:00ff"
-
-
-@pytest.fixture(scope="module")
-def pedal_session(tmp_path_factory):
-    """Synthetic frames with pedal presses: left down 0.4-1.2 s (one stroke), 1.6-2.5 s (another)."""
-    path = tmp_path_factory.mktemp("session") / "pedal.session.zip"
-    source = SyntheticSource(noise=0.0005, holes=0.01, seed=5)
-    writer = SessionWriter(path, source.intrinsics, source.name)
-    writer.add_device(PEDAL)
-    for frame in source:
-        writer.add_frame(frame)
-    for t, b in ((0.4, 1), (1.2, 0), (1.6, 1), (2.5, 0)):
-        writer.add_event(HidEvent(t, PEDAL, bytes([b, 0])))
-    return writer.close()
 
 
 def _track(*args):
