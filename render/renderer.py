@@ -29,8 +29,10 @@ import numpy as np
 from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
+from celhair.render.cryptomatte import fold_outlines
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
+from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
 PAPER_STEP = 0.02
@@ -46,6 +48,7 @@ class RenderOptions:
     threads: int = 0  # 0: every CPU the process may use (affinity, cgroup quota)
     seed: int = 0
     outlines: bool = True
+    clean_shade: bool = True  # render/shade_regions.py: no shade specks
 
 
 @dataclasses.dataclass
@@ -61,6 +64,11 @@ class FrameImage:
     material: np.ndarray  # (H, W) int32, -1 where empty
     outline: np.ndarray  # (H, W) outline coverage
     stats: dict
+    # Per pixel, ids hit and their coverage (outlines included, summing to alpha):
+    # (H, W, kCoverageSlots) uint32 and float32, id 0 = unused slot.
+    coverage_ids: np.ndarray | None = None
+    coverage: np.ndarray | None = None
+    lit: np.ndarray | None = None  # (H, W) bool, the lit class of eq. 26 as the beauty shows it
 
     @property
     def alpha(self) -> np.ndarray:
@@ -107,6 +115,18 @@ def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
     firsts = np.array([first for first, _, _ in scene.ids] or [1], dtype=np.int64)
     obj = np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1
     return np.where(ids == 0, -1, obj)
+
+
+def id_materials(scene: RenderScene) -> np.ndarray:
+    """Per id (0..max), the index of its material (-1 for id 0)."""
+    count = 1 + sum(n for _, n, _ in scene.ids)
+    lut = np.full(count, -1, dtype=np.int64)
+    for h in scene.hair:
+        lut[h.id_base : h.id_base + len(h.counts)] = h.curve_material
+    for s in scene.surfaces:
+        if len(s.ids):
+            lut[s.ids[0]] = s.material[0]
+    return lut
 
 
 def build_layers(scene: RenderScene, mode: str):
@@ -179,6 +199,7 @@ def render_frame(
         raise CelHairError(f"--spp {options.spp} must be at least 1", fix="pass --spp 1 or more")
     colour = colour or ColourPipeline()
     h, w = scene.height, scene.width
+    materials = core_materials(scene, colour)
     layers = build_layers(scene, options.mode) if layers is None else layers
     surfaces = build_surfaces(scene) if surfaces is None else surfaces
     out = core.render(
@@ -191,21 +212,42 @@ def render_frame(
         options.spp,
         lights=np.ascontiguousarray(scene.lights, dtype=np.float32),
         head=np.ascontiguousarray(scene.head, dtype=np.float32),
-        materials=core_materials(scene, colour),
+        materials=materials,
         threads=options.threads,
         seed=options.seed,
+        coverage=True,
         cancel=cancel,
     )
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
+    coverage_ids, coverage = out["coverage_ids"], out["coverage"]
+    lit = (
+        clean_shade_regions(beauty, intensity, material, materials)
+        if options.clean_shade
+        else lit_classes(intensity, material, [m.t_diffuse for m in materials])
+    )
     outline = np.zeros((h, w), np.float32)
     if options.outlines and not stats["cancelled"]:
         settings = [
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
         ]
-        outline = apply_outlines(beauty, depth, normal, object_ids(scene, ids), material, settings)
+        outline, owner = apply_outlines(
+            beauty,
+            depth,
+            normal,
+            object_ids(scene, ids),
+            material,
+            settings,
+            ids=ids,
+            position=position,
+            pixel_angle=2.0 * scene.camera.tan_x / scene.width,
+            camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
+        )
+        fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)
     stats["pixels"] = w * h
     stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
-    return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, stats)
+    return FrameImage(
+        beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
+    )

@@ -100,7 +100,7 @@ nb::tuple round_bezier(const HairLayer& layer) {
 nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, const Camera& camera,
                 const MarchSettings& march, int width, int height, int spp, In<float, -1, 3> lights,
                 In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads, uint32_t seed,
-                CancelToken* cancel) {
+                bool coverage, CancelToken* cancel) {
   if (width <= 0 || height <= 0) throw nb::value_error("image size must be positive");
   RenderInputs in;
   in.camera = camera;
@@ -126,6 +126,13 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   std::vector<int32_t> material(n);
   RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
                     ids.data(),    intensity.data(), material.data()};
+  // Per-sample id coverage (Cryptomatte), kCoverageSlots (id, share) pairs a pixel.
+  std::vector<uint32_t> coverage_ids(coverage ? kCoverageSlots * n : 0);
+  std::vector<float> coverage_share(coverage ? kCoverageSlots * n : 0);
+  if (coverage) {
+    out.coverage_ids = coverage_ids.data();
+    out.coverage = coverage_share.data();
+  }
   CancelToken own_token;
   in.cancel = cancel ? cancel : &own_token;
   MarchStats stats;
@@ -151,6 +158,10 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   counts["tiles_total"] = static_cast<uint64_t>((width + kTile - 1) / kTile) * ((height + kTile - 1) / kTile);
   counts["cancelled"] = in.cancel->is_cancelled();
   counts["tiles_after_cancel"] = in.cancel->tiles_after_cancel();
+  if (coverage) {
+    result["coverage_ids"] = to_numpy(std::move(coverage_ids), {H, W, size_t(kCoverageSlots)});
+    result["coverage"] = to_numpy(std::move(coverage_share), {H, W, size_t(kCoverageSlots)});
+  }
   result["stats"] = counts;
   return result;
 }
@@ -286,9 +297,10 @@ void bind_render(nb::module_& m) {
            })
       .def_prop_ro("primitive_count", &SurfaceScene::primitive_count);
 
+  m.attr("COVERAGE_SLOTS") = kCoverageSlots;
   m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("march"),
         nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),
-        nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0,
+        nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0, nb::arg("coverage") = false,
         nb::arg("cancel").none() = nb::none(),
         "Render one image (GIL released, tiles across threads): a dict of the buffers beauty (H, W, 4), "
         "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats.");

@@ -181,6 +181,7 @@ def test_box_select_then_frame_and_orbit_keep_rendering(qtbot, window):
 
 
 def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
+    from celhair.render import cryptomatte
     from celhair.render.colour import ColourPipeline
     from celhair.render.frames import metadata
     from celhair.render.image import write_exr
@@ -188,10 +189,12 @@ def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
     result = window.last_refined
     scene = result.job.scene
     assert (scene.width, scene.height) == SIZE and scene.camera.path == "/Cameras/Main"
+    # written as celhair render writes its frames: beauty, AOVs and the Cryptomatte layers
     view = write_exr(
         result.frame,
         tmp_path / "viewport.exr",
         metadata(scene, result.job.options, ColourPipeline(), str(shot)),
+        layers=cryptomatte.frame_layers(scene, result.frame),
     )
     rendered = run_cli(
         "render", shot, "-o", tmp_path / "render.####.exr", "--frames", "1", "--res", "320x180", "-q"
