@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "celhair.sim.cli",
     "celhair.render.cli",
     "celhair.editor.cli",
+    "celhair.farm.cli",
 )
 
 EPILOG = """examples:
