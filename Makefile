@@ -20,7 +20,7 @@ BLENDER_STAMP := $(BLENDER_VENV)/.bpy-$(BPY_VERSION)
 # C++ sources checked by clang-format (the committed .clang-format; Debian's clang-format 14).
 CXX_SOURCES = $(shell git ls-files '*.cpp' '*.hpp' 2>/dev/null)
 
-.PHONY: all demo test bench build blender embree clang-format schema lint clean help
+.PHONY: all demo test bench build blender embree clang-format editor-deps editor-screenshot schema lint clean help
 
 all: test
 
@@ -30,6 +30,7 @@ help:
 	@echo "make bench   run the benchmarks, writing benchmarks/results/*.json"
 	@echo "make schema  regenerate schemas/generatedSchema.usda and plugInfo.json"
 	@echo "make lint    ruff check, ruff format --check and clang-format --dry-run on the C++ (make test runs it first)"
+	@echo "make editor-screenshot  the README's picture of celhair edit, under Xvfb"
 
 embree:
 	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
@@ -89,7 +90,34 @@ demo: build
 	@echo "demo: the character's shot simulated ($(OUT)/character/sim.usdc), frames $(DEMO_FRAMES) rendered"
 	@echo "      to $(OUT)/render/character.####.exr and .png, preview $(OUT)/render/character.gif"
 
-test: lint blender
+# The editor's window and its tests: Qt's system libraries, an X server and libfreenect (Kinect) from Debian, and
+# PySide6 / pytest-qt / pytest-xvfb (the `editor` extra) in the venv.
+EDITOR_APT := libegl1 libgl1 libgl1-mesa-dri libx11-6 libdbus-1-3 libfontconfig1 libfreetype6 \
+  libglib2.0-0 libxkbcommon0 fonts-dejavu-core xvfb xauth libxcb-cursor0 libxcb-icccm4 \
+  libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0 libxkbcommon-x11-0 libfreenect0.5
+EDITOR_STAMP := $(VENV)/.celhair-editor-installed
+
+editor-deps: build $(EDITOR_STAMP)
+
+$(EDITOR_STAMP): pyproject.toml | $(PY)
+	@missing=$$(for p in $(EDITOR_APT); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "installing Qt's libraries and Xvfb with apt-get:" $$missing; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else \
+	    echo "the editor needs Qt's libraries and Xvfb; run: sudo apt-get install" $$missing; exit 1; \
+	  fi; \
+	fi
+	$(PY) -m pip install -q --disable-pip-version-check 'PySide6-Essentials>=6.6' 'pytest-qt>=4.4' 'pytest-xvfb>=3.0'
+	@touch $(EDITOR_STAMP)
+
+# The README's picture of the editor: the side tail under Xvfb, committed as editor/images/editor.png.
+editor-screenshot: editor-deps
+	$(CELHAIR) example side-tail -o $(OUT)/side-tail
+	xvfb-run -a $(CELHAIR) edit $(OUT)/side-tail/shot.usda --size 640x360 --screenshot editor/images/editor.png
+
+test: lint blender editor-deps
 	$(PY) -m pytest -q
 
 bench: build

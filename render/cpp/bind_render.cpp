@@ -94,7 +94,7 @@ nb::tuple round_bezier(const HairLayer& layer) {
 nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, const Camera& camera,
                 const MarchSettings& march, int width, int height, int spp, In<float, -1, 3> lights,
                 In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads, uint32_t seed,
-                bool coverage, bool adaptive, const std::vector<uint32_t>& objects) {
+                bool coverage, bool adaptive, const std::vector<uint32_t>& objects, CancelToken* cancel) {
   if (width <= 0 || height <= 0) throw nb::value_error("image size must be positive");
   RenderInputs in;
   in.camera = camera;
@@ -131,6 +131,8 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
     out.coverage_ids = coverage_ids.data();
     out.coverage = coverage_share.data();
   }
+  CancelToken own_token;
+  in.cancel = cancel ? cancel : &own_token;
   MarchStats stats;
   {
     nb::gil_scoped_release release;
@@ -151,6 +153,12 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   result["ids"] = to_numpy(std::move(ids), {H, W});
   result["intensity"] = to_numpy(std::move(intensity), {H, W, 4});
   result["material"] = to_numpy(std::move(material), {H, W});
+  counts["tiles"] = in.cancel->tiles_done.load();
+  const uint64_t passes = in.adaptive && spp > 1 ? 2 : 1;  // adaptive sampling walks the tiles twice
+  counts["tiles_total"] =
+      passes * static_cast<uint64_t>((width + kTile - 1) / kTile) * ((height + kTile - 1) / kTile);
+  counts["cancelled"] = in.cancel->is_cancelled();
+  counts["tiles_after_cancel"] = in.cancel->tiles_after_cancel();
   if (coverage) {
     result["coverage_ids"] = to_numpy(std::move(coverage_ids), {H, W, size_t(kCoverageSlots)});
     result["coverage"] = to_numpy(std::move(coverage_share), {H, W, size_t(kCoverageSlots)});
@@ -233,6 +241,13 @@ void bind_values(nb::module_& m) {
 }  // namespace
 
 void bind_render(nb::module_& m) {
+  nb::class_<CancelToken>(m, "CancelToken",
+                          "Cancels a render from another thread: the tile loop checks it before each tile.")
+      .def(nb::init<>())
+      .def("cancel", &CancelToken::cancel, "Ask the render to stop (safe from any thread).")
+      .def_prop_ro("cancelled", &CancelToken::is_cancelled)
+      .def_prop_ro("tiles_done", [](const CancelToken& t) { return t.tiles_done.load(); });
+
   m.doc() = "celhair render kernels in C++: the Embree-backed hair marcher and toon shading.";
   bind_values(m);
 
@@ -289,6 +304,7 @@ void bind_render(nb::module_& m) {
         nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),
         nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0, nb::arg("coverage") = false,
         nb::arg("adaptive") = false, nb::arg("objects") = std::vector<uint32_t>(),
+        nb::arg("cancel").none() = nb::none(),
         "Render one image (GIL released, tiles across threads): a dict of the buffers beauty (H, W, 4), "
         "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats. "
         "adaptive: spp samples only where a pixel's centre differs from a neighbour's (objects: the "

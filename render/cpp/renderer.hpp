@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "procedurals/cpp/field.hpp"
+#include "render/cpp/cancel_token.hpp"
 #include "render/cpp/marcher.hpp"
 #include "render/cpp/packet_boxes.hpp"
 #include "render/cpp/span_capsules.hpp"
@@ -34,6 +35,8 @@
 #include "render/cpp/toon_shading.hpp"
 
 namespace celhair::render {
+
+constexpr int kTile = 4;  // tiles are kTile x kTile pixels (one 16-ray packet)
 
 struct Camera {
   float origin[3];
@@ -65,6 +68,7 @@ struct RenderInputs {
   std::vector<ToonMaterial> materials;
   std::vector<const HairLayer*> hair;
   const SurfaceScene* surfaces = nullptr;
+  CancelToken* cancel = nullptr;  // checked before each tile; counts the tiles done
   // Adaptive sampling (with spp > 1): the pixel centres first, then spp samples only
   // where a pixel's centre sample differs from a neighbour's (renderer.cpp).
   bool adaptive = false;

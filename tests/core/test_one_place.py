@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 ENGINES = ("procedurals", "render", "sim", "tracking", "importers")
-PACKAGES = ("celhair", "schemas", *ENGINES)
+PACKAGES = ("celhair", "schemas", *ENGINES, "editor")
 # What an engine may import besides itself: core modules, schemas, the field door.
 CORE = (
     "celhair._core",
