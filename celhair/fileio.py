@@ -41,9 +41,11 @@ def _first_line(exc: BaseException) -> str:
 
 
 def _open_layer(path: str, named_by: str | None) -> Sdf.Layer:
-    """A layer opened on its own (not its sublayers), or a one-line error naming it."""
+    """A layer as it is on disk, opened on its own (not its sublayers, and not the
+    in-memory copy another tool in this process may be editing), or a one-line
+    error naming it."""
     try:
-        layer = Sdf.Layer.FindOrOpen(path)
+        layer = Sdf.Layer.OpenAsAnonymous(path)
     except Tf.ErrorException as exc:
         reason = _first_line(exc)
         layer = None
@@ -69,29 +71,29 @@ def check_layer_stack(path: str | os.PathLike[str]) -> None:
     unreadable or non-USD sublayer, or one that sublayers itself (directly or
     through others), is one line naming the layer rather than a USD warning and an
     empty stage."""
-    root = str(Path(path).absolute())
+    root = os.path.realpath(path)
     stack = [(root, None, ())]
     while stack:
-        identifier, named_by, ancestors = stack.pop()
-        layer = _open_layer(identifier, named_by)
-        if layer.identifier in ancestors:
+        file, named_by, ancestors = stack.pop()
+        if file in ancestors:
             raise CelHairError(
                 "the layer sublayers itself (a cycle in subLayerPaths)",
-                file=layer.identifier,
+                file=file,
                 fix="remove the entry that leads back to this layer",
             )
-        below = (*ancestors, layer.identifier)
+        layer = _open_layer(file, named_by)
+        below = (*ancestors, file)
         for entry in layer.subLayerPaths:
-            if not entry:
-                continue
-            child = Sdf.ComputeAssetPathRelativeToLayer(layer, entry)
-            if child and not Path(child).exists() and "://" not in child and not child.startswith("anon:"):
+            if not entry or "://" in entry or entry.startswith("anon:"):
+                continue  # asset-resolver and in-memory layers are USD's to resolve
+            child = os.path.realpath(os.path.join(os.path.dirname(file), entry))
+            if not os.path.exists(child):
                 raise CelHairError(
                     f"the sublayer {entry!r} of this layer does not exist",
-                    file=layer.identifier,
+                    file=file,
                     fix="fix or remove that subLayerPaths entry",
                 )
-            stack.append((child or entry, layer.identifier, below))
+            stack.append((child, file, below))
 
 
 def open_stage(

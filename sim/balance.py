@@ -20,8 +20,9 @@ skeletons and keep their authored length (no tension at rest). Two methods:
     front with the number.
 ``robust`` (default)
     The same least-norm solution, t = A^T (A A^T + mu I)^-1 b, from a sparse
-    factorisation of A A^T (banded for a chain: time and memory linear in the
-    nodes), with mu = (tau sigma_max)^2. tau climbs the ladder TAU_LADDER from 0
+    factorisation of A A^T (banded for a chain; a 10,000-node chain takes
+    under 1 GB, 100,000 nodes still exhaust SuperLU's memory), with
+    mu = (tau sigma_max)^2. tau climbs the ladder TAU_LADDER from 0
     (the exact pseudo-inverse, with iterative refinement) until every rest length
     stays at least REST_FLOOR of its authored length. A nearly singular system
     (the side tail without two-ring springs: condition 3e7) otherwise needs
@@ -202,6 +203,15 @@ def _robust_tensions(model, g, skeletons, prim, file):
             except RuntimeError:  # exactly singular at this tau: regularise more
                 t = np.full(A.shape[1], np.nan)
                 continue
+            except MemoryError:
+                raise CelHairError(
+                    f"balancing gravity (eq. 28) for a skeleton of {masses.size // PER_NODE} nodes ran out "
+                    f"of memory in the sparse factorisation ({A.shape[0]} equations)",
+                    file=file,
+                    prim=prim,
+                    fix="split the skeleton into shorter curves, or set "
+                    "celhair:dynamics:balanceRestLengths = false",
+                ) from None
             rest = lengths[springs] - t / k[springs]
             if np.isfinite(t).all() and (rest >= REST_FLOOR * lengths[springs]).all():
                 break
