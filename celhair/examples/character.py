@@ -9,9 +9,10 @@ while the head turns and nods. Hair is 210 skeletons in six prims under
 prim           skeletons  shape
 =============  =========  =============================================================
 Bangs          56         7 wisps over the forehead, each drawn to a point at its tip
-SideLeft/      24 + 24    3 wisps in front of each ear, hanging to the jaw, merging
-SideRight
-Back           72         9 wisps over the back of the head, hanging to the nape
+SideLeft/      24 + 24    3 wisps in front of each ear, hanging to the jaw, merged
+SideRight                 into one lock that splits into points at its tips
+Back           72         9 wisps over the back of the head, hanging to the nape,
+                          merged into one mass with a pointed tip per wisp
 TwinTails      32         two tails tied high at the back, out and down
 Ahoge          2          the upright lock on the crown
 =============  =========  =============================================================
@@ -248,17 +249,27 @@ def bangs() -> Skeletons:
     return _skeletons("Bangs", wisps, radii, weight)
 
 
+def lock_profile(s: np.ndarray, tip: float) -> np.ndarray:
+    """A lock's width along its skeletons (0 at the root, 1 over its length): full
+    from near the root down to ``tip``, then drawn to a point at the end, so that
+    neighbouring wisps merge into one lock and split only at their tips."""
+    rise = np.minimum(s / 0.15, 1.0) ** 0.5
+    fall = np.clip((1.0 - s) / (1.0 - tip), 0.0, 1.0) ** 0.7
+    return rise * fall
+
+
 def _side_wisp(phi: float, hang: float, s: np.ndarray):
     centre = lock_centre(phi, 0.25, 1.62, 0.012, hang)
-    width = 0.018 * np.sin(np.pi * np.minimum(0.2 + 0.9 * s, 1.0)) ** 0.5 + 0.003
-    width = width * (1.0 - 0.85 * s**3)
-    thickness = 0.005 * (1.0 - 0.8 * s**2)
-    radius = np.tile(0.012 * (1.0 - 0.55 * s**1.5), len(WISP_PATTERN))
+    width = 0.021 * lock_profile(s, 0.8) + 0.001
+    thickness = 0.005 * (1.0 - 0.6 * s**2)
+    radius = np.tile(0.012 * (1.0 - 0.5 * s**4), len(WISP_PATTERN))
     return wisp(centre, width, thickness), radius
 
 
 def side_locks() -> tuple[Skeletons, Skeletons]:
-    """Three wisps in front of each ear, hanging to the jaw (left = +X)."""
+    """Three wisps in front of each ear, hanging to the jaw (left = +X): wide enough,
+    and their radius kept over the hang, that their fields merge into one lock down
+    to the last fifth of its length, where each wisp is drawn to a point."""
     s = np.linspace(0.0, 1.0, NODES)
     left = [_side_wisp(phi, hang, s) for phi, hang in ((1.05, 0.11), (1.35, 0.09), (1.65, 0.10))]
     pts = [p for p, _ in left]
@@ -275,10 +286,9 @@ def back() -> Skeletons:
         k = round(abs(offset) / 0.3)
         hang = 0.13 - 0.012 * k
         centre = lock_centre(phi, 0.18, 1.7, 0.012, hang)
-        width = 0.022 * np.sin(np.pi * np.minimum(0.2 + 0.9 * s, 1.0)) ** 0.5 + 0.003
-        width = width * (1.0 - 0.8 * s**3)
-        thickness = 0.006 * (1.0 - 0.7 * s**2)
-        radius = np.tile(0.013 * (1.0 - 0.5 * s**1.5), len(WISP_PATTERN))
+        width = 0.025 * lock_profile(s, 0.8) + 0.001
+        thickness = 0.006 * (1.0 - 0.6 * s**2)
+        radius = np.tile(0.013 * (1.0 - 0.5 * s**4), len(WISP_PATTERN))
         return wisp(centre, width, thickness), radius
 
     wisps, radii = _symmetric([0.0, 0.3, 0.6, 0.9, 1.2], build)

@@ -159,3 +159,34 @@ def test_style_keeps_its_shape_under_gravity_and_sags_without_balancing(characte
         assert still < 1e-4, f"{path} moved {still:.2e} m with a still head"
     tail = f"{HAIR}/TwinTails"
     assert np.linalg.norm(sagged[tail] - sagged[tail][0], axis=2).max() > 1e-3
+
+
+def _wisps_by_azimuth(sk) -> np.ndarray:
+    """(wisps, skeletons, nodes, 3) of a prim, wisps ordered around the head."""
+    nodes = sk.points.reshape(-1, len(character.WISP_PATTERN), character.NODES, 3)
+    roots = nodes[:, 0, 0]
+    mean = roots[:, :2].mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    azimuth = np.arctan2(roots[:, 0] * mean[1] - roots[:, 1] * mean[0], roots[:, :2] @ mean)
+    return nodes[np.argsort(azimuth)]
+
+
+@pytest.mark.parametrize("name", ["SideLeft", "SideRight", "Back"])
+def test_side_and_back_locks_merge_into_few_large_locks_that_split_at_the_tips(style, name):
+    """Over the middle of the hang, the field is above the threshold halfway between
+    every skeleton and its nearest neighbour, and between the nearest skeletons of
+    neighbouring wisps (one lock); at the last node neighbouring wisps part."""
+    sk = style[name]
+    field = Field([sk])
+    wisps = _wisps_by_azimuth(sk)
+    for k in range(3, character.NODES - 2):
+        mid = wisps[:, :, k].reshape(-1, 3)
+        d = np.linalg.norm(mid[:, None] - mid[None], axis=2)
+        np.fill_diagonal(d, np.inf)
+        assert (field.value(0.5 * (mid + mid[d.argmin(axis=1)])) > 0.0).all(), f"{name} node {k}"
+    for k, merged in [(k, True) for k in range(3, character.NODES - 2)] + [(character.NODES - 1, False)]:
+        for a, b in zip(wisps[:-1, :, k], wisps[1:, :, k], strict=True):
+            d = np.linalg.norm(a[:, None] - b[None], axis=2)
+            i, j = np.unravel_index(np.argmin(d), d.shape)
+            value = field.value(0.5 * (a[i] + b[j])[None])[0]
+            assert (value > 0.0) == merged, f"{name} node {k}: field {value:+.3f} between wisps"

@@ -1,6 +1,7 @@
 """What a viewer sees: a gathered wisp reads as one solid lock (no see-through
 gaps inside its outline), the character's angel ring is one band across the
-crown, and the character's shade regions are clean shapes (no blotches)."""
+crown, its side and back locks read as few large locks, and its shade regions are
+clean shapes (no blotches)."""
 
 from __future__ import annotations
 
@@ -70,6 +71,30 @@ def test_angel_ring_is_one_band_across_the_crown(character_front):
     hair_cols = np.nonzero(hair[row])[0]
     span = (cols.max() - cols.min() + 1) / (hair_cols.max() - hair_cols.min() + 1)
     assert span >= 0.6, f"the ring spans {span:.0%} of the hair at row {row}"
+
+
+def prim_mask(scene, frame, names: set[str]) -> np.ndarray:
+    """(H, W) pixels whose centre sample hits one of the prims named ``names``."""
+    mask = np.zeros(frame.ids.shape, bool)
+    for first, count, path in scene.ids:
+        if path.rsplit("/", 1)[1] in names:
+            mask |= (frame.ids >= first) & (frame.ids < first + count)
+    return mask
+
+
+def test_side_and_back_locks_read_as_few_large_locks(character_front):
+    """In the default view, a row halfway down the hanging side and back hair (from
+    the top of the back hair seen to the lowest lock pixel) crosses one lock on each
+    side of the face; the earlier groom, whose wisps parted over the lower half of
+    the hang, crossed three strands there."""
+    scene, frame = character_front
+    locks = prim_mask(scene, frame, {"SideLeft", "SideRight", "Back"})
+    top = np.nonzero(prim_mask(scene, frame, {"Back"}).any(axis=1))[0].min()
+    bottom = np.nonzero(locks.any(axis=1))[0].max()
+    row = locks[(top + bottom) // 2]
+    half = row.size // 2
+    runs = [ndimage.label(side)[1] for side in (row[:half], row[half:])]
+    assert runs == [1, 1], f"the row crosses {runs} separate strands (left, right half)"
 
 
 def test_character_shade_regions_have_no_blotches_at_1280x720(tmp_path):
