@@ -15,6 +15,13 @@ nearer pixel; its material's ``outline_width`` (pixels) and ``outline_color``
 set the line, which is drawn with a coverage that falls off linearly over the
 last pixel (``clip(width / 2 + 0.5 - distance, 0, 1)``) and composited over the
 beauty. A material with ``outline = false`` draws none.
+
+Centre samples miss a tip thinner than a pixel, so its edges would come and go
+(a dotted line that ends before the tip does). Given the pixels' sample coverage
+(more than one sample per pixel), a pixel whose centre hit nothing but whose
+samples cover at least ``THIN_COVERAGE`` of it, with no edge pixel among its 8
+neighbours, is an edge pixel too, of the id covering most of it: the line keeps
+its width to the end of the tip.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import numpy as np
 DEPTH_JUMP = 0.03
 CREASE_DEGREES = 60.0
 SLOPE_JUMP_PX = 3.0
+THIN_COVERAGE = 0.2
 
 
 def edge_pixels(
@@ -97,6 +105,26 @@ def outline_coverage(
     return cover, owner
 
 
+def uncentred_ids(
+    ids: np.ndarray, coverage_ids: np.ndarray, coverage: np.ndarray, min_coverage: float = THIN_COVERAGE
+) -> np.ndarray:
+    """Per pixel (H, W), the id covering most of it where its centre sample hit
+    nothing and its samples (``coverage_ids``/``coverage``, (H, W, slots)) cover at
+    least ``min_coverage`` of it; 0 elsewhere. These are thin tips between pixel
+    centres."""
+    best = np.argmax(coverage, axis=-1)[..., None]
+    dominant = np.take_along_axis(coverage_ids, best, axis=-1)[..., 0]
+    covered = coverage.sum(axis=-1) >= min_coverage
+    return np.where((ids == 0) & covered, dominant, 0).astype(ids.dtype)
+
+
+def thin_edge_pixels(edges: np.ndarray, thin_ids: np.ndarray) -> np.ndarray:
+    """Boolean (H, W): the pixels of ``thin_ids`` (see ``uncentred_ids``) with no
+    edge pixel among their 8 neighbours, where a line would otherwise have a gap."""
+    near = outline_coverage(edges, 1.5)[0] > 0.0  # reaches the 4 neighbours
+    return (thin_ids > 0) & ~near
+
+
 def apply_outlines(
     beauty: np.ndarray,
     depth: np.ndarray,
@@ -108,12 +136,21 @@ def apply_outlines(
     position: np.ndarray | None = None,
     pixel_angle: float | None = None,
     camera_origin: np.ndarray | None = None,
+    thin_ids: np.ndarray | None = None,
+    id_material: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
     coverage (H, W) and, per pixel, the id (from ``ids``, pixel-centre ids; 0 when
     not given) of the edge pixel whose line covers it. ``settings[m]`` = (enabled,
-    width px, linear RGB) of material m."""
+    width px, linear RGB) of material m. ``thin_ids`` (``uncentred_ids``) with
+    ``id_material`` (per id, its material index) add the edges of thin tips."""
     edges = edge_pixels(depth, normal, obj, position, pixel_angle, camera_origin)
+    if thin_ids is not None:
+        thin = thin_edge_pixels(edges, thin_ids)
+        material = np.where(thin, id_material[thin_ids], material)
+        if ids is not None:
+            ids = np.where(thin, thin_ids, ids)
+        edges |= thin
     total = np.zeros(depth.shape, dtype=np.float32)
     colour = np.zeros(depth.shape + (3,), dtype=np.float32)
     owner = np.zeros(depth.shape, dtype=np.uint32)

@@ -30,7 +30,7 @@ from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
 from celhair.render.cryptomatte import fold_outlines
-from celhair.render.outlines import apply_outlines
+from celhair.render.outlines import apply_outlines, uncentred_ids
 from celhair.render.scene import RenderScene
 from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
@@ -239,6 +239,8 @@ def render_frame(
             position=position,
             pixel_angle=2.0 * scene.camera.tan_x / scene.width,
             camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
+            thin_ids=uncentred_ids(ids, coverage_ids, coverage) if options.spp > 1 else None,
+            id_material=id_materials(scene),
         )
         fold_outlines(coverage_ids, coverage, outline, owner)
     stats = dict(stats)

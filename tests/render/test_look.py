@@ -144,3 +144,36 @@ def test_inner_outline_is_continuous_where_a_wisp_passes_just_in_front_of_anothe
     assert len(cols) >= 4
     lined = [frame.outline[top[x] : top[x] + 2, x].max() > 0.5 for x in cols]
     assert all(lined), f"outline gaps at columns {[x for x, ok in zip(cols, lined, strict=True) if not ok]}"
+
+
+def test_silhouette_line_keeps_its_width_to_the_end_of_a_thinning_tip(tmp_path):
+    """One skeleton thinning to a point, side-on, lines 2 px wide at 4 samples per
+    pixel: in every column where the tip covers a quarter of a pixel or more, the
+    line's coverage summed down the column is about the chosen width (two lines
+    while the tip is wide, one where they merge), also where the tip is thinner
+    than a pixel and the pixel-centre samples miss it (there, before, no line)."""
+    from celhair.render.toon import ToonMaterial
+    from tests.render.stages import write_stage
+
+    width, nodes = 2.0, 9
+    x = np.linspace(-0.09, 0.06, nodes)
+    tip = dict(
+        points=np.stack([x, np.zeros(nodes), np.zeros(nodes)], axis=1),
+        radius=np.linspace(0.008, 0.0, nodes) + 1e-5,
+        weight=np.ones(nodes),
+    )
+    material = ToonMaterial(outline_width=width)
+    path = write_stage(tmp_path / "tip.usda", [tip], 0.35, resolution=(192, 96), material=material)
+    scene = read_scene(open_stage(path), 1.0, file=str(path))
+    lined = render_frame(scene, RenderOptions(spp=4))
+    bare = render_frame(scene, RenderOptions(spp=4, outlines=False))
+    hair = bare.beauty[..., 3].sum(axis=0)
+    line = lined.outline.sum(axis=0)
+    along = np.nonzero(hair >= 0.25)[0]
+    missed = along[(lined.ids[:, along] == 0).all(axis=0)]  # sub-pixel: no centre hit
+    assert len(missed) >= 8
+    # Two lines while the tip is wide, a pixel more at a corner where its edge steps.
+    assert line[along].max() <= 2.0 * width + 1.0, f"line widths {line[along].round(2)}"
+    assert np.median(line[missed]) >= 0.95 * width, f"line widths {line[missed].round(2)}"
+    # Where the centre-sample line hands over to the tip's own, it may narrow a little.
+    assert line[along].min() >= 0.55 * width, f"line widths {line[along].round(2)}"
