@@ -206,9 +206,12 @@ def render_frame(
     *,
     layers=None,
     surfaces=None,
+    cancel=None,
 ) -> FrameImage:
     """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
-    prebuilt (build_layers, build_surfaces) to time the marching alone."""
+    prebuilt (build_layers, build_surfaces) to time the marching alone. A
+    ``_core.render.CancelToken`` in ``cancel`` stops the render between tiles
+    (``stats["cancelled"]``; the image is then partial and has no outlines)."""
     from celhair._core import render as core
 
     if options.mode not in MODES:
@@ -238,6 +241,7 @@ def render_frame(
         adaptive=options.adaptive,
         objects=[first for first, _, _ in scene.ids],
         coverage=True,
+        cancel=cancel,
     )
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
@@ -248,7 +252,7 @@ def render_frame(
         else lit_classes(intensity, material, [m.t_diffuse for m in materials])
     )
     outline = np.zeros((h, w), np.float32)
-    if options.outlines:
+    if options.outlines and not stats["cancelled"]:
         settings = [
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials

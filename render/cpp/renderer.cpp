@@ -11,7 +11,6 @@
 namespace celhair::render {
 namespace {
 
-constexpr int kTile = 4;
 // Adaptive sampling's depth jump and crease, as render/outlines.py draws its lines.
 constexpr float kDepthJump = 0.03f;
 constexpr float kCreaseCosine = 0.5f;  // cos 60 degrees
@@ -376,11 +375,14 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
+  CancelToken uncancellable;
+  CancelToken& token = in.cancel ? *in.cancel : uncancellable;
   const size_t tiles = static_cast<size_t>(tiles_x) * tiles_y;
   parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
     TileRenderer renderer(in, out);
-    for (size_t t = begin; t < end; ++t) {
+    for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
       renderer.tile(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+      token.tiles_done.fetch_add(1, std::memory_order_relaxed);
     }
     std::lock_guard<std::mutex> lock(total_mutex);
     total.add(renderer.stats);
@@ -388,8 +390,9 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   if (in.adaptive && in.spp > 1) {
     parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
       TileRenderer renderer(in, out);
-      for (size_t t = begin; t < end; ++t) {
+      for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
         renderer.refine(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+        token.tiles_done.fetch_add(1, std::memory_order_relaxed);
       }
       std::lock_guard<std::mutex> lock(total_mutex);
       total.add(renderer.stats);
