@@ -1,6 +1,7 @@
 """What a viewer sees: a gathered wisp reads as one solid lock (no see-through
 gaps inside its outline), the character's angel ring is one band across the
-crown, and the character's shade regions are clean shapes (no blotches)."""
+crown, its side and back locks read as few large locks, and its shade regions are
+clean shapes (no blotches)."""
 
 from __future__ import annotations
 
@@ -72,6 +73,30 @@ def test_angel_ring_is_one_band_across_the_crown(character_front):
     assert span >= 0.6, f"the ring spans {span:.0%} of the hair at row {row}"
 
 
+def prim_mask(scene, frame, names: set[str]) -> np.ndarray:
+    """(H, W) pixels whose centre sample hits one of the prims named ``names``."""
+    mask = np.zeros(frame.ids.shape, bool)
+    for first, count, path in scene.ids:
+        if path.rsplit("/", 1)[1] in names:
+            mask |= (frame.ids >= first) & (frame.ids < first + count)
+    return mask
+
+
+def test_side_and_back_locks_read_as_few_large_locks(character_front):
+    """In the default view, a row halfway down the hanging side and back hair (from
+    the top of the back hair seen to the lowest lock pixel) crosses one lock on each
+    side of the face; the earlier groom, whose wisps parted over the lower half of
+    the hang, crossed three strands there."""
+    scene, frame = character_front
+    locks = prim_mask(scene, frame, {"SideLeft", "SideRight", "Back"})
+    top = np.nonzero(prim_mask(scene, frame, {"Back"}).any(axis=1))[0].min()
+    bottom = np.nonzero(locks.any(axis=1))[0].max()
+    row = locks[(top + bottom) // 2]
+    half = row.size // 2
+    runs = [ndimage.label(side)[1] for side in (row[:half], row[half:])]
+    assert runs == [1, 1], f"the row crosses {runs} separate strands (left, right half)"
+
+
 def test_character_shade_regions_have_no_blotches_at_1280x720(tmp_path):
     """At 1280x720, one frame of the turned head: no shade region under 16 pixels
     away from silhouettes and outlines (counted on the classes the beauty shows);
@@ -119,3 +144,36 @@ def test_inner_outline_is_continuous_where_a_wisp_passes_just_in_front_of_anothe
     assert len(cols) >= 4
     lined = [frame.outline[top[x] : top[x] + 2, x].max() > 0.5 for x in cols]
     assert all(lined), f"outline gaps at columns {[x for x, ok in zip(cols, lined, strict=True) if not ok]}"
+
+
+def test_silhouette_line_keeps_its_width_to_the_end_of_a_thinning_tip(tmp_path):
+    """One skeleton thinning to a point, side-on, lines 2 px wide at 4 samples per
+    pixel: in every column where the tip covers a quarter of a pixel or more, the
+    line's coverage summed down the column is about the chosen width (two lines
+    while the tip is wide, one where they merge), also where the tip is thinner
+    than a pixel and the pixel-centre samples miss it (there, before, no line)."""
+    from celhair.render.toon import ToonMaterial
+    from tests.render.stages import write_stage
+
+    width, nodes = 2.0, 9
+    x = np.linspace(-0.09, 0.06, nodes)
+    tip = dict(
+        points=np.stack([x, np.zeros(nodes), np.zeros(nodes)], axis=1),
+        radius=np.linspace(0.008, 0.0, nodes) + 1e-5,
+        weight=np.ones(nodes),
+    )
+    material = ToonMaterial(outline_width=width)
+    path = write_stage(tmp_path / "tip.usda", [tip], 0.35, resolution=(192, 96), material=material)
+    scene = read_scene(open_stage(path), 1.0, file=str(path))
+    lined = render_frame(scene, RenderOptions(spp=4))
+    bare = render_frame(scene, RenderOptions(spp=4, outlines=False))
+    hair = bare.beauty[..., 3].sum(axis=0)
+    line = lined.outline.sum(axis=0)
+    along = np.nonzero(hair >= 0.25)[0]
+    missed = along[(lined.ids[:, along] == 0).all(axis=0)]  # sub-pixel: no centre hit
+    assert len(missed) >= 8
+    # Two lines while the tip is wide, a pixel more at a corner where its edge steps.
+    assert line[along].max() <= 2.0 * width + 1.0, f"line widths {line[along].round(2)}"
+    assert np.median(line[missed]) >= 0.95 * width, f"line widths {line[missed].round(2)}"
+    # Where the centre-sample line hands over to the tip's own, it may narrow a little.
+    assert line[along].min() >= 0.55 * width, f"line widths {line[along].round(2)}"
