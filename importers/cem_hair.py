@@ -126,7 +126,8 @@ def read_hair(path: str | Path) -> Strands:
         counts = values["segments"].astype(np.int64) + 1
     else:
         counts = np.full(strands, int(header["default_segments"]) + 1, dtype=np.int64)
-    pts = values["points"].astype(np.float64)
+    with np.errstate(invalid="ignore"):  # signalling NaNs in the file: refused just below
+        pts = values["points"].astype(np.float64)
     if not np.isfinite(pts).all():
         bad = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
         raise CelHairError(f"point {bad} is not finite", file=path, fix="fix or remove that strand")

@@ -75,7 +75,8 @@ def read_data(path: str | Path) -> Strands:
     point_offsets = np.repeat(starts, counts) + 12 * within
     floats = np.frombuffer(data, dtype="<f4")  # the file is 4-byte aligned throughout
     index = (point_offsets // 4)[:, None] + np.arange(3)
-    points = floats[index].astype(np.float64)
+    with np.errstate(invalid="ignore"):  # signalling NaNs in the file: refused just below
+        points = floats[index].astype(np.float64)
     if not np.isfinite(points).all():
         bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
         raise CelHairError(f"point {bad} is not finite", file=path, fix="fix or remove that strand")
