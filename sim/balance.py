@@ -19,16 +19,17 @@ skeletons and keep their authored length (no tension at rest). Two methods:
     the square of a skeleton's length: a size that cannot fit is refused up
     front with the number.
 ``robust`` (default)
-    The same least-norm solution, t = A^T (A A^T + mu I)^-1 b, from a sparse
-    factorisation of A A^T (banded for a chain; a 10,000-node chain takes
-    under 1 GB, 100,000 nodes still exhaust SuperLU's memory), with
-    mu = (tau sigma_max)^2. tau climbs the ladder TAU_LADDER from 0
-    (the exact pseudo-inverse, with iterative refinement) until every rest length
-    stays at least REST_FLOOR of its authored length. A nearly singular system
-    (the side tail without two-ring springs: condition 3e7) otherwise needs
-    tensions 40,000 times a mass's weight and negative rest lengths; damping its
-    weakest modes trades them for a small residual force, reported, under which
-    the pose settles slightly instead of the run failing.
+    The same least-norm solution, t = A^T (A A^T + mu I)^-1 b, from a banded
+    Cholesky factorisation of A A^T (in node order, or reordered by reverse
+    Cuthill-McKee where not, a chain's is banded with a bandwidth independent of its
+    length: memory and time linear in the nodes), with mu = (tau sigma_max)^2. tau
+    climbs the ladder TAU_LADDER from 0 (the exact pseudo-inverse, with iterative
+    refinement) until every rest length stays at least REST_FLOOR of its authored
+    length. A nearly singular system (the side tail without two-ring springs:
+    condition 3e7) otherwise needs tensions 40,000 times a mass's weight and
+    negative rest lengths; damping its weakest modes trades them for a small
+    residual force, reported, under which the pose settles slightly instead of
+    the run failing.
 
 A pose that needs a rest length <= 0 (paper) or below the floor at every tau
 (robust) cannot be balanced by springs and is rejected with the skeleton named.
@@ -48,7 +49,12 @@ RCOND = 1e-12  # singular values below this fraction of the largest are treated 
 METHODS = ("robust", "paper")
 TAU_LADDER = (0.0, 1e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 1e-2, 1e-1)
 REFINEMENTS = 2
+# tau = 0 on a semidefinite A A^T (a straight chain: round-off makes a zero pivot negative,
+# where SuperLU's LU went on): shift the diagonal by this fraction of sigma_max^2; the
+# refinements (iterated Tikhonov) then restore the least-norm solution.
+SEMIDEFINITE_SHIFT = 1e-14
 REST_FLOOR = 0.5  # robust: a spring may shorten to half its authored length to carry the weight
+BANDWIDTH_PER_NODE = 3 * PER_NODE * 3  # rows of A A^T a chain in node order couples: three nodes
 DENSE_BYTES_PER_ENTRY = 8 * 4  # A, U, V^T and the SVD's workspace, float64
 
 
@@ -126,25 +132,80 @@ def _sparse_system(model: HairModel, g: np.ndarray, masses: np.ndarray, springs:
     return A, b
 
 
-def regularised_least_norm(A, b: np.ndarray, tau: float) -> np.ndarray:
-    """t = A^T (A A^T + mu I)^-1 b with mu = (tau sigma_max)^2 (sigma_max bounded
-    above by Gershgorin on A A^T), from a sparse LU; tau = 0 is the exact
-    least-norm solution, refined against round-off."""
-    from scipy import sparse
-    from scipy.sparse.linalg import splu
+class BandedNormalEquations:
+    """A A^T of one skeleton as a banded symmetric matrix, for t = A^T (A A^T + mu I)^-1 b.
 
-    normal = (A @ A.T).tocsc()
-    sigma_max2 = float(abs(normal).sum(axis=1).max()) if normal.nnz else 1.0
-    matrix = (normal + (tau * tau * sigma_max2) * sparse.identity(normal.shape[0], format="csc")).tocsc()
-    # Symmetric positive (semi)definite: a symmetric minimum-degree ordering without
-    # pivoting keeps the fill of a chain's banded matrix linear in its length (COLAMD,
-    # splu's default, filled 1.5 times more and ran out of memory at 100,000 nodes).
-    lu = splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-    t = A.T @ lu.solve(b)
-    if tau == 0.0:  # refine t itself: the normal equations alone square the condition number
-        for _ in range(REFINEMENTS):
-            t += A.T @ lu.solve(b - A @ t)
-    return t
+    A chain couples each mass only with masses a few nodes away, so in node order (or
+    after a reverse Cuthill-McKee ordering) A A^T is banded with a bandwidth set by the
+    springs per node, not the skeleton's length: its banded Cholesky factor takes memory
+    and time linear in the nodes, with a size known before it is allocated (SuperLU's
+    general sparse LU it replaces was 3 to 4 times slower on a chain of 10,000 to
+    100,000 nodes). Built once per skeleton; each tau is one factorisation.
+    """
+
+    def __init__(self, A):
+        from scipy import sparse
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        self.A = A
+        self.rows, self.bandwidth, self.bands, self.order = A.shape[0], 0, None, np.arange(A.shape[0])
+        # A A^T as CSR (8-byte value, 4-byte index): at most the squares of A's column counts.
+        column_counts = np.bincount(A.indices, minlength=A.shape[1]).astype(np.int64)
+        self.bytes_needed = 12 * int((column_counts**2).sum())
+        if self.bytes_needed > memory_limit_bytes():
+            return
+        normal = (A @ A.T).tocsr()
+        self.sigma_max2 = float(abs(normal).sum(axis=1).max()) if normal.nnz else 1.0  # Gershgorin
+        upper = sparse.triu(normal).tocoo()
+        self.bandwidth = int((upper.col - upper.row).max(initial=0))
+        if self.bandwidth > BANDWIDTH_PER_NODE:  # masses not in chain order: reorder them
+            order = reverse_cuthill_mckee(normal, symmetric_mode=True)
+            reordered = sparse.triu(normal[order][:, order]).tocoo()
+            if int((reordered.col - reordered.row).max(initial=0)) < self.bandwidth:
+                self.order, upper = order, reordered
+                self.bandwidth = int((upper.col - upper.row).max(initial=0))
+        self.bytes_needed += self.factor_bytes()  # the bands are made while A A^T is held
+        if self.bytes_needed <= memory_limit_bytes():
+            self.bands = np.zeros((self.bandwidth + 1, self.rows), order="F")  # LAPACK's layout: no copies
+            self.bands[self.bandwidth + upper.row - upper.col, upper.col] = upper.data  # LAPACK upper storage
+
+    def factor_bytes(self) -> int:
+        """Memory of the bands and their regularised copy, factored in place (float64)."""
+        return 2 * 8 * (self.bandwidth + 1) * self.rows
+
+    def solve(self, b: np.ndarray, tau: float) -> np.ndarray:
+        """t = A^T (A A^T + mu I)^-1 b with mu = (tau sigma_max)^2; tau = 0 is the exact
+        least-norm solution, refined against round-off (the normal equations alone square
+        the condition number). Raises LinAlgError where the matrix is not positive definite."""
+        from scipy.linalg import cho_solve_banded, cholesky_banded
+
+        if self.bands is None:
+            raise MemoryError(self.factor_bytes())
+        shifts = (tau * tau,) if tau > 0.0 else (0.0, SEMIDEFINITE_SHIFT)
+        for attempt, shift in enumerate(shifts):
+            bands = self.bands.copy(order="F")
+            bands[self.bandwidth] += shift * self.sigma_max2
+            try:
+                with threadpool_limits(limits=1, user_api="blas"):  # spinning BLAS threads: 100x slower
+                    factor = (
+                        cholesky_banded(bands, lower=False, overwrite_ab=True, check_finite=False),
+                        False,
+                    )
+                break
+            except np.linalg.LinAlgError:
+                bands = None  # free it before the next copy
+                if attempt == len(shifts) - 1:
+                    raise
+        inverse = np.argsort(self.order)
+
+        def normal_solve(rhs):
+            return cho_solve_banded(factor, rhs[self.order], check_finite=False)[inverse]
+
+        t = self.A.T @ normal_solve(b)
+        if tau == 0.0:
+            for _ in range(REFINEMENTS):
+                t += self.A.T @ normal_solve(b - self.A @ t)
+        return t
 
 
 def dense_balance_bytes(model: HairModel) -> int:
@@ -197,21 +258,25 @@ def _robust_tensions(model, g, skeletons, prim, file):
         A, b = _sparse_system(model, g, masses, springs)
         if A.shape[0] == 0 or A.shape[1] == 0:
             continue
+        normal = BandedNormalEquations(A)
+        out_of_memory = CelHairError(
+            f"balancing gravity (eq. 28) for a skeleton of {masses.size // PER_NODE} nodes needs "
+            f"{normal.bytes_needed / 2**30:.3g} GiB for its banded factorisation, more than the "
+            f"{memory_limit_bytes() / 2**30:.3g} GiB it may use",
+            file=file,
+            prim=prim,
+            fix="split the skeleton into shorter curves, or set celhair:dynamics:balanceRestLengths = false",
+        )
+        if normal.bands is None:  # refused before allocating
+            raise out_of_memory
         for tau in TAU_LADDER:
             try:
-                t = regularised_least_norm(A, b, tau)
-            except RuntimeError:  # exactly singular at this tau: regularise more
+                t = normal.solve(b, tau)
+            except np.linalg.LinAlgError:  # not positive definite at this tau: regularise more
                 t = np.full(A.shape[1], np.nan)
                 continue
             except MemoryError:
-                raise CelHairError(
-                    f"balancing gravity (eq. 28) for a skeleton of {masses.size // PER_NODE} nodes ran out "
-                    f"of memory in the sparse factorisation ({A.shape[0]} equations)",
-                    file=file,
-                    prim=prim,
-                    fix="split the skeleton into shorter curves, or set "
-                    "celhair:dynamics:balanceRestLengths = false",
-                ) from None
+                raise out_of_memory from None
             rest = lengths[springs] - t / k[springs]
             if np.isfinite(t).all() and (rest >= REST_FLOOR * lengths[springs]).all():
                 break

@@ -83,3 +83,100 @@ def test_a_10k_node_curve_balances_sparsely_and_the_dense_paper_solve_is_refused
         balance.balance_rest_lengths(model, g, method="paper")
     report = balance.balance_rest_lengths(model, g)
     assert np.isfinite(model.rest).all() and report.min_rest_ratio >= balance.REST_FLOOR
+
+
+def _superlu_rest_lengths(model, g):
+    """Rest lengths by the sparse LU path the banded solve replaced (SuperLU on A A^T + mu I,
+    the same tau ladder and floor), skeleton by skeleton: the reference it must match."""
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
+    from celhair.sim.hair_model import PER_NODE, WISP
+
+    k = np.where(model.stiffness > 0, model.stiffness, 1.0)
+    tension = np.zeros(model.springs.shape[0])
+    spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
+    mass_curve = np.repeat(model.node_curve, PER_NODE)
+    for curve in range(int(model.node_curve.max()) + 1):
+        masses = np.flatnonzero(mass_curve == curve)
+        springs = np.flatnonzero((model.kind != WISP) & (spring_curve == curve))
+        A, b = balance._sparse_system(model, g, masses, springs)
+        normal = (A @ A.T).tocsc()
+        sigma_max2 = float(abs(normal).sum(axis=1).max())
+        for tau in balance.TAU_LADDER:
+            matrix = (
+                normal + tau * tau * sigma_max2 * sparse.identity(normal.shape[0], format="csc")
+            ).tocsc()
+            try:
+                lu = splu(
+                    matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+                )
+            except RuntimeError:
+                continue
+            t = A.T @ lu.solve(b)
+            if tau == 0.0:
+                for _ in range(balance.REFINEMENTS):
+                    t += A.T @ lu.solve(b - A @ t)
+            rest = model.lengths[springs] - t / k[springs]
+            if np.isfinite(t).all() and (rest >= balance.REST_FLOOR * model.lengths[springs]).all():
+                break
+        tension[springs] = t
+    return model.lengths - tension / k
+
+
+@pytest.mark.parametrize("two_ring", [True, False], ids=["two-ring", "no-two-ring"])
+def test_banded_solve_gives_the_sparse_lu_rest_lengths_on_the_side_tail(side_tail, two_ring):
+    """Within 1e-6 of each spring's length of the SuperLU path (measured: 2e-8 without
+    two-ring springs, at tau 1e-4; 2e-13 with them), and of the paper's dense SVD where
+    that is defined (two-ring springs, tau 0)."""
+    from celhair.fileio import open_stage
+    from celhair.schemas.skeleton import read_prim, skeleton_prims
+    from celhair.sim.params import read_params
+
+    stage = open_stage(side_tail / "groom.usda")
+    prims = list(skeleton_prims(stage))
+    assert prims
+    for prim in prims:
+        params = read_params(prim).replace(two_ring_springs=two_ring)
+        sk = read_prim(prim)
+        g = np.array([0.0, 0.0, -params.gravity])
+
+        def model(sk=sk, params=params):
+            return build_model(sk.points, sk.counts, sk.radius, params, np.array([0.0, 0.0, 1.0]))
+
+        banded = model()
+        report = balance.balance_rest_lengths(banded, g)
+        reference = _superlu_rest_lengths(model(), g)
+        np.testing.assert_allclose(banded.rest, reference, rtol=0, atol=1e-6 * banded.lengths.max())
+        assert np.abs(banded.rest - reference).max() <= 1e-6 * banded.lengths.min()
+        if two_ring:
+            paper = model()
+            balance.balance_rest_lengths(paper, g, method="paper")
+            assert report.tau == 0.0
+            assert np.abs(banded.rest - paper.rest).max() <= 1e-9 * banded.lengths.min()
+        else:
+            assert report.tau > 0.0
+
+
+def test_a_20k_node_curve_balances_in_bands_as_narrow_as_a_short_one():
+    """Memory linear in the nodes: the band of A A^T does not widen with the length, so
+    the factor of 20,000 nodes is 20 times that of 1,000 (100,000 and 1,000,000 nodes
+    are in benchmarks/bench_scaling.py)."""
+    g = np.array([0.0, 0.0, -9.80665])
+    short, long = _one_curve(1_000, axis=2), _one_curve(20_000, axis=2)
+    bands = []
+    for model in (short, long):
+        masses, springs = np.arange(model.positions.shape[0]), np.arange(model.springs.shape[0])
+        A, _ = balance._sparse_system(model, g, masses, springs)
+        bands.append(balance.BandedNormalEquations(A))
+    assert bands[0].bandwidth == bands[1].bandwidth <= balance.BANDWIDTH_PER_NODE
+    assert bands[1].factor_bytes() < 21 * bands[0].factor_bytes()
+    report = balance.balance_rest_lengths(long, g)
+    assert np.isfinite(long.rest).all() and report.min_rest_ratio >= balance.REST_FLOOR
+
+
+def test_a_banded_factor_past_the_memory_limit_is_refused_with_the_number(monkeypatch):
+    g = np.array([0.0, 0.0, -9.80665])
+    monkeypatch.setattr(balance, "memory_limit_bytes", lambda: 2**20)
+    with pytest.raises(CelHairError, match=r"GiB for its banded factorisation"):
+        balance.balance_rest_lengths(_one_curve(2_000), g)
