@@ -32,25 +32,25 @@ help:
 	@echo "make lint    ruff check, ruff format --check and clang-format --dry-run on the C++ (make test runs it first)"
 	@echo "make editor-screenshot  the README's picture of celhair edit, under Xvfb"
 
-embree:
-	@if ! dpkg -s libembree-dev >/dev/null 2>&1; then \
+# $(call apt_require,PACKAGES,WHAT): install the Debian packages that are missing (as root), else
+# print the exact apt-get line and fail. No commas in WHAT.
+define apt_require
+	@missing=$$(for p in $(1); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ]; then \
-	    echo "installing libembree-dev (Embree 3) with apt-get"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libembree-dev >/dev/null; \
+	    echo "installing $(2) with apt-get:" $$missing; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
 	  else \
-	    echo "celhair needs Embree 3; run: sudo apt-get install libembree-dev"; exit 1; \
+	    echo "celhair needs $(2); run: sudo apt-get install" $$missing; exit 1; \
 	  fi; \
 	fi
+endef
+
+embree:
+	$(call apt_require,libembree-dev,Embree 3)
 
 clang-format:
-	@if ! command -v clang-format >/dev/null 2>&1; then \
-	  if [ "$$(id -u)" = 0 ]; then \
-	    echo "installing clang-format with apt-get"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang-format >/dev/null; \
-	  else \
-	    echo "celhair's lint checks the C++ with clang-format; run: sudo apt-get install clang-format"; exit 1; \
-	  fi; \
-	fi
+	$(call apt_require,clang-format,clang-format for the lint of the C++)
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -100,15 +100,7 @@ EDITOR_STAMP := $(VENV)/.celhair-editor-installed
 editor-deps: build $(EDITOR_STAMP)
 
 $(EDITOR_STAMP): pyproject.toml | $(PY)
-	@missing=$$(for p in $(EDITOR_APT); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
-	if [ -n "$$missing" ]; then \
-	  if [ "$$(id -u)" = 0 ]; then \
-	    echo "installing Qt's libraries and Xvfb with apt-get:" $$missing; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
-	  else \
-	    echo "the editor needs Qt's libraries and Xvfb; run: sudo apt-get install" $$missing; exit 1; \
-	  fi; \
-	fi
+	$(call apt_require,$(EDITOR_APT),Qt's libraries and Xvfb for the editor)
 	$(PY) -m pip install -q --disable-pip-version-check 'PySide6-Essentials>=6.6' 'pytest-qt>=4.4' 'pytest-xvfb>=3.0'
 	@touch $(EDITOR_STAMP)
 
