@@ -159,15 +159,17 @@ static nb::ndarray<nb::numpy, uint32_t> field_dominant(const BlobbyField& field,
   return to_numpy(std::move(out));
 }
 
-// Closest point on span ids[i] to points[i]: (t, distance).
-static nb::tuple field_closest(const BlobbyField& field, FloatRows3 points, UIntVec ids) {
+// Closest point on span ids[i] to points[i]: (t, distance). `reference`: the exact
+// method's reference refinement (closest_point_exhaustive), for its tests.
+static nb::tuple field_closest(const BlobbyField& field, FloatRows3 points, UIntVec ids, bool reference) {
   const size_t n = points.shape(0);
   if (ids.shape(0) != n) throw nb::value_error("points and span ids must have the same length");
   std::vector<double> t(n), d(n);
   for (size_t i = 0; i < n; ++i) {
     if (ids.data()[i] >= field.span_count()) throw nb::index_error("span id out of range");
     const double p[3] = {points.data()[3 * i], points.data()[3 * i + 1], points.data()[3 * i + 2]};
-    const ClosestPoint cp = field.closest(ids.data()[i], p);
+    const ClosestPoint cp =
+        reference ? closest_point_exhaustive(field.span(ids.data()[i]), p) : field.closest(ids.data()[i], p);
     t[i] = cp.t;
     d[i] = cp.distance;
   }
@@ -343,8 +345,9 @@ void bind_procedurals(nb::module_& m) {
           },
           nb::arg("lo"), nb::arg("hi"), nb::arg("threads") = 0,
           "Upper bound of |f(x) - f(y)| / |x - y| for x, y in each box [lo_i, hi_i], (M,).")
-      .def("closest", &field_closest, nb::arg("points"), nb::arg("spans"),
-           "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64.");
+      .def("closest", &field_closest, nb::arg("points"), nb::arg("spans"), nb::arg("reference") = false,
+           "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64; "
+           "reference: the exact method's reference refinement (Newton stopped by a measured step).");
 }
 
 }  // namespace celhair::procedurals

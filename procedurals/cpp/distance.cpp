@@ -126,11 +126,25 @@ struct Poly {
   }
 };
 
+// How refine_root decides that Newton has converged to |dt| < 1e-10.
+enum class Stop {
+  // Measured: a step below 1e-10 is taken and ends it (closest_point_exhaustive).
+  Measured,
+  // Predicted one evaluation earlier: in Newton's quadratic convergence the next
+  // step is about s^3 / s_prev^2 after steps s_prev and s, so it ends once that is
+  // below 1e-11 (a margin of 10). Where convergence is only linear (a multiple
+  // root, ratio q) the estimate is s q^2 and the error left about s q / (1 - q),
+  // still below 1e-10 for q up to 0.9.
+  Predicted,
+};
+
 // The single root of h in (lo, hi), where h(lo) < 0 < h(hi): Newton safeguarded by
 // bisection.
+template <Stop stop>
 double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
   double t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
   if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
+  double last_newton_step = 0.0;  // 0 where the last step was a bisection
   for (int it = 0; it < 60; ++it) {
     double h, dh;
     poly.h_and_slope(t, h, dh);
@@ -140,14 +154,21 @@ double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h
     else
       hi = t;
     double next = dh > 0.0 ? t - h / dh : 0.5 * (lo + hi);
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    const bool newton = next > lo && next < hi;
+    if (!newton) next = 0.5 * (lo + hi);
     const double step = std::fabs(next - t);
     t = next;
     if (step < 1e-10 || hi - lo < 1e-10) break;
+    if constexpr (stop == Stop::Predicted) {
+      // Steps are at most 1, so the prediction can only hold below 2.2e-4.
+      if (step < 2.2e-4 && newton && step * step * step < 1e-11 * last_newton_step * last_newton_step) break;
+      last_newton_step = newton ? step : 0.0;
+    }
   }
   return t;
 }
 
+template <Stop stop>
 struct Isolator {
   const Poly& poly;
   double best_t;
@@ -167,7 +188,7 @@ struct Isolator {
     if (v == 0) return;
     if (v == 1) {
       if (c[0] < 0.0 && c[5] > 0.0)
-        consider(refine_root(poly, lo, hi, c[0], c[5]));
+        consider(refine_root<stop>(poly, lo, hi, c[0], c[5]));
       else if (c[0] < 0.0 || c[5] > 0.0)
         consider(c[0] == 0.0 ? lo : hi);  // a root at an end
       return;                             // a single + to - change is a maximum of g
@@ -191,6 +212,18 @@ struct Isolator {
   }
 };
 
+template <Stop stop>
+ClosestPoint isolate_closest(const Span& s, const double p[3]) {
+  if (s.is_point) return make(s, p, 0.0);
+  const Poly poly(s, p);
+  double c[6];
+  poly.bernstein(c);
+  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
+  Isolator<stop> iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
+  iso.isolate(c, 0.0, 1.0, 0);
+  return make(s, p, iso.best_t);
+}
+
 }  // namespace
 
 double box_distance(const Span& span, const double p[3]) {
@@ -206,16 +239,14 @@ double lower_bound_distance(const Span& span, const double p[3]) {
   return std::max(box_distance(span, p), chord_distance(span, p) - span.hull_offset);
 }
 
-double segment_lower_bound_distance(const Span& s, const double a[3], const double b[3]) {
+double segment_lower_bound_distance(const Span& s, const Segment& seg) {
   // Closest points of p(u) = a + u d1 and q(v) = v0 + v d2, u, v in [0, 1]
   // (Ericson, Real-Time Collision Detection, 5.1.9).
-  double d1[3], r[3];
-  for (int k = 0; k < 3; ++k) {
-    d1[k] = b[k] - a[k];
-    r[k] = a[k] - s.v0[k];
-  }
+  const double* d1 = seg.d;
+  double r[3];
+  for (int k = 0; k < 3; ++k) r[k] = seg.a[k] - s.v0[k];
   const double* d2 = s.chord_dir;
-  const double aa = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+  const double aa = seg.len2;
   const double e = s.chord_len2;
   const double f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2];
   const double tiny = 1e-30;
@@ -247,19 +278,16 @@ double segment_lower_bound_distance(const Span& s, const double a[3], const doub
   }
   // The closest points carry rounding error, which can only make the distance too
   // large: shrink it by a margin far above that error.
-  const double scale = std::sqrt(aa) + std::sqrt(e) + std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+  const double scale = seg.len + std::sqrt(e) + std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
   return std::sqrt(d2sum) - s.hull_offset - 1e-9 * scale;
 }
 
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
-  if (s.is_point) return make(s, p, 0.0);
-  const Poly poly(s, p);
-  double c[6];
-  poly.bernstein(c);
-  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
-  Isolator iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
-  iso.isolate(c, 0.0, 1.0, 0);
-  return make(s, p, iso.best_t);
+  return isolate_closest<Stop::Predicted>(s, p);
+}
+
+ClosestPoint closest_point_exhaustive(const Span& s, const double p[3]) {
+  return isolate_closest<Stop::Measured>(s, p);
 }
 
 ClosestPoint closest_point_paper(const Span& s, const double p[3]) {

@@ -12,11 +12,12 @@
 //   coefficients proves an interval root-free (0 sign changes) or holding exactly
 //   one root (1 change), else it is halved by de Casteljau (up to depth 40).
 //   Each single root is refined by Newton safeguarded by bisection to
-//   |dt| < 1e-10. Error bound: every local minimum is found, and the returned
-//   distance exceeds the true minimum distance by at most max|S'| * 1e-10
-//   (max|S'| * 2^-40 at a multiple root), in double arithmetic: for hair-sized
-//   spans (|S'| ~ 0.1 m) about 1e-11 m, far below float32 resolution of the
-//   inputs and outputs.
+//   |dt| < 1e-10, stopped as soon as quadratic convergence predicts the next
+//   step below 1e-11 (one evaluation before measuring a step that small). Error
+//   bound: every local minimum is found, and the returned distance exceeds the
+//   true minimum distance by at most max|S'| * 1e-10 (max|S'| * 2^-40 at a
+//   multiple root), in double arithmetic: for hair-sized spans (|S'| ~ 0.1 m)
+//   about 1e-11 m, far below float32 resolution of the inputs and outputs.
 #pragma once
 
 #include "procedurals/cpp/spline.hpp"
@@ -35,6 +36,10 @@ struct ClosestPoint {
 
 ClosestPoint closest_point_paper(const Span& span, const double p[3]);
 ClosestPoint closest_point_exact(const Span& span, const double p[3]);
+// The same isolation with Newton stopped by a measured step below 1e-10 (what
+// closest_point_exact did before): the reference its tests compare it with,
+// within the bound above.
+ClosestPoint closest_point_exhaustive(const Span& span, const double p[3]);
 
 // Distance from p to the span's control-point box: a lower bound of the distance
 // from p to the span (convex-hull property).
@@ -44,10 +49,27 @@ double box_distance(const Span& span, const double p[3]);
 // less the hull's offset from it.
 double lower_bound_distance(const Span& span, const double p[3]);
 
-// A lower bound of the distance from every point of the segment [a, b] to the span:
+// A segment [a, b] with what segment_lower_bound_distance needs of it alone,
+// computed once for the many spans one Lipschitz bound visits.
+struct Segment {
+  double a[3];
+  double d[3];  // b - a
+  double len2;  // |b - a|^2
+  double len;   // |b - a|
+  Segment(const double a_[3], const double b_[3]) {
+    for (int k = 0; k < 3; ++k) {
+      a[k] = a_[k];
+      d[k] = b_[k] - a_[k];
+    }
+    len2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    len = __builtin_sqrt(len2);
+  }
+};
+
+// A lower bound of the distance from every point of the segment to the span:
 // the distance between the segment and the span's chord (two segments, a convex
 // problem solved in closed form) less the hull's offset from the chord.
-double segment_lower_bound_distance(const Span& span, const double a[3], const double b[3]);
+double segment_lower_bound_distance(const Span& span, const Segment& segment);
 
 // Whether lower_bound_distance(span, p) < limit, without square roots.
 inline bool may_be_within(const Span& s, const double p[3], double limit) {

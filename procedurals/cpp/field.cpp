@@ -33,6 +33,15 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
   build_cell_grid();
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
+  bound_terms_.resize(spans_.size());
+  for (size_t i = 0; i < spans_.size(); ++i) {
+    const Span& s = spans_[i];
+    BoundTerms& b = bound_terms_[i];
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k) b.points[j][k] = s.value(k, 0.5 * j);
+    b.inv_r_min = 1.0 / s.r_min;
+    b.r_min2 = s.r_min * s.r_min;
+  }
 }
 
 void BlobbyField::build_cell_grid() {
@@ -358,7 +367,8 @@ float BlobbyField::lipschitz(const float a[3], const float b[3], const uint32_t*
     corners[0][k] = a[k];
     corners[1][k] = b[k];
   }
-  return lipschitz_region(lo, hi, corners, 2, spans, n_spans, true);
+  const Segment segment(corners[0], corners[1]);
+  return lipschitz_region(lo, hi, corners, 2, spans, n_spans, &segment);
 }
 
 float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans,
@@ -370,7 +380,7 @@ float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uin
   }
   for (int c = 0; c < 8; ++c)
     for (int k = 0; k < 3; ++k) corners[c][k] = (c >> k) & 1 ? dhi[k] : dlo[k];
-  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans, false);
+  return lipschitz_region(dlo, dhi, corners, 8, spans, n_spans, nullptr);
 }
 
 // Each span within reach contributes slope * |grad x| + |w'| f_density * |grad t*|
@@ -385,39 +395,40 @@ float BlobbyField::lipschitz_box(const float lo[3], const float hi[3], const uin
 // spans' bounds, not their sum.
 float BlobbyField::lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3],
                                     int n_corners, const uint32_t* spans, size_t n_spans,
-                                    bool segment) const {
+                                    const Segment* segment) const {
   double total = 0.0;
   double curve_max = 0.0;
   uint32_t curve = std::numeric_limits<uint32_t>::max();
   for (size_t i = 0; i < n_spans; ++i) {
     const Span& s = spans_[spans[i]];
+    const BoundTerms& terms = bound_terms_[spans[i]];
     double lo2 = 0.0;
     for (int k = 0; k < 3; ++k) {
       const double gap = std::max(std::max(s.lo[k] - hi[k], 0.0), lo[k] - s.hi[k]);
       lo2 += gap * gap;
     }
     double d_lo = std::sqrt(lo2);
-    if (segment && d_lo < s.r_max)
-      d_lo = std::max(d_lo, segment_lower_bound_distance(s, corners[0], corners[1]));
+    if (segment && d_lo < s.r_max) d_lo = std::max(d_lo, segment_lower_bound_distance(s, *segment));
     const double x_lo = d_lo / s.r_max;
     if (x_lo >= 1.0) continue;
-    double d_hi = std::numeric_limits<double>::infinity();
-    for (double t : {0.0, 0.5, 1.0}) {
-      double v[3];
-      for (int k = 0; k < 3; ++k) v[k] = s.value(k, t);
+    // min over the points of their farthest corner; one square root (it is monotone).
+    double near2 = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < 3; ++j) {
+      const double* v = terms.points[j];
       double far2 = 0.0;
       for (int c = 0; c < n_corners; ++c) {
         double d2 = 0.0;
         for (int k = 0; k < 3; ++k) d2 += (corners[c][k] - v[k]) * (corners[c][k] - v[k]);
         far2 = std::max(far2, d2);
       }
-      d_hi = std::min(d_hi, std::sqrt(far2));
+      near2 = std::min(near2, far2);
     }
+    const double d_hi = std::sqrt(near2);
     const double x_hi = d_hi / s.r_min;
     const double slope = density_max_slope(x_lo, x_hi);
     const double d_eff = std::min(d_hi, s.r_max);
     const double l =
-        slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
+        slope * s.w_abs_max * (terms.inv_r_min + d_eff * s.r_slope_max * s.t_grad_max / terms.r_min2) +
         s.w_slope_max * density(x_lo) * s.t_grad_max;
     if (options_.primitive == Primitive::Span) {
       total += l;

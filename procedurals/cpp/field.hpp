@@ -131,9 +131,10 @@ class BlobbyField {
                      const uint32_t* reach, size_t n_reach, Contribution& out) const;
   // Grid cell holding p, or SIZE_MAX outside the grid (same rounding as candidates).
   size_t cell_of(const float p[3]) const;
-  // `segment`: the region is the segment corners[0] corners[1] (its box is lo, hi).
+  // `segment`: where not null, the region is that segment, corners[0] corners[1]
+  // (its box is lo, hi).
   float lipschitz_region(const double lo[3], const double hi[3], const double (*corners)[3], int n_corners,
-                         const uint32_t* spans, size_t n_spans, bool segment) const;
+                         const uint32_t* spans, size_t n_spans, const Segment* segment) const;
   // Curve mode, p in grid cell `cell` (cell_of): f (and grad f where grad is not
   // null) from the cell's curve groups, the same value as candidates() + value().
   float eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const;
@@ -143,6 +144,14 @@ class BlobbyField {
 
   std::vector<Span> spans_;
   std::vector<double> span_r_max_;  // spans_[i].r_max, packed for the scan in curve_closest
+  // What lipschitz_region reads of a span besides the Span, computed once rather
+  // than per span and bound: S(0), S(1/2), S(1) (its far-distance points), 1 / r_min
+  // and r_min^2 (bit for bit the values it computed before).
+  struct BoundTerms {
+    double points[3][3];
+    double inv_r_min, r_min2;
+  };
+  std::vector<BoundTerms> bound_terms_;
   size_t n_curves_ = 0;
   float threshold_ = 0.5f;
   FieldOptions options_;

@@ -48,3 +48,53 @@ def test_paper_method_agrees_on_gentle_spans_and_never_beats_exact():
     _, dp = field_p.core.closest(p, ids)
     assert np.all(dp >= de - 1e-9)  # exact is the minimum
     assert np.median(dp - de) < 1e-9  # and the paper's method usually finds it
+
+
+def _span_zoo(seed: int) -> Field:
+    """Near-straight, looping and near-degenerate spans, one skeleton each."""
+    rng = np.random.default_rng(seed)
+    n = 7
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    direction = rng.normal(size=3)
+    straight = s * direction * 0.1 + rng.normal(scale=1e-5, size=(n, 3))  # bends far below the radius
+    turns = np.linspace(0.0, 4.0 * np.pi, n)  # three nodes a turn: spans curl back on themselves
+    loops = np.column_stack([np.cos(turns), np.sin(turns), 0.2 * turns]) * 0.03
+    tiny = np.cumsum(rng.normal(scale=1e-6, size=(n, 3)), axis=0) + 0.05  # spans a micrometre long
+    kinked = s * np.array([0.1, 0.0, 0.0]) + 0.1
+    kinked[3] += rng.normal(scale=0.01, size=3)  # one node off an otherwise straight line
+    kinked[5] = kinked[4]  # coincident nodes: a zero-length span
+    walk = np.cumsum(rng.normal(scale=0.05, size=(n, 3)), axis=0) - 0.1
+    shapes = [straight, loops, tiny, kinked, walk]
+    sk = [
+        Skeletons(path=f"/Z{i}", points=pts, counts=[n], radius=np.full(n, 0.01), weight=np.ones(n))
+        for i, pts in enumerate(shapes)
+    ]
+    return Field(sk, distance="exact")
+
+
+def test_exact_distance_equals_the_reference_refinement_within_its_bound():
+    # closest_point_exact stops Newton once quadratic convergence predicts a step
+    # below 1e-11; the reference stops on a measured step below 1e-10. Both must
+    # agree within the stated bound, max|S'| * 1e-10, on every kind of span.
+    for seed in range(8):
+        field = _span_zoo(seed)
+        rng = np.random.default_rng(100 + seed)
+        coef = field.core.span_coefficients
+        count = 5000
+        ids = rng.integers(0, len(coef), count).astype(np.uint32)
+        samples = oracle.evaluate(coef[ids, :3, None, :], np.linspace(0, 1, 9))
+        size = np.ptp(samples, axis=2).max(axis=1)
+        on = oracle.evaluate(coef[ids, :3, :], rng.uniform(0, 1, count)[:, None])
+        scale = np.maximum(size, 1e-6) * rng.choice([0.001, 0.05, 0.3, 1.0, 5.0], count)
+        p = (on + rng.normal(size=(count, 3)) * scale[:, None]).astype(np.float32)
+        t_ref, d_ref = field.core.closest(p, ids, reference=True)
+        t, d = field.core.closest(p, ids)
+        speed = np.abs(oracle.evaluate(coef[ids, :3, None, :], np.linspace(0, 1, 2001), 1)).max(axis=(1, 2))
+        bound = speed * np.sqrt(3) * 1e-10 + 1e-15
+        assert np.all(np.abs(d - d_ref) <= bound)
+        # the spans were not all solved the same trivial way: many interior roots
+        assert np.mean((t > 0) & (t < 1)) > 0.3
+        foot = oracle.evaluate(coef[ids, :3, :], t[:, None])
+        np.testing.assert_allclose(
+            np.linalg.norm(foot - p.astype(np.float64), axis=1), d, rtol=1e-9, atol=1e-15
+        )
