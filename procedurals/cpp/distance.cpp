@@ -74,15 +74,17 @@ inline int sign_changes(const double c[6]) {
 }
 
 // The squared distance g(t) = |S(t) - p|^2 (a sextic) and h(t) = g'(t) / 2 =
-// (S - p) . S' (a quintic) in power form. With S = a t^3 + b t^2 + c t + d and
-// e = d - p, only a.e, b.e, c.e and e.e depend on p; the other products are the
-// span's own (Span::dots).
+// (S - p) . S' (a quintic) in power form, and h's Bernstein coefficients. With
+// S = a t^3 + b t^2 + c t + d and e = d - p, only a.e, b.e, c.e and e.e depend on
+// p; the rest is the span's own (Span::g_fixed, h_fixed, hb_fixed).
 struct Poly {
   double g[7];  // g[k] multiplies t^k
   double h[6];
+  double ae, be, ce;
 
   Poly(const Span& s, const double p[3]) {
-    double ae = 0.0, be = 0.0, ce = 0.0, ee = 0.0;
+    ae = be = ce = 0.0;
+    double ee = 0.0;
     for (int k = 0; k < 3; ++k) {
       const double e = s.coef[k][3] - p[k];
       ae += s.coef[k][0] * e;
@@ -90,16 +92,19 @@ struct Poly {
       ce += s.coef[k][2] * e;
       ee += e * e;
     }
-    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4],
-                 cc = s.dots[5];
-    g[6] = aa;
-    g[5] = 2.0 * ab;
-    g[4] = bb + 2.0 * ac;
-    g[3] = 2.0 * (ae + bc);
-    g[2] = cc + 2.0 * be;
-    g[1] = 2.0 * ce;
     g[0] = ee;
-    for (int k = 0; k < 6; ++k) h[k] = 0.5 * (k + 1) * g[k + 1];
+    g[1] = 2.0 * ce;
+    g[2] = s.g_fixed[2] + 2.0 * be;
+    g[3] = s.g_fixed[3] + 2.0 * ae;
+    g[4] = s.g_fixed[4];
+    g[5] = s.g_fixed[5];
+    g[6] = s.g_fixed[6];
+    h[0] = ce;
+    h[1] = g[2];
+    h[2] = s.h_fixed[2] + 3.0 * ae;
+    h[3] = s.h_fixed[3];
+    h[4] = s.h_fixed[4];
+    h[5] = s.h_fixed[5];
   }
   double sq_distance(double t) const {
     return ((((((g[6] * t + g[5]) * t + g[4]) * t + g[3]) * t + g[2]) * t + g[1]) * t) + g[0];
@@ -114,15 +119,15 @@ struct Poly {
       value = value * t + h[k];
     }
   }
-  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i.
-  void bernstein(double b[6]) const {
-    const double h1 = h[1] / 5.0, h2 = h[2] / 10.0, h3 = h[3] / 10.0, h4 = h[4] / 5.0;
-    b[0] = h[0];
-    b[1] = h[0] + h1;
-    b[2] = h[0] + 2.0 * h1 + h2;
-    b[3] = h[0] + 3.0 * h1 + 3.0 * h2 + h3;
-    b[4] = h[0] + 4.0 * h1 + 6.0 * h2 + 4.0 * h3 + h4;
-    b[5] = h[0] + h[1] + h[2] + h[3] + h[4] + h[5];
+  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i,
+  // where h_0 = c.e, h_1 - c.c = 2 b.e and h_2 - 3 b.c = 3 a.e are all that p changes.
+  void bernstein(const Span& s, double b[6]) const {
+    b[0] = ce;
+    b[1] = s.hb_fixed[1] + (ce + 0.4 * be);
+    b[2] = s.hb_fixed[2] + (ce + 0.8 * be + 0.3 * ae);
+    b[3] = s.hb_fixed[3] + (ce + 1.2 * be + 0.9 * ae);
+    b[4] = s.hb_fixed[4] + (ce + 1.6 * be + 1.8 * ae);
+    b[5] = s.hb_fixed[5] + (ce + 2.0 * be + 3.0 * ae);
   }
 };
 
@@ -217,7 +222,7 @@ ClosestPoint isolate_closest(const Span& s, const double p[3]) {
   if (s.is_point) return make(s, p, 0.0);
   const Poly poly(s, p);
   double c[6];
-  poly.bernstein(c);
+  poly.bernstein(s, c);
   const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
   Isolator<stop> iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
   iso.isolate(c, 0.0, 1.0, 0);

@@ -76,16 +76,28 @@ void span_bounds(Span& s) {
     s.lo[k] = std::min(std::min(s.bez[k][0], s.bez[k][1]), std::min(s.bez[k][2], s.bez[k][3]));
     s.hi[k] = std::max(std::max(s.bez[k][0], s.bez[k][1]), std::max(s.bez[k][2], s.bez[k][3]));
   }
-  for (int i = 0; i < 6; ++i) s.dots[i] = 0.0;
+  double aa = 0.0, ab = 0.0, ac = 0.0, bb = 0.0, bc = 0.0, cc = 0.0;
   for (int k = 0; k < 3; ++k) {
     const double a = s.coef[k][0], b = s.coef[k][1], c = s.coef[k][2];
-    s.dots[0] += a * a;
-    s.dots[1] += a * b;
-    s.dots[2] += a * c;
-    s.dots[3] += b * b;
-    s.dots[4] += b * c;
-    s.dots[5] += c * c;
+    aa += a * a;
+    ab += a * b;
+    ac += a * c;
+    bb += b * b;
+    bc += b * c;
+    cc += c * c;
   }
+  const double g[7] = {0.0, 0.0, cc, 2.0 * bc, bb + 2.0 * ac, 2.0 * ab, aa};
+  for (int k = 0; k < 7; ++k) s.g_fixed[k] = g[k];
+  for (int k = 0; k < 6; ++k) s.h_fixed[k] = 0.5 * (k + 1) * g[k + 1];
+  // b_k = sum_{i <= k} C(k, i) / C(5, i) h_i.
+  const double* h = s.h_fixed;
+  const double h1 = h[1] / 5.0, h2 = h[2] / 10.0, h3 = h[3] / 10.0, h4 = h[4] / 5.0;
+  s.hb_fixed[0] = h[0];
+  s.hb_fixed[1] = h[0] + h1;
+  s.hb_fixed[2] = h[0] + 2.0 * h1 + h2;
+  s.hb_fixed[3] = h[0] + 3.0 * h1 + 3.0 * h2 + h3;
+  s.hb_fixed[4] = h[0] + 4.0 * h1 + 6.0 * h2 + 4.0 * h3 + h4;
+  s.hb_fixed[5] = h[0] + h[1] + h[2] + h[3] + h[4] + h[5];
   // The span lies in the hull of its control points, so within hull_offset of the
   // chord v0 v3 (distance to a segment is convex; v0 and v3 are on it).
   s.chord_len2 = 0.0;

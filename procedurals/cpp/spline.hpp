@@ -35,7 +35,13 @@ struct Span {
   double chord_len2;    // |v3 - v0|^2
   double hull_offset;   // max distance of v1, v2 from the chord segment v0 v3
   double r_min, r_max;  // radius bounds over the span (r_min floored > 0)
-  double dots[6];       // a.a, a.b, a.c, b.b, b.c, c.c of the position coefficients
+  // The parts of closest_point_exact's polynomials that do not depend on p
+  // (distance.cpp, Poly), from the position coefficients a, b, c: with e = d - p,
+  // g = |S - p|^2 and h = g' / 2 at e = 0 in power form, and h's Bernstein
+  // coefficients at e = 0.
+  double g_fixed[7];  // {0, 0, c.c, 2 b.c, b.b + 2 a.c, 2 a.b, a.a}
+  double h_fixed[6];  // {0, c.c, 3 b.c, 4 a.c + 2 b.b, 5 a.b, 3 a.a}
+  double hb_fixed[6];
   // Power-form coefficients per channel: coef[ch] = {a, b, c, d} (eq. 4).
   double coef[kChannels][4];
   // Bezier control points per channel (eq. 12): bez[ch][i] = v_i.
