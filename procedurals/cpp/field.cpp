@@ -47,9 +47,24 @@ void BlobbyField::build_cell_grid() {
       mean_size += (b.hi[k] - b.lo[k]) / (3.0 * m);
     }
   }
-  // Cells about a quarter of a box across, at most 128 a side.
+  // Cells about a quarter of a box across, at most 129^3 of them: the smallest such
+  // size, so a long thin skeleton keeps cells as small as a compact head's (a cap of
+  // 128 cells a side made its cell lists, and the work per point, grow with its length).
   double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
-  double cell = std::max(0.25 * mean_size, extent / 128.0);
+  constexpr double kMaxCells = 129.0 * 129.0 * 129.0;
+  auto cell_count = [&](double size) {
+    double n = 1.0;
+    for (int k = 0; k < 3; ++k) n *= std::ceil((hi[k] - lo[k]) / size) + 1.0;
+    return n;
+  };
+  double coarse = extent / 128.0, cell = std::max(0.25 * mean_size, coarse * 1e-3);
+  if (cell < coarse && cell_count(cell) > kMaxCells) {
+    for (int it = 0; it < 40; ++it) {  // bisect: cell_count falls as the size grows
+      const double mid = 0.5 * (cell + coarse);
+      (cell_count(mid) > kMaxCells ? cell : coarse) = mid;
+    }
+    cell = coarse;
+  }
   if (!(cell > 0.0)) cell = 1.0;
   for (int k = 0; k < 3; ++k) {
     grid_lo_[k] = static_cast<float>(lo[k]);
@@ -60,6 +75,7 @@ void BlobbyField::build_cell_grid() {
   std::vector<std::vector<uint32_t>> lists(cells);
   std::vector<std::vector<uint32_t>> reach_lists(cells);  // per cell: {curve, count, spans...}...
   parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
+    std::vector<uint32_t> near;
     for (size_t c = begin; c < end; ++c) {
       const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
                           int(c % grid_n_[2])};
@@ -99,8 +115,18 @@ void BlobbyField::build_cell_grid() {
         groups.push_back(head.curve);
         const size_t count_at = groups.size();
         groups.push_back(0);
-        for (uint32_t e = head.first_span; e < head.first_span + head.span_count; ++e)
-          if (spans_[e].r_max < big && may_be_within(spans_[e], centre, big + half)) groups.push_back(e);
+        // Spans within big + half of the centre have padded boxes meeting that cube:
+        // a local query, not a scan of the whole curve.
+        float qlo[3], qhi[3];
+        for (int k = 0; k < 3; ++k) {
+          qlo[k] = std::nextafter(static_cast<float>(centre[k] - (big + half)), -INFINITY);
+          qhi[k] = std::nextafter(static_cast<float>(centre[k] + (big + half)), INFINITY);
+        }
+        boxes_->query_box(qlo, qhi, near);
+        const auto near_first = std::lower_bound(near.begin(), near.end(), head.first_span);
+        const auto near_end = std::lower_bound(near_first, near.end(), head.first_span + head.span_count);
+        for (auto e = near_first; e != near_end; ++e)
+          if (spans_[*e].r_max < big && may_be_within(spans_[*e], centre, big + half)) groups.push_back(*e);
         groups[count_at] = static_cast<uint32_t>(groups.size() - count_at - 1);
       }
     }
@@ -130,6 +156,10 @@ void BlobbyField::build_cell_grid() {
     std::vector<uint32_t>().swap(reach_lists[c]);
   }
   group_first_.push_back(static_cast<uint32_t>(cell_ids_.size()));
+  // curve_closest reads a null list as "scan the whole curve": keep data() non-null when
+  // no group needs a second stage (a skeleton of constant radius), or every evaluation
+  // would scan its whole curve.
+  reach_ids_.reserve(reach_ids_.size() + 1);
   // The boxes with the scene's padding, packed for the containment tests.
   padded_boxes_.resize(6 * m);
   for (size_t i = 0; i < m; ++i) {

@@ -52,25 +52,41 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
     }
     return;
   }
+  thread_local std::vector<uint32_t> near;
   size_t i = 0;
   while (i < n_spans) {
     const Span& head = spans_[spans[i]];
-    size_t j = i + 1;
-    while (j < n_spans && spans_[spans[j]].curve == head.curve) ++j;
-    i = j;
-    // The curve's exact distance at c, over all its spans.
+    // An upper bound on the curve's distance at c, from its listed spans.
+    double listed_best = std::numeric_limits<double>::infinity();
+    for (; i < n_spans && spans_[spans[i]].curve == head.curve; ++i)
+      if (may_be_within(spans_[spans[i]], c, listed_best))
+        listed_best = std::min(listed_best, closest_point_exact(spans_[spans[i]], c).distance);
+    // Every span of the curve that the two loops below can use lies within
+    // max(listed_best, listed_best + 2h or h) of c, so its padded box meets the cube of
+    // that half-size around c: a local query instead of a scan of the whole curve
+    // (which made cooking one long curve quadratic in its length).
+    const double reach = std::max(listed_best, paper ? h : listed_best + 2.0 * h);
+    float qlo[3], qhi[3];
+    for (int k = 0; k < 3; ++k) {
+      qlo[k] = std::nextafter(static_cast<float>(c[k] - reach), -INFINITY);
+      qhi[k] = std::nextafter(static_cast<float>(c[k] + reach), INFINITY);
+    }
+    boxes_->query_box(qlo, qhi, near);
     const uint32_t first = head.first_span, end = first + head.span_count;
+    const auto near_first = std::lower_bound(near.begin(), near.end(), first);
+    const auto near_end = std::lower_bound(near_first, near.end(), end);
+    // The curve's exact distance at c, over all its spans.
     double best = std::numeric_limits<double>::infinity();
-    for (uint32_t e = first; e < end; ++e) {
-      if (!may_be_within(spans_[e], c, best)) continue;
-      best = std::min(best, closest_point_exact(spans_[e], c).distance);
+    for (auto e = near_first; e != near_end; ++e) {
+      if (!may_be_within(spans_[*e], c, best)) continue;
+      best = std::min(best, closest_point_exact(spans_[*e], c).distance);
     }
     // At any p in the ball the closest point lies on a span within best + 2h of c
     // (for the paper's iteration: on any span that reaches the ball).
     double r_lo = std::numeric_limits<double>::infinity(), r_hi = 0.0, w_lo = 0.0, w_hi = 0.0;
     bool any = false;
-    for (uint32_t e = first; e < end; ++e) {
-      const Span& s = spans_[e];
+    for (auto e = near_first; e != near_end; ++e) {
+      const Span& s = spans_[*e];
       if (!may_be_within(s, c, paper ? s.r_max + h : best + 2.0 * h)) continue;
       r_lo = std::min(r_lo, s.r_min);
       r_hi = std::max(r_hi, s.r_max);
