@@ -37,18 +37,16 @@ from pathlib import Path
 import numpy as np
 
 SIZES = (10_000, 100_000, 1_000_000)
+# eq. 28 alone is timed in this process only where it fits (1M nodes: ~40 GB, refused).
+BALANCE_MAX_NODES = 100_000
 SPACING = 0.002
 RADIUS = 0.002
 
 
 def _stage(folder: Path, nodes: int) -> Path:
-    from tests.render.stages import write_stage
+    from tests.render.stages import hanging_curve
 
-    t = np.arange(nodes) * SPACING
-    wobble = 0.5 * RADIUS * np.sin(t / 0.05)  # a bounding box growing with the length alone
-    points = np.stack([wobble, np.zeros(nodes), -t], axis=1)
-    curve = dict(points=points, radius=np.full(nodes, RADIUS), weight=np.ones(nodes))
-    return write_stage(folder / f"curve{nodes}.usda", [curve], 0.5, resolution=(64, 36))
+    return hanging_curve(folder, nodes, SPACING, RADIUS)
 
 
 def _seconds(fn) -> float:
@@ -74,6 +72,45 @@ def _sim(stage: Path, out: Path) -> None:
     from celhair.sim.simulation import Simulation
 
     Simulation(open_stage(stage), 1, 2).run()
+
+
+COMMANDS = {"cook": _cook, "render": _render, "sim": _sim}
+
+
+def _one(command: str, stage: Path, out: Path) -> dict:
+    """In this process: seconds and peak RSS of one command, or the line that refused it."""
+    import resource
+
+    import celhair.procedurals.cook
+    import celhair.render.frames
+    import celhair.sim.simulation  # noqa: F401  (imports are not timed)
+    from celhair.errors import CelHairError
+
+    try:
+        seconds = _seconds(lambda: COMMANDS[command](stage, out))
+    except CelHairError as exc:
+        return {"refused": str(exc)}
+    except MemoryError:
+        return {"refused": "MemoryError (no estimate caught it)"}
+    return {"seconds": seconds, "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+
+
+def _measure(command: str, stage: Path, out: Path) -> dict:
+    """One command in a process of its own, so a size that cannot fit takes nothing else
+    down and each peak RSS is its own."""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.bench_scaling", command, str(stage), str(out)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    if proc.returncode != 0:
+        return {"refused": f"exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _balance(nodes: int) -> tuple[float, int]:
@@ -103,17 +140,16 @@ def run() -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
         stages = {n: _stage(folder, n) for n in sizes}
-        for name, fn in (("cook", _cook), ("render", _render), ("sim", _sim)):
-            times = {n: _seconds(lambda n=n, fn=fn: fn(stages[n], folder)) for n in sizes}
-            base = times[sizes[0]]
-            out[name] = {
-                str(n): {
-                    "ratio": times[n] / base,
-                    "per_node_ratio": (times[n] / base) / (n / sizes[0]),
-                }
-                for n in sizes
-            }
-    balance = {n: _balance(n) for n in sizes}
+        for name in COMMANDS:
+            runs = {n: _measure(name, stages[n], folder) for n in sizes}
+            base = runs[sizes[0]].get("seconds")
+            out[name] = {}
+            for n, result in runs.items():
+                if "seconds" in result and base:
+                    ratio = result["seconds"] / base
+                    result |= {"ratio": ratio, "per_node_ratio": ratio / (n / sizes[0])}
+                out[name][str(n)] = result
+    balance = {n: _balance(n) for n in sizes if n <= BALANCE_MAX_NODES}
     (base_s, base_bytes), base_n = balance[sizes[0]], sizes[0]
     out["balance"] = {
         str(n): {
@@ -124,4 +160,14 @@ def run() -> dict:
         }
         for n, (s, peak) in balance.items()
     }
+    out["load_average_after"] = os.getloadavg()
     return out
+
+
+if __name__ == "__main__":  # one measurement, in its own process (see _measure)
+    import json
+    import sys
+
+    import celhair  # noqa: F401  (registers the schema plugin)
+
+    print(json.dumps(_one(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]))))

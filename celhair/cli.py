@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from celhair.cli_types import HelpFormatter
 from celhair.errors import CelHairError
+from celhair.memory import out_of_memory_line
 
 # Modules that define ``register(subparsers)``; areas add theirs here.
 COMMAND_MODULES = (
@@ -69,6 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except CelHairError as exc:
         print(f"celhair {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:  # a size no estimate caught: still one line, outputs stay atomic
+        print(f"celhair {args.command}: error: {out_of_memory_line()}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"celhair {args.command}: interrupted", file=sys.stderr)

@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
+from celhair import memory
 from celhair._core import procedurals as core
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
@@ -77,6 +78,8 @@ from celhair.xform import head_frame
 TARGETS = ("mesh", "curves")
 DEFAULT_VOXEL = 0.001
 MAX_LATTICE_POINTS = 200_000_000
+# The sampled lattice (float32) and the block states beside it; marching cubes reads it in place.
+LATTICE_BYTES_PER_POINT = 8
 PROCEDURAL_SYSTEM = "celhair"
 SOURCES_REL = "celhair:sources"
 
@@ -153,6 +156,12 @@ def cook_mesh_frame(field: Field, voxel: float, threads: int = 0) -> MeshFrame:
             prim=field.skeletons[0].path,
             fix="give a larger --voxel",
         )
+    memory.require(
+        count * LATTICE_BYTES_PER_POINT,
+        f"--voxel {voxel:g} (a lattice of {count:,} points)",
+        prim=field.skeletons[0].path,
+        fix="give a larger --voxel",
+    )
     volume, _ = field.core.sample_grid(tuple(float(v) for v in origin), float(voxel), shape, 3, threads)
     if volume.max() <= 0.0:
         empty = np.zeros((0, 3), np.float32)

@@ -133,7 +133,7 @@ def register(subparsers, formatter) -> None:
     render.add_argument(
         "--res",
         default=argparse.SUPPRESS,
-        help=f"WxH, at most {MAX_SIDE} a side and what fits in half the memory "
+        help=f"WxH, at most {MAX_SIDE} a side and what fits in the free memory (at most half of it) "
         "(default: the render settings' resolution)",
     )
     render.add_argument(

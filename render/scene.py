@@ -35,6 +35,7 @@ import math
 import numpy as np
 from pxr import Usd, UsdGeom, UsdLux, UsdRender
 
+from celhair import memory
 from celhair.errors import CelHairError
 from celhair.procedurals.field import check_skeletons, world_arrays
 from celhair.render.camera import PinholeCamera, read_camera
@@ -258,9 +259,7 @@ BYTES_PER_PIXEL = 128  # the frame's float buffers (68 B), outlines and the EXR'
 
 def check_resolution(width: int, height: int, what: str, *, file=None, prim=None) -> None:
     """Refuse, before any allocation, a size past MAX_SIDE or one whose frame
-    buffers cannot fit in half the machine's memory."""
-    import os
-
+    buffers cannot fit in the memory a command may take (celhair.memory)."""
     if width > MAX_SIDE or height > MAX_SIDE:
         raise CelHairError(
             f"{what} {width}x{height} is past the {MAX_SIDE} pixels-per-side cap",
@@ -268,16 +267,13 @@ def check_resolution(width: int, height: int, what: str, *, file=None, prim=None
             prim=prim,
             fix=f"render at most {MAX_SIDE}x{MAX_SIDE}",
         )
-    need = width * height * BYTES_PER_PIXEL
-    limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-    if need > limit:
-        raise CelHairError(
-            f"{what} {width}x{height} needs {need / 2**30:.3g} GiB of frame buffers, more than the "
-            f"{limit / 2**30:.3g} GiB (half this machine's memory) a render may take",
-            file=file,
-            prim=prim,
-            fix="render a smaller resolution",
-        )
+    memory.require(
+        width * height * BYTES_PER_PIXEL,
+        f"{what} {width}x{height} (its frame buffers)",
+        file=file,
+        prim=prim,
+        fix="render a smaller resolution",
+    )
 
 
 def read_scene(

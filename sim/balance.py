@@ -42,6 +42,7 @@ import dataclasses
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from celhair import memory
 from celhair.errors import CelHairError
 from celhair.sim.hair_model import KIND_NAMES, PER_NODE, WISP, HairModel
 
@@ -56,6 +57,7 @@ SEMIDEFINITE_SHIFT = 1e-14
 REST_FLOOR = 0.5  # robust: a spring may shorten to half its authored length to carry the weight
 BANDWIDTH_PER_NODE = 3 * PER_NODE * 3  # rows of A A^T a chain in node order couples: three nodes
 DENSE_BYTES_PER_ENTRY = 8 * 4  # A, U, V^T and the SVD's workspace, float64
+MEMORY_FIX = "split the skeleton into shorter curves, or set celhair:dynamics:balanceRestLengths = false"
 
 
 @dataclasses.dataclass
@@ -106,8 +108,9 @@ def pseudo_inverse_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _sparse_system(model: HairModel, g: np.ndarray, masses: np.ndarray, springs: np.ndarray):
-    """The same A (as a sparse CSR matrix) and b as :func:`_skeleton_system`, built
-    without a dense array: two entries of three per spring."""
+    """The same A (as a sparse CSC matrix) and b as :func:`_skeleton_system`, built
+    without a dense array: a column per spring holding the three direction components at
+    each free end, written straight in column order (no COO sort)."""
     from scipy import sparse
 
     free = masses[~model.kinematic[masses]]
@@ -116,17 +119,13 @@ def _sparse_system(model: HairModel, g: np.ndarray, masses: np.ndarray, springs:
     i, j = model.springs[springs, 0], model.springs[springs, 1]
     d = model.positions[j] - model.positions[i]
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    rows, cols, vals = [], [], []
-    for end, sign in ((i, 1.0), (j, -1.0)):
-        r = row[end]
-        ok = np.flatnonzero(r >= 0)
-        for c in range(3):
-            rows.append(3 * r[ok] + c)
-            cols.append(ok)
-            vals.append(sign * d[ok, c])
-    A = sparse.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(3 * free.size, springs.size),
+    ends = np.stack([row[i], row[j]], axis=1)  # (S, 2) rows of the two ends, -1 where kinematic
+    rows = (3 * ends[:, :, None] + np.arange(3)).reshape(-1, 6)
+    values = np.concatenate([d, -d], axis=1)  # d_s,p points from p to the other end
+    present = np.repeat(ends >= 0, 3, axis=1)
+    indptr = np.concatenate([[0], np.cumsum(present.sum(axis=1))])
+    A = sparse.csc_matrix(
+        (values[present], rows[present].astype(np.int32), indptr), shape=(3 * free.size, springs.size)
     )
     b = -np.repeat(model.mass[free], 3) * np.tile(g, free.size)
     return A, b
@@ -143,19 +142,20 @@ class BandedNormalEquations:
     100,000 nodes). Built once per skeleton; each tau is one factorisation.
     """
 
-    def __init__(self, A):
+    def __init__(self, A, what: str = "the banded balance (eq. 28)"):
         from scipy import sparse
         from scipy.sparse.csgraph import reverse_cuthill_mckee
 
         self.A = A
-        self.rows, self.bandwidth, self.bands, self.order = A.shape[0], 0, None, np.arange(A.shape[0])
+        self.rows, self.bandwidth, self.order = A.shape[0], 0, np.arange(A.shape[0])
+        self._work = None
         # A A^T as CSR (8-byte value, 4-byte index): at most the squares of A's column counts.
-        column_counts = np.bincount(A.indices, minlength=A.shape[1]).astype(np.int64)
-        self.bytes_needed = 12 * int((column_counts**2).sum())
-        if self.bytes_needed > memory_limit_bytes():
-            return
+        column_counts = A.getnnz(axis=0).astype(np.int64)
+        memory.require(12 * int((column_counts**2).sum()), f"{what} (A A^T)", fix=MEMORY_FIX)
         normal = (A @ A.T).tocsr()
-        self.sigma_max2 = float(abs(normal).sum(axis=1).max()) if normal.nnz else 1.0  # Gershgorin
+        # Gershgorin: the largest absolute row sum bounds sigma_max^2 (no copy of A A^T).
+        starts = normal.indptr[:-1][np.diff(normal.indptr) > 0]  # rows with entries, ascending
+        self.sigma_max2 = float(np.add.reduceat(np.abs(normal.data), starts).max()) if normal.nnz else 1.0
         upper = sparse.triu(normal).tocoo()
         self.bandwidth = int((upper.col - upper.row).max(initial=0))
         if self.bandwidth > BANDWIDTH_PER_NODE:  # masses not in chain order: reorder them
@@ -164,10 +164,10 @@ class BandedNormalEquations:
             if int((reordered.col - reordered.row).max(initial=0)) < self.bandwidth:
                 self.order, upper = order, reordered
                 self.bandwidth = int((upper.col - upper.row).max(initial=0))
-        self.bytes_needed += self.factor_bytes()  # the bands are made while A A^T is held
-        if self.bytes_needed <= memory_limit_bytes():
-            self.bands = np.zeros((self.bandwidth + 1, self.rows), order="F")  # LAPACK's layout: no copies
-            self.bands[self.bandwidth + upper.row - upper.col, upper.col] = upper.data  # LAPACK upper storage
+        del normal
+        memory.require(self.factor_bytes(), f"{what} (its banded factorisation)", fix=MEMORY_FIX)
+        self.bands = np.zeros((self.bandwidth + 1, self.rows), order="F")  # LAPACK's layout: no copies
+        self.bands[self.bandwidth + upper.row - upper.col, upper.col] = upper.data  # LAPACK upper storage
 
     def factor_bytes(self) -> int:
         """Memory of the bands and their regularised copy, factored in place (float64)."""
@@ -179,21 +179,20 @@ class BandedNormalEquations:
         the condition number). Raises LinAlgError where the matrix is not positive definite."""
         from scipy.linalg import cho_solve_banded, cholesky_banded
 
-        if self.bands is None:
-            raise MemoryError(self.factor_bytes())
+        if self._work is None:  # one copy for every tau: factored in place, allocated once
+            self._work = np.empty_like(self.bands, order="F")
         shifts = (tau * tau,) if tau > 0.0 else (0.0, SEMIDEFINITE_SHIFT)
         for attempt, shift in enumerate(shifts):
-            bands = self.bands.copy(order="F")
-            bands[self.bandwidth] += shift * self.sigma_max2
+            np.copyto(self._work, self.bands)
+            self._work[self.bandwidth] += shift * self.sigma_max2
             try:
                 with threadpool_limits(limits=1, user_api="blas"):  # spinning BLAS threads: 100x slower
                     factor = (
-                        cholesky_banded(bands, lower=False, overwrite_ab=True, check_finite=False),
+                        cholesky_banded(self._work, lower=False, overwrite_ab=True, check_finite=False),
                         False,
                     )
                 break
             except np.linalg.LinAlgError:
-                bands = None  # free it before the next copy
                 if attempt == len(shifts) - 1:
                     raise
         inverse = np.argsort(self.order)
@@ -215,23 +214,14 @@ def dense_balance_bytes(model: HairModel) -> int:
     return int((3 * counts * springs.astype(np.int64)).max(initial=0)) * DENSE_BYTES_PER_ENTRY
 
 
-def memory_limit_bytes() -> int:
-    """Half the machine's physical memory: what one solve may take."""
-    import os
-
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-
-
 def _paper_tensions(model, g, skeletons, prim, file):
-    need = dense_balance_bytes(model)
-    if need > memory_limit_bytes():
-        raise CelHairError(
-            f"the paper's dense balance (eq. 28, SVD pseudo-inverse) needs {need / 2**30:.3g} GiB for the "
-            f"longest skeleton, more than the {memory_limit_bytes() / 2**30:.3g} GiB it may use",
-            file=file,
-            prim=prim,
-            fix="use the default robust balance (sparse), or split the skeleton",
-        )
+    memory.require(
+        dense_balance_bytes(model),
+        "the paper's dense balance (eq. 28, SVD pseudo-inverse) of the longest skeleton",
+        file=file,
+        prim=prim,
+        fix="use the default robust balance (banded), or split the skeleton",
+    )
     groups: dict[tuple[int, int], list] = {}
     for masses, springs in skeletons:
         A, b = _skeleton_system(model, g, masses, springs)
@@ -250,6 +240,40 @@ def _paper_tensions(model, g, skeletons, prim, file):
     return tension, residual, 0.0
 
 
+def _first_accepted_rung(normal: BandedNormalEquations, b: np.ndarray, accept) -> tuple[np.ndarray, float]:
+    """Tensions at the first tau of TAU_LADDER whose solution ``accept`` takes (else at the
+    last tau), and that tau.
+
+    tau = 0 is tried first (most skeletons balance exactly); past it the ladder is bisected,
+    since more regularisation only shrinks the tensions: about four factorisations where
+    climbing rung by rung took up to nine (a long straight chain needs the last rung). A
+    rung whose matrix is not positive definite counts as not accepted.
+    """
+
+    def solve(rung: int) -> np.ndarray | None:
+        try:
+            return normal.solve(b, TAU_LADDER[rung])
+        except np.linalg.LinAlgError:  # not positive definite at this tau: regularise more
+            return None
+
+    exact = solve(0)
+    if exact is not None and accept(exact):
+        return exact, 0.0
+    last = len(TAU_LADDER) - 1
+    lo, hi, found = 1, last, None
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        t = solve(mid)
+        if t is not None and accept(t):
+            found, hi = (mid, t), mid - 1
+        else:
+            lo = mid + 1
+    if found is None:  # no rung holds every spring above the floor: the last one's, for the checks
+        t = solve(last)
+        found = (last, t if t is not None else np.full(normal.A.shape[1], np.nan))
+    return found[1], TAU_LADDER[found[0]]
+
+
 def _robust_tensions(model, g, skeletons, prim, file):
     lengths, k = model.lengths, np.where(model.stiffness > 0, model.stiffness, 1.0)
     tension = np.zeros(model.springs.shape[0])
@@ -258,28 +282,25 @@ def _robust_tensions(model, g, skeletons, prim, file):
         A, b = _sparse_system(model, g, masses, springs)
         if A.shape[0] == 0 or A.shape[1] == 0:
             continue
-        normal = BandedNormalEquations(A)
-        out_of_memory = CelHairError(
-            f"balancing gravity (eq. 28) for a skeleton of {masses.size // PER_NODE} nodes needs "
-            f"{normal.bytes_needed / 2**30:.3g} GiB for its banded factorisation, more than the "
-            f"{memory_limit_bytes() / 2**30:.3g} GiB it may use",
-            file=file,
-            prim=prim,
-            fix="split the skeleton into shorter curves, or set celhair:dynamics:balanceRestLengths = false",
-        )
-        if normal.bands is None:  # refused before allocating
-            raise out_of_memory
-        for tau in TAU_LADDER:
-            try:
-                t = normal.solve(b, tau)
-            except np.linalg.LinAlgError:  # not positive definite at this tau: regularise more
-                t = np.full(A.shape[1], np.nan)
-                continue
-            except MemoryError:
-                raise out_of_memory from None
-            rest = lengths[springs] - t / k[springs]
-            if np.isfinite(t).all() and (rest >= REST_FLOOR * lengths[springs]).all():
-                break
+        what = f"balancing gravity (eq. 28) for a skeleton of {masses.size // PER_NODE} nodes"
+        try:
+            normal = BandedNormalEquations(A, what)
+
+            def accept(t, springs=springs):
+                rest = lengths[springs] - t / k[springs]
+                return bool(np.isfinite(t).all() and (rest >= REST_FLOOR * lengths[springs]).all())
+
+            t, tau = _first_accepted_rung(normal, b, accept)
+        except CelHairError as exc:  # refused before allocating
+            raise exc.located(file=file, prim=prim) from None
+        except MemoryError:
+            raise CelHairError(
+                f"{what} ran out of memory ({memory.limit_bytes() / memory.GIB:.3g} GiB available)",
+                file=file,
+                prim=prim,
+                fix=MEMORY_FIX,
+            ) from None
+        del normal
         if not np.isfinite(t).all():
             raise CelHairError(
                 "balancing gravity (eq. 28) found no finite tensions for a skeleton",

@@ -29,6 +29,7 @@ import dataclasses
 
 import numpy as np
 
+from celhair._core import sim as _core
 from celhair.sim.params import SPRING_KINDS, DynamicsParams
 
 AUX = 8
@@ -86,8 +87,7 @@ def ring_frames(
 
     Tangents are central differences (one-sided at the ends); the normal is carried
     from node to node by projection onto the next normal plane, so the rings of
-    neighbouring nodes stay aligned. Vectorised over curves, looping over the node
-    index only.
+    neighbouring nodes stay aligned (the recurrence runs in C++: ring_normals).
     """
     counts = np.asarray(counts, dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(counts)])
@@ -99,26 +99,15 @@ def ring_frames(
     tangent = points[nxt] - points[prv]
     length = np.linalg.norm(tangent, axis=1, keepdims=True)
     tangent = np.where(length > 0, tangent / np.where(length > 0, length, 1.0), up)
-    normal = np.empty_like(points)
-    # First node of each curve: any direction normal to the tangent.
+    # First node of each curve: any direction normal to the tangent; carried from there
+    # in C++ (a sequential recurrence along each curve).
     first = offsets[:-1][counts > 0]
     ref = np.where(np.abs(tangent[first] @ up)[:, None] < 0.9, up, np.array([1.0, 0.0, 0.0]))
-    prev = np.cross(tangent[first], ref)
-    for k in range(int(counts.max(initial=0))):
-        alive = counts[counts > 0] > k
-        idx = first[alive] + k
-        p = prev[alive]
-        t = tangent[idx]
-        p = p - t * np.sum(p * t, axis=1, keepdims=True)
-        norm = np.linalg.norm(p, axis=1, keepdims=True)
-        fallback = np.cross(t, np.where(np.abs(t @ up)[:, None] < 0.9, up, np.array([1.0, 0.0, 0.0])))
-        p = np.where(
-            norm > 1e-12,
-            p / np.where(norm > 1e-12, norm, 1.0),
-            fallback / np.linalg.norm(fallback, axis=1, keepdims=True),
-        )
-        normal[idx] = p
-        prev[alive] = p
+    start = np.zeros((counts.size, 3))
+    start[counts > 0] = np.cross(tangent[first], ref)
+    normal = _core.ring_normals(
+        np.ascontiguousarray(tangent), counts, start, tuple(float(u) for u in np.reshape(up, 3))
+    )
     binormal = np.cross(tangent, normal)
     return tangent, normal, binormal
 

@@ -22,13 +22,14 @@ from collections.abc import Callable
 import numpy as np
 from pxr import Usd, UsdGeom
 
+from celhair import memory
 from celhair._core import sim as _core
 from celhair.errors import CelHairError
 from celhair.procedurals.field import check_skeletons
 from celhair.schemas.skeleton import read_prim, skeleton_prims
-from celhair.sim.balance import BalanceReport, balance_rest_lengths
+from celhair.sim.balance import DENSE_BYTES_PER_ENTRY, MEMORY_FIX, BalanceReport, balance_rest_lengths
 from celhair.sim.colliders import collider_tracks
-from celhair.sim.hair_model import WISP, HairModel, build_model
+from celhair.sim.hair_model import PER_NODE, WISP, HairModel, build_model
 from celhair.sim.params import DynamicsParams, read_params
 from celhair.xform import uniform_scale
 
@@ -37,6 +38,30 @@ BLOWUP_FACTOR = 100.0
 # length (the energy limit scales with the root's speed, so it never fires when the head
 # itself jumps absurdly far; stretch does).
 STRETCH_LIMIT = 10.0
+
+
+# Peak memory above the process's own, per node, measured on one straight curve of 10,000
+# and 30,000 nodes (two-ring springs, 49 springs a node; peak RSS): the model, the C++
+# system and a step's scratch held together, and the banded eq. 28 balance (A, A A^T and
+# its factor, freed before the system is built) of a skeleton, on top of the model.
+RUN_BYTES_PER_NODE = 14_000
+MODEL_BYTES_PER_NODE = 8_000
+BALANCE_BYTES_PER_NODE = 42_000
+SPRINGS_PER_NODE = 49
+
+
+def memory_bytes(counts: np.ndarray, params: DynamicsParams) -> int:
+    """What simulating skeletons of ``counts`` nodes takes at its peak, known before the
+    model is built: the run, or the model plus the longest skeleton's balance."""
+    counts = np.asarray(counts, dtype=np.int64)
+    nodes, longest = int(counts.sum()), int(counts.max(initial=0))
+    balance = 0
+    if params.balance_rest_lengths and params.balance_method == "paper":
+        # The dense SVD: A (3 x 9 masses by 49 springs a node, squared) and its factors.
+        balance = 3 * PER_NODE * longest * SPRINGS_PER_NODE * longest * DENSE_BYTES_PER_ENTRY
+    elif params.balance_rest_lengths:
+        balance = BALANCE_BYTES_PER_NODE * longest
+    return max(RUN_BYTES_PER_NODE * nodes, MODEL_BYTES_PER_NODE * nodes + balance)
 
 
 def up_vector(stage: Usd.Stage) -> np.ndarray:
@@ -201,6 +226,14 @@ class Simulation:
                 prim=path,
                 fix="author finite transform values on the prim and its ancestors",
             )
+        memory.require(
+            memory_bytes(sk.counts, params),
+            f"simulating {int(sk.counts.sum()):,} nodes ({int(sk.counts.max(initial=0)):,} in the longest "
+            f"skeleton, {params.balance_method} balance)",
+            file=self.file,
+            prim=path,
+            fix=MEMORY_FIX,
+        )
         mpu = self.meters_per_unit
         m0 = matrices[start]
         scale = uniform_scale(m0) * mpu

@@ -11,6 +11,7 @@
 
 #include "celhair/cpp/nb_helpers.hpp"
 #include "sim/cpp/colliders.hpp"
+#include "sim/cpp/ring_frames.hpp"
 #include "sim/cpp/system.hpp"
 
 namespace celhair::sim {
@@ -135,6 +136,26 @@ nb::tuple capsule_distances(Points points, nb::tuple a, nb::tuple b, double radi
 
 }  // namespace
 
+// Ring normals (N, 3) carried along each curve (ring_frames.hpp).
+nb::ndarray<nb::numpy, double> ring_normals(Points tangent, In<int64_t, -1> counts, Points start,
+                                            nb::tuple up) {
+  const size_t n = tangent.shape(0), curves = counts.shape(0);
+  if (start.shape(0) != curves) throw nb::value_error("start needs one row per curve");
+  int64_t total = 0;
+  for (size_t c = 0; c < curves; ++c) {
+    if (counts.data()[c] < 0) throw nb::value_error("counts must not be negative");
+    total += counts.data()[c];
+  }
+  if (static_cast<size_t>(total) != n) throw nb::value_error("counts must add up to the tangents' rows");
+  const std::array<double, 3> u = triple(up, "up");
+  std::vector<double> normal(3 * n);
+  {
+    nb::gil_scoped_release release;
+    carry_ring_normals(tangent.data(), counts.data(), curves, start.data(), u.data(), normal.data());
+  }
+  return to_numpy(std::move(normal), {n, 3});
+}
+
 void bind_sim(nb::module_& m) {
   m.doc() = "celhair sim kernels in C++: the mass-spring hair model (eq. 27) and its integrators.";
   nb::class_<System>(m, "System",
@@ -165,6 +186,9 @@ void bind_sim(nb::module_& m) {
       .def_prop_ro("springs", &System::springs)
       .def_prop_ro("components", &System::components)
       .def_prop_ro("lane_batches", &System::lane_batch_count, "Lane batches RK4 and forces() step.");
+  m.def("ring_normals", &ring_normals, nb::arg("tangent"), nb::arg("counts"), nb::arg("start"), nb::arg("up"),
+        "Unit ring normals (N, 3) carried along curves of `counts` nodes by projection, from each "
+        "curve's `start` (C, 3).");
   m.def("sphere_distances", &sphere_distances, nb::arg("points"), nb::arg("centre"), nb::arg("radius"),
         nb::arg("object_radius") = 0.0);
   m.def("capsule_distances", &capsule_distances, nb::arg("points"), nb::arg("a"), nb::arg("b"),

@@ -85,3 +85,14 @@ def bind(stage_path: Path, prim: str, material: str) -> None:
     stage = Usd.Stage.Open(str(stage_path))
     UsdShade.MaterialBindingAPI.Apply(stage.GetPrimAtPath(prim)).Bind(UsdShade.Material.Get(stage, material))
     stage.Save()
+
+
+def hanging_curve(folder: Path, nodes: int, spacing: float = 0.002, radius: float = 0.002) -> Path:
+    """One skeleton of ``nodes`` nodes hanging straight down with a wobble of half its
+    radius, so its bounding box, and a mesh lattice over it, grow with its length alone
+    (the scaling benchmark's and tests' curve); rendered at 64x36."""
+    t = np.arange(nodes) * spacing
+    wobble = 0.5 * radius * np.sin(t / 0.05)
+    points = np.stack([wobble, np.zeros(nodes), -t], axis=1)
+    curve = dict(points=points, radius=np.full(nodes, radius), weight=np.ones(nodes))
+    return write_stage(folder / f"curve{nodes}.usda", [curve], 0.5, resolution=(64, 36))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from celhair import memory
 from celhair.errors import CelHairError
 from celhair.examples.figures import conditioning, figure_16, figure_17
 from celhair.sim import balance
@@ -177,6 +178,7 @@ def test_a_20k_node_curve_balances_in_bands_as_narrow_as_a_short_one():
 
 def test_a_banded_factor_past_the_memory_limit_is_refused_with_the_number(monkeypatch):
     g = np.array([0.0, 0.0, -9.80665])
-    monkeypatch.setattr(balance, "memory_limit_bytes", lambda: 2**20)
-    with pytest.raises(CelHairError, match=r"GiB for its banded factorisation"):
+    monkeypatch.setattr(memory, "limit_bytes", lambda: 2**20)
+    refused = r"2000 nodes \(A A\^T\) needs [0-9.]+ GiB of memory, more than the 0.000977 GiB"
+    with pytest.raises(CelHairError, match=refused):
         balance.balance_rest_lengths(_one_curve(2_000), g)
