@@ -1,11 +1,15 @@
 """Shared fixtures: paths to the real data in ../shared/data, example stages written
-once per session, an in-process CLI runner, and a stage-validity assertion."""
+once per session, an in-process CLI runner, a subprocess one, and a stage-validity assertion."""
 
 from __future__ import annotations
 
 import dataclasses
 import io
+import os
 import shutil
+import subprocess
+import sys
+from collections.abc import Callable, Mapping
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
@@ -35,6 +39,35 @@ def run_cli(*args: str) -> CliResult:
         except SystemExit as exc:  # argparse errors and --help
             code = int(exc.code or 0)
     return CliResult(code, out.getvalue(), err.getvalue())
+
+
+def run_celhair_process(
+    *args,
+    cwd: str | Path | None = None,
+    timeout: float = 300,
+    env: Mapping[str, str | None] | None = None,
+    preexec_fn: Callable[[], None] | None = None,
+) -> subprocess.CompletedProcess:
+    """Run ``python -m celhair ARGS`` as its own process (bounded by ``timeout``), capturing its
+    output: for what the in-process runner cannot show (kills, memory limits, Qt event loops).
+    ``env`` entries are added to this process's environment; a value of None removes the name.
+    BLAS runs on one thread so two test processes do not oversubscribe the cores."""
+    child_env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "TQDM_DISABLE": "1"}
+    for name, value in (env or {}).items():
+        if value is None:
+            child_env.pop(name, None)
+        else:
+            child_env[name] = value
+    return subprocess.run(
+        [sys.executable, "-m", "celhair", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+        preexec_fn=preexec_fn,
+        env=child_env,
+    )
 
 
 def assert_stage_valid(path: str | Path) -> None:

@@ -4,33 +4,23 @@ that resuming gives the uninterrupted result."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from celhair.fileio import FAIL_AT_RENAME_ENV
 from celhair.render.diff import compare_images
+from tests.conftest import run_celhair_process
 from tests.render.stages import straight, write_stage
 
 TIMEOUT_S = 300
 
 
 def _celhair(*args, cwd: Path, kill_at: int | None = None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    env.pop(FAIL_AT_RENAME_ENV, None)
-    if kill_at is not None:
-        env[FAIL_AT_RENAME_ENV] = str(kill_at)
-    return subprocess.run(
-        [sys.executable, "-m", "celhair", *map(str, args)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        env=env,
+    return run_celhair_process(
+        *args, cwd=cwd, timeout=TIMEOUT_S, env={FAIL_AT_RENAME_ENV: None if kill_at is None else str(kill_at)}
     )
 
 

@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,7 +18,7 @@ from PySide6.QtWidgets import QApplication  # noqa: E402
 from celhair.editor import Session  # noqa: E402
 from celhair.editor.window import EditorWindow  # noqa: E402
 from celhair.render.image import read_image  # noqa: E402
-from tests.conftest import run_cli  # noqa: E402
+from tests.conftest import run_celhair_process, run_cli  # noqa: E402
 
 TAIL = "/Character/Head/Hair/SideTail"
 SIZE = (320, 180)
@@ -218,9 +216,7 @@ def test_panel_threshold_and_material_edit_the_layer(qtbot, window):
 
 def test_screenshot_command_saves_the_whole_window(shot, tmp_path):
     png = tmp_path / "editor.png"
-    env = dict(os.environ)
-    cmd = [sys.executable, "-m", "celhair", "edit", str(shot), "--screenshot", str(png), "--size", "320x180"]
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    done = run_celhair_process("edit", shot, "--screenshot", png, "--size", "320x180")
     assert done.returncode == 0, done.stderr
     pixels, spec = read_image(png)
     assert spec.width > SIZE[0] and spec.height > SIZE[1]  # viewport plus panel and status bar

@@ -21,7 +21,6 @@ import random
 import resource
 import signal
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -29,7 +28,7 @@ import numpy as np
 import pytest
 
 from celhair.errors import CelHairError
-from tests.conftest import SHARED_DATA
+from tests.conftest import SHARED_DATA, run_celhair_process
 from tests.fuzz.mutators import dump_json, glb, mutate_bytes, mutate_json
 
 HERE = Path(__file__).parent
@@ -305,16 +304,7 @@ def _limited():
 
 
 def _celhair(*args, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "TQDM_DISABLE": "1"}
-    return subprocess.run(
-        [sys.executable, "-m", "celhair", *map(str, args)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=COMMAND_TIMEOUT_S,
-        preexec_fn=_limited,
-        env=env,
-    )
+    return run_celhair_process(*args, cwd=cwd, timeout=COMMAND_TIMEOUT_S, preexec_fn=_limited)
 
 
 def _usda_mutant(text: bytes, rng: random.Random) -> bytes:
