@@ -1,31 +1,37 @@
 """How cook, render and sim scale with the length of one skeleton: a single curve of
 10,000, 100,000 (and with ``CELHAIR_BENCH_MAX_NODES=1000000``, 1,000,000) nodes.
 
-Each figure is reported against the 10,000-node run of the same command in the same
-run: ``ratio`` = time(N) / time(10k), and ``per_node_ratio`` = ratio / (N / 10k),
-which stays near 1 when time grows linearly. The curve hangs straight down with a
-1 mm wobble (nodes 2 mm apart, radius 2 mm), so its bounding box, and the mesh
-lattice over it, grow with its length only; cook makes a mesh at a 2 mm voxel, render a
-64x36 frame at 1 sample per pixel, sim one frame (1/24 s) with the default bdf2
-integrator, its eq. 28 balance (banded) included.
+Each command runs at each size in a process of its own (so a size that cannot fit is
+refused there, reported, and takes nothing else down; peak RSS is its own). Each figure
+is reported against the 10,000-node run of the same command in the same run: ``ratio``
+= time(N) / time(10k), and ``per_node_ratio`` = ratio / (N / 10k), which stays near 1
+when time grows linearly. The curve hangs straight down with a 1 mm wobble (nodes 2 mm
+apart, radius 2 mm, tests.render.stages.hanging_curve), so its bounding box, and the
+mesh lattice over it, grow with its length only; cook makes a mesh at a 2 mm voxel,
+render a 64x36 frame at 1 sample per pixel, sim one frame (1/24 s, 25 substeps) with
+the default bdf2 integrator, its eq. 28 balance (banded) included.
+
+Measured on 2 shared cores (load average 5.4-6.2, other engineers' jobs), time per
+node against 10k's (peak RSS):
+
+=========  ================  ================  ==========================================
+nodes      cook              render            sim
+=========  ================  ================  ==========================================
+10,000     1 (0.38 GB)       1 (0.38 GB)       1 (0.63 GB)
+100,000    0.74 (0.70 GB)    0.39 (0.62 GB)    1.11 (3.8 GB)
+1,000,000  0.50 (3.1 GB)     0.14 (1.2 GB)     refused up front: needs 46.6 GiB, 11.8 available
+=========  ================  ================  ==========================================
+
+Cook at 100,000 nodes took over 240 s before the field's cell lists, block bounds and
+second-stage lists were made local to the curve (10,000 nodes: 0.8 s, was 4-7 s).
 
 ``balance`` times eq. 28 alone (robust default) on one straight hanging chain, 1 mm
-apart, rooted at two nodes, with its peak traced memory (numpy's allocations). The banded
-Cholesky of A A^T (bandwidth 54 rows at every length) replaced SuperLU's LU; measured
-on 2 shared cores (load average 1.0-1.1), one process per size, peak RSS above the model:
-
-=========  ======  ===========  ================  ===========  =================
-nodes      time    per node     vs SuperLU time   peak memory  per node (memory)
-=========  ======  ===========  ================  ===========  =================
-10,000     1       1            3.8x faster       0.50 GB      1
-100,000    15.7    1.57         3.0x faster       3.6 GB       0.73
-1,000,000  not run here: its banded factor would take 22 GiB (2 x 8 B x 55 x 27 M rows),
-           past the half of this 24 GiB machine a solve may use, so it is refused with
-           that number (the model alone is ~7.6 GB); run it where 48 GiB are free
-=========  ======  ===========  ================  ===========  =================
-
-Both solves climbed the whole tau ladder on this chain (to tau 0.1) and give the same
-smallest rest ratio to 1e-15; SuperLU took 4.6 GB at 100,000 nodes."""
+apart, rooted at two nodes, with its peak traced memory (numpy's allocations): the
+banded Cholesky of A A^T (bandwidth 54 rows at every length), tau bisected on its ladder
+(this chain needs the last rung, 0.1: five factorisations where climbing took nine).
+Same run: 100,000 nodes 0.67 of 10k's time per node (1.57 when climbing) and 0.96 of its
+memory per node (3.3 GB). 1,000,000 nodes are not timed alone: the factor would need
+22 GiB, so the sim refuses it before building the model."""
 
 from __future__ import annotations
 

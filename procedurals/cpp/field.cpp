@@ -35,6 +35,26 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
 }
 
+void BlobbyField::curve_near(const Span& head, const double c[3], double reach,
+                             std::vector<uint32_t>& scratch, const uint32_t*& first,
+                             const uint32_t*& end) const {
+  const uint32_t begin = head.first_span, stop = begin + head.span_count;
+  if (head.span_count <= kScanSpans) {
+    scratch.resize(head.span_count);
+    for (uint32_t e = begin; e < stop; ++e) scratch[e - begin] = e;
+    first = scratch.data(), end = scratch.data() + scratch.size();
+    return;
+  }
+  float lo[3], hi[3];
+  for (int k = 0; k < 3; ++k) {
+    lo[k] = std::nextafter(static_cast<float>(c[k] - reach), -INFINITY);
+    hi[k] = std::nextafter(static_cast<float>(c[k] + reach), INFINITY);
+  }
+  boxes_->query_box(lo, hi, scratch);
+  first = scratch.data() + (std::lower_bound(scratch.begin(), scratch.end(), begin) - scratch.begin());
+  end = scratch.data() + (std::lower_bound(scratch.begin(), scratch.end(), stop) - scratch.begin());
+}
+
 void BlobbyField::build_cell_grid() {
   const size_t m = spans_.size();
   if (m == 0) return;
@@ -115,17 +135,12 @@ void BlobbyField::build_cell_grid() {
         groups.push_back(head.curve);
         const size_t count_at = groups.size();
         groups.push_back(0);
-        // Spans within big + half of the centre have padded boxes meeting that cube:
-        // a local query, not a scan of the whole curve.
-        float qlo[3], qhi[3];
-        for (int k = 0; k < 3; ++k) {
-          qlo[k] = std::nextafter(static_cast<float>(centre[k] - (big + half)), -INFINITY);
-          qhi[k] = std::nextafter(static_cast<float>(centre[k] + (big + half)), INFINITY);
-        }
-        boxes_->query_box(qlo, qhi, near);
-        const auto near_first = std::lower_bound(near.begin(), near.end(), head.first_span);
-        const auto near_end = std::lower_bound(near_first, near.end(), head.first_span + head.span_count);
-        for (auto e = near_first; e != near_end; ++e)
+        // Spans within big + half of the centre have padded boxes meeting that cube: a
+        // long curve takes them from a local query, a short one is scanned.
+        const uint32_t* e_first = nullptr;
+        const uint32_t* e_end = nullptr;
+        curve_near(head, centre, big + half, near, e_first, e_end);
+        for (const uint32_t* e = e_first; e != e_end; ++e)
           if (spans_[*e].r_max < big && may_be_within(spans_[*e], centre, big + half)) groups.push_back(*e);
         groups[count_at] = static_cast<uint32_t>(groups.size() - count_at - 1);
       }

@@ -129,6 +129,13 @@ class BlobbyField {
   // need (see build_cell_grid), or is null to scan the whole curve.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
                      const uint32_t* reach, size_t n_reach, Contribution& out) const;
+  // The spans of `head`'s curve whose padded boxes may meet the cube of half-size
+  // `reach` around c, ascending, as [first, end) into `scratch`:
+  // the whole curve when it has at most kScanSpans spans, else a box query, so work
+  // near a point stays local on a long curve.
+  static constexpr uint32_t kScanSpans = 64;
+  void curve_near(const Span& head, const double c[3], double reach, std::vector<uint32_t>& scratch,
+                  const uint32_t*& first, const uint32_t*& end) const;
   // Grid cell holding p, or SIZE_MAX outside the grid (same rounding as candidates).
   size_t cell_of(const float p[3]) const;
   // `segment`: the region is the segment corners[0] corners[1] (its box is lo, hi).

@@ -63,21 +63,15 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
         listed_best = std::min(listed_best, closest_point_exact(spans_[spans[i]], c).distance);
     // Every span of the curve that the two loops below can use lies within
     // max(listed_best, listed_best + 2h or h) of c, so its padded box meets the cube of
-    // that half-size around c: a local query instead of a scan of the whole curve
-    // (which made cooking one long curve quadratic in its length).
+    // that half-size around c: on a long curve a local query, not a scan of the whole
+    // curve (which made cooking one long curve quadratic in its length).
     const double reach = std::max(listed_best, paper ? h : listed_best + 2.0 * h);
-    float qlo[3], qhi[3];
-    for (int k = 0; k < 3; ++k) {
-      qlo[k] = std::nextafter(static_cast<float>(c[k] - reach), -INFINITY);
-      qhi[k] = std::nextafter(static_cast<float>(c[k] + reach), INFINITY);
-    }
-    boxes_->query_box(qlo, qhi, near);
-    const uint32_t first = head.first_span, end = first + head.span_count;
-    const auto near_first = std::lower_bound(near.begin(), near.end(), first);
-    const auto near_end = std::lower_bound(near_first, near.end(), end);
+    const uint32_t* near_first = nullptr;
+    const uint32_t* near_end = nullptr;
+    curve_near(head, c, reach, near, near_first, near_end);
     // The curve's exact distance at c, over all its spans.
     double best = std::numeric_limits<double>::infinity();
-    for (auto e = near_first; e != near_end; ++e) {
+    for (const uint32_t* e = near_first; e != near_end; ++e) {
       if (!may_be_within(spans_[*e], c, best)) continue;
       best = std::min(best, closest_point_exact(spans_[*e], c).distance);
     }
@@ -85,7 +79,7 @@ void BlobbyField::value_bounds(const float cf[3], double h, const uint32_t* span
     // (for the paper's iteration: on any span that reaches the ball).
     double r_lo = std::numeric_limits<double>::infinity(), r_hi = 0.0, w_lo = 0.0, w_hi = 0.0;
     bool any = false;
-    for (auto e = near_first; e != near_end; ++e) {
+    for (const uint32_t* e = near_first; e != near_end; ++e) {
       const Span& s = spans_[*e];
       if (!may_be_within(s, c, paper ? s.r_max + h : best + 2.0 * h)) continue;
       r_lo = std::min(r_lo, s.r_min);

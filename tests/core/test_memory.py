@@ -19,16 +19,16 @@ from tests.render.stages import hanging_curve
 HEADROOM = 512 * 2**20
 TIMEOUT_S = 120
 # Imports what the commands use, then caps the address space at what it holds + HEADROOM.
-LIMITED = """
+LIMITED = f"""
 import os, resource, sys
 import celhair.procedurals.cook, celhair.sim.simulation, celhair.render.frames
 from celhair.cli import main
 if sys.argv[1] == "no-estimates":  # let the allocation itself fail
     celhair.memory.require = lambda *args, **kwargs: None
 used = int(open("/proc/self/statm").read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-resource.setrlimit(resource.RLIMIT_AS, (used + {headroom}, used + {headroom}))
+resource.setrlimit(resource.RLIMIT_AS, (used + {HEADROOM}, used + {HEADROOM}))
 sys.exit(main(sys.argv[2:]))
-""".format(headroom=HEADROOM)
+"""
 
 
 def _limited_celhair(*args, estimates: bool = True) -> subprocess.CompletedProcess:
