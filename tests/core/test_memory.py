@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from celhair import memory
 from tests.render.stages import hanging_curve
 
@@ -99,3 +101,26 @@ def test_the_limit_honours_the_address_space_limit():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=TIMEOUT_S)
     assert result.returncode == 0, result.stderr
     assert 0 < int(result.stdout) <= 2**28
+
+
+def test_the_limit_honours_a_cgroup_v2_memory_limit(tmp_path, monkeypatch):
+    # The root of the (relocated) hierarchy is an ancestor of every process's cgroup.
+    (tmp_path / "memory.max").write_text(f"{2**28}\n")
+    (tmp_path / "memory.current").write_text(f"{2**26}\n")
+    monkeypatch.setenv("CELHAIR_CGROUP_ROOT", str(tmp_path))
+    assert memory.limit_bytes() == 2**28 - 2**26
+    (tmp_path / "memory.max").write_text("max\n")
+    assert memory.limit_bytes() > 2**28
+
+
+def test_the_limit_honours_a_cgroup_v1_memory_limit(tmp_path, monkeypatch):
+    if memory._own_cgroups()[1] is None:
+        pytest.skip("this process has no cgroup v1 memory controller")
+    folder = tmp_path / "memory"
+    folder.mkdir()
+    (folder / "memory.limit_in_bytes").write_text(f"{2**29}\n")
+    (folder / "memory.usage_in_bytes").write_text(f"{2**27}\n")
+    monkeypatch.setenv("CELHAIR_CGROUP_ROOT", str(tmp_path))
+    assert memory.limit_bytes() == 2**29 - 2**27
+    (folder / "memory.limit_in_bytes").write_text("9223372036854771712\n")
+    assert memory.limit_bytes() > 2**29
