@@ -77,29 +77,15 @@ def layer_key(layer: str) -> str:
     return hashlib.md5(layer.encode("utf-8")).hexdigest()[:7]
 
 
-def fold_outlines(ids: np.ndarray, cover: np.ndarray, outline: np.ndarray, owner: np.ndarray) -> None:
+def fold_outlines(
+    ids: np.ndarray, cover: np.ndarray, outline: np.ndarray, owner: np.ndarray, threads: int = 0
+) -> None:
     """Composite outline coverage into the per-pixel (id, coverage) slots in place,
     as the beauty's alpha is: every slot scales by (1 - c) and c goes to the
-    ``owner`` id's slot (a free one, else the smallest)."""
-    c = outline.astype(np.float32)
-    cover *= (1.0 - c)[..., None]
-    ys, xs = np.nonzero(c > 0.0)
-    if not len(ys):
-        return
-    slot_ids, slot_cover, who = ids[ys, xs], cover[ys, xs], owner[ys, xs]
-    same = slot_ids == who[:, None]
-    free = slot_ids == 0
-    slot = np.where(
-        same.any(axis=1),
-        same.argmax(axis=1),
-        np.where(free.any(axis=1), free.argmax(axis=1), slot_cover.argmin(axis=1)),
-    )
-    rows = np.arange(len(ys))
-    replaced = ~same[rows, slot]
-    slot_cover[rows[replaced], slot[replaced]] = 0.0
-    slot_ids[rows, slot] = who
-    slot_cover[rows, slot] += c[ys, xs]
-    ids[ys, xs], cover[ys, xs] = slot_ids, slot_cover
+    ``owner`` id's slot (a free one, else the smallest). In C++, the GIL released."""
+    from celhair._core import render as core
+
+    core.fold_outlines(ids, cover, np.ascontiguousarray(outline, dtype=np.float32), owner, threads)
 
 
 def ranked(labels: np.ndarray, cover: np.ndarray, ranks: int = RANKS) -> tuple[np.ndarray, np.ndarray]:

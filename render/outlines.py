@@ -26,8 +26,6 @@ its width to the end of the tip.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 DEPTH_JUMP = 0.03
@@ -36,135 +34,50 @@ SLOPE_JUMP_PX = 3.0
 THIN_COVERAGE = 0.2
 
 
-def edge_pixels(
-    depth: np.ndarray,
-    normal: np.ndarray,
-    obj: np.ndarray,
-    position: np.ndarray | None = None,
-    pixel_angle: float | None = None,
-    camera_origin: np.ndarray | None = None,
-) -> np.ndarray:
-    """Boolean (H, W): pixels on the near side of a depth, normal, object or (given
-    ``position`` (H, W, 3), ``pixel_angle``, a pixel's footprint per unit depth, and
-    ``camera_origin``) slope-relative depth jump."""
-    edges = np.zeros(depth.shape, dtype=bool)
-    cos_crease = math.cos(math.radians(CREASE_DEGREES))
-    slope = None
-    if position is not None:
-        view = position - np.asarray(camera_origin, dtype=np.float32)
-        view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
-        c = np.clip(np.abs(np.sum(normal * view, axis=-1)), 1e-3, 1.0)
-        slope = np.sqrt(1.0 - c * c) / c
-    for axis in (0, 1):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        a[axis], b[axis] = slice(None, -1), slice(1, None)
-        a, b = tuple(a), tuple(b)
-        za, zb = depth[a], depth[b]
-        near = np.minimum(za, zb)
-        with np.errstate(invalid="ignore"):
-            jump = obj[a] != obj[b]
-            both = np.isfinite(za) & np.isfinite(zb)
-            jump |= both & (np.abs(za - zb) > DEPTH_JUMP * near)
-            jump |= both & (np.sum(normal[a] * normal[b], axis=-1) < cos_crease)
-            if slope is not None:
-                allowed = SLOPE_JUMP_PX * pixel_angle * near * (1.0 + np.minimum(slope[a], slope[b]))
-                jump |= both & (np.abs(za - zb) > allowed)
-        a_near = za <= zb
-        edges[a] |= jump & a_near
-        edges[b] |= jump & ~a_near
-    return edges & np.isfinite(depth)
-
-
-def outline_coverage(
-    edges: np.ndarray, width: float, labels: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Coverage (H, W) of lines of ``width`` pixels centred on the edge pixels, and,
-    given ``labels`` (H, W), the label of the edge pixel each line pixel takes its
-    coverage from (else None)."""
-    h, w = edges.shape
-    cover = np.zeros((h, w), dtype=np.float32)
-    owner = np.zeros((h, w), dtype=labels.dtype) if labels is not None else None
-    reach = int(math.ceil(width / 2.0 + 0.5))
-    for dy in range(-reach, reach + 1):
-        for dx in range(-reach, reach + 1):
-            c = width / 2.0 + 0.5 - math.hypot(dx, dy)
-            if c <= 0.0:
-                continue
-            c = min(c, 1.0)
-            shifted = np.zeros_like(edges)
-            ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
-            xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-            shifted[yd, xd] = edges[ys, xs]
-            if owner is not None:
-                take = shifted & (np.float32(c) > cover)
-                moved = np.zeros_like(labels)
-                moved[yd, xd] = labels[ys, xs]
-                owner[take] = moved[take]
-            np.maximum(cover, np.where(shifted, np.float32(c), np.float32(0)), out=cover)
-    return cover, owner
-
-
-def uncentred_ids(
-    ids: np.ndarray, coverage_ids: np.ndarray, coverage: np.ndarray, min_coverage: float = THIN_COVERAGE
-) -> np.ndarray:
-    """Per pixel (H, W), the id covering most of it where its centre sample hit
-    nothing and its samples (``coverage_ids``/``coverage``, (H, W, slots)) cover at
-    least ``min_coverage`` of it; 0 elsewhere. These are thin tips between pixel
-    centres."""
-    best = np.argmax(coverage, axis=-1)[..., None]
-    dominant = np.take_along_axis(coverage_ids, best, axis=-1)[..., 0]
-    covered = coverage.sum(axis=-1) >= min_coverage
-    return np.where((ids == 0) & covered, dominant, 0).astype(ids.dtype)
-
-
-def thin_edge_pixels(edges: np.ndarray, thin_ids: np.ndarray) -> np.ndarray:
-    """Boolean (H, W): the pixels of ``thin_ids`` (see ``uncentred_ids``) with no
-    edge pixel among their 8 neighbours, where a line would otherwise have a gap."""
-    near = outline_coverage(edges, 1.5)[0] > 0.0  # reaches the 4 neighbours
-    return (thin_ids > 0) & ~near
-
-
 def apply_outlines(
     beauty: np.ndarray,
     depth: np.ndarray,
     normal: np.ndarray,
+    position: np.ndarray,
+    ids: np.ndarray,
     obj: np.ndarray,
     material: np.ndarray,
     settings: list[tuple[bool, float, np.ndarray]],
-    ids: np.ndarray | None = None,
-    position: np.ndarray | None = None,
-    pixel_angle: float | None = None,
-    camera_origin: np.ndarray | None = None,
-    thin_ids: np.ndarray | None = None,
+    *,
+    pixel_angle: float,
+    camera_origin: np.ndarray,
+    coverage_ids: np.ndarray | None = None,
+    coverage: np.ndarray | None = None,
     id_material: np.ndarray | None = None,
+    threads: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Composite outlines over the premultiplied RGBA ``beauty`` in place; returns the
-    coverage (H, W) and, per pixel, the id (from ``ids``, pixel-centre ids; 0 when
-    not given) of the edge pixel whose line covers it. ``settings[m]`` = (enabled,
-    width px, linear RGB) of material m. ``thin_ids`` (``uncentred_ids``) with
-    ``id_material`` (per id, its material index) add the edges of thin tips."""
-    edges = edge_pixels(depth, normal, obj, position, pixel_angle, camera_origin)
-    if thin_ids is not None:
-        thin = thin_edge_pixels(edges, thin_ids)
-        material = np.where(thin, id_material[thin_ids], material)
-        if ids is not None:
-            ids = np.where(thin, thin_ids, ids)
-        edges |= thin
-    total = np.zeros(depth.shape, dtype=np.float32)
-    colour = np.zeros(depth.shape + (3,), dtype=np.float32)
-    owner = np.zeros(depth.shape, dtype=np.uint32)
-    for m, (enabled, width, rgb) in enumerate(settings):
-        mine = edges & (material == m)
-        if not enabled or not mine.any():
-            continue
-        cover, line_ids = outline_coverage(mine, width, ids)
-        take = cover > total
-        total[take] = cover[take]
-        colour[take] = rgb
-        if line_ids is not None:
-            owner[take] = line_ids[take]
-    c = total[..., None]
-    beauty[..., :3] = beauty[..., :3] * (1.0 - c) + colour * c
-    beauty[..., 3:4] = beauty[..., 3:4] * (1.0 - c) + c
-    return total, owner
+    """Composite outlines over the premultiplied RGBA ``beauty`` in place (in C++, the
+    GIL released); returns the coverage (H, W) and, per pixel, the id of the edge
+    pixel whose line covers it. ``obj``: per pixel the prim index (-1 empty);
+    ``settings[m]`` = (enabled, width px, linear RGB) of material m; ``pixel_angle``:
+    a pixel's footprint per unit depth. The samples' ``coverage_ids``/``coverage``
+    (more than one sample per pixel) with ``id_material`` (per id, its material
+    index) add the edges of thin tips."""
+    from celhair._core import render as core
+
+    return core.outlines(
+        beauty,
+        depth,
+        normal,
+        position,
+        ids,
+        np.ascontiguousarray(obj, dtype=np.int64),
+        material,
+        [bool(enabled) for enabled, _, _ in settings],
+        [float(width) for _, width, _ in settings],
+        np.array([rgb for _, _, rgb in settings], dtype=np.float32).reshape(-1, 3),
+        depth_jump=DEPTH_JUMP,
+        crease_degrees=CREASE_DEGREES,
+        slope_jump=SLOPE_JUMP_PX * float(pixel_angle),
+        camera_origin=np.ascontiguousarray(camera_origin, dtype=np.float32),
+        thin_coverage=THIN_COVERAGE,
+        coverage_ids=coverage_ids,
+        coverage=coverage,
+        id_material=None if id_material is None else np.ascontiguousarray(id_material, dtype=np.int64),
+        threads=threads,
+    )

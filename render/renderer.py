@@ -45,7 +45,7 @@ from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
 from celhair.render.cryptomatte import fold_outlines
-from celhair.render.outlines import apply_outlines, uncentred_ids
+from celhair.render.outlines import apply_outlines
 from celhair.render.scene import RenderScene
 from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
@@ -250,7 +250,7 @@ def render_frame(
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
     coverage_ids, coverage = out["coverage_ids"], out["coverage"]
     lit = (
-        clean_shade_regions(beauty, intensity, material, materials)
+        clean_shade_regions(beauty, intensity, material, materials, options.threads)
         if options.clean_shade
         else lit_classes(intensity, material, [m.t_diffuse for m in materials])
     )
@@ -260,21 +260,24 @@ def render_frame(
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
         ]
+        thin = options.spp > 1
         outline, owner = apply_outlines(
             beauty,
             depth,
             normal,
+            position,
+            ids,
             object_ids(scene, ids),
             material,
             settings,
-            ids=ids,
-            position=position,
             pixel_angle=2.0 * scene.camera.tan_x / scene.width,
-            camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
-            thin_ids=uncentred_ids(ids, coverage_ids, coverage) if options.spp > 1 else None,
-            id_material=id_materials(scene),
+            camera_origin=scene.camera.origin,
+            coverage_ids=coverage_ids if thin else None,
+            coverage=coverage if thin else None,
+            id_material=id_materials(scene) if thin else None,
+            threads=options.threads,
         )
-        fold_outlines(coverage_ids, coverage, outline, owner)
+        fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
     stats = dict(stats)
     stats["pixels"] = w * h
     if options.adaptive and options.spp > 1:

@@ -61,26 +61,21 @@ def count_blotches(lit: np.ndarray, material: np.ndarray, edges: np.ndarray | No
 
 
 def clean_shade_regions(
-    beauty: np.ndarray, intensity: np.ndarray, material: np.ndarray, materials
+    beauty: np.ndarray, intensity: np.ndarray, material: np.ndarray, materials, threads: int = 0
 ) -> np.ndarray:
-    """Recolour small interior lit/shade specks in place (premultiplied ``beauty``);
-    ``materials`` are the marcher's ToonMaterial values (t_specular, t_diffuse,
-    c_specular, c_diffuse, c_shade; scene linear). Returns the lit classes after."""
-    lit = lit_classes(intensity, material, [m.t_diffuse for m in materials])
-    flipped = np.zeros_like(lit)
-    for m, toon in enumerate(materials):
-        mine = material == m
-        if not mine.any():
-            continue
-        c_specular = np.asarray(toon.c_specular, dtype=np.float32)
-        interior = _interior(material, m, None)
-        for cls, colour in ((mine & ~lit, toon.c_diffuse), (mine & lit, toon.c_shade)):
-            flip = _small_interior_regions(cls, interior, MIN_REGION)
-            if not flip.any():
-                continue
-            colour = np.asarray(colour, dtype=np.float32)
-            highlight = (intensity[..., 0] > toon.t_specular)[flip][:, None]
-            alpha = beauty[..., 3][flip][:, None]
-            beauty[..., :3][flip] = alpha * (colour[None, :] + np.where(highlight, c_specular[None, :], 0.0))
-            flipped |= flip
-    return lit ^ flipped
+    """Recolour small interior lit/shade specks in place (premultiplied ``beauty``; in
+    C++, the GIL released); ``materials`` are the marcher's ToonMaterial values
+    (t_specular, t_diffuse, c_specular, c_diffuse, c_shade; scene linear). Returns
+    the lit classes after."""
+    from celhair._core import render as core
+
+    lit = core.clean_shade(
+        beauty,
+        intensity,
+        material,
+        list(materials),
+        min_region=MIN_REGION,
+        edge_margin=EDGE_MARGIN,
+        threads=threads,
+    )
+    return lit.view(np.bool_)

@@ -240,6 +240,8 @@ void bind_values(nb::module_& m) {
 
 }  // namespace
 
+void bind_post_process(nb::module_& m);  // bind_post_process.cpp
+
 void bind_render(nb::module_& m) {
   nb::class_<CancelToken>(m, "CancelToken",
                           "Cancels a render from another thread: the tile loop checks it before each tile.")
@@ -299,6 +301,7 @@ void bind_render(nb::module_& m) {
            })
       .def_prop_ro("primitive_count", &SurfaceScene::primitive_count);
 
+  bind_post_process(m);
   m.attr("COVERAGE_SLOTS") = kCoverageSlots;
   m.def("render", &render, nb::arg("hair"), nb::arg("surfaces").none(), nb::arg("camera"), nb::arg("march"),
         nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),

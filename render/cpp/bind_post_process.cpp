@@ -1,0 +1,131 @@
+// Python bindings of the finishing passes (post_process.hpp): numpy buffers in,
+// written in place or returned, the GIL released while they run.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/vector.h>
+
+#include <cmath>
+#include <optional>
+#include <vector>
+
+#include "celhair/cpp/nb_helpers.hpp"
+#include "render/cpp/post_process.hpp"
+
+namespace celhair::render {
+namespace {
+
+size_t pixel_count(size_t h, size_t w, const char* what, size_t got_h, size_t got_w) {
+  if (got_h != h || got_w != w)
+    throw nb::value_error((std::string(what) + " must match the beauty's H x W").c_str());
+  return h * w;
+}
+
+auto outlines(Out<float, -1, -1, 4> beauty, In<float, -1, -1> depth, In<float, -1, -1, 3> normal,
+              In<float, -1, -1, 3> position, In<uint32_t, -1, -1> ids, In<int64_t, -1, -1> object,
+              In<int32_t, -1, -1> material, const std::vector<bool>& enabled,
+              const std::vector<double>& width, In<float, -1, 3> rgb, float depth_jump, double crease_degrees,
+              double slope_jump, In<float, 3> camera_origin, float thin_coverage,
+              std::optional<In<uint32_t, -1, -1, -1>> coverage_ids,
+              std::optional<In<float, -1, -1, -1>> coverage, std::optional<In<int64_t, -1>> id_material,
+              int threads) {
+  const size_t H = beauty.shape(0), W = beauty.shape(1);
+  pixel_count(H, W, "depth", depth.shape(0), depth.shape(1));
+  pixel_count(H, W, "normal", normal.shape(0), normal.shape(1));
+  pixel_count(H, W, "position", position.shape(0), position.shape(1));
+  pixel_count(H, W, "ids", ids.shape(0), ids.shape(1));
+  pixel_count(H, W, "object", object.shape(0), object.shape(1));
+  pixel_count(H, W, "material", material.shape(0), material.shape(1));
+  if (enabled.size() != width.size() || rgb.shape(0) != width.size())
+    throw nb::value_error("one outline switch, width and colour per material");
+  FrameView frame{H,
+                  W,
+                  beauty.data(),
+                  depth.data(),
+                  normal.data(),
+                  position.data(),
+                  ids.data(),
+                  object.data(),
+                  material.data()};
+  OutlineThresholds t{depth_jump,
+                      static_cast<float>(std::cos(crease_degrees * M_PI / 180.0)),
+                      slope_jump,
+                      {camera_origin.data()[0], camera_origin.data()[1], camera_origin.data()[2]},
+                      thin_coverage};
+  std::vector<OutlineMaterial> materials(width.size());
+  for (size_t m = 0; m < width.size(); ++m) {
+    materials[m].enabled = enabled[m];
+    materials[m].width = width[m];
+    for (int k = 0; k < 3; ++k) materials[m].rgb[k] = rgb.data()[3 * m + k];
+  }
+  ThinTips thin;
+  if (coverage_ids || coverage) {
+    if (!coverage_ids || !coverage || !id_material)
+      throw nb::value_error("thin tips need coverage_ids, coverage and id_material");
+    pixel_count(H, W, "coverage_ids", coverage_ids->shape(0), coverage_ids->shape(1));
+    pixel_count(H, W, "coverage", coverage->shape(0), coverage->shape(1));
+    if (coverage->shape(2) != coverage_ids->shape(2) || coverage->shape(2) == 0)
+      throw nb::value_error("coverage and coverage_ids need the same slots");
+    thin = {coverage_ids->data(), coverage->data(), coverage->shape(2), id_material->data(),
+            id_material->shape(0)};
+  }
+  std::vector<float> cover(H * W);
+  std::vector<uint32_t> owner(H * W);
+  {
+    nb::gil_scoped_release release;
+    draw_outlines(frame, t, materials, thin, threads, cover.data(), owner.data());
+  }
+  return std::make_pair(to_numpy(std::move(cover), {H, W}), to_numpy(std::move(owner), {H, W}));
+}
+
+void fold(Out<uint32_t, -1, -1, -1> slot_ids, Out<float, -1, -1, -1> slot_cover, In<float, -1, -1> outline,
+          In<uint32_t, -1, -1> owner, int threads) {
+  const size_t H = slot_ids.shape(0), W = slot_ids.shape(1), slots = slot_ids.shape(2);
+  if (slot_cover.shape(0) != H || slot_cover.shape(1) != W || slot_cover.shape(2) != slots)
+    throw nb::value_error("coverage must match coverage_ids");
+  pixel_count(H, W, "outline", outline.shape(0), outline.shape(1));
+  pixel_count(H, W, "owner", owner.shape(0), owner.shape(1));
+  nb::gil_scoped_release release;
+  fold_outline_coverage(slot_ids.data(), slot_cover.data(), slots, H * W, outline.data(), owner.data(),
+                        threads);
+}
+
+auto shade(Out<float, -1, -1, 4> beauty, In<float, -1, -1, 4> intensity, In<int32_t, -1, -1> material,
+           const std::vector<ToonMaterial>& materials, size_t min_region, int edge_margin, int threads) {
+  const size_t H = beauty.shape(0), W = beauty.shape(1);
+  pixel_count(H, W, "intensity", intensity.shape(0), intensity.shape(1));
+  pixel_count(H, W, "material", material.shape(0), material.shape(1));
+  if (edge_margin < 0) throw nb::value_error("edge_margin must be >= 0");
+  FrameView frame;
+  frame.height = H, frame.width = W, frame.beauty = beauty.data(), frame.material = material.data();
+  std::vector<uint8_t> lit(H * W);
+  {
+    nb::gil_scoped_release release;
+    clean_shade(frame, intensity.data(), materials, min_region, edge_margin, threads, lit.data());
+  }
+  return to_numpy(std::move(lit), {H, W});
+}
+
+}  // namespace
+
+void bind_post_process(nb::module_& m) {
+  m.def("outlines", &outlines, nb::arg("beauty"), nb::arg("depth"), nb::arg("normal"), nb::arg("position"),
+        nb::arg("ids"), nb::arg("object"), nb::arg("material"), nb::arg("enabled"), nb::arg("width"),
+        nb::arg("rgb"), nb::kw_only(), nb::arg("depth_jump"), nb::arg("crease_degrees"),
+        nb::arg("slope_jump"), nb::arg("camera_origin"), nb::arg("thin_coverage"),
+        nb::arg("coverage_ids").none() = nb::none(), nb::arg("coverage").none() = nb::none(),
+        nb::arg("id_material").none() = nb::none(), nb::arg("threads") = 0,
+        "Outlines composited over the premultiplied beauty in place (render/outlines.py); returns "
+        "(coverage (H, W) float32, owner id (H, W) uint32).");
+  m.def("fold_outlines", &fold, nb::arg("coverage_ids"), nb::arg("coverage"), nb::arg("outline"),
+        nb::arg("owner"), nb::arg("threads") = 0,
+        "Fold outline coverage into the per-pixel (id, share) slots in place (render/cryptomatte.py).");
+  m.def("clean_shade", &shade, nb::arg("beauty"), nb::arg("intensity"), nb::arg("material"),
+        nb::arg("materials"), nb::kw_only(), nb::arg("min_region"), nb::arg("edge_margin"),
+        nb::arg("threads") = 0,
+        "Recolour small interior lit / shade specks in place (render/shade_regions.py); returns the lit "
+        "classes after, (H, W) uint8 (1 = lit).");
+}
+
+}  // namespace celhair::render

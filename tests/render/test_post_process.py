@@ -1,0 +1,172 @@
+"""The finishing passes in C++ (render/cpp/post_process.cpp: outlines, thin-tip
+edges, shade clean-up, the outline fold into the Cryptomatte slots) equal their
+numpy formulation (tests/render/post_oracle.py) bit for bit on real renders, and
+run with the GIL released."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from celhair.examples import write_example
+from celhair.fileio import open_stage
+from celhair.render.colour import ColourPipeline
+from celhair.render.cryptomatte import fold_outlines
+from celhair.render.outlines import apply_outlines
+from celhair.render.renderer import RenderOptions, core_materials, id_materials, object_ids, render_frame
+from celhair.render.scene import read_scene
+from celhair.render.shade_regions import clean_shade_regions
+from tests.render import post_oracle
+
+RAW = dict(outlines=False, clean_shade=False)
+
+
+@pytest.fixture(scope="module")
+def examples(tmp_path_factory):
+    root = tmp_path_factory.mktemp("post")
+    for name in ("side-tail", "character"):
+        write_example(name, root / name)
+    return root
+
+
+def _raw_frame(examples, name: str, frame: float, resolution, spp: int):
+    scene = read_scene(open_stage(examples / name / "shot.usda"), frame, file=name, resolution=resolution)
+    return scene, render_frame(scene, RenderOptions(spp=spp, **RAW))
+
+
+def _settings(scene):
+    colour = ColourPipeline()
+    return [
+        (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
+        for m in scene.materials
+    ]
+
+
+CASES = [
+    ("side-tail", 1.0, (320, 180), 1),
+    ("side-tail", 1.0, (320, 180), 4),  # thin tips from the sample coverage
+    ("character", 13.0, (480, 270), 4),  # several materials, the head mesh
+]
+
+
+@pytest.mark.parametrize(("name", "time_code", "resolution", "spp"), CASES)
+def test_outlines_and_fold_equal_the_numpy_formulation(examples, name, time_code, resolution, spp):
+    scene, frame = _raw_frame(examples, name, time_code, resolution, spp)
+    settings, obj = _settings(scene), object_ids(scene, frame.ids)
+    pixel_angle = 2.0 * scene.camera.tan_x / scene.width
+    origin = np.asarray(scene.camera.origin, dtype=np.float32)
+    thin = spp > 1
+    expected = frame.beauty.copy()
+    want_cover, want_owner = post_oracle.apply_outlines(
+        expected,
+        frame.depth,
+        frame.normal,
+        obj,
+        frame.material,
+        settings,
+        ids=frame.ids,
+        position=frame.position,
+        pixel_angle=pixel_angle,
+        camera_origin=origin,
+        thin_ids=post_oracle.uncentred_ids(frame.ids, frame.coverage_ids, frame.coverage) if thin else None,
+        id_material=id_materials(scene),
+    )
+    got = frame.beauty.copy()
+    cover, owner = apply_outlines(
+        got,
+        frame.depth,
+        frame.normal,
+        frame.position,
+        frame.ids,
+        obj,
+        frame.material,
+        settings,
+        pixel_angle=pixel_angle,
+        camera_origin=origin,
+        coverage_ids=frame.coverage_ids if thin else None,
+        coverage=frame.coverage if thin else None,
+        id_material=id_materials(scene) if thin else None,
+    )
+    assert (want_cover > 0).sum() > 100  # there are lines to get wrong
+    assert np.array_equal(cover, want_cover)
+    assert np.array_equal(owner, want_owner)
+    assert np.array_equal(got, expected)
+    if thin:
+        thin_ids = post_oracle.uncentred_ids(frame.ids, frame.coverage_ids, frame.coverage)
+        assert (thin_ids > 0).any()  # the thin-tip rule has pixels to act on
+
+    want_ids, want_slots = frame.coverage_ids.copy(), frame.coverage.copy()
+    post_oracle.fold_outlines(want_ids, want_slots, want_cover, want_owner)
+    ids, slots = frame.coverage_ids.copy(), frame.coverage.copy()
+    fold_outlines(ids, slots, cover, owner)
+    assert not np.array_equal(want_slots, frame.coverage)
+    assert np.array_equal(ids, want_ids)
+    assert np.array_equal(slots, want_slots)
+
+
+@pytest.mark.parametrize(("name", "time_code", "resolution", "spp"), CASES[::2])
+def test_shade_clean_up_equals_the_numpy_formulation(examples, name, time_code, resolution, spp):
+    scene, frame = _raw_frame(examples, name, time_code, resolution, spp)
+    materials = core_materials(scene, ColourPipeline())
+    expected = frame.beauty.copy()
+    want_lit = post_oracle.clean_shade_regions(expected, frame.intensity, frame.material, materials)
+    got = frame.beauty.copy()
+    lit = clean_shade_regions(got, frame.intensity, frame.material, materials)
+    assert lit.dtype == bool
+    assert np.array_equal(lit, want_lit)
+    assert np.array_equal(got, expected)
+    if name == "character":
+        assert not np.array_equal(expected, frame.beauty)  # specks were recoloured
+
+
+def test_threads_do_not_change_the_frame(examples):
+    scene = read_scene(
+        open_stage(examples / "character" / "shot.usda"), 13.0, file="c", resolution=(320, 180)
+    )
+    one = render_frame(scene, RenderOptions(spp=4, threads=1))
+    many = render_frame(scene, RenderOptions(spp=4, threads=3))
+    for a, b in ((one.beauty, many.beauty), (one.outline, many.outline), (one.coverage, many.coverage)):
+        assert np.array_equal(a, b)
+
+
+def test_the_outlines_release_the_gil(examples):
+    """While a thread draws the outlines of a 2880x1620 frame (one C++ call), this
+    thread keeps waking from 1 ms sleeps; were the GIL held, it could wake only
+    around the call, a few times at most."""
+    scene, frame = _raw_frame(examples, "character", 13.0, (480, 270), 1)
+
+    def tiled(a):
+        return np.ascontiguousarray(np.tile(a, (6, 6) + (1,) * (a.ndim - 2)))
+
+    big = {k: tiled(getattr(frame, k)) for k in ("beauty", "normal", "position", "depth", "ids", "material")}
+    obj, settings = object_ids(scene, big["ids"]), _settings(scene)
+    wakes, stop, during = [0], threading.Event(), []
+
+    def draw():
+        before = wakes[0]
+        apply_outlines(
+            big["beauty"],
+            big["depth"],
+            big["normal"],
+            big["position"],
+            big["ids"],
+            obj,
+            big["material"],
+            settings,
+            pixel_angle=0.001,
+            camera_origin=scene.camera.origin,
+            threads=1,
+        )
+        during.append(wakes[0] - before)
+        stop.set()
+
+    worker = threading.Thread(target=draw)
+    worker.start()
+    while not stop.is_set():
+        time.sleep(0.001)
+        wakes[0] += 1
+    worker.join(60)
+    assert during[0] > 20, f"this thread woke {during[0]} times while the outlines were drawn"
