@@ -18,6 +18,7 @@ scaled up), ``refined`` at full resolution, asked for once the user is idle.
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from celhair.render.renderer import FrameImage, RenderOptions, build_layers, bui
 from celhair.render.scene import RenderScene
 
 COARSE_DIVISOR = 4
+RENDER_NICE = 10  # the render threads' nice value (0 = the UI thread's)
 
 
 def coarse_scene(scene: RenderScene) -> RenderScene:
@@ -127,6 +129,9 @@ class RenderWorker:
         return self._built[1], self._built[2]
 
     def _run(self) -> None:
+        # Linux: the marcher's threads inherit this thread's nice value, so the UI
+        # thread wins the CPUs whenever it has an event to handle.
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), RENDER_NICE)
         while True:
             with self._lock:
                 while self._pending is None and not self._stopping:

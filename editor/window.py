@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import shiboken6
 from PySide6.QtCore import QPointF, QProcess, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
@@ -54,8 +55,8 @@ from PySide6.QtGui import (
     QImage,
     QKeySequence,
     QPainter,
-    QPainterPath,
     QPen,
+    QPolygonF,
     QUndoCommand,
     QUndoStack,
 )
@@ -117,24 +118,25 @@ class OverlayNodes:
     pixels: np.ndarray  # (N, 2)
     radius_px: np.ndarray  # (N,)
     depth: np.ndarray  # (N,)
-    curves: list[np.ndarray]  # spline polylines in pixels
-    paths: list[QPainterPath] = dataclasses.field(default_factory=list)  # the polylines, ready to paint
+    polylines: list[QPolygonF]  # the skeletons' splines in pixels, ready to paint
     dense: bool = False  # too many nodes to draw each circle: dots, circles for the selection only
 
 
-def _polyline_paths(curves: list[np.ndarray]) -> list[QPainterPath]:
-    """One QPainterPath per polyline, built once per camera change, not per paint (Qt
-    strokes many small paths far faster than one path of many subpaths)."""
-    paths = []
-    for line in curves:
-        if len(line) < 2:
+def _polylines(pixels: np.ndarray, counts: np.ndarray) -> list[QPolygonF]:
+    """One QPolygonF per polyline of ``counts`` consecutive points of ``pixels`` (N, 2),
+    filled through numpy views of their storage (no Python per point), built once per
+    camera change, not per paint."""
+    polygons = []
+    ends = np.cumsum(counts)
+    for start, end in zip(ends - counts, ends, strict=True):
+        if end - start < 2:
             continue
-        points = line.tolist()
-        path = QPainterPath(QPointF(*points[0]))
-        for x, y in points[1:]:
-            path.lineTo(x, y)
-        paths.append(path)
-    return paths
+        polygon = QPolygonF()
+        polygon.resize(int(end - start))
+        storage = shiboken6.VoidPtr(polygon.data(), 16 * int(end - start), True)
+        np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = pixels[start:end]
+        polygons.append(polygon)
+    return polygons
 
 
 class SessionCommand(QUndoCommand):
@@ -199,8 +201,8 @@ class Viewport(QWidget):
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
         painter.setPen(QPen(CURVE, 0 if nodes.dense else 1.2))  # width 0: Qt's fast cosmetic lines
-        for path in nodes.paths:
-            painter.drawPath(path)
+        for polyline in nodes.polylines:
+            painter.drawPolyline(polyline)
         painter.setBrush(Qt.NoBrush)
         painter.setPen(QPen(NODE, 1.0))
         if not nodes.dense:
@@ -754,17 +756,15 @@ class EditorWindow(QMainWindow):
         depth = view_depth(camera, g["world"])
         pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
         line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
-        curves = np.split(line_pixels, np.cumsum(g["counts"])[:-1]) if len(g["counts"]) else []
         self.nodes = OverlayNodes(
             g["refs"],
             g["world"],
             pixels,
             (0.5 * h / camera.tan_y) * g["radius"] / np.maximum(depth, 1e-9),
             depth,
-            curves,
+            _polylines(line_pixels, g["counts"]),
         )
         self.nodes.dense = len(g["refs"]) > DENSE_NODES
-        self.nodes.paths = _polyline_paths(curves)
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
