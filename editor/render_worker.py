@@ -8,8 +8,10 @@ tile), so a stale frame stops within a few tiles and the newest one starts.
 Results come back through ``on_done`` on the worker thread; the window turns
 them into a queued Qt signal.
 
-The Embree scenes of the hair and meshes are built once per scene content and
-reused by the coarse and refined passes and by camera moves.
+The Embree scenes of the hair fields and of the meshes are kept by content: an
+edit rebuilds only the fields whose skeletons changed (a field blends its prims,
+so it is the smallest part that can be rebuilt alone), and the coarse and refined
+passes and camera moves reuse them all.
 
 Passes: ``coarse`` renders at 1/``COARSE_DIVISOR`` of the resolution (drawn
 scaled up), ``refined`` at full resolution, asked for once the user is idle.
@@ -18,6 +20,7 @@ scaled up), ``refined`` at full resolution, asked for once the user is idle.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import threading
 import time
@@ -27,8 +30,8 @@ import numpy as np
 
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import display_pixels
-from celhair.render.renderer import FrameImage, RenderOptions, build_layers, build_surfaces, render_frame
-from celhair.render.scene import RenderScene
+from celhair.render.renderer import FrameImage, RenderOptions, build_layer, build_surfaces, render_frame
+from celhair.render.scene import HairField, RenderScene, SurfacePiece
 
 COARSE_DIVISOR = 4
 RENDER_NICE = 10  # the render threads' nice value (0 = the UI thread's)
@@ -41,6 +44,29 @@ def coarse_scene(scene: RenderScene) -> RenderScene:
         width=max(1, scene.width // COARSE_DIVISOR),
         height=max(1, scene.height // COARSE_DIVISOR),
     )
+
+
+def _digest(values) -> bytes:
+    """A digest of arrays and plain values, to tell built parts apart by content."""
+    h = hashlib.blake2b(digest_size=16)
+    for v in values:
+        if isinstance(v, np.ndarray):
+            h.update(str((v.dtype, v.shape)).encode())
+            h.update(np.ascontiguousarray(v).data)
+        else:
+            h.update(repr(v).encode())
+    return h.digest()
+
+
+def hair_digest(hair: HairField) -> bytes:
+    return _digest(
+        (hair.points, hair.counts, hair.radius, hair.weight, hair.threshold, hair.spline)
+        + (hair.curve_material, hair.id_base)
+    )
+
+
+def surfaces_digest(surfaces: list[SurfacePiece]) -> bytes:
+    return _digest([v for s in surfaces for v in (s.vertices, s.triangles, s.material, s.ids, s.normals)])
 
 
 @dataclasses.dataclass
@@ -80,7 +106,9 @@ class RenderWorker:
         self._token = None
         self._stopping = False
         self.cancelled_stats: list[dict] = []  # stats of cancelled renders (for tests and benchmarks)
-        self._built: tuple | None = None  # (key, layers, surfaces) of the last scene content
+        self._parts: dict[tuple, object] = {}  # content key -> built HairLayer / SurfaceScene
+        self._previous_keys: set = set()
+        self.built_parts: list[str] = []  # what the last job had to build ("hair", "surfaces")
         self._thread = threading.Thread(target=self._run, name="celhair-viewport-render", daemon=True)
         self._thread.start()
 
@@ -111,22 +139,29 @@ class RenderWorker:
                 self._token.cancel()
             self._lock.notify()
         self._thread.join(timeout)
-        self._built = None  # free the Embree scenes now, not at interpreter exit
+        self._parts = {}  # free the Embree scenes now, not at interpreter exit
 
     def _geometry(self, job: RenderJob):
-        """The Embree scenes of the job's hair and surfaces, built once per scene content:
-        coarse and refined passes and camera moves share the same lists, so they reuse
-        them (only the march changes with the camera and resolution)."""
-        key = (id(job.scene.hair), id(job.scene.surfaces), job.options.mode)
-        if self._built is None or self._built[0] != key:
-            # the scene objects are kept with the key, so their ids cannot be reused meanwhile
-            self._built = (
-                key,
-                build_layers(job.scene, job.options.mode),
-                build_surfaces(job.scene),
-                job.scene,
-            )
-        return self._built[1], self._built[2]
+        """The Embree scenes of the job's hair fields and surfaces. Each part is kept by
+        its content (a digest of its arrays), so an edit rebuilds only the fields whose
+        skeletons changed, and the meshes not at all; the coarse and refined passes and
+        camera moves reuse everything (only the march changes with the camera and
+        resolution)."""
+        mode, field = job.options.mode, job.options.field
+        kept: dict[tuple, object] = {}
+        layers = []
+        for hair in job.scene.hair:
+            key = ("hair", mode, field, hair_digest(hair))
+            layer = self._parts[key] if key in self._parts else build_layer(hair, mode, field)
+            kept[key] = layer
+            layers.append(layer)
+        key = ("surfaces", surfaces_digest(job.scene.surfaces))
+        surfaces = self._parts[key] if key in self._parts else build_surfaces(job.scene)
+        kept[key] = surfaces
+        self._parts = kept  # parts no longer in the scene are freed here
+        self.built_parts = [k[0] for k in kept if k not in self._previous_keys]
+        self._previous_keys = set(kept)
+        return layers, surfaces
 
     def _run(self) -> None:
         # Linux: the marcher's threads inherit this thread's nice value, so the UI

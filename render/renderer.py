@@ -46,7 +46,7 @@ from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
 from celhair.render.cryptomatte import fold_outlines
 from celhair.render.outlines import apply_outlines
-from celhair.render.scene import RenderScene
+from celhair.render.scene import HairField, RenderScene
 from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
@@ -151,26 +151,28 @@ def id_materials(scene: RenderScene) -> np.ndarray:
     return lut
 
 
-def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
-    """The C++ hair layers of a scene (one per blended field): ``mode`` picks the
-    distance method (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
+def build_layer(hair: HairField, mode: str, field: str = "skeleton"):
+    """The C++ hair layer of one blended field: ``mode`` picks the distance method
+    (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
     from celhair._core import render as core
 
-    return [
-        core.HairLayer(
-            h.points,
-            h.counts,
-            h.radius,
-            h.weight,
-            h.threshold,
-            h.spline,
-            "paper" if mode == "paper" else "exact",
-            FIELDS[field],
-            h.curve_material,
-            h.id_base,
-        )
-        for h in scene.hair
-    ]
+    return core.HairLayer(
+        hair.points,
+        hair.counts,
+        hair.radius,
+        hair.weight,
+        hair.threshold,
+        hair.spline,
+        "paper" if mode == "paper" else "exact",
+        FIELDS[field],
+        hair.curve_material,
+        hair.id_base,
+    )
+
+
+def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
+    """The C++ hair layers of a scene, one per blended field (build_layer)."""
+    return [build_layer(h, mode, field) for h in scene.hair]
 
 
 def build_surfaces(scene: RenderScene):
