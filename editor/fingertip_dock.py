@@ -4,8 +4,9 @@ the calibration offset, and strokes that grow live in the viewport.
 Frames are read, detected and smoothed on a capture thread (``FingertipDrawing``
 touches no USD there); the UI thread gets each frame's preview and any finished
 strokes through a queued signal and commits every stroke as one undoable edit.
-Replays run at their recorded pace. The space bar starts and ends a stroke with
-a live source; a recorded pedal or 3D mouse drives a replay.
+Replays run at their recorded pace. Holding the space bar draws a stroke with a
+live source or a replay without recorded triggers (a ``seq:`` folder); a recorded
+pedal or 3D mouse drives its own replay.
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ class FingertipDock(QDockWidget):
             form.addRow(f"calibration {axis}", box)
             self.offset.append(box)
         layout.addLayout(form)
-        self.status = QLabel("space bar: start / end a stroke (live sources)")
+        self.status = QLabel("hold the space bar to draw a stroke")
         self.status.setWordWrap(True)
         layout.addWidget(self.status)
         layout.addStretch(1)
@@ -105,7 +106,7 @@ class FingertipDock(QDockWidget):
     def open(self, spec: str) -> None:
         """Start capturing from ``spec``; a source that cannot be opened raises one CelHairError."""
         self.stop()
-        self.drawing = FingertipDrawing(self.window_.session, spec)
+        self.drawing = FingertipDrawing(self.window_.session, spec, space_bar=True)
         self._base = self.drawing.capture.calibration
         self._apply_offset()
         self._stop.clear()
@@ -136,8 +137,8 @@ class FingertipDock(QDockWidget):
         self.drawing.capture.calibration = Calibration(matrix, self._base.origin)
 
     def toggle_drawing(self) -> bool:
-        """The space bar; returns whether a source took it."""
-        if self.drawing is None or not self.drawing.source.live:
+        """The space bar going down or up; returns whether the source took it."""
+        if self.drawing is None or not self.drawing.space_bar:
             return False
         self.drawing.toggle_drawing()
         return True

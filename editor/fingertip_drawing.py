@@ -14,8 +14,9 @@ tips, radius = half their distance.
 Triggers: a recorded session replays its pedal / 3D-mouse events; a live source
 draws while an attached pedal or 3D mouse button is held (read as ``celhair
 track`` reads them), else while the space bar (``toggle_drawing``) says so; a
-replay without triggers draws while both tips are seen (``celhair track``'s
-headless mode).
+replay without triggers draws while the space bar says so when ``space_bar`` is
+set (the window's dock), else while both tips are seen (``celhair track``'s
+headless mode, for scripts).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class FingertipDrawing:
         prim_path: str | None = None,
         params: CaptureParams | None = None,
         say: Callable[[str], None] | None = None,
+        space_bar: bool = False,
     ) -> None:
         self.session = session
         self.prim_path = prim_path or session.skeleton_paths()[0]
@@ -68,6 +70,8 @@ class FingertipDrawing:
             self.live_events, keyboard = queue.Queue(), True
             self.readers = open_known_devices(self.live_events, say or (lambda line: None))
             devices = [reader.model.key for reader in self.readers]
+        if space_bar and not devices and not keyboard:  # a replay without triggers of its own
+            self.live_events, keyboard = queue.Queue(), True
         self.feed = EventFeed(self.source.events, self.live_events)
         self.capture = Capture(
             self.calibration,
@@ -87,9 +91,14 @@ class FingertipDrawing:
             UsdGeom.XformCache(self.session.time).GetLocalToWorldTransform(prim), dtype=np.float64
         )
 
+    @property
+    def space_bar(self) -> bool:
+        """Whether the space bar starts and ends strokes of this source."""
+        return self.live_events is not None and self.capture.keyboard
+
     def toggle_drawing(self) -> None:
-        """The space bar: start or end a stroke (live sources)."""
-        if self.live_events is not None:
+        """The space bar: start or end a stroke (see ``space_bar``)."""
+        if self.space_bar:
             self.live_events.put(HidEvent(time.monotonic(), KEYBOARD, b" "))
 
     def next_frame(self) -> DepthFrame | None:

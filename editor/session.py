@@ -461,6 +461,12 @@ class Session:
             raise CelHairError(f"weight {value} is not finite", fix="pass a finite weight")
         self._set_per_node("weight", float(value), None, "weight")
 
+    def scale_weight(self, factor: float) -> None:
+        """Multiply the selected nodes' weight by ``factor`` (a Ctrl + drag)."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise CelHairError(f"weight factor {factor} is not a positive number", fix="pass a factor > 0")
+        self._set_per_node("weight", None, float(factor), "weight")
+
     def set_threshold(self, value: float, prim_paths: Iterable[str] | None = None) -> None:
         """Set the groom's threshold on the given prims (default: every skeleton prim)."""
         if not (math.isfinite(value) and value > 0):

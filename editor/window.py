@@ -20,6 +20,8 @@ left drag on empty space    box select (Shift adds)
 left drag on a node         move the selection in the view plane;
                             hold X, Y or Z while dragging to move along that axis
 Ctrl + wheel                scale the selected nodes' radius (x1.1 a step)
+Ctrl + left drag            scale the selected nodes' weight: up x2 per 100 pixels,
+                            down /2 (Ctrl+click on a node selects it first)
 A / Shift+A                 select the whole skeletons / prims of the selected nodes
 I                           insert a node after the selected one (at a tip: extend)
 Delete / Backspace          delete the selected nodes
@@ -32,7 +34,8 @@ F                           frame the selection (or the whole hair)
 C                           view through the shot camera / the orbit camera
 O / H                       toggle the overlay / the hair
 T                           show the fingertip dock (a depth source draws strokes;
-                            Space starts / ends a stroke with a live source)
+                            hold Space to draw one with a live source or a replay
+                            without recorded triggers)
 Ctrl+Z / Ctrl+Shift+Z       undo / redo
 Ctrl+S                      save the edit layer
 ==========================  ===============================================
@@ -92,6 +95,7 @@ DRAG_START_PIXELS = 3.0
 SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
 DENSE_NODES = 4000  # above this many nodes the overlay draws node polylines, circles only when selected
 WHEEL_RADIUS_FACTOR = 1.1
+WEIGHT_DRAG_PIXELS = 100.0  # a Ctrl + drag this far up doubles the selected weights
 BACKGROUND = QColor(58, 60, 66)
 SELECTED = QColor(255, 170, 40)
 NODE = QColor(120, 200, 255, 70)
@@ -272,6 +276,8 @@ class EditorWindow(QMainWindow):
         self._rest_generation = -1
         self._screenshot_taken = False
         self._drag: dict | None = None
+        self._weight_drag: dict | None = None  # a Ctrl + drag scaling the selected weights
+        self._space_held = False  # the space bar is down and drawing a fingertip stroke
         self._nav: tuple[str, QPointF] | None = None
         self._axis_lock: int | None = None
         self.simulation_layers = session.show_rest_pose()
@@ -564,7 +570,7 @@ class EditorWindow(QMainWindow):
         return scene
 
     def _interacting(self) -> bool:
-        return self._drag is not None or self._nav is not None
+        return self._drag is not None or self._nav is not None or self._weight_drag is not None
 
     def _rested(self) -> None:
         """Nothing changed for REFINE_AFTER_MS, even mid-drag: refine."""
@@ -794,6 +800,15 @@ class EditorWindow(QMainWindow):
             return
         self.show_frame(None)
         hit = self.pick(pos.x(), pos.y())
+        if event.modifiers() & Qt.ControlModifier:
+            if hit is not None and self.nodes.refs[hit] not in self.session.selection:
+                self.session.select(*self.nodes.refs[hit])
+            if self.session.selection:
+                self._weight_drag = {"press": pos, "factor": 1.0, "started": False}
+                self._sync_panel()
+                self._show_status()
+                self.viewport.update()
+            return
         if hit is None:
             self.box = (pos, pos)
             self._box_add = shift
@@ -827,6 +842,9 @@ class EditorWindow(QMainWindow):
             self.box = (self.box[0], pos)
             self.viewport.update()
             return
+        if self._weight_drag is not None:
+            self._drag_weight(pos)
+            return
         drag = self._drag
         if drag is None or drag["ref"] not in self.session.selection:
             return
@@ -853,10 +871,31 @@ class EditorWindow(QMainWindow):
             self.report(exc)
         self.changed()
 
+    def _drag_weight(self, pos: QPointF) -> None:
+        """Scale the selected weights by 2 per WEIGHT_DRAG_PIXELS moved up since the press."""
+        drag = self._weight_drag
+        factor = 2.0 ** ((drag["press"].y() - pos.y()) / WEIGHT_DRAG_PIXELS)
+        if not drag["started"]:
+            drag["started"] = True
+            self.session.begin_step("weight")
+        try:
+            self.session.scale_weight(factor / drag["factor"])
+        except CelHairError as exc:
+            self.report(exc)
+            return
+        drag["factor"] = factor
+        self._sync_panel()
+        self.changed()
+
     def mouse_release(self, event) -> None:
         pos = event.position()
         if event.button() == Qt.MiddleButton:
             self._nav = None
+            return
+        weight, self._weight_drag = self._weight_drag, None
+        if weight is not None:
+            if weight["started"]:
+                self._end_drag_step("weight")
             return
         if self.box is not None:
             rect = QRectF(self.box[0], pos).normalized()
@@ -876,11 +915,15 @@ class EditorWindow(QMainWindow):
             return
         drag, self._drag = self._drag, None
         if drag is not None and drag["started"]:
-            before = len(self.session.undo_labels)
-            self.session.end_step()
-            if len(self.session.undo_labels) > before:
-                self.undo_stack.push(SessionCommand(self, "move"))
-            self.changed()
+            self._end_drag_step("move")
+
+    def _end_drag_step(self, label: str) -> None:
+        """A drag's edits as one undoable step (none if they changed nothing)."""
+        before = len(self.session.undo_labels)
+        self.session.end_step()
+        if len(self.session.undo_labels) > before:
+            self.undo_stack.push(SessionCommand(self, label))
+        self.changed()
 
     def wheel(self, event) -> None:
         steps = event.angleDelta().y() / 120.0
@@ -910,7 +953,10 @@ class EditorWindow(QMainWindow):
                 self.viewport.update()
             return True
         if key == Qt.Key_Space:
-            return self.fingertips.toggle_drawing()
+            if event.isAutoRepeat() or self._space_held:
+                return self._space_held
+            self._space_held = self.fingertips.toggle_drawing()
+            return self._space_held
         if key == Qt.Key_T:
             self.fingertips.setVisible(not self.fingertips.isVisible())
         elif key == Qt.Key_F:
@@ -946,6 +992,9 @@ class EditorWindow(QMainWindow):
     def key_release(self, event) -> None:
         if event.key() in (Qt.Key_X, Qt.Key_Y, Qt.Key_Z):
             self._axis_lock = None
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat() and self._space_held:
+            self._space_held = False
+            self.fingertips.toggle_drawing()  # the stroke ends: committed as one undoable edit
 
     def frame_selection(self) -> None:
         """Aim the orbit camera at the selected nodes (all nodes when none is selected)."""

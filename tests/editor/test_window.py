@@ -136,6 +136,32 @@ def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
     np.testing.assert_allclose(authored[others], sk.radius[others], rtol=1e-6)
 
 
+def test_ctrl_drag_scales_the_selected_weight_and_undo_restores_the_layer(qtbot, window):
+    empty = window.session.layer.ExportToString()
+    ref = _clickable(window, 1)
+    pos = _node_pixel(window, ref)
+    sk = window.session.skeletons(TAIL)
+    index = sk.offsets[ref[1]] + ref[2]
+    weight = sk.weight.copy()
+    viewport = window.viewport
+    qtbot.mousePress(viewport, Qt.LeftButton, Qt.ControlModifier, pos=pos)
+    assert window.session.selection == [ref]
+    for dy in (-20, -60, -100):  # up 100 pixels: x2
+        qtbot.mouseMove(viewport, pos=pos + QPoint(3, dy))
+    qtbot.mouseRelease(viewport, Qt.LeftButton, Qt.ControlModifier, pos=pos + QPoint(3, -100))
+    assert window.undo_stack.count() == 1  # the whole drag is one step
+
+    spec = window.session.layer.GetPrimAtPath(TAIL)
+    authored = np.array(spec.attributes["primvars:celhair:weight"].default, dtype=np.float64)
+    assert authored[index] == pytest.approx(2.0 * weight[index], rel=1e-5)
+    others = np.delete(np.arange(len(authored)), index)
+    np.testing.assert_array_equal(authored[others], weight[others])
+    assert window.session.skeletons(TAIL).weight[index] == pytest.approx(2.0 * weight[index], rel=1e-5)
+
+    qtbot.keyClick(viewport, Qt.Key_Z, Qt.ControlModifier)
+    assert window.session.layer.ExportToString() == empty
+
+
 def test_keys_insert_delete_mirror_and_undo_all(qtbot, window):
     empty = window.session.layer.ExportToString()
     counts = window.session.skeletons(TAIL).counts.copy()
@@ -273,6 +299,52 @@ def test_fingertip_dock_replays_a_session_into_undoable_strokes(qtbot, window, p
     replay.run()
     replay.close()
     np.testing.assert_array_equal(window.session.read_skeletons()[0].points, drawn.points)
+
+
+def _ping_pong_sequence(shared_data, folder, rounds: int = 6):
+    """The recorded SR305 hand frames forth and back ``rounds`` times as one ``seq:``
+    folder of links (frame numbers 0.., 1/30 s apart) beside a link to their readme."""
+    recorded = shared_data / "hand-depth-sr305" / "20210326-230536"
+    frames = sorted(recorded.glob("*.png"), key=lambda p: int(p.stem))
+    order = (frames + frames[::-1]) * rounds
+    folder.mkdir()
+    (folder / "readme.txt").symlink_to(recorded.parent / "readme.txt")
+    for number, frame in enumerate(order):
+        (folder / f"{number}.png").symlink_to(frame)
+    return folder
+
+
+def test_holding_space_grows_a_live_stroke_and_release_commits_one(qtbot, window, shared_data, tmp_path):
+    seq = _ping_pong_sequence(shared_data, tmp_path / "seq")
+    before = window.session.layer.ExportToString()
+    curves = window.session.skeletons(TAIL).curve_count
+    dock = window.fingertips
+    qtbot.keyClick(window.viewport, Qt.Key_T)
+    dock.source_edit.setText(f"seq:{seq}")
+    qtbot.mouseClick(dock.open_button, Qt.LeftButton)
+    assert dock.running() and dock.drawing.space_bar  # no recorded triggers: the space bar draws
+    qtbot.wait(300)
+    assert dock.strokes_committed == 0 and len(dock.live_stroke) == 0  # nothing drawn without Space
+    window.viewport.setFocus()
+    qtbot.keyPress(window.viewport, Qt.Key_Space)
+    grown = []
+
+    def three_nodes() -> bool:
+        grown.append(len(dock.live_stroke))
+        return grown[-1] >= 3
+
+    qtbot.waitUntil(three_nodes, timeout=WAIT_MS)
+    assert dock.running(), "the sequence ended before the stroke grew"
+    assert dock.strokes_committed == 0 and window.undo_stack.count() == 0  # live, not yet committed
+    assert max(grown) > min(grown)  # it grew while the key was held
+    qtbot.keyRelease(window.viewport, Qt.Key_Space)
+    qtbot.waitUntil(lambda: dock.strokes_committed == 1, timeout=WAIT_MS)
+    assert window.undo_stack.count() == 1
+    assert window.session.skeletons(TAIL).curve_count == curves + 1
+    dock.stop()
+    assert dock.strokes_committed == 1  # exactly one: nothing more after the release
+    window.undo_stack.undo()
+    assert window.session.layer.ExportToString() == before
 
 
 def test_fingertip_dock_reports_a_source_that_cannot_open(qtbot, window, tmp_path):
