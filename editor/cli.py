@@ -65,7 +65,9 @@ def register(subparsers, formatter) -> None:
         "mirror skeletons, edit the threshold and the toon material. Every edit goes into the edit\n"
         "layer, sublayered directly above the groom (weaker than any sim layer); the shot gets one\n"
         "relative sublayer entry when you first save (Ctrl+S). Navigation: middle mouse orbits,\n"
-        "Shift+middle pans, wheel zooms, F frames, C toggles the shot camera. See the README's table.",
+        "Shift+middle pans, wheel zooms, F frames, C toggles the shot camera. Editing: left drag moves\n"
+        "nodes, Ctrl+wheel scales their radius, Ctrl+left drag their weight (up x2 per 100 pixels);\n"
+        "hold Space to draw a fingertip stroke (T: the fingertip dock). See the README's table.",
         epilog="example:\n"
         "  celhair edit out/side-tail/shot.usda                      # edits go to out/side-tail/edits.usda\n"
         "  celhair edit out/side-tail/sim.shot.usda --layer my-edits.usda\n"
