@@ -29,7 +29,7 @@ from collections.abc import Callable
 import numpy as np
 
 from celhair.render.colour import ColourPipeline
-from celhair.render.image import display_pixels
+from celhair.render.image import display_rgba8
 from celhair.render.renderer import FrameImage, RenderOptions, build_layer, build_surfaces, render_frame
 from celhair.render.scene import HairField, RenderScene, SurfacePiece
 
@@ -182,7 +182,7 @@ class RenderWorker:
                 )
                 rgba = None
                 if not frame.stats["cancelled"]:
-                    rgba = (display_pixels(frame.beauty, self._colour) * 255.0 + 0.5).astype(np.uint8)
+                    rgba = display_rgba8(frame.beauty, self._colour, job.options.threads)
             except Exception as exc:  # a bad scene must not end the thread: the window reports it
                 self._on_error(job, exc)
                 continue

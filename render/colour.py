@@ -107,8 +107,13 @@ class ColourPipeline:
     def to_display(self, rgb: np.ndarray) -> np.ndarray:
         """Scene-linear colours (..., 3) -> display-encoded float32 (..., 3), unclipped."""
         arr = np.ascontiguousarray(np.asarray(rgb, dtype=np.float32).reshape(-1, 3)).copy()
-        self._to_display.applyRGB(arr)
-        return arr.reshape(np.shape(rgb))
+        return self.to_display_in_place(arr).reshape(np.shape(rgb))
+
+    def to_display_in_place(self, rgb: np.ndarray) -> np.ndarray:
+        """Scene-linear float32 colours (C-contiguous, (..., 3)) -> display-encoded, in
+        place (OCIO's applyRGB releases the GIL while it runs); returns ``rgb``."""
+        self._to_display.applyRGB(rgb)
+        return rgb
 
     def linear_chromaticities(self) -> tuple[float, ...] | None:
         """CIE xy of the scene-linear space's red, green, blue and white (the EXR

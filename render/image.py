@@ -138,13 +138,27 @@ def write_exr(
     return target
 
 
+def display_rgb(beauty: np.ndarray, colour, threads: int = 0) -> np.ndarray:
+    """Straight display-encoded RGB (H, W, 3) float32 of a premultiplied scene-linear
+    beauty, unclipped: un-premultiplied in C++ and through OCIO, neither holding the GIL."""
+    from celhair._core import render as core
+
+    return colour.to_display_in_place(core.unpremultiply(np.ascontiguousarray(beauty, np.float32), threads))
+
+
 def display_pixels(beauty: np.ndarray, colour) -> np.ndarray:
     """RGBA float (H, W, 4) in the display encoding: un-premultiplied, through OCIO."""
-    alpha = beauty[..., 3:4]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        straight = np.where(alpha > 0, beauty[..., :3] / np.maximum(alpha, 1e-12), 0.0)
-    rgb = colour.to_display(straight.astype(np.float32))
-    return np.clip(np.concatenate([rgb, alpha], axis=-1), 0.0, 1.0).astype(np.float32)
+    rgb = display_rgb(beauty, colour)
+    return np.clip(np.concatenate([rgb, beauty[..., 3:4]], axis=-1), 0.0, 1.0).astype(np.float32)
+
+
+def display_rgba8(beauty: np.ndarray, colour, threads: int = 0) -> np.ndarray:
+    """8-bit RGBA (H, W, 4) in the display encoding, straight alpha (the viewport's image)."""
+    from celhair._core import render as core
+
+    return core.to_rgba8(
+        display_rgb(beauty, colour, threads), np.ascontiguousarray(beauty, np.float32), threads
+    )
 
 
 def write_png(frame, target: str | Path, colour) -> Path:

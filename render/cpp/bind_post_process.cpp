@@ -107,6 +107,27 @@ auto shade(Out<float, -1, -1, 4> beauty, In<float, -1, -1, 4> intensity, In<int3
   return to_numpy(std::move(lit), {H, W});
 }
 
+auto straight(In<float, -1, -1, 4> rgba, int threads) {
+  const size_t H = rgba.shape(0), W = rgba.shape(1);
+  std::vector<float> rgb(3 * H * W);
+  {
+    nb::gil_scoped_release release;
+    unpremultiply(rgba.data(), H * W, threads, rgb.data());
+  }
+  return to_numpy(std::move(rgb), {H, W, 3});
+}
+
+auto rgba8(In<float, -1, -1, 3> rgb, In<float, -1, -1, 4> rgba, int threads) {
+  const size_t H = rgba.shape(0), W = rgba.shape(1);
+  pixel_count(H, W, "rgb", rgb.shape(0), rgb.shape(1));
+  std::vector<uint8_t> out(4 * H * W);
+  {
+    nb::gil_scoped_release release;
+    to_rgba8(rgb.data(), rgba.data(), H * W, threads, out.data());
+  }
+  return to_numpy(std::move(out), {H, W, 4});
+}
+
 }  // namespace
 
 void bind_post_process(nb::module_& m) {
@@ -126,6 +147,11 @@ void bind_post_process(nb::module_& m) {
         nb::arg("threads") = 0,
         "Recolour small interior lit / shade specks in place (render/shade_regions.py); returns the lit "
         "classes after, (H, W) uint8 (1 = lit).");
+  m.def("unpremultiply", &straight, nb::arg("rgba"), nb::arg("threads") = 0,
+        "Straight RGB (H, W, 3) of a premultiplied RGBA image (H, W, 4); 0 where alpha is 0.");
+  m.def("to_rgba8", &rgba8, nb::arg("rgb"), nb::arg("rgba"), nb::arg("threads") = 0,
+        "Display-encoded rgb (H, W, 3) with the alpha of rgba (H, W, 4), clipped to [0, 1], as uint8 "
+        "RGBA (H, W, 4), rounded half up.");
 }
 
 }  // namespace celhair::render

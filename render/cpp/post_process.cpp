@@ -306,4 +306,28 @@ void clean_shade(const FrameView& f, const float* intensity, const std::vector<T
   });
 }
 
+void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb) {
+  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      const float a = rgba[4 * p + 3];
+      const float d = nan_max(a, 1e-12f);
+      for (int k = 0; k < 3; ++k) rgb[3 * p + k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
+    }
+  });
+}
+
+void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, uint8_t* out) {
+  auto byte = [](float v) -> uint8_t {
+    if (std::isnan(v)) return 0;
+    v = std::min(std::max(v, 0.0f), 1.0f);
+    return static_cast<uint8_t>(v * 255.0f + 0.5f);
+  };
+  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      for (int k = 0; k < 3; ++k) out[4 * p + k] = byte(rgb[3 * p + k]);
+      out[4 * p + 3] = byte(rgba[4 * p + 3]);
+    }
+  });
+}
+
 }  // namespace celhair::render

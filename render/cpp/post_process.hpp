@@ -67,4 +67,11 @@ void fold_outline_coverage(uint32_t* slot_ids, float* slot_cover, size_t slots, 
 void clean_shade(const FrameView& frame, const float* intensity, const std::vector<ToonMaterial>& materials,
                  size_t min_region, int edge_margin, int threads, uint8_t* lit);
 
+// Straight (un-premultiplied) RGB of a premultiplied RGBA image: 0 where alpha is 0.
+void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb);
+
+// Display-encoded RGB and the alpha of `rgba`, clipped to [0, 1], as 8-bit RGBA
+// (rounded half up).
+void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, uint8_t* out);
+
 }  // namespace celhair::render

@@ -195,3 +195,13 @@ def fold_outlines(ids: np.ndarray, cover: np.ndarray, outline: np.ndarray, owner
     slot_ids[rows, slot] = who
     slot_cover[rows, slot] += c[ys, xs]
     ids[ys, xs], cover[ys, xs] = slot_ids, slot_cover
+
+
+def display_rgba8(beauty: np.ndarray, colour) -> np.ndarray:
+    """The viewport's 8-bit display image as numpy made it."""
+    alpha = beauty[..., 3:4]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        straight = np.where(alpha > 0, beauty[..., :3] / np.maximum(alpha, 1e-12), 0.0)
+    rgb = colour.to_display(straight.astype(np.float32))
+    pixels = np.clip(np.concatenate([rgb, alpha], axis=-1), 0.0, 1.0).astype(np.float32)
+    return (pixels * 255.0 + 0.5).astype(np.uint8)

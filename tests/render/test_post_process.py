@@ -15,6 +15,7 @@ from celhair.examples import write_example
 from celhair.fileio import open_stage
 from celhair.render.colour import ColourPipeline
 from celhair.render.cryptomatte import fold_outlines
+from celhair.render.image import display_pixels, display_rgba8
 from celhair.render.outlines import apply_outlines
 from celhair.render.renderer import RenderOptions, core_materials, id_materials, object_ids, render_frame
 from celhair.render.scene import read_scene
@@ -120,6 +121,17 @@ def test_shade_clean_up_equals_the_numpy_formulation(examples, name, time_code, 
     assert np.array_equal(got, expected)
     if name == "character":
         assert not np.array_equal(expected, frame.beauty)  # specks were recoloured
+
+
+def test_display_image_equals_the_numpy_formulation(examples):
+    scene, frame = _raw_frame(examples, "character", 13.0, (480, 270), 4)
+    colour = ColourPipeline()
+    want = post_oracle.display_rgba8(frame.beauty, colour)
+    got = display_rgba8(frame.beauty, colour)
+    assert 0 < (want[..., 3] == 255).mean() < 1  # opaque and empty pixels, and edges between
+    assert np.array_equal(got, want)
+    straight = np.clip(post_oracle.display_rgba8(frame.beauty, colour).astype(np.float32) / 255.0, 0, 1)
+    np.testing.assert_allclose(display_pixels(frame.beauty, colour), straight, atol=0.5 / 255 + 1e-6)
 
 
 def test_threads_do_not_change_the_frame(examples):
