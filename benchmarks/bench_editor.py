@@ -10,7 +10,9 @@
   its refined 960x540 frame, target < 1 s.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
   orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
-  the longest gap of the event loop; target 30 ms.
+  the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
+  from opening the window until the full head's refined frame is in (the
+  finishing passes and display conversion run then); target 30 ms.
 
 Latency is wall-clock by nature: read it with ``load_average`` and against the
 ``render_seconds`` baseline of the same run.
@@ -96,10 +98,19 @@ def _coarse_and_refined(shot: Path) -> tuple[float, float]:
     return coarse, _render_seconds(shot, RESOLUTION)
 
 
-def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
+def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True) -> dict:
+    """The event loop's longest gap: while orbiting at 10 Hz for ``seconds`` (each move
+    cancels the render in flight), or (``orbit`` False) from opening the window until
+    its refined frame is in (the coarse and refined passes with their finishing and
+    display conversion on the worker thread). The clock starts once the window has
+    laid itself out and read its overlay (opening, not rendering)."""
     from PySide6.QtCore import QElapsedTimer, QTimer
 
     app, session, window = _open_window(shot)
+    deadline = time.monotonic() + 60
+    while window.nodes is None and time.monotonic() < deadline:  # the window's first layout and overlay
+        app.processEvents()
+        time.sleep(0.001)
     clock = QElapsedTimer()
     clock.start()
     gaps, last = [], [clock.elapsed()]
@@ -108,18 +119,21 @@ def _longest_stall(shot: Path, seconds: float = 4.0) -> dict:
         now = clock.elapsed()
         gaps.append(now - last[0])
         last[0] = now
+        if not orbit and window.refined_ready():
+            app.quit()
 
     renders = []
     window.rendered.connect(lambda result: renders.append(result.job.kind))
     ticker = QTimer()
     ticker.timeout.connect(tick)
     ticker.start(5)
-    orbit = QTimer()
-    orbit.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
-    orbit.start(100)
-    QTimer.singleShot(int(1000 * seconds), app.quit)
+    mover = QTimer()
+    mover.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
+    if orbit:
+        mover.start(100)
+    QTimer.singleShot(int(1000 * (seconds if orbit else 120.0)), app.quit)
     app.exec()
-    orbit.stop()
+    mover.stop()
     ticker.stop()
     window.worker.stop()
     window.close()
@@ -148,6 +162,7 @@ def run() -> dict:
         tail_edit = edit["edit_to_refined_seconds"]
         head_coarse, head_refined = _coarse_and_refined(head)
         stall = _longest_stall(head)
+        refining = _longest_stall(head, orbit=False)
         result = {
             "resolution": f"{RESOLUTION[0]}x{RESOLUTION[1]}",
             "threads": os.cpu_count(),
@@ -164,12 +179,13 @@ def run() -> dict:
                 "coarse_updates_per_second": 1.0 / head_coarse,
                 "coarse_speedup_over_render": ratio(head_refined, head_coarse),
                 **stall,
+                "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
             },
         }
         result["targets"] = {
             "edit_to_refined_under_100_ms": tail_edit < 0.1,
             "coarse_at_least_10_per_second": 1.0 / head_coarse >= 10.0,
             "refined_under_1_s": head_refined < 1.0,
-            "ui_stall_under_30_ms": stall["longest_ui_stall_ms"] < 30.0,
+            "ui_stall_under_30_ms": max(stall["longest_ui_stall_ms"], refining["longest_ui_stall_ms"]) < 30.0,
         }
         return result
