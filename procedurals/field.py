@@ -98,16 +98,19 @@ def check_skeletons(sk: Skeletons, file: str | None = None) -> None:
             prim=sk.path,
             fix="add nodes, or author celhair:spline = linear for a one-node sphere",
         )
-    offsets = sk.offsets
-    for c in np.flatnonzero(counts > 1):
-        nodes = sk.points[offsets[c] : offsets[c + 1]]
-        if not np.any(np.abs(nodes - nodes[0]) > 0):
-            raise CelHairError(
-                f"curve {int(c)} has zero length (all {int(counts[c])} nodes coincide)",
-                file=file,
-                prim=sk.path,
-                fix="move its nodes apart or delete the curve",
-            )
+    # A curve of several nodes has zero length when every node equals its first
+    # (whole arrays at once: a full head has thousands of curves).
+    curve_of_node = np.repeat(np.arange(counts.size), counts)
+    moves = np.any(np.abs(sk.points - sk.points[sk.offsets[:-1][curve_of_node]]) > 0, axis=1)
+    still = (counts > 1) & (np.bincount(curve_of_node, weights=moves, minlength=counts.size) == 0)
+    if still.any():
+        c = int(np.argmax(still))
+        raise CelHairError(
+            f"curve {c} has zero length (all {int(counts[c])} nodes coincide)",
+            file=file,
+            prim=sk.path,
+            fix="move its nodes apart or delete the curve",
+        )
 
 
 def world_arrays(skeletons: Sequence[Skeletons]) -> dict[str, np.ndarray]:
