@@ -81,6 +81,7 @@ from PySide6.QtWidgets import (
 )
 
 from celhair.editor.fingertip_dock import FingertipDock
+from celhair.editor.node_refs import NodeRefs
 from celhair.editor.orbit_camera import OrbitCamera
 from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, coarse_scene
 from celhair.editor.session import Session
@@ -117,7 +118,7 @@ def view_depth(camera: PinholeCamera, points: np.ndarray) -> np.ndarray:
 class OverlayNodes:
     """Every node as the overlay draws and picks it."""
 
-    refs: list[tuple[str, int, int]]
+    refs: NodeRefs
     world: np.ndarray  # (N, 3)
     pixels: np.ndarray  # (N, 2)
     radius_px: np.ndarray  # (N,)
@@ -214,9 +215,8 @@ class Viewport(QWidget):
                 if d > 0 and ref not in selected:
                     painter.drawEllipse(QPointF(x, y), max(r, 2.0), max(r, 2.0))
         painter.setPen(QPen(SELECTED, 2.0))
-        index = {ref: i for i, ref in enumerate(nodes.refs)} if selected else {}
         for ref in selected:
-            i = index.get(ref)
+            i = nodes.refs.index_of(ref)
             if i is not None and nodes.depth[i] > 0:
                 r = max(float(nodes.radius_px[i]), 2.0)
                 painter.drawEllipse(QPointF(*nodes.pixels[i]), r, r)
@@ -725,27 +725,25 @@ class EditorWindow(QMainWindow):
         """World-space nodes and spline polylines, read once per content change."""
         if self._overlay_world is not None and self._overlay_world[0] == self._content_generation:
             return self._overlay_world[1]
-        from celhair.procedurals.cook import cook_curves_frame
-        from celhair.procedurals.field import Field
+        from celhair.procedurals.cook import skeleton_curves
 
-        refs, world, radius, lines, counts = [], [], [], [], []
+        world, radius, lines, counts = [], [], [], []
         skeletons = self.session.read_skeletons()
         samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
         for sk in skeletons:
             wp = sk.world_points()
             world.append(wp)
             radius.append(sk.world_radius())
-            refs += [(sk.path, c, n) for c in range(sk.curve_count) for n in range(int(sk.counts[c]))]
             frame = None
             if samples > 1:
                 try:
-                    frame = cook_curves_frame(Field([sk]), samples=samples)
-                except CelHairError:  # e.g. a zero-length curve mid-edit: show its nodes
+                    frame = skeleton_curves(sk, samples=samples)
+                except ValueError:  # data the splines cannot take: show its nodes
                     frame = None
             lines.append(wp if frame is None else frame.points)
             counts.append(sk.counts if frame is None else frame.counts)
         geometry = {
-            "refs": refs,
+            "refs": NodeRefs([sk.path for sk in skeletons], [sk.counts for sk in skeletons]),
             "world": np.concatenate(world) if world else np.zeros((0, 3)),
             "radius": np.concatenate(radius) if radius else np.zeros(0),
             "lines": np.concatenate(lines) if lines else np.zeros((0, 3)),
@@ -901,14 +899,10 @@ class EditorWindow(QMainWindow):
             rect = QRectF(self.box[0], pos).normalized()
             self.box = None
             if self.nodes is not None:
-                inside = [
-                    ref
-                    for ref, (x, y), d in zip(
-                        self.nodes.refs, self.nodes.pixels, self.nodes.depth, strict=True
-                    )
-                    if d > 0 and rect.contains(QPointF(x, y))
-                ]
-                self.session.select_many(inside, add=self._box_add)
+                x, y = self.nodes.pixels.T if len(self.nodes.pixels) else (np.zeros(0), np.zeros(0))
+                inside = (self.nodes.depth > 0) & (x >= rect.left()) & (x <= rect.right())
+                inside &= (y >= rect.top()) & (y <= rect.bottom())
+                self.session.select_many(self.nodes.refs.where(inside), add=self._box_add)
             self._sync_panel()
             self._show_status()
             self.viewport.update()

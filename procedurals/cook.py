@@ -69,7 +69,7 @@ from celhair._core import procedurals as core
 from celhair.errors import CelHairError
 from celhair.fileio import export_layer, open_stage
 from celhair.frames import stage_frames
-from celhair.procedurals.field import Field, check_skeletons
+from celhair.procedurals.field import Field, check_skeletons, world_arrays
 from celhair.schemas.skeleton import Skeletons, read_prim, skeleton_prims
 from celhair.usd_specs import attribute_spec, define_prim_spec, overlay_layer, sublayer_path
 from celhair.xform import head_frame
@@ -173,8 +173,25 @@ def cook_mesh_frame(field: Field, voxel: float, threads: int = 0) -> MeshFrame:
 
 def cook_curves_frame(field: Field, samples: int = 4) -> CurvesFrame:
     """Dense preview curves of the field's splines: ``samples`` points per span plus each curve's end."""
-    coef = field.core.span_coefficients  # (M, 5, 4)
-    span_curve = field.core.span_curves.astype(np.int64)
+    return _spline_curves(
+        field.core.span_coefficients, field.core.span_curves, field.core.curve_count, field.threshold, samples
+    )
+
+
+def skeleton_curves(sk: Skeletons, samples: int = 4) -> CurvesFrame:
+    """``cook_curves_frame`` of one skeleton prim in world space, from its spans alone
+    (no field is built: the editor's overlay redraws them at every edit). Raises
+    ValueError on data the splines cannot take (non-finite values)."""
+    arrays = world_arrays([sk])
+    coef, span_curve = core.spline_spans(
+        arrays["points"], arrays["counts"], arrays["radius"], arrays["weight"], sk.spline
+    )
+    return _spline_curves(coef, span_curve, sk.curve_count, sk.threshold, samples)
+
+
+def _spline_curves(coef, span_curve, curve_count: int, threshold: float, samples: int) -> CurvesFrame:
+    """``samples`` points per span (coefficients (M, 5, 4)) plus each curve's end."""
+    span_curve = np.asarray(span_curve).astype(np.int64)
     t = np.arange(samples) / samples
     last = np.r_[span_curve[1:] != span_curve[:-1], True]  # last span of each curve
     # Every span's samples, then the end point (t = 1) of each curve's last span.
@@ -183,12 +200,9 @@ def cook_curves_frame(field: Field, samples: int = 4) -> CurvesFrame:
     order = np.concatenate([np.repeat(np.arange(len(coef)), samples) * 2, np.flatnonzero(last) * 2 + 1])
     values = np.concatenate([per_span.transpose(0, 2, 1).reshape(-1, 5), ends[:, :, 0]])
     values = values[np.argsort(order, kind="stable")]
-    counts = np.bincount(span_curve, minlength=field.core.curve_count) * samples + 1
-    widths = (
-        2.0
-        * np.maximum(values[:, 3], 0.0)
-        * core.iso_fraction(np.ascontiguousarray(values[:, 4]), field.threshold)
-    )
+    counts = np.bincount(span_curve, minlength=curve_count) * samples + 1
+    iso = core.iso_fraction(np.ascontiguousarray(values[:, 4]), threshold)
+    widths = 2.0 * np.maximum(values[:, 3], 0.0) * iso
     return CurvesFrame(values[:, :3].astype(np.float32), counts.astype(np.int32), widths.astype(np.float32))
 
 

@@ -206,6 +206,34 @@ nb::ndarray<nb::numpy, T> iso_fractions(In<T, -1> weight, double threshold) {
   return to_numpy(std::move(out));
 }
 
+// The spans of skeleton curves without a field (the editor's overlay samples their
+// splines): power-form coefficients (M, 5, 4) as a BlobbyField's span_coefficients,
+// and each span's curve (M,).
+static nb::tuple spline_spans(FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
+                              const std::string& spline) {
+  const size_t n = points.shape(0);
+  if (radius.shape(0) != n || weight.shape(0) != n)
+    throw nb::value_error("radius and weight need one value per point");
+  int64_t total = 0;
+  for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
+  if (total != static_cast<int64_t>(n)) throw nb::value_error("counts must sum to the number of points");
+  const SplineKind kind = spline_kind(spline);
+  std::vector<Span> spans;
+  {
+    nb::gil_scoped_release release;
+    spans = build_spans(points.data(), counts.data(), counts.shape(0), radius.data(), weight.data(), kind);
+  }
+  const size_t m = spans.size();
+  std::vector<double> coef(m * kChannels * 4);
+  std::vector<uint32_t> curve(m);
+  for (size_t i = 0; i < m; ++i) {
+    for (int ch = 0; ch < kChannels; ++ch)
+      for (int k = 0; k < 4; ++k) coef[(i * kChannels + ch) * 4 + k] = spans[i].coef[ch][k];
+    curve[i] = spans[i].curve;
+  }
+  return nb::make_tuple(to_numpy(std::move(coef), {m, size_t(kChannels), 4}), to_numpy(std::move(curve)));
+}
+
 void bind_procedurals(nb::module_& m) {
   m.doc() = "Skeleton procedurals in C++: splines, span boxes in Embree, the blobby field.";
   const char* iso_doc =
@@ -214,6 +242,11 @@ void bind_procedurals(nb::module_& m) {
       "of an isolated skeleton as a fraction of its radius, in the weights' precision (float32 or float64).";
   m.def("iso_fraction", &iso_fractions<float>, nb::arg("weight"), nb::arg("threshold"), iso_doc);
   m.def("iso_fraction", &iso_fractions<double>, nb::arg("weight"), nb::arg("threshold"), iso_doc);
+  m.def(
+      "spline_spans", &spline_spans, nb::arg("points"), nb::arg("counts"), nb::arg("radius"),
+      nb::arg("weight"), nb::arg("spline"),
+      "The curves' spans without a field: (coefficients (M, 5, 4) float64 as BlobbyField.span_coefficients, "
+      "curve (M,) uint32).");
   nb::class_<SpanBoxScene>(m, "SpanBoxScene",
                            "Embree scene of axis-aligned span boxes answering per-ray overlap queries.")
       .def(

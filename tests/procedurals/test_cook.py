@@ -4,13 +4,15 @@ against the analytic tube, and bad input (one line, exit 2, nothing written)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom
 
 from celhair._core.procedurals import iso_fraction
 from celhair.fileio import open_stage
-from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims
+from celhair.procedurals.cook import cook_curves_frame, cook_mesh_frame, cooked_prims, skeleton_curves
 from celhair.procedurals.field import Field
 from celhair.schemas.skeleton import Skeletons
 from tests.conftest import assert_stage_valid, assert_time_sampled, run_cli
@@ -108,6 +110,22 @@ def test_curves_follow_the_natural_spline_and_iso_width():
     side = np.cross(tangent, [0, 0, 1.0])
     side /= np.linalg.norm(side)
     assert abs(field.value((pts[0] + side * frame.widths[0] / 2)[None])[0]) < 1e-5
+
+
+def test_skeleton_curves_equal_the_fields_curves_without_building_one(examples_dir):
+    from celhair.schemas.skeleton import read_skeletons
+
+    stage = open_stage(examples_dir / "split-merge" / "shot.usda")
+    skeletons = read_skeletons(stage, Usd.TimeCode(1.0))
+    assert skeletons
+    for sk in skeletons:
+        want = cook_curves_frame(Field([sk]), samples=6)
+        got = skeleton_curves(sk, samples=6)
+        for name in ("points", "counts", "widths"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=sk.path)
+    bad = dataclasses.replace(skeletons[0], points=np.full_like(skeletons[0].points, np.nan))
+    with pytest.raises(ValueError):
+        skeleton_curves(bad)
 
 
 def test_mesh_of_a_straight_tube_has_the_analytic_radius():
