@@ -13,6 +13,8 @@
   the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
   from opening the window until the full head's refined frame is in (the
   finishing passes and display conversion run then); target 30 ms.
+  ``longest_ui_stall_idle_ms``: the same window rendering nothing for as long,
+  the machine's own scheduling noise under its load (the baseline of the two).
 
 Latency is wall-clock by nature: read it with ``load_average`` and against the
 ``render_seconds`` baseline of the same run.
@@ -98,7 +100,20 @@ def _coarse_and_refined(shot: Path) -> tuple[float, float]:
     return coarse, _render_seconds(shot, RESOLUTION)
 
 
-def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True) -> dict:
+def _idle_stall(shot: Path, seconds: float = 4.0) -> float:
+    """The event loop's longest gap in the same window with nothing to render or move:
+    the machine's own scheduling noise, the baseline of the stalls above."""
+    from celhair.editor.render_worker import RenderWorker
+
+    submit = RenderWorker.submit
+    RenderWorker.submit = lambda self, job: None
+    try:
+        return _longest_stall(shot, seconds, orbit=False, until_refined=False)["longest_ui_stall_ms"]
+    finally:
+        RenderWorker.submit = submit
+
+
+def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True, until_refined: bool = True) -> dict:
     """The event loop's longest gap: while orbiting at 10 Hz for ``seconds`` (each move
     cancels the render in flight), or (``orbit`` False) from opening the window until
     its refined frame is in (the coarse and refined passes with their finishing and
@@ -119,7 +134,7 @@ def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True) -> dict
         now = clock.elapsed()
         gaps.append(now - last[0])
         last[0] = now
-        if not orbit and window.refined_ready():
+        if not orbit and until_refined and window.refined_ready():
             app.quit()
 
     renders = []
@@ -131,7 +146,7 @@ def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True) -> dict
     mover.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
     if orbit:
         mover.start(100)
-    QTimer.singleShot(int(1000 * (seconds if orbit else 120.0)), app.quit)
+    QTimer.singleShot(int(1000 * (120.0 if until_refined and not orbit else seconds)), app.quit)
     app.exec()
     mover.stop()
     ticker.stop()
@@ -163,6 +178,7 @@ def run() -> dict:
         head_coarse, head_refined = _coarse_and_refined(head)
         stall = _longest_stall(head)
         refining = _longest_stall(head, orbit=False)
+        idle = _idle_stall(head)
         result = {
             "resolution": f"{RESOLUTION[0]}x{RESOLUTION[1]}",
             "threads": os.cpu_count(),
@@ -180,6 +196,7 @@ def run() -> dict:
                 "coarse_speedup_over_render": ratio(head_refined, head_coarse),
                 **stall,
                 "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
+                "longest_ui_stall_idle_ms": idle,
             },
         }
         result["targets"] = {
