@@ -20,6 +20,8 @@ left drag on empty space    box select (Shift adds)
 left drag on a node         move the selection in the view plane;
                             hold X, Y or Z while dragging to move along that axis
 Ctrl + wheel                scale the selected nodes' radius (x1.1 a step)
+Ctrl + left drag            scale the selected nodes' weight: up x2 per 100 pixels,
+                            down /2 (Ctrl+click on a node selects it first)
 A / Shift+A                 select the whole skeletons / prims of the selected nodes
 I                           insert a node after the selected one (at a tip: extend)
 Delete / Backspace          delete the selected nodes
@@ -32,7 +34,8 @@ F                           frame the selection (or the whole hair)
 C                           view through the shot camera / the orbit camera
 O / H                       toggle the overlay / the hair
 T                           show the fingertip dock (a depth source draws strokes;
-                            Space starts / ends a stroke with a live source)
+                            hold Space to draw one with a live source or a replay
+                            without recorded triggers)
 Ctrl+Z / Ctrl+Shift+Z       undo / redo
 Ctrl+S                      save the edit layer
 ==========================  ===============================================
@@ -47,6 +50,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import shiboken6
 from PySide6.QtCore import QPointF, QProcess, QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import (
     QAction,
@@ -54,8 +58,8 @@ from PySide6.QtGui import (
     QImage,
     QKeySequence,
     QPainter,
-    QPainterPath,
     QPen,
+    QPolygonF,
     QUndoCommand,
     QUndoStack,
 )
@@ -77,6 +81,7 @@ from PySide6.QtWidgets import (
 )
 
 from celhair.editor.fingertip_dock import FingertipDock
+from celhair.editor.node_refs import NodeRefs
 from celhair.editor.orbit_camera import OrbitCamera
 from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, coarse_scene
 from celhair.editor.session import Session
@@ -91,6 +96,7 @@ DRAG_START_PIXELS = 3.0
 SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
 DENSE_NODES = 4000  # above this many nodes the overlay draws node polylines, circles only when selected
 WHEEL_RADIUS_FACTOR = 1.1
+WEIGHT_DRAG_PIXELS = 100.0  # a Ctrl + drag this far up doubles the selected weights
 BACKGROUND = QColor(58, 60, 66)
 SELECTED = QColor(255, 170, 40)
 NODE = QColor(120, 200, 255, 70)
@@ -112,29 +118,30 @@ def view_depth(camera: PinholeCamera, points: np.ndarray) -> np.ndarray:
 class OverlayNodes:
     """Every node as the overlay draws and picks it."""
 
-    refs: list[tuple[str, int, int]]
+    refs: NodeRefs
     world: np.ndarray  # (N, 3)
     pixels: np.ndarray  # (N, 2)
     radius_px: np.ndarray  # (N,)
     depth: np.ndarray  # (N,)
-    curves: list[np.ndarray]  # spline polylines in pixels
-    paths: list[QPainterPath] = dataclasses.field(default_factory=list)  # the polylines, ready to paint
+    polylines: list[QPolygonF]  # the skeletons' splines in pixels, ready to paint
     dense: bool = False  # too many nodes to draw each circle: dots, circles for the selection only
 
 
-def _polyline_paths(curves: list[np.ndarray]) -> list[QPainterPath]:
-    """One QPainterPath per polyline, built once per camera change, not per paint (Qt
-    strokes many small paths far faster than one path of many subpaths)."""
-    paths = []
-    for line in curves:
-        if len(line) < 2:
+def _polylines(pixels: np.ndarray, counts: np.ndarray) -> list[QPolygonF]:
+    """One QPolygonF per polyline of ``counts`` consecutive points of ``pixels`` (N, 2),
+    filled through numpy views of their storage (no Python per point), built once per
+    camera change, not per paint."""
+    polygons = []
+    ends = np.cumsum(counts)
+    for start, end in zip(ends - counts, ends, strict=True):
+        if end - start < 2:
             continue
-        points = line.tolist()
-        path = QPainterPath(QPointF(*points[0]))
-        for x, y in points[1:]:
-            path.lineTo(x, y)
-        paths.append(path)
-    return paths
+        polygon = QPolygonF()
+        polygon.resize(int(end - start))
+        storage = shiboken6.VoidPtr(polygon.data(), 16 * int(end - start), True)
+        np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = pixels[start:end]
+        polygons.append(polygon)
+    return polygons
 
 
 class SessionCommand(QUndoCommand):
@@ -199,8 +206,8 @@ class Viewport(QWidget):
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
         painter.setPen(QPen(CURVE, 0 if nodes.dense else 1.2))  # width 0: Qt's fast cosmetic lines
-        for path in nodes.paths:
-            painter.drawPath(path)
+        for polyline in nodes.polylines:
+            painter.drawPolyline(polyline)
         painter.setBrush(Qt.NoBrush)
         painter.setPen(QPen(NODE, 1.0))
         if not nodes.dense:
@@ -208,9 +215,8 @@ class Viewport(QWidget):
                 if d > 0 and ref not in selected:
                     painter.drawEllipse(QPointF(x, y), max(r, 2.0), max(r, 2.0))
         painter.setPen(QPen(SELECTED, 2.0))
-        index = {ref: i for i, ref in enumerate(nodes.refs)} if selected else {}
         for ref in selected:
-            i = index.get(ref)
+            i = nodes.refs.index_of(ref)
             if i is not None and nodes.depth[i] > 0:
                 r = max(float(nodes.radius_px[i]), 2.0)
                 painter.drawEllipse(QPointF(*nodes.pixels[i]), r, r)
@@ -270,6 +276,8 @@ class EditorWindow(QMainWindow):
         self._rest_generation = -1
         self._screenshot_taken = False
         self._drag: dict | None = None
+        self._weight_drag: dict | None = None  # a Ctrl + drag scaling the selected weights
+        self._space_held = False  # the space bar is down and drawing a fingertip stroke
         self._nav: tuple[str, QPointF] | None = None
         self._axis_lock: int | None = None
         self.simulation_layers = session.show_rest_pose()
@@ -562,7 +570,7 @@ class EditorWindow(QMainWindow):
         return scene
 
     def _interacting(self) -> bool:
-        return self._drag is not None or self._nav is not None
+        return self._drag is not None or self._nav is not None or self._weight_drag is not None
 
     def _rested(self) -> None:
         """Nothing changed for REFINE_AFTER_MS, even mid-drag: refine."""
@@ -717,27 +725,25 @@ class EditorWindow(QMainWindow):
         """World-space nodes and spline polylines, read once per content change."""
         if self._overlay_world is not None and self._overlay_world[0] == self._content_generation:
             return self._overlay_world[1]
-        from celhair.procedurals.cook import cook_curves_frame
-        from celhair.procedurals.field import Field
+        from celhair.procedurals.cook import skeleton_curves
 
-        refs, world, radius, lines, counts = [], [], [], [], []
+        world, radius, lines, counts = [], [], [], []
         skeletons = self.session.read_skeletons()
         samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
         for sk in skeletons:
             wp = sk.world_points()
             world.append(wp)
             radius.append(sk.world_radius())
-            refs += [(sk.path, c, n) for c in range(sk.curve_count) for n in range(int(sk.counts[c]))]
             frame = None
             if samples > 1:
                 try:
-                    frame = cook_curves_frame(Field([sk]), samples=samples)
-                except CelHairError:  # e.g. a zero-length curve mid-edit: show its nodes
+                    frame = skeleton_curves(sk, samples=samples)
+                except ValueError:  # data the splines cannot take: show its nodes
                     frame = None
             lines.append(wp if frame is None else frame.points)
             counts.append(sk.counts if frame is None else frame.counts)
         geometry = {
-            "refs": refs,
+            "refs": NodeRefs([sk.path for sk in skeletons], [sk.counts for sk in skeletons]),
             "world": np.concatenate(world) if world else np.zeros((0, 3)),
             "radius": np.concatenate(radius) if radius else np.zeros(0),
             "lines": np.concatenate(lines) if lines else np.zeros((0, 3)),
@@ -754,17 +760,15 @@ class EditorWindow(QMainWindow):
         depth = view_depth(camera, g["world"])
         pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
         line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
-        curves = np.split(line_pixels, np.cumsum(g["counts"])[:-1]) if len(g["counts"]) else []
         self.nodes = OverlayNodes(
             g["refs"],
             g["world"],
             pixels,
             (0.5 * h / camera.tan_y) * g["radius"] / np.maximum(depth, 1e-9),
             depth,
-            curves,
+            _polylines(line_pixels, g["counts"]),
         )
         self.nodes.dense = len(g["refs"]) > DENSE_NODES
-        self.nodes.paths = _polyline_paths(curves)
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
@@ -794,6 +798,15 @@ class EditorWindow(QMainWindow):
             return
         self.show_frame(None)
         hit = self.pick(pos.x(), pos.y())
+        if event.modifiers() & Qt.ControlModifier:
+            if hit is not None and self.nodes.refs[hit] not in self.session.selection:
+                self.session.select(*self.nodes.refs[hit])
+            if self.session.selection:
+                self._weight_drag = {"press": pos, "factor": 1.0, "started": False}
+                self._sync_panel()
+                self._show_status()
+                self.viewport.update()
+            return
         if hit is None:
             self.box = (pos, pos)
             self._box_add = shift
@@ -827,6 +840,9 @@ class EditorWindow(QMainWindow):
             self.box = (self.box[0], pos)
             self.viewport.update()
             return
+        if self._weight_drag is not None:
+            self._drag_weight(pos)
+            return
         drag = self._drag
         if drag is None or drag["ref"] not in self.session.selection:
             return
@@ -853,34 +869,55 @@ class EditorWindow(QMainWindow):
             self.report(exc)
         self.changed()
 
+    def _drag_weight(self, pos: QPointF) -> None:
+        """Scale the selected weights by 2 per WEIGHT_DRAG_PIXELS moved up since the press."""
+        drag = self._weight_drag
+        factor = 2.0 ** ((drag["press"].y() - pos.y()) / WEIGHT_DRAG_PIXELS)
+        if not drag["started"]:
+            drag["started"] = True
+            self.session.begin_step("weight")
+        try:
+            self.session.scale_weight(factor / drag["factor"])
+        except CelHairError as exc:
+            self.report(exc)
+            return
+        drag["factor"] = factor
+        self._sync_panel()
+        self.changed()
+
     def mouse_release(self, event) -> None:
         pos = event.position()
         if event.button() == Qt.MiddleButton:
             self._nav = None
             return
+        weight, self._weight_drag = self._weight_drag, None
+        if weight is not None:
+            if weight["started"]:
+                self._end_drag_step("weight")
+            return
         if self.box is not None:
             rect = QRectF(self.box[0], pos).normalized()
             self.box = None
             if self.nodes is not None:
-                inside = [
-                    ref
-                    for ref, (x, y), d in zip(
-                        self.nodes.refs, self.nodes.pixels, self.nodes.depth, strict=True
-                    )
-                    if d > 0 and rect.contains(QPointF(x, y))
-                ]
-                self.session.select_many(inside, add=self._box_add)
+                x, y = self.nodes.pixels.T if len(self.nodes.pixels) else (np.zeros(0), np.zeros(0))
+                inside = (self.nodes.depth > 0) & (x >= rect.left()) & (x <= rect.right())
+                inside &= (y >= rect.top()) & (y <= rect.bottom())
+                self.session.select_many(self.nodes.refs.where(inside), add=self._box_add)
             self._sync_panel()
             self._show_status()
             self.viewport.update()
             return
         drag, self._drag = self._drag, None
         if drag is not None and drag["started"]:
-            before = len(self.session.undo_labels)
-            self.session.end_step()
-            if len(self.session.undo_labels) > before:
-                self.undo_stack.push(SessionCommand(self, "move"))
-            self.changed()
+            self._end_drag_step("move")
+
+    def _end_drag_step(self, label: str) -> None:
+        """A drag's edits as one undoable step (none if they changed nothing)."""
+        before = len(self.session.undo_labels)
+        self.session.end_step()
+        if len(self.session.undo_labels) > before:
+            self.undo_stack.push(SessionCommand(self, label))
+        self.changed()
 
     def wheel(self, event) -> None:
         steps = event.angleDelta().y() / 120.0
@@ -910,7 +947,10 @@ class EditorWindow(QMainWindow):
                 self.viewport.update()
             return True
         if key == Qt.Key_Space:
-            return self.fingertips.toggle_drawing()
+            if event.isAutoRepeat() or self._space_held:
+                return self._space_held
+            self._space_held = self.fingertips.toggle_drawing()
+            return self._space_held
         if key == Qt.Key_T:
             self.fingertips.setVisible(not self.fingertips.isVisible())
         elif key == Qt.Key_F:
@@ -946,6 +986,9 @@ class EditorWindow(QMainWindow):
     def key_release(self, event) -> None:
         if event.key() in (Qt.Key_X, Qt.Key_Y, Qt.Key_Z):
             self._axis_lock = None
+        if event.key() == Qt.Key_Space and not event.isAutoRepeat() and self._space_held:
+            self._space_held = False
+            self.fingertips.toggle_drawing()  # the stroke ends: committed as one undoable edit
 
     def frame_selection(self) -> None:
         """Aim the orbit camera at the selected nodes (all nodes when none is selected)."""
