@@ -290,7 +290,7 @@ void bind_procedurals(nb::module_& m) {
           "__init__",
           [](BlobbyField* self, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
              float threshold, const std::string& spline, const std::string& distance,
-             const std::string& primitive) {
+             const std::string& primitive, int threads) {
             const size_t n = points.shape(0);
             if (radius.shape(0) != n || weight.shape(0) != n)
               throw nb::value_error("radius and weight need one value per point");
@@ -302,11 +302,13 @@ void bind_procedurals(nb::module_& m) {
             const FieldOptions options = field_options(distance, primitive);
             nb::gil_scoped_release release;
             new (self) BlobbyField(points.data(), counts.data(), counts.shape(0), radius.data(),
-                                   weight.data(), threshold, kind, options);
+                                   weight.data(), threshold, kind, options, threads);
           },
           nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
           nb::arg("spline") = "naturalCubic", nb::arg("distance") = "exact", nb::arg("primitive") = "curve",
-          "points float32 (N, 3) world space, counts int32 (C,), radius/weight float32 (N,).")
+          nb::arg("threads") = 0,
+          "points float32 (N, 3) world space, counts int32 (C,), radius/weight float32 (N,); threads: "
+          "how many build it (0: every CPU), the same field for any number.")
       .def_prop_ro("span_count", &BlobbyField::span_count)
       .def_prop_ro("curve_count", &BlobbyField::curve_count)
       .def_prop_ro("threshold", &BlobbyField::threshold)
@@ -328,6 +330,25 @@ void bind_procedurals(nb::module_& m) {
       .def_prop_ro(
           "span_bezier", [](const BlobbyField& f) { return span_table(f, true); }, nb::rv_policy::move,
           "(M, 5, 4) Bezier control points v0..v3 of x, y, z, radius, weight per span.")
+      .def(
+          "candidates",
+          [](const BlobbyField& f, FloatRows3 points) {
+            const size_t n = points.shape(0);
+            std::vector<int64_t> offsets(n + 1, 0);
+            std::vector<uint32_t> ids, one;
+            {
+              nb::gil_scoped_release release;
+              for (size_t i = 0; i < n; ++i) {
+                f.candidates(points.data() + 3 * i, one);
+                ids.insert(ids.end(), one.begin(), one.end());
+                offsets[i + 1] = static_cast<int64_t>(ids.size());
+              }
+            }
+            return nb::make_tuple(to_numpy(std::move(offsets)), to_numpy(std::move(ids)));
+          },
+          nb::arg("points"),
+          "The spans the cell grid gives each point (those whose boxes hold it and may reach its cell): "
+          "(offsets, ids), CSR by point, ids increasing.")
       .def("value", &field_values, nb::arg("points"), nb::arg("threads") = 0,
            "f at every point (N,), spans found through the Embree box scene.")
       .def("value_grad", &field_value_grad, nb::arg("points"), nb::arg("threads") = 0,

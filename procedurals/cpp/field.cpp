@@ -16,8 +16,9 @@
 namespace celhair::procedurals {
 
 BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
-                         const float* weight, float threshold, SplineKind spline, FieldOptions options)
-    : n_curves_(n_curves), threshold_(threshold), options_(options) {
+                         const float* weight, float threshold, SplineKind spline, FieldOptions options,
+                         int threads)
+    : n_curves_(n_curves), build_threads_(threads), threshold_(threshold), options_(options) {
   if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
   spans_ = build_spans(points, counts, n_curves, radius, weight, spline);
   std::vector<float> boxes(6 * spans_.size());
@@ -101,85 +102,179 @@ void BlobbyField::build_cell_grid() {
   }
   grid_inv_cell_ = static_cast<float>(1.0 / cell);
   const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
-  std::vector<std::vector<uint32_t>> lists(cells);
-  std::vector<std::vector<uint32_t>> reach_lists(cells);  // per cell: {curve, count, spans...}...
-  parallel_for(cells, 0, 64, [&](size_t begin, size_t end) {
-    std::vector<uint32_t> near;
-    for (size_t c = begin; c < end; ++c) {
-      const int idx[3] = {int(c / (size_t(grid_n_[1]) * grid_n_[2])), int((c / grid_n_[2]) % grid_n_[1]),
-                          int(c % grid_n_[2])};
-      float clo[3], chi[3];
+  const size_t slab_cells = size_t(grid_n_[1]) * grid_n_[2];
+  // Each cell's query box, grown a little so a point rounding into this cell still
+  // finds its boxes, and the bounds padding at its centre, per axis (the box is a
+  // product of three intervals).
+  std::vector<float> cell_lo[3], cell_hi[3], cell_pad[3];
+  for (int k = 0; k < 3; ++k) {
+    cell_lo[k].resize(grid_n_[k]);
+    cell_hi[k].resize(grid_n_[k]);
+    cell_pad[k].resize(grid_n_[k]);
+    for (int i = 0; i < grid_n_[k]; ++i) {
+      cell_lo[k][i] = static_cast<float>(lo[k] + cell * i - 1e-3 * cell);
+      cell_hi[k][i] = static_cast<float>(lo[k] + cell * (i + 1) + 1e-3 * cell);
+      cell_pad[k][i] = SpanBoxScene::bounds_pad(0.5f * (cell_lo[k][i] + cell_hi[k][i]));
+    }
+  }
+  // Per span and axis, the cells whose query box overlaps the span's box with the
+  // padding taken at the cell's centre: the test boxes().query_box applies to each
+  // box its sphere query reaches. That sphere holds the query box with a margin
+  // (1e-5 of its half diagonal + 1e-7) far above the few 1e-8 by which the padding
+  // at a box's own corner can fall short of it, so it reaches every box this test
+  // keeps, and each cell lists the same spans as a query_box per cell (the way this
+  // was built before, 70 % of the full head's build) at a small part of the cost.
+  // The cells passing on an axis form one run: both bounds of the test rise with
+  // the cell index, up to the padding's change across one cell (under 1e-8), far
+  // below a cell. span_cells[6 * e + 2 * k .. + 1] is that run [first, last) on axis k.
+  std::vector<int> span_cells(6 * m);
+  parallel_for(m, build_threads_, 1024, [&](size_t begin, size_t end) {
+    for (size_t e = begin; e < end; ++e) {
+      const Box& b = boxes_->box(e);
       for (int k = 0; k < 3; ++k) {
-        // Grown a little so a point rounding into this cell still finds its boxes.
-        clo[k] = static_cast<float>(lo[k] + cell * idx[k] - 1e-3 * cell);
-        chi[k] = static_cast<float>(lo[k] + cell * (idx[k] + 1) + 1e-3 * cell);
-      }
-      boxes_->query_box(clo, chi, lists[c]);
-      // Keep only spans whose tube can reach the cell: the others contribute 0 in it.
-      double centre[3], half2 = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        centre[k] = 0.5 * (double(clo[k]) + double(chi[k]));
-        half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
-      }
-      const double half = std::sqrt(half2) * (1.0 + 1e-6);
-      auto& list = lists[c];
-      list.erase(std::remove_if(
-                     list.begin(), list.end(),
-                     [&](uint32_t e) { return !may_be_within(spans_[e], centre, spans_[e].r_max + half); }),
-                 list.end());
-      // Per curve in the list, the spans curve_closest's second stage may visit for
-      // a point p of this cell: it visits span e only if r_max(e) < best and
-      // lower_bound(e, p) < best, where best < r_max of a listed span of the curve
-      // (the best span reaches p, so its box holds p and it was listed), hence
-      // best < R (that curve's largest listed r_max) and, the lower bound being
-      // 1-Lipschitz in p, lower_bound(e, centre) < R + half.
-      auto& groups = reach_lists[c];
-      for (size_t i = 0; i < list.size();) {
-        const Span& head = spans_[list[i]];
-        double big = 0.0;
-        size_t j = i;
-        for (; j < list.size() && spans_[list[j]].curve == head.curve; ++j)
-          big = std::max(big, spans_[list[j]].r_max);
-        i = j;
-        groups.push_back(head.curve);
-        const size_t count_at = groups.size();
-        groups.push_back(0);
-        // Spans within big + half of the centre have padded boxes meeting that cube: a
-        // long curve takes them from a local query, a short one is scanned.
-        const uint32_t* e_first = nullptr;
-        const uint32_t* e_end = nullptr;
-        curve_near(head, centre, big + half, near, e_first, e_end);
-        for (const uint32_t* e = e_first; e != e_end; ++e)
-          if (spans_[*e].r_max < big && may_be_within(spans_[*e], centre, big + half)) groups.push_back(*e);
-        groups[count_at] = static_cast<uint32_t>(groups.size() - count_at - 1);
+        const int n = grid_n_[k];
+        const double u = (double(b.lo[k]) - lo[k]) / cell;
+        int i = std::clamp(static_cast<int>(std::floor(u)) - 2, 0, n);
+        while (i < n && !(cell_hi[k][i] >= b.lo[k] - cell_pad[k][i])) ++i;
+        int j = i;
+        while (j < n && cell_hi[k][j] >= b.lo[k] - cell_pad[k][j] &&
+               cell_lo[k][j] <= b.hi[k] + cell_pad[k][j])
+          ++j;
+        span_cells[6 * e + 2 * k] = i;
+        span_cells[6 * e + 2 * k + 1] = j;
       }
     }
   });
-  cell_start_.assign(cells + 1, 0);
-  for (size_t c = 0; c < cells; ++c)
-    cell_start_[c + 1] = cell_start_[c] + static_cast<uint32_t>(lists[c].size());
-  cell_ids_.resize(cell_start_[cells]);
-  for (size_t c = 0; c < cells; ++c)
-    std::copy(lists[c].begin(), lists[c].end(), cell_ids_.begin() + cell_start_[c]);
-  group_start_.assign(cells + 1, 0);
-  reach_start_.assign(1, 0);
-  group_curve_.clear();
-  reach_ids_.clear();
-  group_first_.clear();
-  for (size_t c = 0; c < cells; ++c) {
-    const auto& groups = reach_lists[c];
-    uint32_t at = cell_start_[c];
-    for (size_t i = 0; i < groups.size(); i += 2 + groups[i + 1]) {
-      group_first_.push_back(at);
-      while (at < cell_start_[c + 1] && spans_[cell_ids_[at]].curve == groups[i]) ++at;
-      group_curve_.push_back(groups[i]);
-      reach_ids_.insert(reach_ids_.end(), groups.begin() + i + 2, groups.begin() + i + 2 + groups[i + 1]);
-      reach_start_.push_back(static_cast<uint32_t>(reach_ids_.size()));
-    }
-    group_start_[c + 1] = static_cast<uint32_t>(group_curve_.size());
-    std::vector<uint32_t>().swap(reach_lists[c]);
+  // The spans meeting each x slab of cells, ascending (a counting sort).
+  std::vector<uint32_t> slab_start(grid_n_[0] + 1, 0), slab_spans;
+  for (size_t e = 0; e < m; ++e)
+    for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) ++slab_start[x + 1];
+  for (int x = 0; x < grid_n_[0]; ++x) slab_start[x + 1] += slab_start[x];
+  slab_spans.resize(slab_start[grid_n_[0]]);
+  {
+    std::vector<uint32_t> at(slab_start.begin(), slab_start.end() - 1);
+    for (size_t e = 0; e < m; ++e)
+      for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) slab_spans[at[x]++] = uint32_t(e);
   }
-  group_first_.push_back(static_cast<uint32_t>(cell_ids_.size()));
+  // One x slab of cells at a time, each into arrays of its own (no vector per cell),
+  // joined in cell order afterwards: the result does not depend on the threads.
+  struct Slab {
+    std::vector<uint32_t> cell_count, ids;           // per cell: listed spans; the lists, joined
+    std::vector<uint32_t> group_count, group_curve;  // per cell: groups; per group: its curve
+    std::vector<uint32_t> group_first, reach_count;  // per group: first entry in ids, reach spans
+    std::vector<uint32_t> reach_ids;                 // the reach lists, joined
+  };
+  std::vector<Slab> slabs(grid_n_[0]);
+  parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
+    std::vector<uint32_t> raw_start, raw_ids, near;
+    for (size_t x = x_begin; x < x_end; ++x) {
+      Slab& slab = slabs[x];
+      // The slab's cell lists before the reach test, ascending ids per cell.
+      raw_start.assign(slab_cells + 1, 0);
+      for (uint32_t s = slab_start[x]; s < slab_start[x + 1]; ++s) {
+        const int* r = span_cells.data() + 6 * slab_spans[s];
+        for (int y = r[2]; y < r[3]; ++y)
+          for (int z = r[4]; z < r[5]; ++z) ++raw_start[size_t(y) * grid_n_[2] + z + 1];
+      }
+      for (size_t c = 0; c < slab_cells; ++c) raw_start[c + 1] += raw_start[c];
+      raw_ids.resize(raw_start[slab_cells]);
+      for (uint32_t s = slab_start[x]; s < slab_start[x + 1]; ++s) {
+        const int* r = span_cells.data() + 6 * slab_spans[s];
+        for (int y = r[2]; y < r[3]; ++y)
+          for (int z = r[4]; z < r[5]; ++z) raw_ids[raw_start[size_t(y) * grid_n_[2] + z]++] = slab_spans[s];
+      }
+      for (size_t c = slab_cells; c > 0; --c) raw_start[c] = raw_start[c - 1];
+      raw_start[0] = 0;
+      slab.cell_count.assign(slab_cells, 0);
+      slab.group_count.assign(slab_cells, 0);
+      for (size_t yz = 0; yz < slab_cells; ++yz) {
+        const int idx[3] = {int(x), int(yz / grid_n_[2]), int(yz % grid_n_[2])};
+        const float clo[3] = {cell_lo[0][idx[0]], cell_lo[1][idx[1]], cell_lo[2][idx[2]]};
+        const float chi[3] = {cell_hi[0][idx[0]], cell_hi[1][idx[1]], cell_hi[2][idx[2]]};
+        // Keep only spans whose tube can reach the cell: the others contribute 0 in it.
+        double centre[3], half2 = 0.0;
+        for (int k = 0; k < 3; ++k) {
+          centre[k] = 0.5 * (double(clo[k]) + double(chi[k]));
+          half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
+        }
+        const double half = std::sqrt(half2) * (1.0 + 1e-6);
+        const size_t list_at = slab.ids.size();
+        for (uint32_t i = raw_start[yz]; i < raw_start[yz + 1]; ++i) {
+          const uint32_t e = raw_ids[i];
+          if (may_be_within(spans_[e], centre, spans_[e].r_max + half)) slab.ids.push_back(e);
+        }
+        const size_t list_end = slab.ids.size();
+        slab.cell_count[yz] = static_cast<uint32_t>(list_end - list_at);
+        // Per curve in the list, the spans curve_closest's second stage may visit for
+        // a point p of this cell: it visits span e only if r_max(e) < best and
+        // lower_bound(e, p) < best, where best < r_max of a listed span of the curve
+        // (the best span reaches p, so its box holds p and it was listed), hence
+        // best < R (that curve's largest listed r_max) and, the lower bound being
+        // 1-Lipschitz in p, lower_bound(e, centre) < R + half.
+        for (size_t i = list_at; i < list_end;) {
+          const Span& head = spans_[slab.ids[i]];
+          double big = 0.0;
+          size_t j = i;
+          for (; j < list_end && spans_[slab.ids[j]].curve == head.curve; ++j)
+            big = std::max(big, spans_[slab.ids[j]].r_max);
+          slab.group_first.push_back(static_cast<uint32_t>(i));
+          i = j;
+          slab.group_curve.push_back(head.curve);
+          ++slab.group_count[yz];
+          const size_t reach_at = slab.reach_ids.size();
+          // Spans within big + half of the centre have padded boxes meeting that cube: a
+          // long curve takes them from a local query, a short one is scanned.
+          const uint32_t* e_first = nullptr;
+          const uint32_t* e_end = nullptr;
+          curve_near(head, centre, big + half, near, e_first, e_end);
+          for (const uint32_t* e = e_first; e != e_end; ++e)
+            if (spans_[*e].r_max < big && may_be_within(spans_[*e], centre, big + half))
+              slab.reach_ids.push_back(*e);
+          slab.reach_count.push_back(static_cast<uint32_t>(slab.reach_ids.size() - reach_at));
+        }
+      }
+    }
+  });
+  // Join the slabs: offsets first, then each slab copied in parallel.
+  std::vector<size_t> ids_at(grid_n_[0] + 1, 0), groups_at(grid_n_[0] + 1, 0), reach_at(grid_n_[0] + 1, 0);
+  for (int x = 0; x < grid_n_[0]; ++x) {
+    ids_at[x + 1] = ids_at[x] + slabs[x].ids.size();
+    groups_at[x + 1] = groups_at[x] + slabs[x].group_curve.size();
+    reach_at[x + 1] = reach_at[x] + slabs[x].reach_ids.size();
+  }
+  const size_t n_groups = groups_at[grid_n_[0]];
+  cell_start_.resize(cells + 1);
+  group_start_.resize(cells + 1);
+  cell_ids_.resize(ids_at[grid_n_[0]]);
+  group_curve_.resize(n_groups);
+  group_first_.resize(n_groups + 1);
+  reach_start_.resize(n_groups + 1);
+  reach_ids_.resize(reach_at[grid_n_[0]]);
+  cell_start_[0] = group_start_[0] = reach_start_[0] = 0;
+  parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
+    for (size_t x = x_begin; x < x_end; ++x) {
+      const Slab& slab = slabs[x];
+      const size_t c0 = x * slab_cells;
+      uint32_t ids = static_cast<uint32_t>(ids_at[x]), groups = static_cast<uint32_t>(groups_at[x]);
+      for (size_t yz = 0; yz < slab_cells; ++yz) {
+        ids += slab.cell_count[yz];
+        groups += slab.group_count[yz];
+        cell_start_[c0 + yz + 1] = ids;
+        group_start_[c0 + yz + 1] = groups;
+      }
+      std::copy(slab.ids.begin(), slab.ids.end(), cell_ids_.begin() + ids_at[x]);
+      std::copy(slab.group_curve.begin(), slab.group_curve.end(), group_curve_.begin() + groups_at[x]);
+      std::copy(slab.reach_ids.begin(), slab.reach_ids.end(), reach_ids_.begin() + reach_at[x]);
+      uint32_t reach = static_cast<uint32_t>(reach_at[x]);
+      for (size_t g = 0; g < slab.group_curve.size(); ++g) {
+        group_first_[groups_at[x] + g] = static_cast<uint32_t>(ids_at[x] + slab.group_first[g]);
+        reach += slab.reach_count[g];
+        reach_start_[groups_at[x] + g + 1] = reach;
+      }
+    }
+  });
+  std::vector<Slab>().swap(slabs);
+  group_first_[n_groups] = static_cast<uint32_t>(cell_ids_.size());
   // curve_closest reads a null list as "scan the whole curve": keep data() non-null when
   // no group needs a second stage (a skeleton of constant radius), or every evaluation
   // would scan its whole curve.
@@ -195,16 +290,18 @@ void BlobbyField::build_cell_grid() {
   }
   // Per list entry {lo x, y, z, -inf, hi x, y, z, +inf}: the fourth lane always passes.
   cell_boxes_.resize(8 * cell_ids_.size());
-  for (size_t i = 0; i < cell_ids_.size(); ++i) {
-    const float* b = padded_boxes_.data() + 6 * cell_ids_[i];
-    float* o = cell_boxes_.data() + 8 * i;
-    for (int k = 0; k < 3; ++k) {
-      o[k] = b[k];
-      o[4 + k] = b[3 + k];
+  parallel_for(cell_ids_.size(), build_threads_, 1 << 14, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      const float* b = padded_boxes_.data() + 6 * cell_ids_[i];
+      float* o = cell_boxes_.data() + 8 * i;
+      for (int k = 0; k < 3; ++k) {
+        o[k] = b[k];
+        o[4 + k] = b[3 + k];
+      }
+      o[3] = -INFINITY;
+      o[7] = INFINITY;
     }
-    o[3] = -INFINITY;
-    o[7] = INFINITY;
-  }
+  });
 }
 
 void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {

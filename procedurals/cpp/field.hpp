@@ -58,8 +58,10 @@ struct Contribution {
 
 class BlobbyField {
  public:
+  // `threads`: how many build it (0: every available CPU); the field is the same
+  // for any number.
   BlobbyField(const float* points, /* N*3 */ const int* counts, size_t n_curves, const float* radius,
-              const float* weight, float threshold, SplineKind spline, FieldOptions options);
+              const float* weight, float threshold, SplineKind spline, FieldOptions options, int threads = 0);
 
   const SpanBoxScene& boxes() const { return *boxes_; }  // one box per span; box id == span id
   size_t span_count() const { return spans_.size(); }
@@ -160,6 +162,7 @@ class BlobbyField {
   };
   std::vector<BoundTerms> bound_terms_;
   size_t n_curves_ = 0;
+  int build_threads_ = 0;
   float threshold_ = 0.5f;
   FieldOptions options_;
   std::unique_ptr<SpanBoxScene> boxes_;
