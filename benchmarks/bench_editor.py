@@ -8,6 +8,11 @@
 - ``coarse_updates_per_second``: the full-head benchmark groom's coarse pass
   (1/4 resolution of 960x540) per second, target >= 10; ``refined_seconds``:
   its refined 960x540 frame, target < 1 s.
+- ``drag``: the full head in the real window, one skeleton's middle node moved
+  again and again as a drag does: the seconds from each move to its coarse frame
+  (the stage read, the field rebuilt for the moved skeleton alone, the coarse
+  pass), as updates per second, and from the last move to its refined frame; beside
+  ``coarse_seconds`` (the coarse pass with every part built already) of this run.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
   orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
   the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
@@ -85,6 +90,42 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
     window.close()
     session.close()
     return {"edit_to_refined_seconds": best, "coarse_seconds": coarse}
+
+
+def _drag(shot: Path, moves: int = 8) -> dict:
+    """The full head's window: move one skeleton's middle node ``moves`` times, each
+    time until its coarse frame is in, then until the refined frame is in."""
+    app, session, window = _open_window(shot)
+
+    def wait(done) -> None:
+        deadline = time.monotonic() + 120
+        while not done() and time.monotonic() < deadline:
+            app.processEvents()
+            time.sleep(0.0005)
+
+    wait(window.refined_ready)
+    (prim,) = session.skeleton_paths()
+    session.select(prim, 600, 6)
+    coarse = []
+    for i in range(moves):
+        start = time.perf_counter()
+        window.edit("move", lambda i=i: session.move((0.0, 0.002 * (-1) ** i, 0.001)))
+        wait(lambda: window._coarse_shown == window.generation)  # this move's coarse frame is shown
+        coarse.append(time.perf_counter() - start)
+    start = time.perf_counter()
+    wait(window.refined_ready)
+    refined = time.perf_counter() - start + coarse[-1]
+    rebuilt = window.worker.rebuilt_curves
+    window.worker.stop()
+    window.close()
+    session.close()
+    median = float(np.median(coarse))
+    return {
+        "move_to_coarse_median_seconds": median,
+        "drag_coarse_updates_per_second": 1.0 / median,
+        "move_to_refined_seconds": refined,
+        "curves_rebuilt_last_move": rebuilt,
+    }
 
 
 def _coarse_and_refined(shot: Path) -> tuple[float, float]:
@@ -176,6 +217,7 @@ def run() -> dict:
         edit = _edit_to_refined(tail)
         tail_edit = edit["edit_to_refined_seconds"]
         head_coarse, head_refined = _coarse_and_refined(head)
+        drag = _drag(head)
         stall = _longest_stall(head)
         refining = _longest_stall(head, orbit=False)
         idle = _idle_stall(head)
@@ -194,6 +236,8 @@ def run() -> dict:
                 "coarse_seconds": head_coarse,
                 "coarse_updates_per_second": 1.0 / head_coarse,
                 "coarse_speedup_over_render": ratio(head_refined, head_coarse),
+                **drag,
+                "drag_move_to_coarse_over_coarse_pass": drag["move_to_coarse_median_seconds"] / head_coarse,
                 **stall,
                 "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
                 "longest_ui_stall_idle_ms": idle,
@@ -202,6 +246,7 @@ def run() -> dict:
         result["targets"] = {
             "edit_to_refined_under_100_ms": tail_edit < 0.1,
             "coarse_at_least_10_per_second": 1.0 / head_coarse >= 10.0,
+            "drag_coarse_at_least_10_per_second": drag["drag_coarse_updates_per_second"] >= 10.0,
             "refined_under_1_s": head_refined < 1.0,
             "ui_stall_under_30_ms": max(stall["longest_ui_stall_ms"], refining["longest_ui_stall_ms"]) < 30.0,
         }

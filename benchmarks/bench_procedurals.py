@@ -14,10 +14,18 @@ the paper's closest-point method puts the surface from the exact one.
   onto the paper-distance field's surface the same way; the distance moved,
   relative to the radius of the nearest skeleton node, is reported as its maximum
   and 99th percentile, for both primitive choices.
+- ``build``: the full-head benchmark groom's field (1,200 skeletons x 12 nodes),
+  built from scratch on 1 thread and on all, and rebuilt from the previous field
+  after one skeleton's drag (``with_changed_curves``), for the bare BlobbyField and
+  the renderer's HairLayer; ratios against the from-scratch build on all threads,
+  and against 1 M field evaluations near the hair (a baseline that does not move
+  with the build code).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -142,12 +150,54 @@ def _surface(stage: Usd.Stage, name: str) -> dict:
     return out
 
 
+def _build(folder: Path) -> dict:
+    from benchmarks.bench_render import full_head_groom
+    from celhair._core import procedurals as core
+    from celhair._core import render as render_core
+    from celhair.render.renderer import build_layer, changed_curves, rebuild_layer
+    from celhair.render.scene import read_scene
+
+    (folder / "full-head").mkdir()
+    shot = full_head_groom(folder / "full-head")
+    (hair,) = read_scene(open_stage(shot), 1.0, file=str(shot)).hair
+    args = (hair.points, hair.counts, hair.radius, hair.weight, hair.threshold, hair.spline)
+    dragged = dataclasses.replace(hair, points=hair.points.copy())
+    first = int(np.sum(hair.counts[:600]))
+    dragged.points[first + 4 : first + 9] += np.float32(0.005)  # skeleton 600's middle nodes
+    changed = changed_curves(hair, dragged)
+    assert changed is not None and changed.tolist() == [600]
+    new_args = (dragged.points, dragged.counts, dragged.radius, dragged.weight, dragged.threshold)
+    field = core.BlobbyField(*args)
+    layer = build_layer(hair, "lipschitz")
+    rng = np.random.default_rng(0)
+    points = hair.points[rng.integers(0, len(hair.points), 1_000_000)]
+    points = (points + rng.normal(0.0, 0.01, points.shape)).astype(np.float32)
+    seconds = {
+        "field_scratch_1_thread": best_of(lambda: core.BlobbyField(*args, threads=1)),
+        "field_scratch": best_of(lambda: core.BlobbyField(*args)),
+        "field_one_skeleton_dragged": best_of(lambda: field.with_changed_curves(*new_args, changed)),
+        "layer_scratch": best_of(lambda: build_layer(dragged, "lipschitz")),
+        "layer_one_skeleton_dragged": best_of(lambda: rebuild_layer(layer, dragged, changed)),
+        "evaluate_1M_points": best_of(lambda: field.value(points)),
+    }
+    assert isinstance(layer, render_core.HairLayer)
+    base = seconds["field_scratch"]
+    return {
+        "spans": int(field.span_count),
+        "seconds": seconds,
+        "speedup_over_field_scratch": {k: ratio(base, v) for k, v in seconds.items()},
+        "over_evaluate_1M_points": {k: v / seconds["evaluate_1M_points"] for k, v in seconds.items()},
+        "load_average": os.getloadavg()[0],
+    }
+
+
 def run() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         side_tail = _stage("side-tail", folder)
         split_merge = _stage("split-merge", folder)
         return {
+            "build": _build(folder),
             "field": _field_rates(side_tail),
             "cook": _cook(folder),
             "paper_vs_exact_surface": {

@@ -30,10 +30,21 @@ import numpy as np
 
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import display_rgba8
-from celhair.render.renderer import FrameImage, RenderOptions, build_layer, build_surfaces, render_frame
+from celhair.render.renderer import (
+    FrameImage,
+    RenderOptions,
+    build_layer,
+    build_surfaces,
+    changed_curves,
+    rebuild_layer,
+    render_frame,
+)
 from celhair.render.scene import HairField, RenderScene, SurfacePiece
 
 COARSE_DIVISOR = 4
+# An edit changing more of a field's curves than this share rebuilds the field whole:
+# the incremental build saves little there.
+INCREMENTAL_SHARE = 0.25
 RENDER_NICE = 10  # the render threads' nice value (0 = the UI thread's)
 
 
@@ -107,7 +118,9 @@ class RenderWorker:
         self._stopping = False
         self.cancelled_stats: list[dict] = []  # stats of cancelled renders (for tests and benchmarks)
         self._parts: dict[tuple, object] = {}  # content key -> built HairLayer / SurfaceScene
+        self._sources: dict[tuple, HairField] = {}  # hair content key -> the arrays its layer was built from
         self._previous_keys: set = set()
+        self.rebuilt_curves: list[int] = []  # per field the last job rebuilt in part: its changed curves
         self.built_parts: list[str] = []  # what the last job had to build ("hair", "surfaces")
         self._thread = threading.Thread(target=self._run, name="celhair-viewport-render", daemon=True)
         self._thread.start()
@@ -140,6 +153,7 @@ class RenderWorker:
             self._lock.notify()
         self._thread.join(timeout)
         self._parts = {}  # free the Embree scenes now, not at interpreter exit
+        self._sources = {}
 
     def _geometry(self, job: RenderJob):
         """The Embree scenes of the job's hair fields and surfaces. Each part is kept by
@@ -149,19 +163,38 @@ class RenderWorker:
         resolution)."""
         mode, field = job.options.mode, job.options.field
         kept: dict[tuple, object] = {}
+        self.rebuilt_curves = []
+        sources: dict[tuple, HairField] = {}
         layers = []
         for hair in job.scene.hair:
             key = ("hair", mode, field, hair_digest(hair))
-            layer = self._parts[key] if key in self._parts else build_layer(hair, mode, field)
+            layer = self._parts.get(key)
+            if layer is None:
+                layer = self._edited_layer(hair, mode, field) or build_layer(hair, mode, field)
             kept[key] = layer
+            sources[key] = hair
             layers.append(layer)
         key = ("surfaces", surfaces_digest(job.scene.surfaces))
         surfaces = self._parts[key] if key in self._parts else build_surfaces(job.scene)
         kept[key] = surfaces
         self._parts = kept  # parts no longer in the scene are freed here
+        self._sources = sources
         self.built_parts = [k[0] for k in kept if k not in self._previous_keys]
         self._previous_keys = set(kept)
         return layers, surfaces
+
+    def _edited_layer(self, hair: HairField, mode: str, field: str):
+        """The layer of ``hair`` from the last job's layer of the same prims, rebuilding
+        only the curves an edit changed (a drag moves a few: the rest of the field's
+        spans and cell lists are reused); None where there is none to start from."""
+        for key, old in self._sources.items():
+            if key[1:3] == (mode, field) and old.prims == hair.prims and old.id_base == hair.id_base:
+                changed = changed_curves(old, hair)
+                if changed is None or len(changed) > INCREMENTAL_SHARE * len(hair.counts):
+                    return None
+                self.rebuilt_curves.append(len(changed))
+                return rebuild_layer(self._parts[key], hair, changed)
+        return None
 
     def _run(self) -> None:
         # Linux: the marcher's threads inherit this thread's nice value, so the UI

@@ -170,6 +170,32 @@ def build_layer(hair: HairField, mode: str, field: str = "skeleton"):
     )
 
 
+def changed_curves(old: HairField, new: HairField) -> np.ndarray | None:
+    """The curves (uint32 indices) whose nodes differ between two versions of one
+    field, or None where they are not comparable (other node counts or spline)."""
+    if old.spline != new.spline or not np.array_equal(old.counts, new.counts):
+        return None
+    differs = (old.points != new.points).any(axis=1) | (old.radius != new.radius) | (old.weight != new.weight)
+    curve = np.repeat(np.arange(len(new.counts), dtype=np.uint32), new.counts)
+    return np.unique(curve[differs])
+
+
+def rebuild_layer(layer, new: HairField, changed: np.ndarray):
+    """``layer`` as the layer of ``new``, rebuilding only the curves ``changed``
+    (changed_curves of the arrays ``layer`` was built from and ``new``): renders
+    exactly as build_layer(new), HairLayer.with_changed_curves."""
+    return layer.with_changed_curves(
+        new.points,
+        new.counts,
+        new.radius,
+        new.weight,
+        new.threshold,
+        changed,
+        new.curve_material,
+        new.id_base,
+    )
+
+
 def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
     """The C++ hair layers of a scene, one per blended field (build_layer)."""
     return [build_layer(h, mode, field) for h in scene.hair]

@@ -309,6 +309,27 @@ void bind_procedurals(nb::module_& m) {
           nb::arg("threads") = 0,
           "points float32 (N, 3) world space, counts int32 (C,), radius/weight float32 (N,); threads: "
           "how many build it (0: every CPU), the same field for any number.")
+      .def(
+          "with_changed_curves",
+          [](const BlobbyField& previous, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
+             float threshold, nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu> changed,
+             int threads) {
+            const size_t n = points.shape(0);
+            if (radius.shape(0) != n || weight.shape(0) != n)
+              throw nb::value_error("radius and weight need one value per point");
+            int64_t total = 0;
+            for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
+            if (total != static_cast<int64_t>(n))
+              throw nb::value_error("counts must sum to the number of points");
+            nb::gil_scoped_release release;
+            return new BlobbyField(previous, points.data(), counts.data(), counts.shape(0), radius.data(),
+                                   weight.data(), threshold, changed.data(), changed.shape(0), threads);
+          },
+          nb::arg("points"), nb::arg("counts"), nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"),
+          nb::arg("changed"), nb::arg("threads") = 0, nb::rv_policy::take_ownership,
+          "This field with the curves `changed` (uint32 curve indices) rebuilt from the new arrays (all "
+          "curves', the others as here): evaluates exactly as BlobbyField(points, ...) with this field's "
+          "spline and options, and builds only what the changed curves touch.")
       .def_prop_ro("span_count", &BlobbyField::span_count)
       .def_prop_ro("curve_count", &BlobbyField::curve_count)
       .def_prop_ro("threshold", &BlobbyField::threshold)

@@ -18,9 +18,68 @@ namespace celhair::procedurals {
 BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves, const float* radius,
                          const float* weight, float threshold, SplineKind spline, FieldOptions options,
                          int threads)
-    : n_curves_(n_curves), build_threads_(threads), threshold_(threshold), options_(options) {
+    : n_curves_(n_curves),
+      build_threads_(threads),
+      threshold_(threshold),
+      spline_(spline),
+      options_(options) {
   if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
   spans_ = build_spans(points, counts, n_curves, radius, weight, spline);
+  finish_build(nullptr, {});
+}
+
+BlobbyField::BlobbyField(const BlobbyField& previous, const float* points, const int* counts, size_t n_curves,
+                         const float* radius, const float* weight, float threshold, const uint32_t* changed,
+                         size_t n_changed, int threads)
+    : n_curves_(n_curves),
+      build_threads_(threads),
+      threshold_(threshold),
+      spline_(previous.spline_),
+      options_(previous.options_) {
+  if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
+  // The same curves with the same node counts, else this is a new field.
+  bool same = n_curves == previous.n_curves_;
+  std::vector<size_t> first_node(n_curves + 1, 0);
+  for (size_t c = 0, e = 0; same && c < n_curves; ++c) {
+    if (counts[c] < 1 || e >= previous.spans_.size()) {
+      same = false;
+      break;
+    }
+    const size_t n_spans = counts[c] == 1 ? 1 : size_t(counts[c]) - 1;
+    same = previous.spans_[e].curve == c && previous.spans_[e].span_count == n_spans;
+    first_node[c + 1] = first_node[c] + size_t(counts[c]);
+    e += n_spans;
+    if (c + 1 == n_curves) same = same && e == previous.spans_.size();
+  }
+  for (size_t i = 0; same && i < n_changed; ++i) same = changed[i] < n_curves;
+  if (!same) {
+    spans_ = build_spans(points, counts, n_curves, radius, weight, spline_);
+    finish_build(nullptr, {});
+    return;
+  }
+  spans_ = previous.spans_;
+  std::vector<uint8_t> changed_span(spans_.size(), 0);
+  for (size_t i = 0; i < n_changed; ++i) {
+    const uint32_t c = changed[i];
+    const size_t node = first_node[c];
+    const std::vector<Span> fresh =
+        build_spans(points + 3 * node, counts + c, 1, radius + node, weight + node, spline_);
+    const uint32_t first = previous.curve_first_span_[c];
+    for (size_t j = 0; j < fresh.size(); ++j) {
+      Span s = fresh[j];
+      s.curve = c;
+      s.first_span = first;
+      spans_[first + j] = s;
+      changed_span[first + j] = 1;
+    }
+  }
+  finish_build(&previous, changed_span);
+}
+
+void BlobbyField::finish_build(const BlobbyField* previous, const std::vector<uint8_t>& changed_span) {
+  curve_first_span_.resize(n_curves_);
+  for (size_t i = 0; i < spans_.size(); ++i)
+    if (spans_[i].first_span == i) curve_first_span_[spans_[i].curve] = static_cast<uint32_t>(i);
   std::vector<float> boxes(6 * spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) {
     const Span& s = spans_[i];
@@ -31,7 +90,7 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
     }
   }
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
-  build_cell_grid();
+  build_cell_grid(previous, changed_span);
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
   bound_terms_.resize(spans_.size());
@@ -65,7 +124,7 @@ void BlobbyField::curve_near(const Span& head, const double c[3], double reach,
   end = scratch.data() + (std::lower_bound(scratch.begin(), scratch.end(), stop) - scratch.begin());
 }
 
-void BlobbyField::build_cell_grid() {
+void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector<uint8_t>& changed) {
   const size_t m = spans_.size();
   if (m == 0) return;
   double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, mean_size = 0.0;
@@ -77,29 +136,47 @@ void BlobbyField::build_cell_grid() {
       mean_size += (b.hi[k] - b.lo[k]) / (3.0 * m);
     }
   }
-  // Cells about a quarter of a box across, at most 129^3 of them: the smallest such
-  // size, so a long thin skeleton keeps cells as small as a compact head's (a cap of
-  // 128 cells a side made its cell lists, and the work per point, grow with its length).
-  double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
-  constexpr double kMaxCells = 129.0 * 129.0 * 129.0;
-  auto cell_count = [&](double size) {
-    double n = 1.0;
-    for (int k = 0; k < 3; ++k) n *= std::ceil((hi[k] - lo[k]) / size) + 1.0;
-    return n;
-  };
-  double coarse = extent / 128.0, cell = std::max(0.25 * mean_size, coarse * 1e-3);
-  if (cell < coarse && cell_count(cell) > kMaxCells) {
-    for (int it = 0; it < 40; ++it) {  // bisect: cell_count falls as the size grows
-      const double mid = 0.5 * (cell + coarse);
-      (cell_count(mid) > kMaxCells ? cell : coarse) = mid;
+  // A previous field's grid is kept when every box still lies inside it; its lists
+  // then change only in the cells that the changed spans' old or new boxes meet.
+  bool keep = previous && !previous->cell_start_.empty();
+  for (int k = 0; keep && k < 3; ++k)
+    keep = lo[k] >= previous->grid_origin_[k] &&
+           hi[k] <= previous->grid_origin_[k] + previous->grid_cell_ * (previous->grid_n_[k] - 1);
+  if (!keep) previous = nullptr;
+  double cell;
+  if (previous) {
+    cell = previous->grid_cell_;
+    for (int k = 0; k < 3; ++k) lo[k] = previous->grid_origin_[k];
+    std::copy(previous->grid_n_, previous->grid_n_ + 3, grid_n_);
+  } else {
+    // Cells about a quarter of a box across, at most 129^3 of them: the smallest such
+    // size, so a long thin skeleton keeps cells as small as a compact head's (a cap of
+    // 128 cells a side made its cell lists, and the work per point, grow with its length).
+    double extent = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], 1e-30});
+    constexpr double kMaxCells = 129.0 * 129.0 * 129.0;
+    auto cell_count = [&](double size) {
+      double n = 1.0;
+      for (int k = 0; k < 3; ++k) n *= std::ceil((hi[k] - lo[k]) / size) + 1.0;
+      return n;
+    };
+    double coarse = extent / 128.0;
+    cell = std::max(0.25 * mean_size, coarse * 1e-3);
+    if (cell < coarse && cell_count(cell) > kMaxCells) {
+      for (int it = 0; it < 40; ++it) {  // bisect: cell_count falls as the size grows
+        const double mid = 0.5 * (cell + coarse);
+        (cell_count(mid) > kMaxCells ? cell : coarse) = mid;
+      }
+      cell = coarse;
     }
-    cell = coarse;
+    if (!(cell > 0.0)) cell = 1.0;
+    for (int k = 0; k < 3; ++k)
+      grid_n_[k] = std::max(1, static_cast<int>(std::ceil((hi[k] - lo[k]) / cell)) + 1);
   }
-  if (!(cell > 0.0)) cell = 1.0;
   for (int k = 0; k < 3; ++k) {
+    grid_origin_[k] = lo[k];
     grid_lo_[k] = static_cast<float>(lo[k]);
-    grid_n_[k] = std::max(1, static_cast<int>(std::ceil((hi[k] - lo[k]) / cell)) + 1);
   }
+  grid_cell_ = cell;
   grid_inv_cell_ = static_cast<float>(1.0 / cell);
   const size_t cells = size_t(grid_n_[0]) * grid_n_[1] * grid_n_[2];
   const size_t slab_cells = size_t(grid_n_[1]) * grid_n_[2];
@@ -117,44 +194,68 @@ void BlobbyField::build_cell_grid() {
       cell_pad[k][i] = SpanBoxScene::bounds_pad(0.5f * (cell_lo[k][i] + cell_hi[k][i]));
     }
   }
-  // Per span and axis, the cells whose query box overlaps the span's box with the
-  // padding taken at the cell's centre: the test boxes().query_box applies to each
-  // box its sphere query reaches. That sphere holds the query box with a margin
-  // (1e-5 of its half diagonal + 1e-7) far above the few 1e-8 by which the padding
-  // at a box's own corner can fall short of it, so it reaches every box this test
-  // keeps, and each cell lists the same spans as a query_box per cell (the way this
-  // was built before, 70 % of the full head's build) at a small part of the cost.
-  // The cells passing on an axis form one run: both bounds of the test rise with
-  // the cell index, up to the padding's change across one cell (under 1e-8), far
-  // below a cell. span_cells[6 * e + 2 * k .. + 1] is that run [first, last) on axis k.
-  std::vector<int> span_cells(6 * m);
-  parallel_for(m, build_threads_, 1024, [&](size_t begin, size_t end) {
-    for (size_t e = begin; e < end; ++e) {
-      const Box& b = boxes_->box(e);
-      for (int k = 0; k < 3; ++k) {
-        const int n = grid_n_[k];
-        const double u = (double(b.lo[k]) - lo[k]) / cell;
-        int i = std::clamp(static_cast<int>(std::floor(u)) - 2, 0, n);
-        while (i < n && !(cell_hi[k][i] >= b.lo[k] - cell_pad[k][i])) ++i;
-        int j = i;
-        while (j < n && cell_hi[k][j] >= b.lo[k] - cell_pad[k][j] &&
-               cell_lo[k][j] <= b.hi[k] + cell_pad[k][j])
-          ++j;
-        span_cells[6 * e + 2 * k] = i;
-        span_cells[6 * e + 2 * k + 1] = j;
+  // Per box and axis, the cells whose query box overlaps it with the padding taken
+  // at the cell's centre: the test boxes().query_box applies to each box its sphere
+  // query reaches. That sphere holds the query box with a margin (1e-5 of its half
+  // diagonal + 1e-7) far above the few 1e-8 by which the padding at a box's own
+  // corner can fall short of it, so it reaches every box this test keeps, and each
+  // cell lists the same spans as a query_box per cell (the way this was built
+  // before, 70 % of the full head's build) at a small part of the cost. The cells
+  // passing on an axis form one run: both bounds of the test rise with the cell
+  // index, up to the padding's change across one cell (under 1e-8), far below a
+  // cell. runs[6 * e + 2 * k .. + 1] is that run [first, last) on axis k.
+  auto cell_runs = [&](const SpanBoxScene& scene, std::vector<int>& runs) {
+    runs.resize(6 * m);
+    parallel_for(m, build_threads_, 1024, [&](size_t begin, size_t end) {
+      for (size_t e = begin; e < end; ++e) {
+        const Box& b = scene.box(e);
+        for (int k = 0; k < 3; ++k) {
+          const int n = grid_n_[k];
+          const double u = (double(b.lo[k]) - lo[k]) / cell;
+          int i = std::clamp(static_cast<int>(std::floor(u)) - 2, 0, n);
+          while (i < n && !(cell_hi[k][i] >= b.lo[k] - cell_pad[k][i])) ++i;
+          int j = i;
+          while (j < n && cell_hi[k][j] >= b.lo[k] - cell_pad[k][j] &&
+                 cell_lo[k][j] <= b.hi[k] + cell_pad[k][j])
+            ++j;
+          runs[6 * e + 2 * k] = i;
+          runs[6 * e + 2 * k + 1] = j;
+        }
       }
+    });
+  };
+  std::vector<int> span_cells;
+  cell_runs(*boxes_, span_cells);
+  // The spans to place afresh (every span, or the changed ones), and with a kept
+  // grid the cells their old or new boxes meet (recomputed; the rest are copied).
+  std::vector<uint8_t> affected;
+  std::vector<uint32_t> placed;
+  if (previous) {
+    std::vector<int> old_cells;
+    cell_runs(*previous->boxes_, old_cells);
+    affected.assign(cells, 0);
+    for (size_t e = 0; e < m; ++e) {
+      if (!changed[e]) continue;
+      placed.push_back(uint32_t(e));
+      for (const int* r : {span_cells.data() + 6 * e, old_cells.data() + 6 * e})
+        for (int x = r[0]; x < r[1]; ++x)
+          for (int y = r[2]; y < r[3]; ++y)
+            for (int z = r[4]; z < r[5]; ++z) affected[(size_t(x) * grid_n_[1] + y) * grid_n_[2] + z] = 1;
     }
-  });
-  // The spans meeting each x slab of cells, ascending (a counting sort).
+  } else {
+    placed.resize(m);
+    for (size_t e = 0; e < m; ++e) placed[e] = uint32_t(e);
+  }
+  // The placed spans meeting each x slab of cells, ascending (a counting sort).
   std::vector<uint32_t> slab_start(grid_n_[0] + 1, 0), slab_spans;
-  for (size_t e = 0; e < m; ++e)
+  for (uint32_t e : placed)
     for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) ++slab_start[x + 1];
   for (int x = 0; x < grid_n_[0]; ++x) slab_start[x + 1] += slab_start[x];
   slab_spans.resize(slab_start[grid_n_[0]]);
   {
     std::vector<uint32_t> at(slab_start.begin(), slab_start.end() - 1);
-    for (size_t e = 0; e < m; ++e)
-      for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) slab_spans[at[x]++] = uint32_t(e);
+    for (uint32_t e : placed)
+      for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) slab_spans[at[x]++] = e;
   }
   // One x slab of cells at a time, each into arrays of its own (no vector per cell),
   // joined in cell order afterwards: the result does not depend on the threads.
@@ -166,10 +267,10 @@ void BlobbyField::build_cell_grid() {
   };
   std::vector<Slab> slabs(grid_n_[0]);
   parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
-    std::vector<uint32_t> raw_start, raw_ids, near;
+    std::vector<uint32_t> raw_start, raw_ids, merged, near;
     for (size_t x = x_begin; x < x_end; ++x) {
       Slab& slab = slabs[x];
-      // The slab's cell lists before the reach test, ascending ids per cell.
+      // The placed spans of each cell of the slab, ascending ids per cell.
       raw_start.assign(slab_cells + 1, 0);
       for (uint32_t s = slab_start[x]; s < slab_start[x + 1]; ++s) {
         const int* r = span_cells.data() + 6 * slab_spans[s];
@@ -188,6 +289,38 @@ void BlobbyField::build_cell_grid() {
       slab.cell_count.assign(slab_cells, 0);
       slab.group_count.assign(slab_cells, 0);
       for (size_t yz = 0; yz < slab_cells; ++yz) {
+        const size_t c = x * slab_cells + yz;
+        const size_t list_at = slab.ids.size();
+        if (previous && !affected[c]) {  // as in the previous field
+          const size_t old_at = previous->cell_start_[c];
+          slab.ids.insert(slab.ids.end(), previous->cell_ids_.begin() + old_at,
+                          previous->cell_ids_.begin() + previous->cell_start_[c + 1]);
+          slab.cell_count[yz] = static_cast<uint32_t>(slab.ids.size() - list_at);
+          for (uint32_t g = previous->group_start_[c]; g < previous->group_start_[c + 1]; ++g) {
+            slab.group_curve.push_back(previous->group_curve_[g]);
+            slab.group_first.push_back(static_cast<uint32_t>(list_at + previous->group_first_[g] - old_at));
+            slab.reach_ids.insert(slab.reach_ids.end(),
+                                  previous->reach_ids_.begin() + previous->reach_start_[g],
+                                  previous->reach_ids_.begin() + previous->reach_start_[g + 1]);
+            slab.reach_count.push_back(previous->reach_start_[g + 1] - previous->reach_start_[g]);
+          }
+          slab.group_count[yz] = previous->group_start_[c + 1] - previous->group_start_[c];
+          continue;
+        }
+        const uint32_t* raw = raw_ids.data() + raw_start[yz];
+        size_t n_raw = raw_start[yz + 1] - raw_start[yz];
+        if (previous) {
+          // The previous list's unchanged spans (they passed the reach test below,
+          // which depends on the span and cell alone) and the changed spans placed here.
+          merged.clear();
+          for (uint32_t i = previous->cell_start_[c]; i < previous->cell_start_[c + 1]; ++i)
+            if (!changed[previous->cell_ids_[i]]) merged.push_back(previous->cell_ids_[i]);
+          const size_t mid = merged.size();
+          merged.insert(merged.end(), raw, raw + n_raw);
+          std::inplace_merge(merged.begin(), merged.begin() + mid, merged.end());
+          raw = merged.data();
+          n_raw = merged.size();
+        }
         const int idx[3] = {int(x), int(yz / grid_n_[2]), int(yz % grid_n_[2])};
         const float clo[3] = {cell_lo[0][idx[0]], cell_lo[1][idx[1]], cell_lo[2][idx[2]]};
         const float chi[3] = {cell_hi[0][idx[0]], cell_hi[1][idx[1]], cell_hi[2][idx[2]]};
@@ -198,9 +331,8 @@ void BlobbyField::build_cell_grid() {
           half2 += 0.25 * (double(chi[k]) - double(clo[k])) * (double(chi[k]) - double(clo[k]));
         }
         const double half = std::sqrt(half2) * (1.0 + 1e-6);
-        const size_t list_at = slab.ids.size();
-        for (uint32_t i = raw_start[yz]; i < raw_start[yz + 1]; ++i) {
-          const uint32_t e = raw_ids[i];
+        for (size_t i = 0; i < n_raw; ++i) {
+          const uint32_t e = raw[i];
           if (may_be_within(spans_[e], centre, spans_[e].r_max + half)) slab.ids.push_back(e);
         }
         const size_t list_end = slab.ids.size();

@@ -62,6 +62,15 @@ class BlobbyField {
   // for any number.
   BlobbyField(const float* points, /* N*3 */ const int* counts, size_t n_curves, const float* radius,
               const float* weight, float threshold, SplineKind spline, FieldOptions options, int threads = 0);
+  // `previous` with the curves listed in `changed` (global indices) rebuilt from the
+  // new arrays (every curve's, as for the constructor above; the curves not listed
+  // must be as in `previous`): an edit rebuilds its own curves' spans and only the
+  // cells their old and new boxes meet. Evaluates exactly as a field built from the
+  // new arrays (the cell grid only lists candidates). With other node counts, or
+  // boxes outside the previous grid, it is built from scratch.
+  BlobbyField(const BlobbyField& previous, const float* points, const int* counts, size_t n_curves,
+              const float* radius, const float* weight, float threshold, const uint32_t* changed,
+              size_t n_changed, int threads = 0);
 
   const SpanBoxScene& boxes() const { return *boxes_; }  // one box per span; box id == span id
   size_t span_count() const { return spans_.size(); }
@@ -164,6 +173,8 @@ class BlobbyField {
   size_t n_curves_ = 0;
   int build_threads_ = 0;
   float threshold_ = 0.5f;
+  SplineKind spline_ = SplineKind::NaturalCubic;
+  std::vector<uint32_t> curve_first_span_;  // per curve, its first span
   FieldOptions options_;
   std::unique_ptr<SpanBoxScene> boxes_;
   // Cell grid over the span boxes: cell (i, j, k) lists cell_ids_[cell_start_[c] .. cell_start_[c + 1]).
@@ -181,7 +192,11 @@ class BlobbyField {
   std::vector<uint32_t> group_first_;
   std::vector<float> cell_boxes_;    // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
   std::vector<float> padded_boxes_;  // 6 per span
-  void build_cell_grid();
+  double grid_origin_[3] = {0, 0, 0}, grid_cell_ = 0.0;  // grid_lo_ and the cell size in double
+  // Boxes, cell grid and per-span terms of spans_; with `previous`, the cell lists
+  // of cells no changed span meets (old or new box) are taken from it.
+  void finish_build(const BlobbyField* previous, const std::vector<uint8_t>& changed_span);
+  void build_cell_grid(const BlobbyField* previous, const std::vector<uint8_t>& changed_span);
 };
 
 }  // namespace celhair::procedurals

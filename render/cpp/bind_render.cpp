@@ -68,6 +68,32 @@ void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> co
   new (self) HairLayer(std::move(layer));
 }
 
+// `previous` with the curves `changed` rebuilt from the new arrays (the others as
+// there): BlobbyField's incremental constructor, the packet scene and capsules anew.
+HairLayer* changed_hair_layer(const HairLayer& previous, In<float, -1, 3> points, In<int32_t, -1> counts,
+                              In<float, -1> radius, In<float, -1> weight, float threshold,
+                              In<uint32_t, -1> changed, In<int32_t, -1> curve_material, uint32_t id_base) {
+  const size_t n = points.shape(0);
+  if (radius.shape(0) != n || weight.shape(0) != n) throw nb::value_error("one radius and weight per point");
+  if (curve_material.shape(0) != counts.shape(0)) throw nb::value_error("one material per curve");
+  size_t total = 0;
+  for (size_t i = 0; i < counts.shape(0); ++i) total += static_cast<size_t>(std::max(0, counts.data()[i]));
+  if (total != n) throw nb::value_error("curve vertex counts do not add up to the number of points");
+  auto layer = std::make_unique<HairLayer>();
+  {
+    nb::gil_scoped_release release;
+    layer->field = std::make_unique<BlobbyField>(*previous.field, points.data(), counts.data(),
+                                                 counts.shape(0), radius.data(), weight.data(), threshold,
+                                                 changed.data(), changed.shape(0));
+    layer->packets = std::make_unique<PacketBoxScene>(layer->field->boxes());
+    layer->capsules = span_capsules(*layer->field);
+    layer->chunk = march_chunk(layer->capsules);
+  }
+  layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
+  layer->id_base = id_base;
+  return layer.release();
+}
+
 // The field's spans as round Bezier curves of the isolated-skeleton iso radius:
 // (control (4S, 4) x y z radius, segments (S,) first control index, curve (S,)).
 nb::tuple round_bezier(const HairLayer& layer) {
@@ -260,6 +286,12 @@ void bind_render(nb::module_& m) {
            nb::arg("primitive"), nb::arg("curve_material"), nb::arg("id_base"),
            "World-space skeleton arrays; distance 'exact' or 'paper' (the paper's distance, section 6.2.1); "
            "primitive 'curve' (one per skeleton curve) or 'span' (one per span: eq. 9 read literally).")
+      .def("with_changed_curves", &changed_hair_layer, nb::arg("points"), nb::arg("counts"),
+           nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"), nb::arg("changed"),
+           nb::arg("curve_material"), nb::arg("id_base"), nb::rv_policy::take_ownership,
+           "This layer with the curves `changed` (uint32 curve indices) rebuilt from the new arrays (every "
+           "curve's; the others must be as here), with this layer's spline, distance and primitive: renders "
+           "exactly as a new HairLayer of those arrays, building only what the changed curves touch.")
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })

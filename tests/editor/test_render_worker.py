@@ -68,3 +68,33 @@ def test_an_edit_rebuilds_only_its_field_and_equals_a_fresh_render(character):
         assert worker.built_parts == []
     finally:
         worker.stop()
+
+
+def test_a_node_drag_rebuilds_only_its_curves_and_equals_a_fresh_render(character):
+    prim = character.skeleton_paths()[0]
+    done: queue.Queue = queue.Queue()
+    worker = RenderWorker(done.put, lambda job, exc: done.put(exc))
+    try:
+        generation = 0
+
+        def render(scene):
+            nonlocal generation
+            generation += 1
+            worker.submit(RenderJob(generation, "refined", scene, RenderOptions()))
+            result = done.get(timeout=WAIT_S)
+            assert not isinstance(result, Exception), result
+            return result
+
+        first = render(_scene(character))
+        assert worker.rebuilt_curves == []  # nothing to start from: built whole
+        character.select(prim, curve=1, node=3)
+        character.move([0.0, 0.01, 0.02])
+        character.set_radius(0.03)
+        result = render(_scene(character))
+        assert worker.rebuilt_curves == [1]  # one field, one curve rebuilt in it
+        fresh = render_frame(_scene(character), RenderOptions())
+        assert not np.array_equal(result.frame.beauty, first.frame.beauty)  # the edit shows
+        for name in ("beauty", "depth", "ids", "normal", "outline"):
+            assert np.array_equal(getattr(result.frame, name), getattr(fresh, name)), name
+    finally:
+        worker.stop()

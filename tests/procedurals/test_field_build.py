@@ -68,3 +68,66 @@ def test_build_on_many_threads_gives_the_field_of_one_bit_for_bit(primitive):
         np.testing.assert_array_equal(many.lipschitz(a, b, threads=1), ref_lipschitz)
         for got, want in zip(many.candidates(points), ref_candidates, strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+def _edited(sk, curves, offset, radius_scale):
+    """sk's arrays with the middle nodes of `curves` moved and one node's radius scaled."""
+    points, radius = sk.points.astype(np.float32).copy(), sk.radius.astype(np.float32).copy()
+    first = np.concatenate([[0], np.cumsum(sk.counts)[:-1]])
+    for c in curves:
+        points[first[c] + 2 : first[c] + sk.counts[c] - 2] += np.float32(offset)
+        radius[first[c] + 3] *= np.float32(radius_scale)
+    return points, radius
+
+
+@pytest.mark.parametrize(
+    "curves, offset, primitive",
+    [
+        ([3], 0.004, "curve"),  # a small drag
+        ([0, 50, 119], 0.02, "curve"),  # several curves, farther
+        ([7, 8], 0.01, "span"),
+        ([5], 0.5, "curve"),  # out of the previous grid: built from scratch
+    ],
+)
+def test_a_field_rebuilt_for_changed_curves_evaluates_as_one_built_afresh(curves, offset, primitive):
+    sk = _head_like_groom()
+    counts, weight = sk.counts.astype(np.int32), sk.weight.astype(np.float32)
+    before = _core_field(sk, threads=0, primitive=primitive)
+    points, radius = _edited(sk, curves, offset, 1.6)
+    changed = np.array(curves, dtype=np.uint32)
+    rebuilt = before.with_changed_curves(points, counts, radius, weight, 0.3, changed)
+    fresh = core.BlobbyField(points, counts, radius, weight, 0.3, primitive=primitive)
+    moved = grooms.sample_points(sk, 10000, seed=9)
+    near_edit = points[np.isin(np.repeat(np.arange(len(counts)), counts), curves)]
+    rng = np.random.default_rng(4)
+    near_edit = (near_edit[rng.integers(0, len(near_edit), 10000)] + rng.normal(0, 0.01, (10000, 3))).astype(
+        np.float32
+    )
+    test_points = np.concatenate([moved, near_edit])
+    value, grad = rebuilt.value_grad(test_points)
+    want_value, want_grad = fresh.value_grad(test_points)
+    assert not np.array_equal(value, before.value(test_points))  # the edit changed the field
+    np.testing.assert_array_equal(value, want_value)
+    np.testing.assert_array_equal(grad, want_grad)
+    a, b = test_points[:-1], test_points[1:]
+    np.testing.assert_array_equal(rebuilt.lipschitz(a, b), fresh.lipschitz(a, b))
+    np.testing.assert_array_equal(rebuilt.dominant_curve(test_points), fresh.dominant_curve(test_points))
+    np.testing.assert_array_equal(rebuilt.span_bezier, fresh.span_bezier)
+    np.testing.assert_array_equal(rebuilt.span_boxes, fresh.span_boxes)
+    assert rebuilt.threshold == np.float32(0.3)
+
+
+def test_a_rebuild_with_other_node_counts_is_a_field_built_afresh():
+    sk = _head_like_groom()
+    before = _core_field(sk, threads=0)
+    keep = np.ones(len(sk.points), bool)
+    keep[5] = False  # curve 0 loses a node
+    counts = sk.counts.astype(np.int32).copy()
+    counts[0] -= 1
+    args = [sk.points[keep].astype(np.float32), counts, sk.radius[keep].astype(np.float32)]
+    args += [sk.weight[keep].astype(np.float32), sk.threshold]
+    rebuilt = before.with_changed_curves(*args, np.array([0], np.uint32))
+    fresh = core.BlobbyField(*args)
+    points = grooms.sample_points(sk, 5000, seed=2)
+    assert rebuilt.span_count == before.span_count - 1
+    np.testing.assert_array_equal(rebuilt.value(points), fresh.value(points))
