@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <optional>
 #include <string>
 #include <vector>
@@ -238,6 +239,54 @@ void bind_values(nb::module_& m) {
       .def_ro("tolerance", &MarchSettings::tolerance);
 }
 
+// Marches arbitrary rays through a layer's field (lipschitz or paper, as the
+// renderer does, with every box of the whole ray in [0, tfar] gathered at once):
+// the marcher's own answers, for tests that check them against a reference.
+nb::tuple march_rays(const HairLayer& layer, In<float, -1, 3> origins, In<float, -1, 3> directions,
+                     float tfar, const MarchSettings& settings) {
+  const size_t n = origins.shape(0);
+  if (directions.shape(0) != n) throw nb::value_error("one direction per origin");
+  std::vector<uint8_t> hit(n, 0);
+  std::vector<float> t(n, INFINITY);
+  std::vector<uint32_t> curve(n, UINT32_MAX);
+  const bool lipschitz = settings.mode == MarchMode::Lipschitz;
+  {
+    nb::gil_scoped_release release;
+    MarchScratch scratch;
+    MarchStats stats;
+    std::vector<BoxHit> lanes[16];
+    for (size_t first = 0; first < n; first += 16) {
+      alignas(64) int valid[16];
+      alignas(64) RTCRayHit16 rays;
+      float o[16][3], d[16][3];
+      for (int i = 0; i < 16; ++i) {
+        const size_t r = first + i;
+        valid[i] = r < n ? -1 : 0;
+        float len2 = 0.0f;
+        for (int k = 0; k < 3; ++k) {
+          o[i][k] = r < n ? origins(r, k) : 0.0f;
+          d[i][k] = r < n ? directions(r, k) : (k == 0 ? 1.0f : 0.0f);
+          len2 += d[i][k] * d[i][k];
+        }
+        for (int k = 0; k < 3; ++k) d[i][k] /= std::sqrt(len2);
+        set_lane(rays, i, o[i], d[i], 0.0f, tfar);
+      }
+      layer.packets->query_packet(valid, rays, lanes, false, lipschitz ? &layer.capsules : nullptr);
+      for (int i = 0; i < 16; ++i) {
+        if (!valid[i] || lanes[i].empty()) continue;
+        MarchHit h;
+        if (march_ray(*layer.field, lipschitz ? &layer.capsules : nullptr, lanes[i], o[i], d[i], 0.0f, tfar,
+                      settings, scratch, h, stats)) {
+          hit[first + i] = 1;
+          t[first + i] = h.t;
+          curve[first + i] = h.curve;
+        }
+      }
+    }
+  }
+  return nb::make_tuple(to_numpy(std::move(hit)), to_numpy(std::move(t)), to_numpy(std::move(curve)));
+}
+
 }  // namespace
 
 void bind_render(nb::module_& m) {
@@ -261,6 +310,9 @@ void bind_render(nb::module_& m) {
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })
+      .def("march", &march_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tfar"), nb::arg("march"),
+           "March rays (origins, directions (N, 3)) over [0, tfar] as the renderer does: (hit (N,) uint8, "
+           "t (N,), dominant curve (N,), within the layer) at the first surface crossing.")
       .def("round_bezier", &round_bezier,
            "Spans as round Bezier curves of the iso radius: (control (4S,4), segments (S,), curve (S,)).");
 

@@ -50,11 +50,12 @@ float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& sp
   return 0.5f * (ta + tb);
 }
 
-// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)].
-float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans) {
-  const float tol = ray.settings.tolerance * std::max(tb, 1e-3f);
+// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)]
+// until it is at most `width` wide.
+float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans,
+             float width) {
   int side = 0;
-  for (int i = 0; i < 64 && tb - ta > tol; ++i) {
+  for (int i = 0; i < 64 && tb - ta > width; ++i) {
     float tm = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
     if (!(tm > ta && tm < tb)) tm = 0.5f * (ta + tb);
     ++ray.stats.steps;
@@ -71,7 +72,10 @@ float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::
       side = -1;
     }
   }
-  return 0.5f * (ta + tb);
+  // The secant point of the final bracket: within it, and nearer the root than
+  // its midpoint where f is close to linear across it.
+  const float ts = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
+  return ts >= ta && ts <= tb ? ts : 0.5f * (ta + tb);
 }
 
 // The curve with the largest contribution (as BlobbyField::dominant_curve).
@@ -253,10 +257,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   float grid_origin = 0.0f;
   const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
 
-  auto hit_between = [&](float ta, float fa, float tb, float fb) {
+  auto hit_between = [&](float ta, float fa, float tb, float fb, float width) {
     spans_over(hits, ta, tb, bracket);
     float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket)
-                                                : refine(ray, ta, fa, tb, fb, bracket);
+                                                : refine(ray, ta, fa, tb, fb, bracket, width);
     spans_over(hits, t, t, bracket);
     finish(ray, t, bracket, scratch.found, out);
     return true;
@@ -265,6 +269,17 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     spans_over(hits, t, t, bracket);
     finish(ray, t, bracket, scratch.found, out);
     return true;
+  };
+
+  // f at p over the active spans, its contributions left in `found`.
+  auto evaluate = [&](const float p[3], std::vector<Contribution>& found) {
+    const double q[3] = {p[0], p[1], p[2]};
+    field.contributions(q, scratch.active.data(), scratch.active.size(), found);
+    ++stats.evaluations;
+    stats.span_visits += scratch.active.size();
+    double sum = -static_cast<double>(field.threshold());
+    for (const Contribution& c : found) sum += c.value;
+    return static_cast<float>(sum);
   };
 
   // Sweep the entry and exit events in t: between consecutive events [a, b] the
@@ -320,7 +335,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         if (t < a) continue;
         ++stats.steps;
         const float f = ray.value(t, active);
-        if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
+        if (f >= 0.0f)
+          return have_prev ? hit_between(t_prev, f_prev, t, f, 0.0f /* unused: bisected */) : hit_at(t);
         have_prev = true;
         prev_known = true;
         t_prev = t;
@@ -346,6 +362,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     // the march goes back to the proven end.
     constexpr float kOver = 1.35f;
     bool speculative = false, may_speculate = true, lipschitz_phase = false;
+    bool probed = false;  // f at t is f_probe, scratch.probe_found its contributions
+    float f_probe = 0.0f;
     float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
@@ -366,14 +384,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       float f = 0.0f;
       // A short step is worth an evaluation (for the Lipschitz step) unless it
       // already reaches the end of the sub-interval.
-      if (speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
-        const double q[3] = {pa[0], pa[1], pa[2]};
-        field.contributions(q, active.data(), active.size(), scratch.found);
-        ++stats.evaluations;
-        stats.span_visits += active.size();
-        double sum = -static_cast<double>(field.threshold());
-        for (const Contribution& c : scratch.found) sum += c.value;
-        f = static_cast<float>(sum);
+      if (probed || speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
+        if (probed) {
+          f = f_probe;  // the probe's evaluation at t
+          std::swap(scratch.found, scratch.probe_found);
+        } else {
+          f = evaluate(pa, scratch.found);
+        }
+        probed = false;
         known = true;
         if (f >= 0.0f) {
           if (!have_prev) return hit_at(t);
@@ -381,7 +399,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             spans_over(hits, t_prev, t_prev, bracket);
             f_prev = ray.value(t_prev, bracket);
           }
-          return hit_between(t_prev, f_prev, t, f);
+          return hit_between(t_prev, f_prev, t, f, settings.tolerance * std::max(t, 1e-3f));
         }
         if (speculative) {
           speculative = false;
@@ -405,12 +423,47 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       } else if (shape > 8.0f * eps) {
         next = t + shape;
       } else {
+        // Closing on a surface: where f's slope along the ray at t puts the
+        // crossing within the hit tolerance, probe just past it (see the header).
+        const float hit_tol = settings.tolerance * std::max(t, 1e-3f);
+        float probe = 0.0f;
+        if (known) {
+          const double q[3] = {pa[0], pa[1], pa[2]};
+          double g[3] = {0.0, 0.0, 0.0};
+          for (const Contribution& c : scratch.found) field.add_gradient(q, c, g);
+          const double along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
+          const double reach = -f / along;  // first-order distance to the crossing
+          if (along > 0.0 && reach < hit_tol) {
+            const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
+            if (t + h < b) {
+              float pp[3];
+              ray.at(t + h, pp);
+              ++stats.steps;
+              const float fp = evaluate(pp, scratch.probe_found);
+              if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
+              probe = h;
+              f_probe = fp;
+            }
+          }
+        }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
         const float lip = field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         const float safe = lip > 0.0f ? -f / lip : b - t;
-        if (safe >= window) {
+        if (probe > 0.0f) {
+          // The probe, outside, is kept where its Lipschitz ball covers the gap
+          // [t + safe, t + probe] (L holds on the window); else it was wasted.
+          if (probe <= window && -f_probe >= lip * (probe - safe)) {
+            probed = true;
+            next = t + probe;
+          } else {
+            next = t + std::max(std::max(safe, shape), eps);
+          }
+          lipschitz_phase = true;
+          may_speculate = true;
+          window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
+        } else if (safe >= window) {
           next = t + std::max(window, shape);
           window *= 2.0f;
         } else {

@@ -25,10 +25,16 @@
 //   of its convex lower bound, so a ray running along a tube keeps long steps,
 //   and Lipschitz steps are over-relaxed (1.35x, checked at their end). A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
-//   on a surface, where the kernel bound fails again: the next step skips it. Once
-//   f >= 0 the bracket [outside, inside] is refined by the Illinois variant of
-//   regula falsi to `tolerance * t`, and the normal is the analytic gradient,
-//   N = -grad f / |grad f| (f grows inwards).
+//   on a surface, where the kernel bound fails again: the next step skips it.
+//   There, where f's slope along the ray at t puts the crossing within the hit
+//   tolerance `tolerance * t`, a probe evaluates f just past it: a probe inside
+//   brackets a crossing no farther than the tolerance from the first one (every
+//   point before t is proven outside); a probe outside is kept where its
+//   Lipschitz ball covers the gap back to the proven step, so the geometric crawl
+//   of safe steps towards the surface ends in one or two evaluations. Once f >= 0
+//   the bracket [outside, inside] is refined by the Illinois variant of regula
+//   falsi to `tolerance * t` (its secant point is the hit), and the normal is the
+//   analytic gradient, N = -grad f / |grad f| (f grows inwards).
 #pragma once
 
 #include <cstdint>
@@ -91,8 +97,9 @@ struct MarchScratch {
   std::vector<uint32_t> active;
   std::vector<float> active_exit;
   std::vector<uint32_t> spans;
-  std::vector<ReachTerm> reach;  // kernel step, per active span
-  std::vector<Contribution> found;
+  std::vector<ReachTerm> reach;           // kernel step, per active span
+  std::vector<Contribution> found;        // at the march's current point
+  std::vector<Contribution> probe_found;  // at a probe past it (marcher.cpp)
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the

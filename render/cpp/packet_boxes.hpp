@@ -14,6 +14,25 @@
 
 namespace celhair::render {
 
+// Lane i of a ray packet: origin o, unit direction d over [tnear, tfar], no hit yet.
+inline void set_lane(RTCRayHit16& rays, int i, const float o[3], const float d[3], float tnear, float tfar) {
+  rays.ray.org_x[i] = o[0];
+  rays.ray.org_y[i] = o[1];
+  rays.ray.org_z[i] = o[2];
+  rays.ray.dir_x[i] = d[0];
+  rays.ray.dir_y[i] = d[1];
+  rays.ray.dir_z[i] = d[2];
+  rays.ray.tnear[i] = tnear;
+  rays.ray.tfar[i] = tfar;
+  rays.ray.time[i] = 0.0f;
+  rays.ray.mask[i] = 0xFFFFFFFFu;
+  rays.ray.id[i] = static_cast<unsigned>(i);
+  rays.ray.flags[i] = 0;
+  rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+  rays.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
+  rays.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+}
+
 class PacketBoxScene {
  public:
   // `boxes` must outlive this scene (the field's SpanBoxScene).

@@ -154,21 +154,7 @@ class TileRenderer {
       for (int k = 0; k < 3; ++k) d[k] = -cam.back[k] + a * cam.right[k] + b * cam.up[k];
       normalise(d);
       cosines[i] = -(d[0] * cam.back[0] + d[1] * cam.back[1] + d[2] * cam.back[2]);
-      rays.ray.org_x[i] = cam.origin[0];
-      rays.ray.org_y[i] = cam.origin[1];
-      rays.ray.org_z[i] = cam.origin[2];
-      rays.ray.dir_x[i] = d[0];
-      rays.ray.dir_y[i] = d[1];
-      rays.ray.dir_z[i] = d[2];
-      rays.ray.tnear[i] = cam.near_clip / cosines[i];
-      rays.ray.tfar[i] = cam.far_clip / cosines[i];
-      rays.ray.time[i] = 0.0f;
-      rays.ray.mask[i] = 0xFFFFFFFFu;
-      rays.ray.id[i] = static_cast<unsigned>(i);
-      rays.ray.flags[i] = 0;
-      rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
-      rays.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
-      rays.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+      set_lane(rays, i, cam.origin, d, cam.near_clip / cosines[i], cam.far_clip / cosines[i]);
     }
     float tfar[16];
     for (int i = 0; i < 16; ++i) tfar[i] = rays.ray.tfar[i];
