@@ -228,6 +228,62 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
   return lo;
 }
 
+// Lipschitz bound of f over the segment p + s d, 0 <= s <= len, from the active
+// spans, as BlobbyField::lipschitz bounds it (each primitive's gradient from the
+// range its D / r can take on the segment), with that range narrowed by what the
+// evaluation at p found: a primitive found at exact distance D_c has D within
+// [D_c - len, D_c + len] on the segment (distance is 1-Lipschitz), so near a
+// surface its kernel slope is taken over a sliver of x rather than over most of
+// [0, 1], and a primitive whose D_c - len is beyond its support adds nothing.
+// The lower end is also at least the capsule's supporting line at len (its
+// convex distance lower bound, as kernel_reach takes it). Primitives not found
+// at p keep that lower end and no upper one.
+float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
+                      const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
+                      const float p[3], const float d[3], float len) {
+  const bool per_curve = field.options().primitive == Primitive::Curve;
+  double total = 0.0, curve_max = 0.0;
+  uint32_t curve = UINT32_MAX;
+  double dc = -INFINITY;  // exact distance at p of the primitive in hand, -inf where none was found
+  for (const uint32_t id : active) {
+    const Span& s = field.span(id);
+    if (per_curve && s.curve != curve) {
+      total += curve_max;
+      curve_max = 0.0;
+      curve = s.curve;
+      dc = -INFINITY;
+      for (const Contribution& c : found)
+        if (field.span_curve(c.span) == curve) dc = c.distance;
+    } else if (!per_curve) {
+      dc = -INFINITY;
+      for (const Contribution& c : found)
+        if (c.span == id) dc = c.distance;
+    }
+    float slope_along;
+    const float line = span_distance_lower_bound_along(caps[id], p, d, slope_along);
+    // (D_c carries the closest point's rounding: shrunk and grown a little.)
+    const double d_lo =
+        std::max(static_cast<double>(line) + std::min(slope_along, 0.0f) * len, dc * (1.0 - 1e-5) - len);
+    const double x_lo = std::max(d_lo, 0.0) / s.r_max;
+    if (x_lo >= 1.0) continue;
+    const double d_hi = dc > -INFINITY ? dc * (1.0 + 1e-5) + len : INFINITY;
+    const double slope = procedurals::density_max_slope(x_lo, d_hi / s.r_min);
+    const double d_eff = std::min(d_hi, s.r_max);
+    const double l =
+        slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
+        s.w_slope_max * density(x_lo) * s.t_grad_max;
+    if (per_curve) {
+      curve_max = std::max(curve_max, l);
+    } else {
+      total += l;
+    }
+  }
+  total += curve_max;
+  // Round up so float rounding of the bound never makes it too small.
+  if (total == 0.0) return 0.0f;
+  return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
+}
+
 }  // namespace
 
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
@@ -448,7 +504,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
-        const float lip = field.lipschitz(pa, pb, active.data(), active.size());
+        const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, pa, dir, window)
+                                   : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         const float safe = lip > 0.0f ? -f / lip : b - t;
         if (probe > 0.0f) {

@@ -26,8 +26,12 @@
 //   and Lipschitz steps are over-relaxed (1.35x, checked at their end). A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
 //   on a surface, where the kernel bound fails again: the next step skips it.
-//   There, where f's slope along the ray at t puts the crossing within the hit
-//   tolerance `tolerance * t`, a probe evaluates f just past it: a probe inside
+//   There the Lipschitz bound narrows each primitive's distance range on the
+//   window to within the window's length of its exact distance at t (found by
+//   the evaluation there), so it takes the kernel's slope over a sliver of its
+//   support rather than over most of it. And where f's slope along the ray at t
+//   puts the crossing within the hit tolerance `tolerance * t`, a probe
+//   evaluates f just past it: a probe inside
 //   brackets a crossing no farther than the tolerance from the first one (every
 //   point before t is proven outside); a probe outside is kept where its
 //   Lipschitz ball covers the gap back to the proven step, so the geometric crawl

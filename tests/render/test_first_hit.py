@@ -1,6 +1,7 @@
 """The lipschitz march's safe steps never step past the first surface crossing: on
 seeded random rays through the test grooms (rays aimed through the tubes, rays
-grazing along a tube near its iso surface, rays where neighbouring wisps merge),
+grazing along a tube near its iso surface and where neighbouring wisps merge,
+rays across a tube's edge through a thin sliver of it or just past it),
 every hit it returns lies at or before the first inside sample of a dense
 reference march (within the hit tolerance), and every ray it calls a miss has no
 inside sample at all. The one allowance is the marcher's stated smallest step
@@ -57,6 +58,23 @@ def rays_grazing(points, radius, counts, iso, rng, n):
     return target, direction
 
 
+def rays_silhouette(points, radius, counts, iso, rng, n):
+    """Rays across a span (perpendicular to it) passing 0.95-1.05 times its isolated
+    iso distance from it: they cross a thin sliver of the tube's edge, or just miss it."""
+    curve = curve_of_nodes(counts)
+    starts = np.flatnonzero(curve[:-1] == curve[1:])
+    i = rng.choice(starts, n)
+    u = rng.uniform(0.0, 1.0, n)[:, None]
+    tangent = points[i + 1] - points[i]
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    direction = np.cross(tangent, rng.normal(size=(n, 3)))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    offset = np.cross(tangent, direction)
+    r = (1.0 - u[:, 0]) * iso[i] + u[:, 0] * iso[i + 1]
+    target = (1.0 - u) * points[i] + u * points[i + 1] + offset * (r * rng.uniform(0.95, 1.05, n))[:, None]
+    return target, direction
+
+
 def bbox_interval(origin, direction, lo, hi):
     """[t0, t1] of each ray inside the box lo..hi (t1 < t0 where it misses)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -76,6 +94,7 @@ def check_first_hits(layer, field, settings, points, radius, weight, counts, thr
     for target, direction in (
         rays_through(points, radius, rng, RAYS),
         rays_grazing(points, radius, counts, iso, rng, RAYS),
+        rays_silhouette(points, radius, counts, iso, rng, RAYS),
     ):
         targets.append(target)
         directions.append(direction)
