@@ -45,8 +45,8 @@ from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
 from celhair.render.colour import ColourPipeline
 from celhair.render.cryptomatte import fold_outlines
-from celhair.render.outlines import apply_outlines, uncentred_ids
-from celhair.render.scene import RenderScene
+from celhair.render.outlines import apply_outlines
+from celhair.render.scene import HairField, RenderScene
 from celhair.render.shade_regions import clean_shade_regions, lit_classes
 
 MODES = ("lipschitz", "paper")
@@ -151,26 +151,28 @@ def id_materials(scene: RenderScene) -> np.ndarray:
     return lut
 
 
-def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
-    """The C++ hair layers of a scene (one per blended field): ``mode`` picks the
-    distance method (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
+def build_layer(hair: HairField, mode: str, field: str = "skeleton"):
+    """The C++ hair layer of one blended field: ``mode`` picks the distance method
+    (paper: section 6.2.1), ``field`` the summed primitives (FIELDS)."""
     from celhair._core import render as core
 
-    return [
-        core.HairLayer(
-            h.points,
-            h.counts,
-            h.radius,
-            h.weight,
-            h.threshold,
-            h.spline,
-            "paper" if mode == "paper" else "exact",
-            FIELDS[field],
-            h.curve_material,
-            h.id_base,
-        )
-        for h in scene.hair
-    ]
+    return core.HairLayer(
+        hair.points,
+        hair.counts,
+        hair.radius,
+        hair.weight,
+        hair.threshold,
+        hair.spline,
+        "paper" if mode == "paper" else "exact",
+        FIELDS[field],
+        hair.curve_material,
+        hair.id_base,
+    )
+
+
+def build_layers(scene: RenderScene, mode: str, field: str = "skeleton"):
+    """The C++ hair layers of a scene, one per blended field (build_layer)."""
+    return [build_layer(h, mode, field) for h in scene.hair]
 
 
 def build_surfaces(scene: RenderScene):
@@ -250,7 +252,7 @@ def render_frame(
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
     coverage_ids, coverage = out["coverage_ids"], out["coverage"]
     lit = (
-        clean_shade_regions(beauty, intensity, material, materials)
+        clean_shade_regions(beauty, intensity, material, materials, options.threads)
         if options.clean_shade
         else lit_classes(intensity, material, [m.t_diffuse for m in materials])
     )
@@ -260,21 +262,24 @@ def render_frame(
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
         ]
+        thin = options.spp > 1
         outline, owner = apply_outlines(
             beauty,
             depth,
             normal,
+            position,
+            ids,
             object_ids(scene, ids),
             material,
             settings,
-            ids=ids,
-            position=position,
             pixel_angle=2.0 * scene.camera.tan_x / scene.width,
-            camera_origin=np.asarray(scene.camera.origin, dtype=np.float32),
-            thin_ids=uncentred_ids(ids, coverage_ids, coverage) if options.spp > 1 else None,
-            id_material=id_materials(scene),
+            camera_origin=scene.camera.origin,
+            coverage_ids=coverage_ids if thin else None,
+            coverage=coverage if thin else None,
+            id_material=id_materials(scene) if thin else None,
+            threads=options.threads,
         )
-        fold_outlines(coverage_ids, coverage, outline, owner)
+        fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
     stats = dict(stats)
     stats["pixels"] = w * h
     if options.adaptive and options.spp > 1:
