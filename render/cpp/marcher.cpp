@@ -50,11 +50,12 @@ float bisect(const Ray& ray, float ta, float tb, const std::vector<uint32_t>& sp
   return 0.5f * (ta + tb);
 }
 
-// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)].
-float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans) {
-  const float tol = ray.settings.tolerance * std::max(tb, 1e-3f);
+// Lipschitz mode: Illinois regula falsi on [ta outside (fa < 0), tb inside (fb >= 0)]
+// until it is at most `width` wide.
+float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::vector<uint32_t>& spans,
+             float width) {
   int side = 0;
-  for (int i = 0; i < 64 && tb - ta > tol; ++i) {
+  for (int i = 0; i < 64 && tb - ta > width; ++i) {
     float tm = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
     if (!(tm > ta && tm < tb)) tm = 0.5f * (ta + tb);
     ++ray.stats.steps;
@@ -71,7 +72,10 @@ float refine(const Ray& ray, float ta, float fa, float tb, float fb, const std::
       side = -1;
     }
   }
-  return 0.5f * (ta + tb);
+  // The secant point of the final bracket: within it, and nearer the root than
+  // its midpoint where f is close to linear across it.
+  const float ts = (fb - fa) > 0.0f ? tb - fb * (tb - ta) / (fb - fa) : 0.5f * (ta + tb);
+  return ts >= ta && ts <= tb ? ts : 0.5f * (ta + tb);
 }
 
 // The curve with the largest contribution (as BlobbyField::dominant_curve).
@@ -224,6 +228,62 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
   return lo;
 }
 
+// Lipschitz bound of f over the segment p + s d, 0 <= s <= len, from the active
+// spans, as BlobbyField::lipschitz bounds it (each primitive's gradient from the
+// range its D / r can take on the segment), with that range narrowed by what the
+// evaluation at p found: a primitive found at exact distance D_c has D within
+// [D_c - len, D_c + len] on the segment (distance is 1-Lipschitz), so near a
+// surface its kernel slope is taken over a sliver of x rather than over most of
+// [0, 1], and a primitive whose D_c - len is beyond its support adds nothing.
+// The lower end is also at least the capsule's supporting line at len (its
+// convex distance lower bound, as kernel_reach takes it). Primitives not found
+// at p keep that lower end and no upper one.
+float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
+                      const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
+                      const float p[3], const float d[3], float len) {
+  const bool per_curve = field.options().primitive == Primitive::Curve;
+  double total = 0.0, curve_max = 0.0;
+  uint32_t curve = UINT32_MAX;
+  double dc = -INFINITY;  // exact distance at p of the primitive in hand, -inf where none was found
+  for (const uint32_t id : active) {
+    const Span& s = field.span(id);
+    if (per_curve && s.curve != curve) {
+      total += curve_max;
+      curve_max = 0.0;
+      curve = s.curve;
+      dc = -INFINITY;
+      for (const Contribution& c : found)
+        if (field.span_curve(c.span) == curve) dc = c.distance;
+    } else if (!per_curve) {
+      dc = -INFINITY;
+      for (const Contribution& c : found)
+        if (c.span == id) dc = c.distance;
+    }
+    float slope_along;
+    const float line = span_distance_lower_bound_along(caps[id], p, d, slope_along);
+    // (D_c carries the closest point's rounding: shrunk and grown a little.)
+    const double d_lo =
+        std::max(static_cast<double>(line) + std::min(slope_along, 0.0f) * len, dc * (1.0 - 1e-5) - len);
+    const double x_lo = std::max(d_lo, 0.0) / s.r_max;
+    if (x_lo >= 1.0) continue;
+    const double d_hi = dc > -INFINITY ? dc * (1.0 + 1e-5) + len : INFINITY;
+    const double slope = procedurals::density_max_slope(x_lo, d_hi / s.r_min);
+    const double d_eff = std::min(d_hi, s.r_max);
+    const double l =
+        slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
+        s.w_slope_max * density(x_lo) * s.t_grad_max;
+    if (per_curve) {
+      curve_max = std::max(curve_max, l);
+    } else {
+      total += l;
+    }
+  }
+  total += curve_max;
+  // Round up so float rounding of the bound never makes it too small.
+  if (total == 0.0) return 0.0f;
+  return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
+}
+
 }  // namespace
 
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
@@ -253,10 +313,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   float grid_origin = 0.0f;
   const uint64_t step_limit = stats.steps + static_cast<uint64_t>(settings.max_steps);
 
-  auto hit_between = [&](float ta, float fa, float tb, float fb) {
+  auto hit_between = [&](float ta, float fa, float tb, float fb, float width) {
     spans_over(hits, ta, tb, bracket);
     float t = settings.mode == MarchMode::Paper ? bisect(ray, ta, tb, bracket)
-                                                : refine(ray, ta, fa, tb, fb, bracket);
+                                                : refine(ray, ta, fa, tb, fb, bracket, width);
     spans_over(hits, t, t, bracket);
     finish(ray, t, bracket, scratch.found, out);
     return true;
@@ -265,6 +325,17 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     spans_over(hits, t, t, bracket);
     finish(ray, t, bracket, scratch.found, out);
     return true;
+  };
+
+  // f at p over the active spans, its contributions left in `found`.
+  auto evaluate = [&](const float p[3], std::vector<Contribution>& found) {
+    const double q[3] = {p[0], p[1], p[2]};
+    field.contributions(q, scratch.active.data(), scratch.active.size(), found);
+    ++stats.evaluations;
+    stats.span_visits += scratch.active.size();
+    double sum = -static_cast<double>(field.threshold());
+    for (const Contribution& c : found) sum += c.value;
+    return static_cast<float>(sum);
   };
 
   // Sweep the entry and exit events in t: between consecutive events [a, b] the
@@ -320,7 +391,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         if (t < a) continue;
         ++stats.steps;
         const float f = ray.value(t, active);
-        if (f >= 0.0f) return have_prev ? hit_between(t_prev, f_prev, t, f) : hit_at(t);
+        if (f >= 0.0f)
+          return have_prev ? hit_between(t_prev, f_prev, t, f, 0.0f /* unused: bisected */) : hit_at(t);
         have_prev = true;
         prev_known = true;
         t_prev = t;
@@ -346,6 +418,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     // the march goes back to the proven end.
     constexpr float kOver = 1.35f;
     bool speculative = false, may_speculate = true, lipschitz_phase = false;
+    bool probed = false;  // f at t is f_probe, scratch.probe_found its contributions
+    float f_probe = 0.0f;
     float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
@@ -366,14 +440,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       float f = 0.0f;
       // A short step is worth an evaluation (for the Lipschitz step) unless it
       // already reaches the end of the sub-interval.
-      if (speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
-        const double q[3] = {pa[0], pa[1], pa[2]};
-        field.contributions(q, active.data(), active.size(), scratch.found);
-        ++stats.evaluations;
-        stats.span_visits += active.size();
-        double sum = -static_cast<double>(field.threshold());
-        for (const Contribution& c : scratch.found) sum += c.value;
-        f = static_cast<float>(sum);
+      if (probed || speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
+        if (probed) {
+          f = f_probe;  // the probe's evaluation at t
+          std::swap(scratch.found, scratch.probe_found);
+        } else {
+          f = evaluate(pa, scratch.found);
+        }
+        probed = false;
         known = true;
         if (f >= 0.0f) {
           if (!have_prev) return hit_at(t);
@@ -381,7 +455,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             spans_over(hits, t_prev, t_prev, bracket);
             f_prev = ray.value(t_prev, bracket);
           }
-          return hit_between(t_prev, f_prev, t, f);
+          return hit_between(t_prev, f_prev, t, f, settings.tolerance * std::max(t, 1e-3f));
         }
         if (speculative) {
           speculative = false;
@@ -405,12 +479,48 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       } else if (shape > 8.0f * eps) {
         next = t + shape;
       } else {
+        // Closing on a surface: where f's slope along the ray at t puts the
+        // crossing within the hit tolerance, probe just past it (see the header).
+        const float hit_tol = settings.tolerance * std::max(t, 1e-3f);
+        float probe = 0.0f;
+        if (known) {
+          const double q[3] = {pa[0], pa[1], pa[2]};
+          double g[3] = {0.0, 0.0, 0.0};
+          for (const Contribution& c : scratch.found) field.add_gradient(q, c, g);
+          const double along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
+          const double reach = -f / along;  // first-order distance to the crossing
+          if (along > 0.0 && reach < hit_tol) {
+            const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
+            if (t + h < b) {
+              float pp[3];
+              ray.at(t + h, pp);
+              ++stats.steps;
+              const float fp = evaluate(pp, scratch.probe_found);
+              if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
+              probe = h;
+              f_probe = fp;
+            }
+          }
+        }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
-        const float lip = field.lipschitz(pa, pb, active.data(), active.size());
+        const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, pa, dir, window)
+                                   : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         const float safe = lip > 0.0f ? -f / lip : b - t;
-        if (safe >= window) {
+        if (probe > 0.0f) {
+          // The probe, outside, is kept where its Lipschitz ball covers the gap
+          // [t + safe, t + probe] (L holds on the window); else it was wasted.
+          if (probe <= window && -f_probe >= lip * (probe - safe)) {
+            probed = true;
+            next = t + probe;
+          } else {
+            next = t + std::max(std::max(safe, shape), eps);
+          }
+          lipschitz_phase = true;
+          may_speculate = true;
+          window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
+        } else if (safe >= window) {
           next = t + std::max(window, shape);
           window *= 2.0f;
         } else {
