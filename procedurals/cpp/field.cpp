@@ -291,20 +291,35 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
       for (size_t yz = 0; yz < slab_cells; ++yz) {
         const size_t c = x * slab_cells + yz;
         const size_t list_at = slab.ids.size();
-        if (previous && !affected[c]) {  // as in the previous field
-          const size_t old_at = previous->cell_start_[c];
-          slab.ids.insert(slab.ids.end(), previous->cell_ids_.begin() + old_at,
-                          previous->cell_ids_.begin() + previous->cell_start_[c + 1]);
-          slab.cell_count[yz] = static_cast<uint32_t>(slab.ids.size() - list_at);
-          for (uint32_t g = previous->group_start_[c]; g < previous->group_start_[c + 1]; ++g) {
-            slab.group_curve.push_back(previous->group_curve_[g]);
-            slab.group_first.push_back(static_cast<uint32_t>(list_at + previous->group_first_[g] - old_at));
-            slab.reach_ids.insert(slab.reach_ids.end(),
-                                  previous->reach_ids_.begin() + previous->reach_start_[g],
-                                  previous->reach_ids_.begin() + previous->reach_start_[g + 1]);
-            slab.reach_count.push_back(previous->reach_start_[g + 1] - previous->reach_start_[g]);
+        if (previous && !affected[c]) {
+          // A run of cells no changed span meets: copied from the previous field at once.
+          size_t run_end = yz + 1;
+          while (run_end < slab_cells && !affected[x * slab_cells + run_end]) ++run_end;
+          const size_t c_end = x * slab_cells + run_end;
+          const uint32_t id0 = previous->cell_start_[c], id1 = previous->cell_start_[c_end];
+          const uint32_t g0 = previous->group_start_[c], g1 = previous->group_start_[c_end];
+          const uint32_t r0 = previous->reach_start_[g0], r1 = previous->reach_start_[g1];
+          for (size_t i = yz; i < run_end; ++i) {
+            const size_t old = x * slab_cells + i;
+            slab.cell_count[i] = previous->cell_start_[old + 1] - previous->cell_start_[old];
+            slab.group_count[i] = previous->group_start_[old + 1] - previous->group_start_[old];
           }
-          slab.group_count[yz] = previous->group_start_[c + 1] - previous->group_start_[c];
+          slab.ids.insert(slab.ids.end(), previous->cell_ids_.begin() + id0,
+                          previous->cell_ids_.begin() + id1);
+          slab.group_curve.insert(slab.group_curve.end(), previous->group_curve_.begin() + g0,
+                                  previous->group_curve_.begin() + g1);
+          slab.reach_ids.insert(slab.reach_ids.end(), previous->reach_ids_.begin() + r0,
+                                previous->reach_ids_.begin() + r1);
+          const size_t groups_at = slab.group_first.size();
+          slab.group_first.resize(groups_at + (g1 - g0));
+          slab.reach_count.resize(groups_at + (g1 - g0));
+          const uint32_t shift = static_cast<uint32_t>(list_at) - id0;  // modulo 2^32, as the sums below
+          for (uint32_t g = g0; g < g1; ++g) {
+            slab.group_first[groups_at + (g - g0)] = previous->group_first_[g] + shift;
+            slab.reach_count[groups_at + (g - g0)] =
+                previous->reach_start_[g + 1] - previous->reach_start_[g];
+          }
+          yz = run_end - 1;
           continue;
         }
         const uint32_t* raw = raw_ids.data() + raw_start[yz];
