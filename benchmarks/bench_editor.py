@@ -12,7 +12,8 @@
   again and again as a drag does: the seconds from each move to its coarse frame
   (the stage read, the field rebuilt for the moved skeleton alone, the coarse
   pass), as updates per second, and from the last move to its refined frame; beside
-  ``coarse_seconds`` (the coarse pass with every part built already) of this run.
+  the same drag with every move rebuilding the whole field and ``coarse_seconds``
+  (the coarse pass with every part built already), both of this run.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
   orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
   the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
@@ -92,9 +93,21 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
     return {"edit_to_refined_seconds": best, "coarse_seconds": coarse}
 
 
-def _drag(shot: Path, moves: int = 8) -> dict:
+def _drag(shot: Path, moves: int = 8, incremental: bool = True) -> dict:
     """The full head's window: move one skeleton's middle node ``moves`` times, each
-    time until its coarse frame is in, then until the refined frame is in."""
+    time until its coarse frame is in, then until the refined frame is in. Not
+    ``incremental``: every move rebuilds the whole field (the baseline)."""
+    from celhair.editor import render_worker
+
+    share = render_worker.INCREMENTAL_SHARE
+    render_worker.INCREMENTAL_SHARE = share if incremental else -1.0
+    try:
+        return _drag_window(shot, moves)
+    finally:
+        render_worker.INCREMENTAL_SHARE = share
+
+
+def _drag_window(shot: Path, moves: int) -> dict:
     app, session, window = _open_window(shot)
 
     def wait(done) -> None:
@@ -124,7 +137,7 @@ def _drag(shot: Path, moves: int = 8) -> dict:
         "move_to_coarse_median_seconds": median,
         "drag_coarse_updates_per_second": 1.0 / median,
         "move_to_refined_seconds": refined,
-        "curves_rebuilt_last_move": rebuilt,
+        "curves_rebuilt_per_move": rebuilt,
     }
 
 
@@ -218,6 +231,7 @@ def run() -> dict:
         tail_edit = edit["edit_to_refined_seconds"]
         head_coarse, head_refined = _coarse_and_refined(head)
         drag = _drag(head)
+        drag_whole = _drag(head, incremental=False)
         stall = _longest_stall(head)
         refining = _longest_stall(head, orbit=False)
         idle = _idle_stall(head)
@@ -238,6 +252,10 @@ def run() -> dict:
                 "coarse_speedup_over_render": ratio(head_refined, head_coarse),
                 **drag,
                 "drag_move_to_coarse_over_coarse_pass": drag["move_to_coarse_median_seconds"] / head_coarse,
+                "drag_rebuilding_whole_field": drag_whole,
+                "drag_speedup_over_whole_field_rebuild": ratio(
+                    drag_whole["move_to_coarse_median_seconds"], drag["move_to_coarse_median_seconds"]
+                ),
                 **stall,
                 "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
                 "longest_ui_stall_idle_ms": idle,

@@ -120,7 +120,7 @@ class RenderWorker:
         self._parts: dict[tuple, object] = {}  # content key -> built HairLayer / SurfaceScene
         self._sources: dict[tuple, HairField] = {}  # hair content key -> the arrays its layer was built from
         self._previous_keys: set = set()
-        self.rebuilt_curves: list[int] = []  # per field the last job rebuilt in part: its changed curves
+        self.rebuilt_curves: list[int] = []  # per field rebuilt in part so far: its changed curves
         self.built_parts: list[str] = []  # what the last job had to build ("hair", "surfaces")
         self._thread = threading.Thread(target=self._run, name="celhair-viewport-render", daemon=True)
         self._thread.start()
@@ -163,7 +163,6 @@ class RenderWorker:
         resolution)."""
         mode, field = job.options.mode, job.options.field
         kept: dict[tuple, object] = {}
-        self.rebuilt_curves = []
         sources: dict[tuple, HairField] = {}
         layers = []
         for hair in job.scene.hair:

@@ -92,6 +92,8 @@ def test_a_node_drag_rebuilds_only_its_curves_and_equals_a_fresh_render(characte
         character.set_radius(0.03)
         result = render(_scene(character))
         assert worker.rebuilt_curves == [1]  # one field, one curve rebuilt in it
+        render(_scene(character))  # the same content again: nothing rebuilt
+        assert worker.rebuilt_curves == [1]
         fresh = render_frame(_scene(character), RenderOptions())
         assert not np.array_equal(result.frame.beauty, first.frame.beauty)  # the edit shows
         for name in ("beauty", "depth", "ids", "normal", "outline"):
