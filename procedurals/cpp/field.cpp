@@ -63,11 +63,10 @@ BlobbyField::BlobbyField(const BlobbyField& previous, const float* points, const
     const uint32_t c = changed[i];
     const size_t node = first_node[c];
     const std::vector<Span> fresh =
-        build_spans(points + 3 * node, counts + c, 1, radius + node, weight + node, spline_);
+        build_spans(points + 3 * node, counts + c, 1, radius + node, weight + node, spline_, c, node);
     const uint32_t first = previous.curve_first_span_[c];
     for (size_t j = 0; j < fresh.size(); ++j) {
       Span s = fresh[j];
-      s.curve = c;
       s.first_span = first;
       spans_[first + j] = s;
       changed_span[first + j] = 1;

@@ -183,15 +183,15 @@ std::vector<double> spline_coefficients(const double* values, size_t n, SplineKi
 }
 
 std::vector<Span> build_spans(const float* points, const int* counts, size_t n_curves, const float* radius,
-                              const float* weight, SplineKind kind) {
+                              const float* weight, SplineKind kind, size_t first_curve, size_t first_node) {
   std::vector<Span> spans;
   size_t node = 0;
   std::vector<double> channel;
   std::vector<std::vector<double>> coefs(kChannels);
   for (size_t c = 0; c < n_curves; ++c) {
     if (counts[c] < 1) {
-      throw std::invalid_argument("curve " + std::to_string(c) + " has " + std::to_string(counts[c]) +
-                                  " nodes; every curve needs at least one");
+      throw std::invalid_argument("curve " + std::to_string(first_curve + c) + " has " +
+                                  std::to_string(counts[c]) + " nodes; every curve needs at least one");
     }
     const size_t n = static_cast<size_t>(counts[c]);
     channel.resize(n);
@@ -201,8 +201,8 @@ std::vector<Span> build_spans(const float* points, const int* counts, size_t n_c
         double v = ch < 3 ? points[3 * g + ch] : ch == 3 ? radius[g] : weight[g];
         if (!std::isfinite(v)) {
           static const char* names[] = {"x", "y", "z", "radius", "weight"};
-          throw std::invalid_argument("node " + std::to_string(g) + " of curve " + std::to_string(c) +
-                                      " has a non-finite " + names[ch]);
+          throw std::invalid_argument("node " + std::to_string(first_node + g) + " of curve " +
+                                      std::to_string(first_curve + c) + " has a non-finite " + names[ch]);
         }
         channel[i] = v;
       }
@@ -216,7 +216,7 @@ std::vector<Span> build_spans(const float* points, const int* counts, size_t n_c
         for (int i = 0; i < 4; ++i) s.coef[ch][i] = coefs[ch][4 * j + i];
         to_bezier(s.coef[ch], s.bez[ch]);
       }
-      s.curve = static_cast<uint32_t>(c);
+      s.curve = static_cast<uint32_t>(first_curve + c);
       s.first_span = first;
       s.span_count = static_cast<uint32_t>(count);
       span_bounds(s);

@@ -92,9 +92,11 @@ inline double chord_distance(const Span& s, const double q[3]) {
 
 // Builds the spans of every curve. points: N*3, radius and weight: N each,
 // counts: nodes per curve (each >= 1). Throws std::invalid_argument on a
-// non-finite value or a count < 1.
+// non-finite value or a count < 1. The curves are curves first_curve, ... of a
+// field whose node first_node is points[0] (their indices in the spans and messages).
 std::vector<Span> build_spans(const float* points, const int* counts, size_t n_curves, const float* radius,
-                              const float* weight, SplineKind kind);
+                              const float* weight, SplineKind kind, size_t first_curve = 0,
+                              size_t first_node = 0);
 
 // Power-form coefficients {a, b, c, d} of every span of ONE channel of one curve
 // of n values (n - 1 spans, 1 when n == 1), double precision.

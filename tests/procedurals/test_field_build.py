@@ -131,3 +131,21 @@ def test_a_rebuild_with_other_node_counts_is_a_field_built_afresh():
     points = grooms.sample_points(sk, 5000, seed=2)
     assert rebuilt.span_count == before.span_count - 1
     np.testing.assert_array_equal(rebuilt.value(points), fresh.value(points))
+
+
+def test_a_rebuild_names_the_bad_node_of_a_changed_curve_as_the_whole_field_does():
+    sk = _head_like_groom()
+    before = _core_field(sk, threads=0)
+    points = sk.points.astype(np.float32).copy()
+    points[12 * 40 + 5, 1] = np.nan  # curve 40, node 485 of the field
+    args = (
+        points,
+        sk.counts.astype(np.int32),
+        sk.radius.astype(np.float32),
+        sk.weight.astype(np.float32),
+        0.3,
+    )
+    with pytest.raises(ValueError, match="node 485 of curve 40 has a non-finite y"):
+        core.BlobbyField(*args)
+    with pytest.raises(ValueError, match="node 485 of curve 40 has a non-finite y"):
+        before.with_changed_curves(*args, np.array([40], np.uint32))
