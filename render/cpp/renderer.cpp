@@ -5,6 +5,8 @@
 #include <limits>
 #include <mutex>
 #include <stdexcept>
+#include <utility>
+#include <vector>
 
 #include "celhair/cpp/parallel.hpp"
 
@@ -14,6 +16,7 @@ namespace {
 // Adaptive sampling's depth jump and crease, as render/outlines.py draws its lines.
 constexpr float kDepthJump = 0.03f;
 constexpr float kCreaseCosine = 0.5f;  // cos 60 degrees
+constexpr size_t kRefineTiles = 64;    // tiles per chunk of the refine pass
 
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
@@ -56,6 +59,18 @@ void normalise(float v[3]) {
   }
 }
 
+// What one 16-ray packet traces: per lane a pixel and its sample (s < 0: the centre).
+struct Lanes {
+  int px[16] = {}, py[16] = {}, sample[16] = {};
+  bool used[16] = {};
+  void set(int i, int x, int y, int s) {
+    px[i] = x;
+    py[i] = y;
+    sample[i] = s;
+    used[i] = true;
+  }
+};
+
 class TileRenderer {
  public:
   TileRenderer(const RenderInputs& in, const RenderOutputs& out) : in_(in), out_(out) {}
@@ -65,36 +80,46 @@ class TileRenderer {
   // sample alone, as both beauty and AOVs.
   void tile(int x0, int y0) {
     if (in_.spp == 1 || in_.adaptive) {
-      trace(x0, y0, -1, nullptr, 1.0f, true);
+      trace(tile_lanes(x0, y0, -1), 1.0f, true);
       return;
     }
-    trace(x0, y0, -1, nullptr, 0.0f, true);
-    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, nullptr, 1.0f / in_.spp, false);
+    trace(tile_lanes(x0, y0, -1), 0.0f, true);
+    for (int s = 0; s < in_.spp; ++s) trace(tile_lanes(x0, y0, s), 1.0f / in_.spp, false);
   }
 
-  // Adaptive sampling's second pass (after every tile's first): the pixels whose
-  // centre sample differs from a 4-neighbour's (needs_samples) get the spp
-  // stratified samples of uniform sampling in place of the centre sample.
-  void refine(int x0, int y0) {
-    bool mask[16];
-    bool any = false;
-    for (int i = 0; i < 16; ++i) {
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
-      mask[i] = px < in_.width && py < in_.height && needs_samples(px, py);
-      if (mask[i]) {  // the samples replace the centre sample, in the beauty and the coverage
-        const size_t pix = static_cast<size_t>(py) * in_.width + px;
-        std::fill(out_.beauty + 4 * pix, out_.beauty + 4 * pix + 4, 0.0f);
-        if (out_.coverage_ids) {
-          std::fill(out_.coverage_ids + kCoverageSlots * pix, out_.coverage_ids + kCoverageSlots * (pix + 1),
-                    0u);
-          std::fill(out_.coverage + kCoverageSlots * pix, out_.coverage + kCoverageSlots * (pix + 1), 0.0f);
-        }
-        ++stats.refined_pixels;
+  // Adaptive sampling's second pass (after every tile's first), over tiles [begin,
+  // end): the pixels whose centre sample differs from a 4-neighbour's
+  // (needs_samples) get the spp stratified samples of uniform sampling in place of
+  // the centre sample. Their (pixel, sample) pairs are packed 16 to a packet
+  // across the tiles, pixel by pixel in sample order: a tile's few flagged
+  // pixels would otherwise take spp packets of mostly idle lanes, each paying the
+  // whole packet's Embree traversal.
+  void refine(size_t begin, size_t end, int tiles_x, CancelToken& token) {
+    flagged_.clear();
+    for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
+      const int x0 = static_cast<int>(t % tiles_x) * kTile, y0 = static_cast<int>(t / tiles_x) * kTile;
+      for (int i = 0; i < 16; ++i) {
+        const int px = x0 + i % kTile, py = y0 + i / kTile;
+        if (px < in_.width && py < in_.height && needs_samples(px, py)) flag(px, py);
       }
-      any = any || mask[i];
+      token.tiles_done.fetch_add(1, std::memory_order_relaxed);
     }
-    if (!any) return;
-    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, mask, 1.0f / in_.spp, false);
+    if (token.is_cancelled()) return;
+    Lanes lanes;
+    int n = 0;
+    for (const auto& [px, py] : flagged_) {
+      for (int s = 0; s < in_.spp; ++s) {
+        lanes.set(n++, px, py, s);
+        if (n == 16) {
+          trace(lanes, 1.0f / in_.spp, false);
+          n = 0;
+        }
+      }
+    }
+    if (n > 0) {
+      for (int i = n; i < 16; ++i) lanes.used[i] = false;
+      trace(lanes, 1.0f / in_.spp, false);
+    }
   }
 
   MarchStats stats;
@@ -132,10 +157,9 @@ class TileRenderer {
            (py > 0 && differ(p, p - in_.width)) || (py + 1 < in_.height && differ(p, p + in_.width));
   }
 
-  // One 16-ray packet of sample s (s < 0: the pixel centres) over the tile's pixels
-  // (those in `mask`, all when null): its colour added to the beauty with `weight`
-  // (none when 0), its hit written to the AOVs when `aov`.
-  void trace(int x0, int y0, int s, const bool* mask, float weight, bool aov) {
+  // One 16-ray packet, a sample of a pixel per used lane: its colour added to the
+  // beauty with `weight` (none when 0), its hit written to the AOVs when `aov`.
+  void trace(const Lanes& lanes, float weight, bool aov) {
     const Camera& cam = in_.camera;
     alignas(64) int valid[16];
     alignas(64) RTCRayHit16 rays;
@@ -143,10 +167,10 @@ class TileRenderer {
     float cosines[16];
     Sample samples[16];
     for (int i = 0; i < 16; ++i) {
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
-      valid[i] = (px < in_.width && py < in_.height && (!mask || mask[i])) ? -1 : 0;
+      const int px = lanes.px[i], py = lanes.py[i];
+      valid[i] = lanes.used[i] ? -1 : 0;
       float sx = 0.5f, sy = 0.5f;
-      if (valid[i]) sample_offset(in_, px, py, s, sx, sy);
+      if (valid[i]) sample_offset(in_, px, py, lanes.sample[i], sx, sy);
       const float u = ((px + sx) / in_.width) * 2.0f - 1.0f;
       const float v = 1.0f - ((py + sy) / in_.height) * 2.0f;
       const float a = u * cam.tan_x + cam.offset_x, b = v * cam.tan_y + cam.offset_y;
@@ -219,7 +243,7 @@ class TileRenderer {
     const size_t nlights = in_.lights.size() / 3;
     for (int i = 0; i < 16; ++i) {
       if (!valid[i]) continue;
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      const int px = lanes.px[i], py = lanes.py[i];
       const size_t pix = static_cast<size_t>(py) * in_.width + px;
       const Sample& smp = samples[i];
       ToonIntensities inten{0, 0, 0, 0};
@@ -340,8 +364,32 @@ class TileRenderer {
     for (int i = 0; i < 16; ++i) rays.ray.tnear[i] = start[i];
   }
 
+  // The samples replace the centre sample, in the beauty and the coverage.
+  void flag(int px, int py) {
+    const size_t pix = static_cast<size_t>(py) * in_.width + px;
+    std::fill(out_.beauty + 4 * pix, out_.beauty + 4 * pix + 4, 0.0f);
+    if (out_.coverage_ids) {
+      std::fill(out_.coverage_ids + kCoverageSlots * pix, out_.coverage_ids + kCoverageSlots * (pix + 1), 0u);
+      std::fill(out_.coverage + kCoverageSlots * pix, out_.coverage + kCoverageSlots * (pix + 1), 0.0f);
+    }
+    flagged_.emplace_back(px, py);
+    ++stats.refined_pixels;
+  }
+
+  // Sample s (s < 0: the centre) of each of the tile's pixels inside the image.
+  Lanes tile_lanes(int x0, int y0, int s) const {
+    Lanes lanes;
+    for (int i = 0; i < 16; ++i) {
+      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      lanes.set(i, px, py, s);
+      lanes.used[i] = px < in_.width && py < in_.height;
+    }
+    return lanes;
+  }
+
   const RenderInputs& in_;
   const RenderOutputs& out_;
+  std::vector<std::pair<int, int>> flagged_;  // refine: the pixels to sample, in tile order
   std::vector<BoxHit> lanes_[16];
   MarchScratch scratch_;
 };
@@ -374,12 +422,11 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
     total.add(renderer.stats);
   });
   if (in.adaptive && in.spp > 1) {
-    parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
+    // Chunks of kRefineTiles tiles (a strip of the image), so that a chunk's few
+    // flagged pixels fill whole packets.
+    parallel_for(tiles, in.threads, kRefineTiles, [&](size_t begin, size_t end) {
       TileRenderer renderer(in, out);
-      for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
-        renderer.refine(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
-        token.tiles_done.fetch_add(1, std::memory_order_relaxed);
-      }
+      renderer.refine(begin, end, tiles_x, token);
       std::lock_guard<std::mutex> lock(total_mutex);
       total.add(renderer.stats);
     });
