@@ -145,8 +145,8 @@ def register(subparsers, formatter) -> None:
     render.add_argument(
         "--adaptive",
         action="store_true",
-        help="1 sample per pixel, then the --spp samples only where neighbours differ in object, "
-        "outline or shading class",
+        help="1 sample per pixel, then the --spp samples only where neighbours differ in coverage, "
+        "object, material or shading class (default: off, uniform --spp)",
     )
     render.add_argument(
         "--mode",

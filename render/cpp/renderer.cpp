@@ -13,10 +13,13 @@
 namespace celhair::render {
 namespace {
 
-// Adaptive sampling's depth jump and crease, as render/outlines.py draws its lines.
-constexpr float kDepthJump = 0.03f;
-constexpr float kCreaseCosine = 0.5f;  // cos 60 degrees
-constexpr size_t kRefineTiles = 64;    // tiles per chunk of the refine pass
+constexpr size_t kRefineTiles = 64;  // tiles per chunk of the refine pass
+// How far past the midpoint between two pixel centres a class boundary may lie and
+// still have the nearer pixel's neighbour sampled too (in pixels): the intensities
+// are not quite linear between the centres. 0.1 refines 3.5 % of the full head's
+// 1080p pixels against 5.1 % for both sides, 0.25 % of pixels off uniform sampling
+// by more than 0.004 (0.5 % allowed).
+constexpr float kClassMargin = 0.1f;
 
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
@@ -125,36 +128,42 @@ class TileRenderer {
   MarchStats stats;
 
  private:
-  // Whether the centre samples of pixels a and b (AOVs of the first pass) differ in
-  // what changes the colour or draws an outline (outlines.py): coverage, object,
-  // material, toon shading class (highlight or not, lit or shade), a depth jump or a
-  // normal crease.
-  bool differ(size_t a, size_t b) const {
-    const uint32_t ia = out_.id[a], ib = out_.id[b];
-    if ((ia == 0) != (ib == 0)) return true;
-    if (ia == 0) return false;
+  // Whether pixel p needs samples because its centre sample and its neighbour q's
+  // (AOVs of the first pass) differ in what changes the flat toon colour: coverage,
+  // object, material, or toon shading class (highlight or not, lit or shade). Both
+  // pixels of a coverage, object or material edge are sampled (where the edge
+  // crosses between them is unknown); a class boundary is placed along the
+  // centres by the intensity that crosses its threshold (linear between them), and
+  // only the pixel whose half holds it, give or take kClassMargin, is sampled.
+  // Depth jumps and creases are no criterion: they draw outlines, from the centre
+  // AOVs alone, but leave the flat colour as it is (sampling them too refined 8 %
+  // more pixels of the full head for 0.05 % of pixels closer to uniform sampling).
+  bool refines(size_t p, size_t q) const {
+    const uint32_t ip = out_.id[p], iq = out_.id[q];
+    if ((ip == 0) != (iq == 0)) return true;
+    if (ip == 0) return false;
     const auto& firsts = in_.object_firsts;
-    if (std::upper_bound(firsts.begin(), firsts.end(), ia) !=
-        std::upper_bound(firsts.begin(), firsts.end(), ib))
+    if (std::upper_bound(firsts.begin(), firsts.end(), ip) !=
+        std::upper_bound(firsts.begin(), firsts.end(), iq))
       return true;
-    if (out_.material[a] != out_.material[b]) return true;
-    auto shading_class = [&](size_t p) {
-      const int m = std::clamp(out_.material[p], 0, static_cast<int>(in_.materials.size()) - 1);
-      const ToonMaterial& mat = in_.materials[m];
-      return 2 * (out_.intensity[4 * p] > mat.t_specular) + (out_.intensity[4 * p + 1] > mat.t_diffuse);
-    };
-    if (shading_class(a) != shading_class(b)) return true;
-    const float za = out_.depth[a], zb = out_.depth[b];
-    if (std::fabs(za - zb) > kDepthJump * std::min(za, zb)) return true;
-    const float* na = out_.normal + 3 * a;
-    const float* nb = out_.normal + 3 * b;
-    return na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < kCreaseCosine;
+    if (out_.material[p] != out_.material[q]) return true;
+    const int m = std::clamp(out_.material[p], 0, static_cast<int>(in_.materials.size()) - 1);
+    const ToonMaterial& mat = in_.materials[m];
+    return crossing_near(p, q, 0, mat.t_specular) || crossing_near(p, q, 1, mat.t_diffuse);
+  }
+
+  // Whether intensity k crosses `threshold` between the centres of p and q within
+  // p's half of the way (plus kClassMargin).
+  bool crossing_near(size_t p, size_t q, int k, float threshold) const {
+    const float ip = out_.intensity[4 * p + k], iq = out_.intensity[4 * q + k];
+    if ((ip > threshold) == (iq > threshold)) return false;
+    return (threshold - ip) / (iq - ip) <= 0.5f + kClassMargin;
   }
 
   bool needs_samples(int px, int py) const {
     const size_t p = static_cast<size_t>(py) * in_.width + px;
-    return (px > 0 && differ(p, p - 1)) || (px + 1 < in_.width && differ(p, p + 1)) ||
-           (py > 0 && differ(p, p - in_.width)) || (py + 1 < in_.height && differ(p, p + in_.width));
+    return (px > 0 && refines(p, p - 1)) || (px + 1 < in_.width && refines(p, p + 1)) ||
+           (py > 0 && refines(p, p - in_.width)) || (py + 1 < in_.height && refines(p, p + in_.width));
   }
 
   // One 16-ray packet, a sample of a pixel per used lane: its colour added to the

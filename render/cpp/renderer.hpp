@@ -15,11 +15,12 @@
 // Adaptive sampling (RenderInputs::adaptive, spp > 1): a first pass traces the
 // pixel centres alone, as beauty and AOVs; a second pass, once every centre is
 // known, gives the spp stratified samples above (in place of the centre sample)
-// only to pixels whose centre differs from a 4-neighbour's in coverage, object,
-// material, toon shading class, depth jump or normal crease (what changes the
-// flat toon colour or draws an outline). Elsewhere the colour is one flat class
-// colour, which the centre sample already holds. The AOVs are the centre samples
-// as with uniform sampling, so outlines are the same.
+// only to pixels whose centre differs from a 4-neighbour's in coverage, object or
+// material (both pixels), or in toon shading class (the pixel on whose side the
+// class boundary lies, by the intensities): what changes the flat toon colour.
+// Elsewhere the colour is one flat class colour, which the centre sample already
+// holds. The second pass packs the flagged pixels' samples 16 to a packet. The
+// AOVs are the centre samples as with uniform sampling, so outlines are the same.
 #pragma once
 
 #include <cstdint>
