@@ -74,15 +74,17 @@ inline int sign_changes(const double c[6]) {
 }
 
 // The squared distance g(t) = |S(t) - p|^2 (a sextic) and h(t) = g'(t) / 2 =
-// (S - p) . S' (a quintic) in power form. With S = a t^3 + b t^2 + c t + d and
-// e = d - p, only a.e, b.e, c.e and e.e depend on p; the other products are the
-// span's own (Span::dots).
+// (S - p) . S' (a quintic) in power form, and h's Bernstein coefficients. With
+// S = a t^3 + b t^2 + c t + d and e = d - p, only a.e, b.e, c.e and e.e depend on
+// p; the rest is the span's own (Span::g_fixed, h_fixed, hb_fixed).
 struct Poly {
   double g[7];  // g[k] multiplies t^k
   double h[6];
+  double ae, be, ce;
 
   Poly(const Span& s, const double p[3]) {
-    double ae = 0.0, be = 0.0, ce = 0.0, ee = 0.0;
+    ae = be = ce = 0.0;
+    double ee = 0.0;
     for (int k = 0; k < 3; ++k) {
       const double e = s.coef[k][3] - p[k];
       ae += s.coef[k][0] * e;
@@ -90,16 +92,19 @@ struct Poly {
       ce += s.coef[k][2] * e;
       ee += e * e;
     }
-    const double aa = s.dots[0], ab = s.dots[1], ac = s.dots[2], bb = s.dots[3], bc = s.dots[4],
-                 cc = s.dots[5];
-    g[6] = aa;
-    g[5] = 2.0 * ab;
-    g[4] = bb + 2.0 * ac;
-    g[3] = 2.0 * (ae + bc);
-    g[2] = cc + 2.0 * be;
-    g[1] = 2.0 * ce;
     g[0] = ee;
-    for (int k = 0; k < 6; ++k) h[k] = 0.5 * (k + 1) * g[k + 1];
+    g[1] = 2.0 * ce;
+    g[2] = s.g_fixed[2] + 2.0 * be;
+    g[3] = s.g_fixed[3] + 2.0 * ae;
+    g[4] = s.g_fixed[4];
+    g[5] = s.g_fixed[5];
+    g[6] = s.g_fixed[6];
+    h[0] = ce;
+    h[1] = g[2];
+    h[2] = s.h_fixed[2] + 3.0 * ae;
+    h[3] = s.h_fixed[3];
+    h[4] = s.h_fixed[4];
+    h[5] = s.h_fixed[5];
   }
   double sq_distance(double t) const {
     return ((((((g[6] * t + g[5]) * t + g[4]) * t + g[3]) * t + g[2]) * t + g[1]) * t) + g[0];
@@ -114,23 +119,37 @@ struct Poly {
       value = value * t + h[k];
     }
   }
-  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i.
-  void bernstein(double b[6]) const {
-    const double h1 = h[1] / 5.0, h2 = h[2] / 10.0, h3 = h[3] / 10.0, h4 = h[4] / 5.0;
-    b[0] = h[0];
-    b[1] = h[0] + h1;
-    b[2] = h[0] + 2.0 * h1 + h2;
-    b[3] = h[0] + 3.0 * h1 + 3.0 * h2 + h3;
-    b[4] = h[0] + 4.0 * h1 + 6.0 * h2 + 4.0 * h3 + h4;
-    b[5] = h[0] + h[1] + h[2] + h[3] + h[4] + h[5];
+  // Bernstein coefficients of h on [0, 1]: b_k = sum_{i <= k} C(k, i) / C(5, i) h_i,
+  // where h_0 = c.e, h_1 - c.c = 2 b.e and h_2 - 3 b.c = 3 a.e are all that p changes.
+  void bernstein(const Span& s, double b[6]) const {
+    b[0] = ce;
+    b[1] = s.hb_fixed[1] + (ce + 0.4 * be);
+    b[2] = s.hb_fixed[2] + (ce + 0.8 * be + 0.3 * ae);
+    b[3] = s.hb_fixed[3] + (ce + 1.2 * be + 0.9 * ae);
+    b[4] = s.hb_fixed[4] + (ce + 1.6 * be + 1.8 * ae);
+    b[5] = s.hb_fixed[5] + (ce + 2.0 * be + 3.0 * ae);
   }
+};
+
+// How refine_root decides that Newton has converged to |dt| < 1e-10.
+enum class Stop {
+  // Measured: a step below 1e-10 is taken and ends it (closest_point_exhaustive).
+  Measured,
+  // Predicted one evaluation earlier: in Newton's quadratic convergence the next
+  // step is about s^3 / s_prev^2 after steps s_prev and s, so it ends once that is
+  // below 1e-11 (a margin of 10). Where convergence is only linear (a multiple
+  // root, ratio q) the estimate is s q^2 and the error left about s q / (1 - q),
+  // still below 1e-10 for q up to 0.9.
+  Predicted,
 };
 
 // The single root of h in (lo, hi), where h(lo) < 0 < h(hi): Newton safeguarded by
 // bisection.
+template <Stop stop>
 double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
   double t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
   if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
+  double last_newton_step = 0.0;  // 0 where the last step was a bisection
   for (int it = 0; it < 60; ++it) {
     double h, dh;
     poly.h_and_slope(t, h, dh);
@@ -140,14 +159,21 @@ double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h
     else
       hi = t;
     double next = dh > 0.0 ? t - h / dh : 0.5 * (lo + hi);
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    const bool newton = next > lo && next < hi;
+    if (!newton) next = 0.5 * (lo + hi);
     const double step = std::fabs(next - t);
     t = next;
     if (step < 1e-10 || hi - lo < 1e-10) break;
+    if constexpr (stop == Stop::Predicted) {
+      // Steps are at most 1, so the prediction can only hold below 2.2e-4.
+      if (step < 2.2e-4 && newton && step * step * step < 1e-11 * last_newton_step * last_newton_step) break;
+      last_newton_step = newton ? step : 0.0;
+    }
   }
   return t;
 }
 
+template <Stop stop>
 struct Isolator {
   const Poly& poly;
   double best_t;
@@ -167,7 +193,7 @@ struct Isolator {
     if (v == 0) return;
     if (v == 1) {
       if (c[0] < 0.0 && c[5] > 0.0)
-        consider(refine_root(poly, lo, hi, c[0], c[5]));
+        consider(refine_root<stop>(poly, lo, hi, c[0], c[5]));
       else if (c[0] < 0.0 || c[5] > 0.0)
         consider(c[0] == 0.0 ? lo : hi);  // a root at an end
       return;                             // a single + to - change is a maximum of g
@@ -191,6 +217,18 @@ struct Isolator {
   }
 };
 
+template <Stop stop>
+ClosestPoint isolate_closest(const Span& s, const double p[3]) {
+  if (s.is_point) return make(s, p, 0.0);
+  const Poly poly(s, p);
+  double c[6];
+  poly.bernstein(s, c);
+  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
+  Isolator<stop> iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
+  iso.isolate(c, 0.0, 1.0, 0);
+  return make(s, p, iso.best_t);
+}
+
 }  // namespace
 
 double box_distance(const Span& span, const double p[3]) {
@@ -206,16 +244,14 @@ double lower_bound_distance(const Span& span, const double p[3]) {
   return std::max(box_distance(span, p), chord_distance(span, p) - span.hull_offset);
 }
 
-double segment_lower_bound_distance(const Span& s, const double a[3], const double b[3]) {
+double segment_lower_bound_distance(const Span& s, const Segment& seg) {
   // Closest points of p(u) = a + u d1 and q(v) = v0 + v d2, u, v in [0, 1]
   // (Ericson, Real-Time Collision Detection, 5.1.9).
-  double d1[3], r[3];
-  for (int k = 0; k < 3; ++k) {
-    d1[k] = b[k] - a[k];
-    r[k] = a[k] - s.v0[k];
-  }
+  const double* d1 = seg.d;
+  double r[3];
+  for (int k = 0; k < 3; ++k) r[k] = seg.a[k] - s.v0[k];
   const double* d2 = s.chord_dir;
-  const double aa = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+  const double aa = seg.len2;
   const double e = s.chord_len2;
   const double f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2];
   const double tiny = 1e-30;
@@ -247,19 +283,16 @@ double segment_lower_bound_distance(const Span& s, const double a[3], const doub
   }
   // The closest points carry rounding error, which can only make the distance too
   // large: shrink it by a margin far above that error.
-  const double scale = std::sqrt(aa) + std::sqrt(e) + std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+  const double scale = seg.len + std::sqrt(e) + std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
   return std::sqrt(d2sum) - s.hull_offset - 1e-9 * scale;
 }
 
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
-  if (s.is_point) return make(s, p, 0.0);
-  const Poly poly(s, p);
-  double c[6];
-  poly.bernstein(c);
-  const double d0 = poly.g[0], d1 = poly.sq_distance(1.0);
-  Isolator iso{poly, d1 < d0 ? 1.0 : 0.0, std::min(d0, d1)};
-  iso.isolate(c, 0.0, 1.0, 0);
-  return make(s, p, iso.best_t);
+  return isolate_closest<Stop::Predicted>(s, p);
+}
+
+ClosestPoint closest_point_exhaustive(const Span& s, const double p[3]) {
+  return isolate_closest<Stop::Measured>(s, p);
 }
 
 ClosestPoint closest_point_paper(const Span& s, const double p[3]) {
