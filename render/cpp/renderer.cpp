@@ -5,15 +5,21 @@
 #include <limits>
 #include <mutex>
 #include <stdexcept>
+#include <utility>
+#include <vector>
 
 #include "celhair/cpp/parallel.hpp"
 
 namespace celhair::render {
 namespace {
 
-// Adaptive sampling's depth jump and crease, as render/outlines.py draws its lines.
-constexpr float kDepthJump = 0.03f;
-constexpr float kCreaseCosine = 0.5f;  // cos 60 degrees
+constexpr size_t kRefineTiles = 64;  // tiles per chunk of the refine pass
+// How far past the midpoint between two pixel centres a class boundary may lie and
+// still have the nearer pixel's neighbour sampled too (in pixels): the intensities
+// are not quite linear between the centres. 0.1 refines 3.5 % of the full head's
+// 1080p pixels against 5.1 % for both sides, 0.25 % of pixels off uniform sampling
+// by more than 0.004 (0.5 % allowed).
+constexpr float kClassMargin = 0.1f;
 
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
@@ -56,6 +62,18 @@ void normalise(float v[3]) {
   }
 }
 
+// What one 16-ray packet traces: per lane a pixel and its sample (s < 0: the centre).
+struct Lanes {
+  int px[16] = {}, py[16] = {}, sample[16] = {};
+  bool used[16] = {};
+  void set(int i, int x, int y, int s) {
+    px[i] = x;
+    py[i] = y;
+    sample[i] = s;
+    used[i] = true;
+  }
+};
+
 class TileRenderer {
  public:
   TileRenderer(const RenderInputs& in, const RenderOutputs& out) : in_(in), out_(out) {}
@@ -65,77 +83,92 @@ class TileRenderer {
   // sample alone, as both beauty and AOVs.
   void tile(int x0, int y0) {
     if (in_.spp == 1 || in_.adaptive) {
-      trace(x0, y0, -1, nullptr, 1.0f, true);
+      trace(tile_lanes(x0, y0, -1), 1.0f, true);
       return;
     }
-    trace(x0, y0, -1, nullptr, 0.0f, true);
-    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, nullptr, 1.0f / in_.spp, false);
+    trace(tile_lanes(x0, y0, -1), 0.0f, true);
+    for (int s = 0; s < in_.spp; ++s) trace(tile_lanes(x0, y0, s), 1.0f / in_.spp, false);
   }
 
-  // Adaptive sampling's second pass (after every tile's first): the pixels whose
-  // centre sample differs from a 4-neighbour's (needs_samples) get the spp
-  // stratified samples of uniform sampling in place of the centre sample.
-  void refine(int x0, int y0) {
-    bool mask[16];
-    bool any = false;
-    for (int i = 0; i < 16; ++i) {
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
-      mask[i] = px < in_.width && py < in_.height && needs_samples(px, py);
-      if (mask[i]) {  // the samples replace the centre sample, in the beauty and the coverage
-        const size_t pix = static_cast<size_t>(py) * in_.width + px;
-        std::fill(out_.beauty + 4 * pix, out_.beauty + 4 * pix + 4, 0.0f);
-        if (out_.coverage_ids) {
-          std::fill(out_.coverage_ids + kCoverageSlots * pix, out_.coverage_ids + kCoverageSlots * (pix + 1),
-                    0u);
-          std::fill(out_.coverage + kCoverageSlots * pix, out_.coverage + kCoverageSlots * (pix + 1), 0.0f);
-        }
-        ++stats.refined_pixels;
+  // Adaptive sampling's second pass (after every tile's first), over tiles [begin,
+  // end): the pixels whose centre sample differs from a 4-neighbour's
+  // (needs_samples) get the spp stratified samples of uniform sampling in place of
+  // the centre sample. Their (pixel, sample) pairs are packed 16 to a packet
+  // across the tiles, pixel by pixel in sample order: a tile's few flagged
+  // pixels would otherwise take spp packets of mostly idle lanes, each paying the
+  // whole packet's Embree traversal.
+  void refine(size_t begin, size_t end, int tiles_x, CancelToken& token) {
+    flagged_.clear();
+    for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
+      const int x0 = static_cast<int>(t % tiles_x) * kTile, y0 = static_cast<int>(t / tiles_x) * kTile;
+      for (int i = 0; i < 16; ++i) {
+        const int px = x0 + i % kTile, py = y0 + i / kTile;
+        if (px < in_.width && py < in_.height && needs_samples(px, py)) flag(px, py);
       }
-      any = any || mask[i];
+      token.tiles_done.fetch_add(1, std::memory_order_relaxed);
     }
-    if (!any) return;
-    for (int s = 0; s < in_.spp; ++s) trace(x0, y0, s, mask, 1.0f / in_.spp, false);
+    if (token.is_cancelled()) return;
+    Lanes lanes;
+    int n = 0;
+    for (const auto& [px, py] : flagged_) {
+      for (int s = 0; s < in_.spp; ++s) {
+        lanes.set(n++, px, py, s);
+        if (n == 16) {
+          trace(lanes, 1.0f / in_.spp, false);
+          n = 0;
+        }
+      }
+    }
+    if (n > 0) {
+      for (int i = n; i < 16; ++i) lanes.used[i] = false;
+      trace(lanes, 1.0f / in_.spp, false);
+    }
   }
 
   MarchStats stats;
 
  private:
-  // Whether the centre samples of pixels a and b (AOVs of the first pass) differ in
-  // what changes the colour or draws an outline (outlines.py): coverage, object,
-  // material, toon shading class (highlight or not, lit or shade), a depth jump or a
-  // normal crease.
-  bool differ(size_t a, size_t b) const {
-    const uint32_t ia = out_.id[a], ib = out_.id[b];
-    if ((ia == 0) != (ib == 0)) return true;
-    if (ia == 0) return false;
+  // Whether pixel p needs samples because its centre sample and its neighbour q's
+  // (AOVs of the first pass) differ in what changes the flat toon colour: coverage,
+  // object, material, or toon shading class (highlight or not, lit or shade). Both
+  // pixels of a coverage, object or material edge are sampled (where the edge
+  // crosses between them is unknown); a class boundary is placed along the
+  // centres by the intensity that crosses its threshold (linear between them), and
+  // only the pixel whose half holds it, give or take kClassMargin, is sampled.
+  // Depth jumps and creases are no criterion: they draw outlines, from the centre
+  // AOVs alone, but leave the flat colour as it is (sampling them too refined 8 %
+  // more pixels of the full head for 0.05 % of pixels closer to uniform sampling).
+  bool refines(size_t p, size_t q) const {
+    const uint32_t ip = out_.id[p], iq = out_.id[q];
+    if ((ip == 0) != (iq == 0)) return true;
+    if (ip == 0) return false;
     const auto& firsts = in_.object_firsts;
-    if (std::upper_bound(firsts.begin(), firsts.end(), ia) !=
-        std::upper_bound(firsts.begin(), firsts.end(), ib))
+    if (std::upper_bound(firsts.begin(), firsts.end(), ip) !=
+        std::upper_bound(firsts.begin(), firsts.end(), iq))
       return true;
-    if (out_.material[a] != out_.material[b]) return true;
-    auto shading_class = [&](size_t p) {
-      const int m = std::clamp(out_.material[p], 0, static_cast<int>(in_.materials.size()) - 1);
-      const ToonMaterial& mat = in_.materials[m];
-      return 2 * (out_.intensity[4 * p] > mat.t_specular) + (out_.intensity[4 * p + 1] > mat.t_diffuse);
-    };
-    if (shading_class(a) != shading_class(b)) return true;
-    const float za = out_.depth[a], zb = out_.depth[b];
-    if (std::fabs(za - zb) > kDepthJump * std::min(za, zb)) return true;
-    const float* na = out_.normal + 3 * a;
-    const float* nb = out_.normal + 3 * b;
-    return na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2] < kCreaseCosine;
+    if (out_.material[p] != out_.material[q]) return true;
+    const int m = std::clamp(out_.material[p], 0, static_cast<int>(in_.materials.size()) - 1);
+    const ToonMaterial& mat = in_.materials[m];
+    return crossing_near(p, q, 0, mat.t_specular) || crossing_near(p, q, 1, mat.t_diffuse);
+  }
+
+  // Whether intensity k crosses `threshold` between the centres of p and q within
+  // p's half of the way (plus kClassMargin).
+  bool crossing_near(size_t p, size_t q, int k, float threshold) const {
+    const float ip = out_.intensity[4 * p + k], iq = out_.intensity[4 * q + k];
+    if ((ip > threshold) == (iq > threshold)) return false;
+    return (threshold - ip) / (iq - ip) <= 0.5f + kClassMargin;
   }
 
   bool needs_samples(int px, int py) const {
     const size_t p = static_cast<size_t>(py) * in_.width + px;
-    return (px > 0 && differ(p, p - 1)) || (px + 1 < in_.width && differ(p, p + 1)) ||
-           (py > 0 && differ(p, p - in_.width)) || (py + 1 < in_.height && differ(p, p + in_.width));
+    return (px > 0 && refines(p, p - 1)) || (px + 1 < in_.width && refines(p, p + 1)) ||
+           (py > 0 && refines(p, p - in_.width)) || (py + 1 < in_.height && refines(p, p + in_.width));
   }
 
-  // One 16-ray packet of sample s (s < 0: the pixel centres) over the tile's pixels
-  // (those in `mask`, all when null): its colour added to the beauty with `weight`
-  // (none when 0), its hit written to the AOVs when `aov`.
-  void trace(int x0, int y0, int s, const bool* mask, float weight, bool aov) {
+  // One 16-ray packet, a sample of a pixel per used lane: its colour added to the
+  // beauty with `weight` (none when 0), its hit written to the AOVs when `aov`.
+  void trace(const Lanes& lanes, float weight, bool aov) {
     const Camera& cam = in_.camera;
     alignas(64) int valid[16];
     alignas(64) RTCRayHit16 rays;
@@ -143,10 +176,10 @@ class TileRenderer {
     float cosines[16];
     Sample samples[16];
     for (int i = 0; i < 16; ++i) {
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
-      valid[i] = (px < in_.width && py < in_.height && (!mask || mask[i])) ? -1 : 0;
+      const int px = lanes.px[i], py = lanes.py[i];
+      valid[i] = lanes.used[i] ? -1 : 0;
       float sx = 0.5f, sy = 0.5f;
-      if (valid[i]) sample_offset(in_, px, py, s, sx, sy);
+      if (valid[i]) sample_offset(in_, px, py, lanes.sample[i], sx, sy);
       const float u = ((px + sx) / in_.width) * 2.0f - 1.0f;
       const float v = 1.0f - ((py + sy) / in_.height) * 2.0f;
       const float a = u * cam.tan_x + cam.offset_x, b = v * cam.tan_y + cam.offset_y;
@@ -219,7 +252,7 @@ class TileRenderer {
     const size_t nlights = in_.lights.size() / 3;
     for (int i = 0; i < 16; ++i) {
       if (!valid[i]) continue;
-      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      const int px = lanes.px[i], py = lanes.py[i];
       const size_t pix = static_cast<size_t>(py) * in_.width + px;
       const Sample& smp = samples[i];
       ToonIntensities inten{0, 0, 0, 0};
@@ -340,8 +373,32 @@ class TileRenderer {
     for (int i = 0; i < 16; ++i) rays.ray.tnear[i] = start[i];
   }
 
+  // The samples replace the centre sample, in the beauty and the coverage.
+  void flag(int px, int py) {
+    const size_t pix = static_cast<size_t>(py) * in_.width + px;
+    std::fill(out_.beauty + 4 * pix, out_.beauty + 4 * pix + 4, 0.0f);
+    if (out_.coverage_ids) {
+      std::fill(out_.coverage_ids + kCoverageSlots * pix, out_.coverage_ids + kCoverageSlots * (pix + 1), 0u);
+      std::fill(out_.coverage + kCoverageSlots * pix, out_.coverage + kCoverageSlots * (pix + 1), 0.0f);
+    }
+    flagged_.emplace_back(px, py);
+    ++stats.refined_pixels;
+  }
+
+  // Sample s (s < 0: the centre) of each of the tile's pixels inside the image.
+  Lanes tile_lanes(int x0, int y0, int s) const {
+    Lanes lanes;
+    for (int i = 0; i < 16; ++i) {
+      const int px = x0 + i % kTile, py = y0 + i / kTile;
+      lanes.set(i, px, py, s);
+      lanes.used[i] = px < in_.width && py < in_.height;
+    }
+    return lanes;
+  }
+
   const RenderInputs& in_;
   const RenderOutputs& out_;
+  std::vector<std::pair<int, int>> flagged_;  // refine: the pixels to sample, in tile order
   std::vector<BoxHit> lanes_[16];
   MarchScratch scratch_;
 };
@@ -374,12 +431,11 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
     total.add(renderer.stats);
   });
   if (in.adaptive && in.spp > 1) {
-    parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
+    // Chunks of kRefineTiles tiles (a strip of the image), so that a chunk's few
+    // flagged pixels fill whole packets.
+    parallel_for(tiles, in.threads, kRefineTiles, [&](size_t begin, size_t end) {
       TileRenderer renderer(in, out);
-      for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
-        renderer.refine(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
-        token.tiles_done.fetch_add(1, std::memory_order_relaxed);
-      }
+      renderer.refine(begin, end, tiles_x, token);
       std::lock_guard<std::mutex> lock(total_mutex);
       total.add(renderer.stats);
     });
