@@ -208,17 +208,23 @@ nb::ndarray<nb::numpy, T> iso_fractions(In<T, -1> weight, double threshold) {
   return to_numpy(std::move(out));
 }
 
-// The spans of skeleton curves without a field (the editor's overlay samples their
-// splines): power-form coefficients (M, 5, 4) as a BlobbyField's span_coefficients,
-// and each span's curve (M,).
-static nb::tuple spline_spans(FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
-                              const std::string& spline) {
+// Skeleton arrays as every field constructor takes them: one radius and weight a point,
+// counts summing to the points.
+static void check_curve_arrays(FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight) {
   const size_t n = points.shape(0);
   if (radius.shape(0) != n || weight.shape(0) != n)
     throw nb::value_error("radius and weight need one value per point");
   int64_t total = 0;
   for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
   if (total != static_cast<int64_t>(n)) throw nb::value_error("counts must sum to the number of points");
+}
+
+// The spans of skeleton curves without a field (the editor's overlay samples their
+// splines): power-form coefficients (M, 5, 4) as a BlobbyField's span_coefficients,
+// and each span's curve (M,).
+static nb::tuple spline_spans(FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
+                              const std::string& spline) {
+  check_curve_arrays(points, counts, radius, weight);
   const SplineKind kind = spline_kind(spline);
   std::vector<Span> spans;
   {
@@ -291,13 +297,7 @@ void bind_procedurals(nb::module_& m) {
           [](BlobbyField* self, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
              float threshold, const std::string& spline, const std::string& distance,
              const std::string& primitive, int threads) {
-            const size_t n = points.shape(0);
-            if (radius.shape(0) != n || weight.shape(0) != n)
-              throw nb::value_error("radius and weight need one value per point");
-            int64_t total = 0;
-            for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
-            if (total != static_cast<int64_t>(n))
-              throw nb::value_error("counts must sum to the number of points");
+            check_curve_arrays(points, counts, radius, weight);
             const SplineKind kind = spline_kind(spline);
             const FieldOptions options = field_options(distance, primitive);
             nb::gil_scoped_release release;
@@ -314,13 +314,7 @@ void bind_procedurals(nb::module_& m) {
           [](const BlobbyField& previous, FloatRows3 points, IntVec counts, FloatVec radius, FloatVec weight,
              float threshold, nb::ndarray<const uint32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu> changed,
              int threads) {
-            const size_t n = points.shape(0);
-            if (radius.shape(0) != n || weight.shape(0) != n)
-              throw nb::value_error("radius and weight need one value per point");
-            int64_t total = 0;
-            for (size_t c = 0; c < counts.shape(0); ++c) total += counts.data()[c];
-            if (total != static_cast<int64_t>(n))
-              throw nb::value_error("counts must sum to the number of points");
+            check_curve_arrays(points, counts, radius, weight);
             nb::gil_scoped_release release;
             return new BlobbyField(previous, points.data(), counts.data(), counts.shape(0), radius.data(),
                                    weight.data(), threshold, changed.data(), changed.shape(0), threads);

@@ -4,6 +4,8 @@ render of the same stage exactly."""
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import queue
 
 import numpy as np
@@ -27,6 +29,26 @@ def character(tmp_path):
     session.close()
 
 
+@contextlib.contextmanager
+def _rendering():
+    """A render worker, and a function that renders one scene through it (refined) and
+    returns its result; the worker stops on leaving."""
+    done: queue.Queue = queue.Queue()
+    worker = RenderWorker(done.put, lambda job, exc: done.put(exc))
+    generations = itertools.count(1)
+
+    def render(scene):
+        worker.submit(RenderJob(next(generations), "refined", scene, RenderOptions()))
+        result = done.get(timeout=WAIT_S)
+        assert not isinstance(result, Exception), result
+        return result
+
+    try:
+        yield worker, render
+    finally:
+        worker.stop()
+
+
 def _scene(session: Session):
     return read_scene(session.stage, 1.0, file=str(session.path), resolution=SIZE)
 
@@ -36,19 +58,7 @@ def test_an_edit_rebuilds_only_its_field_and_equals_a_fresh_render(character):
     assert len(prims) >= 2
     # Two fields: one prim at its own threshold no longer blends with the rest.
     character.set_threshold(0.45, [prims[0]])
-    done: queue.Queue = queue.Queue()
-    worker = RenderWorker(done.put, lambda job, exc: done.put(exc))
-    try:
-        generation = 0
-
-        def render(scene):
-            nonlocal generation
-            generation += 1
-            worker.submit(RenderJob(generation, "refined", scene, RenderOptions()))
-            result = done.get(timeout=WAIT_S)
-            assert not isinstance(result, Exception), result
-            return result
-
+    with _rendering() as (worker, render):
         first = render(_scene(character))
         assert len(first.job.scene.hair) == 2
         assert sorted(worker.built_parts) == ["hair", "hair", "surfaces"]
@@ -66,25 +76,11 @@ def test_an_edit_rebuilds_only_its_field_and_equals_a_fresh_render(character):
 
         render(scene)  # same content, new camera-free job: nothing built
         assert worker.built_parts == []
-    finally:
-        worker.stop()
 
 
 def test_a_node_drag_rebuilds_only_its_curves_and_equals_a_fresh_render(character):
     prim = character.skeleton_paths()[0]
-    done: queue.Queue = queue.Queue()
-    worker = RenderWorker(done.put, lambda job, exc: done.put(exc))
-    try:
-        generation = 0
-
-        def render(scene):
-            nonlocal generation
-            generation += 1
-            worker.submit(RenderJob(generation, "refined", scene, RenderOptions()))
-            result = done.get(timeout=WAIT_S)
-            assert not isinstance(result, Exception), result
-            return result
-
+    with _rendering() as (worker, render):
         first = render(_scene(character))
         assert worker.rebuilt_curves == []  # nothing to start from: built whole
         character.select(prim, curve=1, node=3)
@@ -98,5 +94,3 @@ def test_a_node_drag_rebuilds_only_its_curves_and_equals_a_fresh_render(characte
         assert not np.array_equal(result.frame.beauty, first.frame.beauty)  # the edit shows
         for name in ("beauty", "depth", "ids", "normal", "outline"):
             assert np.array_equal(getattr(result.frame, name), getattr(fresh, name)), name
-    finally:
-        worker.stop()
