@@ -316,6 +316,22 @@ def _robust_tensions(model, g, skeletons, prim, file):
     return tension, residual, tau_used
 
 
+def skeleton_parts(model: HairModel) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each skeleton's masses and its internal (non-wisp) springs, as ascending index
+    arrays: the parts of one eq. 28 system. One stable sort, no scan per skeleton."""
+    n_curves = int(model.node_curve.max(initial=-1)) + 1
+    if n_curves == 0:
+        return []
+    spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
+    mass_curve = np.repeat(model.node_curve, PER_NODE)
+    mass_order = np.argsort(mass_curve, kind="stable")
+    mass_split = np.searchsorted(mass_curve[mass_order], np.arange(1, n_curves))
+    inner = np.flatnonzero(model.kind != WISP)
+    spring_order = inner[np.argsort(spring_curve[inner], kind="stable")]
+    spring_split = np.searchsorted(spring_curve[spring_order], np.arange(1, n_curves))
+    return list(zip(np.split(mass_order, mass_split), np.split(spring_order, spring_split), strict=True))
+
+
 def balance_rest_lengths(
     model: HairModel, gravity: np.ndarray, *, method: str = "robust", prim: str = "", file: str | None = None
 ) -> BalanceReport:
@@ -329,17 +345,7 @@ def balance_rest_lengths(
     lengths = model.lengths
     spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
     internal = model.kind != WISP
-    mass_curve = np.repeat(model.node_curve, PER_NODE)
-    # Masses and springs of every skeleton, by one stable sort (no scan per skeleton).
-    n_curves = int(model.node_curve.max(initial=-1)) + 1
-    mass_order = np.argsort(mass_curve, kind="stable")
-    mass_split = np.searchsorted(mass_curve[mass_order], np.arange(1, n_curves))
-    inner = np.flatnonzero(internal)
-    spring_order = inner[np.argsort(spring_curve[inner], kind="stable")]
-    spring_split = np.searchsorted(spring_curve[spring_order], np.arange(1, n_curves))
-    skeletons = list(zip(np.split(mass_order, mass_split), np.split(spring_order, spring_split), strict=True))
-    if n_curves == 0:
-        skeletons = []
+    skeletons = skeleton_parts(model)
     if method == "paper":
         tension, residual, tau = _paper_tensions(model, g, skeletons, prim, file)
     else:

@@ -92,7 +92,7 @@ def conditioning(folder: Path) -> list[tuple[str, float, float, float, float]]:
     from celhair.fileio import open_stage
     from celhair.schemas.skeleton import read_prim, skeleton_prims
     from celhair.sim import balance
-    from celhair.sim.hair_model import PER_NODE, WISP, build_model
+    from celhair.sim.hair_model import build_model
     from celhair.sim.params import read_params
 
     stage = open_stage(_example(folder) / "groom.usda")
@@ -105,11 +105,7 @@ def conditioning(folder: Path) -> list[tuple[str, float, float, float, float]]:
             sk = read_prim(prim)
             g = np.array([0.0, 0.0, -params.gravity])
             model = build_model(sk.points, sk.counts, sk.radius, params, np.array([0.0, 0.0, 1.0]))
-            spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
-            mass_curve = np.repeat(model.node_curve, PER_NODE)
-            for curve in range(int(model.node_curve.max()) + 1):
-                masses = np.flatnonzero(mass_curve == curve)
-                springs = np.flatnonzero((model.kind != WISP) & (spring_curve == curve))
+            for masses, springs in balance.skeleton_parts(model):
                 A, b = balance._skeleton_system(model, g, masses, springs)
                 s = np.linalg.svd(A, compute_uv=False)
                 conds.append(s[0] / s[-1])

@@ -92,15 +92,9 @@ def _superlu_rest_lengths(model, g):
     from scipy import sparse
     from scipy.sparse.linalg import splu
 
-    from celhair.sim.hair_model import PER_NODE, WISP
-
     k = np.where(model.stiffness > 0, model.stiffness, 1.0)
     tension = np.zeros(model.springs.shape[0])
-    spring_curve = model.node_curve[model.springs[:, 0] // PER_NODE]
-    mass_curve = np.repeat(model.node_curve, PER_NODE)
-    for curve in range(int(model.node_curve.max()) + 1):
-        masses = np.flatnonzero(mass_curve == curve)
-        springs = np.flatnonzero((model.kind != WISP) & (spring_curve == curve))
+    for masses, springs in balance.skeleton_parts(model):
         A, b = balance._sparse_system(model, g, masses, springs)
         normal = (A @ A.T).tocsc()
         sigma_max2 = float(abs(normal).sum(axis=1).max())
