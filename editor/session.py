@@ -32,7 +32,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, Vt
 
 from celhair.editor.edit_layer import find_placement, insert_above, new_layer_like
 from celhair.errors import CelHairError
@@ -103,6 +103,12 @@ class Session:
         self.groom = placement.groom
         self.time = Usd.TimeCode(stage.GetStartTimeCode()) if stage.HasAuthoredTimeCodeRange() else REST
         self._saved = self._layer.ExportToString()  # the layer as on disk (or empty, when new)
+        # The layer's text while it is known, None once the layer changes (exporting the
+        # full head's edit layer takes milliseconds: each undo step exports it once).
+        self._text: str | None = self._saved
+        self._listener = Tf.Notice.Register(
+            Sdf.Notice.LayersDidChangeSentPerLayer, self._layer_changed, self._layer
+        )
         self._undo: list[Step] = []
         self._redo: list[Step] = []
         self._group: tuple[str, str] | None = None
@@ -187,8 +193,25 @@ class Session:
 
     @property
     def dirty(self) -> bool:
-        """Whether there are edits not yet saved."""
-        return self._layer.ExportToString() != self._saved
+        """Whether there are edits not yet saved (inside a step that changed the layer:
+        True, without exporting it mid-drag)."""
+        if self._group is not None and self._text is None:
+            return True
+        return self._layer_text() != self._saved
+
+    def _layer_changed(self, _notice, _sender) -> None:
+        self._text = None
+
+    def _import(self, text: str) -> None:
+        """Put the edit layer back to ``text`` (an export of it), which is then its text."""
+        self._layer.ImportFromString(text)
+        self._text = text
+
+    def _layer_text(self) -> str:
+        """The edit layer as text, exported only when it changed since the last time."""
+        if self._text is None:
+            self._text = self._layer.ExportToString()
+        return self._text
 
     # ---- reading ----------------------------------------------------------------
 
@@ -331,7 +354,7 @@ class Session:
         """Open an undoable step; edits until the matching :meth:`end_step` form one
         step (a mouse drag is one step). Steps nest; the outermost one counts."""
         if self._group_depth == 0:
-            self._group = (label, self._layer.ExportToString())
+            self._group = (label, self._layer_text())
         self._group_depth += 1
 
     def end_step(self, *, rollback: bool = False) -> None:
@@ -342,9 +365,9 @@ class Session:
         label, before = self._group
         self._group = None
         if rollback:
-            self._layer.ImportFromString(before)
+            self._import(before)
             return
-        after = self._layer.ExportToString()
+        after = self._layer_text()
         if after != before:
             self._undo.append(Step(label, before, after))
             self._redo.clear()
@@ -365,7 +388,7 @@ class Session:
         if not self._undo:
             return None
         last = self._undo.pop()
-        self._layer.ImportFromString(last.before)
+        self._import(last.before)
         self._redo.append(last)
         self._prune_selection()
         return last.label
@@ -374,7 +397,7 @@ class Session:
         if not self._redo:
             return None
         last = self._redo.pop()
-        self._layer.ImportFromString(last.after)
+        self._import(last.after)
         self._undo.append(last)
         self._prune_selection()
         return last.label
@@ -692,7 +715,7 @@ class Session:
                 "the edit layer is read-only", file=self._layer_path, fix="make it writable or save elsewhere"
             )
         export_layer(self._layer, self._layer_path)
-        self._saved = self._layer.ExportToString()
+        self._saved = self._layer_text()
         if self._entry_added is not None:
             parent = self._parent
             on_disk = Sdf.Layer.OpenAsAnonymous(parent.realPath)
@@ -709,7 +732,7 @@ class Session:
                 self._parent.subLayerPaths.remove(self._entry_added)
             self._entry_added = None
         if self.dirty:
-            self._layer.ImportFromString(self._saved)
+            self._import(self._saved)
 
     def __enter__(self) -> Session:
         return self

@@ -112,6 +112,40 @@ def test_undo_restores_the_edit_layer_byte_identical_and_redo_reapplies(shot):
         assert session.undo() == "move" and session.undo() is None
 
 
+def test_each_undo_step_exports_the_edit_layer_once_and_sees_outside_changes(shot, monkeypatch):
+    exports = []
+    export = Sdf.Layer.ExportToString
+    monkeypatch.setattr(Sdf.Layer, "ExportToString", lambda layer: exports.append(1) or export(layer))
+    with Session(shot) as session:
+        session.select(TAIL, 0, 1)
+        exports.clear()
+        texts = []
+        for i in range(3):  # a step's "before" is the previous step's "after"
+            session.move((0.0, 0.001 * (i + 1), 0.0))
+            texts.append(export(session.layer))
+        assert len(exports) == 3
+        assert session.dirty and len(exports) == 3  # the text of the last step, not exported again
+        # a change made beside the Session's own edits is seen: undo goes back to it exactly
+        with Usd.EditContext(session.stage, Usd.EditTarget(session.layer)):
+            session.stage.GetPrimAtPath(TAIL).SetCustomDataByKey("note", "beside")
+        outside = export(session.layer)
+        session.set_radius(0.02)
+        session.undo()
+        assert export(session.layer) == outside
+        session.undo()
+        assert export(session.layer) == texts[1]
+        session.undo()
+        assert export(session.layer) == texts[0]
+        # a drag: one step around many moves, its "dirty" mid-way without an export
+        exports.clear()
+        session.begin_step("move")
+        for _ in range(4):
+            session.move((0.001, 0.0, 0.0))
+            assert session.dirty
+        session.end_step()
+        assert len(exports) == 1 and session.undo_labels[-1] == "move"
+
+
 def test_radius_weight_and_threshold_author_whole_arrays(shot):
     with Session(shot) as session:
         session.select(TAIL, 1, None)  # a whole curve
