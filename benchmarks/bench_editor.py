@@ -74,23 +74,42 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
 
     def wait_refined() -> None:
         deadline = time.monotonic() + 120
-        while not window.refined_ready() and time.monotonic() < deadline:
+        while not _on_screen(window, "refined") and time.monotonic() < deadline:
             app.processEvents()
             time.sleep(0.0005)
 
     wait_refined()
     session.select(TAIL, 0, 5)
-    best, coarse = float("inf"), float("inf")
+    best, coarse, stages = float("inf"), float("inf"), []
     for _ in range(repeat):
         start = time.perf_counter()
         window.edit("radius", lambda: session.scale_radius(1.01))
         wait_refined()
         best = min(best, time.perf_counter() - start)
         coarse = min(coarse, window.render_seconds.get("coarse", float("inf")))
+        stages.append(window.shown_stages["refined"])
     window.worker.stop()
     window.close()
     session.close()
-    return {"edit_to_refined_seconds": best, "coarse_seconds": coarse}
+    return {"edit_to_refined_seconds": best, "coarse_seconds": coarse, "stages": stage_table(stages)}
+
+
+def _on_screen(window, kind: str) -> bool:
+    """The window's current generation has its ``kind`` frame painted."""
+    return window.shown_generation.get(kind) == window.generation
+
+
+def stage_table(runs: list[dict[str, float]]) -> dict:
+    """Per stage of an edit's way to the screen (the window's StageClock), the median
+    seconds over ``runs`` and that median's share of the median whole."""
+    names = list(dict.fromkeys(name for run in runs for name in run))
+    median = {name: float(np.median([run.get(name, 0.0) for run in runs])) for name in names}
+    total = float(np.median([sum(run.values()) for run in runs]))
+    return {
+        "total_seconds": total,
+        "seconds": median,
+        "share_of_total": {name: (v / total if total > 0 else 0.0) for name, v in median.items()},
+    }
 
 
 def _drag(shot: Path, moves: int = 8, incremental: bool = True) -> dict:
@@ -119,15 +138,17 @@ def _drag_window(shot: Path, moves: int) -> dict:
     wait(window.refined_ready)
     (prim,) = session.skeleton_paths()
     session.select(prim, 600, 6)
-    coarse = []
+    coarse, stages = [], []
     for i in range(moves):
         start = time.perf_counter()
         window.edit("move", lambda i=i: session.move((0.0, 0.002 * (-1) ** i, 0.001)))
-        wait(lambda: window._coarse_shown == window.generation)  # this move's coarse frame is shown
+        wait(lambda: _on_screen(window, "coarse"))  # this move's coarse frame is on screen
         coarse.append(time.perf_counter() - start)
+        stages.append(window.shown_stages["coarse"])
     start = time.perf_counter()
-    wait(window.refined_ready)
+    wait(lambda: _on_screen(window, "refined"))
     refined = time.perf_counter() - start + coarse[-1]
+    refined_stages = window.shown_stages["refined"]
     rebuilt = window.worker.rebuilt_curves
     window.worker.stop()
     window.close()
@@ -138,6 +159,8 @@ def _drag_window(shot: Path, moves: int) -> dict:
         "drag_coarse_updates_per_second": 1.0 / median,
         "move_to_refined_seconds": refined,
         "curves_rebuilt_per_move": rebuilt,
+        "move_to_coarse_stages": stage_table(stages),
+        "last_move_to_refined_stages": stage_table([refined_stages]),
     }
 
 

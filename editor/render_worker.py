@@ -20,7 +20,6 @@ scaled up), ``refined`` at full resolution, asked for once the user is idle.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 import threading
 import time
@@ -28,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from celhair.digest import content_digest
 from celhair.render.colour import ColourPipeline
 from celhair.render.image import display_rgba8
 from celhair.render.renderer import (
@@ -57,27 +57,52 @@ def coarse_scene(scene: RenderScene) -> RenderScene:
     )
 
 
-def _digest(values) -> bytes:
-    """A digest of arrays and plain values, to tell built parts apart by content."""
-    h = hashlib.blake2b(digest_size=16)
-    for v in values:
-        if isinstance(v, np.ndarray):
-            h.update(str((v.dtype, v.shape)).encode())
-            h.update(np.ascontiguousarray(v).data)
-        else:
-            h.update(repr(v).encode())
-    return h.digest()
-
-
 def hair_digest(hair: HairField) -> bytes:
-    return _digest(
+    return content_digest(
         (hair.points, hair.counts, hair.radius, hair.weight, hair.threshold, hair.spline)
         + (hair.curve_material, hair.id_base)
     )
 
 
 def surfaces_digest(surfaces: list[SurfacePiece]) -> bytes:
-    return _digest([v for s in surfaces for v in (s.vertices, s.triangles, s.material, s.ids, s.normals)])
+    return content_digest(
+        [v for s in surfaces for v in (s.vertices, s.triangles, s.material, s.ids, s.normals)]
+    )
+
+
+class StageClock:
+    """Where the time of one change goes on its way to the screen: the seconds of
+    consecutive stages, in order (each stage ends where the next begins, so they add
+    up to the whole). The window starts one per change and the worker goes on with it
+    (``celhair edit``'s benchmark reports them)."""
+
+    def __init__(self, start: float | None = None) -> None:
+        self.seconds: dict[str, float] = {}
+        self._last = time.perf_counter() if start is None else start
+
+    def mark(self, stage: str) -> None:
+        """``stage`` ended now."""
+        now = time.perf_counter()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._last
+        self._last = now
+
+    def split(self, stage: str, parts: dict[str, float]) -> None:
+        """Break the marked ``stage`` into ``parts`` (seconds measured inside it) and
+        the rest, ``stage`` itself."""
+        whole = self.seconds.pop(stage, 0.0)
+        for name, seconds in parts.items():
+            self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+        self.seconds[stage] = max(0.0, whole - sum(parts.values()))
+
+    def follow(self, prefix: str) -> StageClock:
+        """A clock going on from this one's last mark, its stages named ``prefix`` + stage."""
+        clock = StageClock(self._last)
+        clock.seconds = {prefix + k: v for k, v in self.seconds.items()}
+        return clock
+
+    @property
+    def total(self) -> float:
+        return sum(self.seconds.values())
 
 
 @dataclasses.dataclass
@@ -87,6 +112,7 @@ class RenderJob:
     scene: RenderScene
     options: RenderOptions
     submitted: float = dataclasses.field(default_factory=time.perf_counter)
+    clock: StageClock = dataclasses.field(default_factory=StageClock)  # stages so far (window, worker)
 
 
 @dataclasses.dataclass
@@ -162,20 +188,25 @@ class RenderWorker:
         camera moves reuse everything (only the march changes with the camera and
         resolution)."""
         mode, field = job.options.mode, job.options.field
+        clock = job.clock
         kept: dict[tuple, object] = {}
         sources: dict[tuple, HairField] = {}
         layers = []
-        for hair in job.scene.hair:
-            key = ("hair", mode, field, hair_digest(hair))
+        surfaces_key = ("surfaces", surfaces_digest(job.scene.surfaces))
+        keys = [("hair", mode, field, hair_digest(hair)) for hair in job.scene.hair]
+        clock.mark("digests")
+        for hair, key in zip(job.scene.hair, keys, strict=True):
             layer = self._parts.get(key)
             if layer is None:
                 layer = self._edited_layer(hair, mode, field) or build_layer(hair, mode, field)
+                clock.mark("hair layers")
+                clock.split("hair layers", {f"layer {k}": v for k, v in layer.build_seconds.items()})
             kept[key] = layer
             sources[key] = hair
             layers.append(layer)
-        key = ("surfaces", surfaces_digest(job.scene.surfaces))
-        surfaces = self._parts[key] if key in self._parts else build_surfaces(job.scene)
-        kept[key] = surfaces
+        surfaces = self._parts[surfaces_key] if surfaces_key in self._parts else build_surfaces(job.scene)
+        clock.mark("surfaces")
+        kept[surfaces_key] = surfaces
         self._parts = kept  # parts no longer in the scene are freed here
         self._sources = sources
         self.built_parts = [k[0] for k in kept if k not in self._previous_keys]
@@ -208,20 +239,24 @@ class RenderWorker:
                 job, self._pending = self._pending, None
                 token = self._token = self._core.CancelToken()
             try:
+                job.clock.mark("queue")  # waiting for the worker (a cancelled render to stop)
                 layers, surfaces = self._geometry(job)
                 frame = render_frame(
                     job.scene, job.options, self._colour, layers=layers, surfaces=surfaces, cancel=token
                 )
+                job.clock.mark("render")
+                job.clock.split("render", frame.stats["seconds"])
                 rgba = None
-                if not frame.stats["cancelled"]:
+                if not (frame.stats["cancelled"] or token.cancelled):  # a newer job waits: drop this one
                     rgba = display_rgba8(frame.beauty, self._colour, job.options.threads)
+                    job.clock.mark("display")
             except Exception as exc:  # a bad scene must not end the thread: the window reports it
                 self._on_error(job, exc)
                 continue
             finally:
                 with self._lock:
                     self._token = None
-            if frame.stats["cancelled"]:
-                self.cancelled_stats.append(frame.stats)
+            if rgba is None:
+                self.cancelled_stats.append(dict(frame.stats, cancelled=True))
                 continue
             self._on_done(RenderResult(job, frame, rgba, time.perf_counter() - job.submitted))

@@ -83,7 +83,7 @@ from PySide6.QtWidgets import (
 from celhair.editor.fingertip_dock import FingertipDock
 from celhair.editor.node_refs import NodeRefs
 from celhair.editor.orbit_camera import OrbitCamera
-from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, coarse_scene
+from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, StageClock, coarse_scene
 from celhair.editor.session import Session
 from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
@@ -288,6 +288,11 @@ class EditorWindow(QMainWindow):
         self._base_scene: tuple[tuple, RenderScene] | None = None
         self._overlay_world: tuple[int, dict] | None = None
         self._content_generation = 0
+        self._surface_cache: dict = {}  # the meshes' world geometry by content, between stage reads
+        self._edit_clock: StageClock | None = None  # started by an edit, handed to its render
+        self.shown_stages: dict[str, dict[str, float]] = {}  # per pass, the stages of the last frame shown
+        self.shown_generation: dict[str, int] = {}  # per pass, the generation of the last frame shown
+        self._unpainted: RenderResult | None = None  # a frame in, not yet on screen
 
         self.setWindowTitle(f"celhair edit: {session.path.name} -> {session.edit_layer.name}")
         self.viewport = Viewport(self)
@@ -525,17 +530,19 @@ class EditorWindow(QMainWindow):
         refined pass when idle (the render in flight is cancelled)."""
         if not hasattr(self, "worker"):
             return
+        clock, self._edit_clock = self._edit_clock or StageClock(), None
         if not camera_only:
             self._content_generation += 1
             self._sync_panel()
+            clock.mark("panel")
         self.generation += 1
         self._scene_cache = None
         self.last_refined = None
         try:
-            self._update_overlay()
-            self.worker.submit(
-                RenderJob(self.generation, "coarse", coarse_scene(self._scene()), self._options())
-            )
+            scene = coarse_scene(self._scene())
+            clock.mark("scene")
+            self.worker.submit(RenderJob(self.generation, "coarse", scene, self._options(), clock=clock))
+            self._update_overlay()  # while the worker renders
         except CelHairError as exc:
             self.report(exc)
         self._refine_timer.start(REFINE_AFTER_MS)
@@ -558,7 +565,11 @@ class EditorWindow(QMainWindow):
         key = (self._content_generation, w, h, self.view_frame, self.show_hair)
         if self._base_scene is None or self._base_scene[0] != key:
             scene = read_scene(
-                self.session.stage, self._time(), file=str(self.session.path), resolution=(w, h)
+                self.session.stage,
+                self._time(),
+                file=str(self.session.path),
+                resolution=(w, h),
+                surface_cache=self._surface_cache,
             )
             if not self.show_hair:
                 scene = dataclasses.replace(scene, hair=[])
@@ -577,21 +588,27 @@ class EditorWindow(QMainWindow):
         self._rest_generation = self.generation
         self._submit_refined()
 
-    def _submit_refined(self) -> None:
+    def _submit_refined(self, coarse: RenderResult | None = None) -> None:
         if self._interacting() and self._rest_generation != self.generation:
             return
         if self._refine_submitted == self.generation or self._coarse_shown != self.generation:
             return  # refined already asked for, or the coarse pass (which asks) is still out
         self._refine_submitted = self.generation
         self._refine_timer.stop()
+        # Straight after its coarse frame, the refined one's stages go on from the coarse one's.
+        clock = coarse.job.clock.follow("coarse ") if coarse is not None else StageClock()
         try:
-            self.worker.submit(RenderJob(self.generation, "refined", self._scene(), self._options()))
+            self.worker.submit(
+                RenderJob(self.generation, "refined", self._scene(), self._options(), clock=clock)
+            )
         except CelHairError as exc:
             self.report(exc)
 
     def _on_rendered(self, result: RenderResult) -> None:
         if result.job.generation != self.generation:
             return  # a stale frame
+        result.job.clock.mark("delivery")  # the worker's signal through the UI thread's queue
+        self._unpainted = result
         h, w = result.rgba.shape[:2]
         self._rgba = np.ascontiguousarray(result.rgba)
         self.image = QImage(self._rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
@@ -601,7 +618,7 @@ class EditorWindow(QMainWindow):
             self._refined_generation = result.job.generation
         else:
             self._coarse_shown = result.job.generation
-            self._submit_refined()  # at once unless a drag goes on
+            self._submit_refined(result)  # at once unless a drag goes on
         self._show_status()
         self.viewport.update()
 
@@ -609,7 +626,13 @@ class EditorWindow(QMainWindow):
         self.report(CelHairError(message))
 
     def painted(self) -> None:
-        """After a paint: take the screenshot once the refined frame is on screen."""
+        """After a paint: note the stages of the frame it showed; take the screenshot
+        once the refined frame is on screen."""
+        if self._unpainted is not None:
+            shown, self._unpainted = self._unpainted, None
+            shown.job.clock.mark("paint")
+            self.shown_stages[shown.job.kind] = dict(shown.job.clock.seconds)
+            self.shown_generation[shown.job.kind] = shown.job.generation
         if (
             self.screenshot is not None
             and not self._screenshot_taken
@@ -702,6 +725,7 @@ class EditorWindow(QMainWindow):
         """Run a Session edit; push it on the undo stack when it made a step."""
         self.show_frame(None)  # edits change the rest pose: show it
         before = len(self.session.undo_labels)
+        clock = StageClock()
         try:
             apply()
         except CelHairError as exc:
@@ -709,6 +733,8 @@ class EditorWindow(QMainWindow):
             return False
         if len(self.session.undo_labels) > before:
             self.undo_stack.push(SessionCommand(self, self.session.undo_labels[-1]))
+        clock.mark("edit")
+        self._edit_clock = clock
         self.changed()
         return True
 
@@ -863,15 +889,19 @@ class EditorWindow(QMainWindow):
             keep = np.zeros(3)
             keep[self._axis_lock] = delta[self._axis_lock]
             delta = keep
+        clock = StageClock()
         try:
             self.session.move(delta)
         except CelHairError as exc:
             self.report(exc)
+        clock.mark("edit")
+        self._edit_clock = clock
         self.changed()
 
     def _drag_weight(self, pos: QPointF) -> None:
         """Scale the selected weights by 2 per WEIGHT_DRAG_PIXELS moved up since the press."""
         drag = self._weight_drag
+        clock = StageClock()
         factor = 2.0 ** ((drag["press"].y() - pos.y()) / WEIGHT_DRAG_PIXELS)
         if not drag["started"]:
             drag["started"] = True
@@ -883,6 +913,8 @@ class EditorWindow(QMainWindow):
             return
         drag["factor"] = factor
         self._sync_panel()
+        clock.mark("edit")
+        self._edit_clock = clock
         self.changed()
 
     def mouse_release(self, event) -> None:

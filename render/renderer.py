@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 
@@ -242,9 +243,11 @@ def render_frame(
     """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
     prebuilt (build_layers, build_surfaces) to time the marching alone. A
     ``_core.render.CancelToken`` in ``cancel`` stops the render between tiles
-    (``stats["cancelled"]``; the image is then partial and has no outlines)."""
+    (``stats["cancelled"]``; the image is then partial, with no finishing passes:
+    no outlines, shade clean-up or ``lit``)."""
     from celhair._core import render as core
 
+    started = time.perf_counter()
     if options.mode not in MODES:
         raise CelHairError(f"unknown mode {options.mode!r}", fix=f"choose one of: {', '.join(MODES)}")
     if options.field not in FIELDS:
@@ -274,16 +277,31 @@ def render_frame(
         coverage=True,
         cancel=cancel,
     )
+    marched = time.perf_counter()
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
     coverage_ids, coverage = out["coverage_ids"], out["coverage"]
+    outline = np.zeros((h, w), np.float32)
+
+    def dropped() -> FrameImage | None:
+        """Cancelled during the march or a finishing pass: the partial frame as it is
+        (whoever cancelled drops it), with no more finishing passes."""
+        if not (stats["cancelled"] or (cancel is not None and cancel.cancelled)):
+            return None
+        partial = dict(stats, cancelled=True)
+        partial["seconds"] = {"march": marched - started, "finishing": time.perf_counter() - marched}
+        return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, partial)
+
+    if (frame := dropped()) is not None:
+        return frame
     lit = (
         clean_shade_regions(beauty, intensity, material, materials, options.threads)
         if options.clean_shade
         else lit_classes(intensity, material, [m.t_diffuse for m in materials])
     )
-    outline = np.zeros((h, w), np.float32)
-    if options.outlines and not stats["cancelled"]:
+    if (frame := dropped()) is not None:
+        return frame
+    if options.outlines:
         settings = [
             (m.outline, m.outline_width, colour.to_linear(np.array(m.outline_color, np.float32)))
             for m in scene.materials
@@ -306,7 +324,12 @@ def render_frame(
             threads=options.threads,
         )
         fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
+        if (frame := dropped()) is not None:
+            return frame
     stats = dict(stats)
+    # Wall-clock seconds of the march (set-up, layers built here and the C++ render)
+    # and of the finishing passes (shade clean-up, outlines, their Cryptomatte fold).
+    stats["seconds"] = {"march": marched - started, "finishing": time.perf_counter() - marched}
     stats["pixels"] = w * h
     if options.adaptive and options.spp > 1:
         stats["samples"] = w * h + stats["refined_pixels"] * options.spp

@@ -36,6 +36,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdLux, UsdRender
 
 from celhair import memory
+from celhair.digest import content_digest
 from celhair.errors import CelHairError
 from celhair.procedurals.field import check_skeletons, world_arrays
 from celhair.render.camera import PinholeCamera, read_camera
@@ -253,6 +254,49 @@ def _vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
 
 
+def _surface_geometry(
+    prim: Usd.Prim, tc: Usd.TimeCode, matrix: np.ndarray, file: str, cache: dict | None, used: set
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
+    """A Mesh, Sphere or Cube as world-space (vertices float32, triangles uint32, smooth
+    normals or None); None when it has no triangles. With ``cache``, kept by a digest of
+    what it is made from (its authored values and transform), so reading a stage again
+    after a hair edit does not tessellate and re-normal its meshes."""
+    if prim.IsA(UsdGeom.Mesh):
+        mesh = UsdGeom.Mesh(prim)
+        inputs = [mesh.GetPointsAttr().Get(tc), mesh.GetFaceVertexCountsAttr().Get(tc)]
+        inputs += [mesh.GetFaceVertexIndicesAttr().Get(tc), mesh.GetSubdivisionSchemeAttr().Get()]
+        inputs = [np.asarray(v) if v is not None and not isinstance(v, str) else v for v in inputs]
+    elif prim.IsA(UsdGeom.Sphere):
+        inputs = ["sphere", UsdGeom.Sphere(prim).GetRadiusAttr().Get(tc)]
+    else:
+        inputs = ["cube", UsdGeom.Cube(prim).GetSizeAttr().Get(tc)]
+    key = (str(prim.GetPath()), content_digest([*inputs, matrix]))
+    used.add(key)
+    if cache is not None and key in cache:
+        return cache[key]
+    smooth = False
+    if prim.IsA(UsdGeom.Mesh):
+        v, t = _mesh_triangles(UsdGeom.Mesh(prim), tc, file)
+        smooth = inputs[3] != UsdGeom.Tokens.none
+    elif prim.IsA(UsdGeom.Sphere):
+        v, t = _sphere(float(inputs[1]))
+        smooth = True
+    else:
+        v, t = _cube(float(inputs[1]))
+    geometry = None
+    if len(t):
+        world = _transform(np.asarray(v, dtype=np.float64), matrix)
+        t = np.asarray(t, dtype=np.int64)
+        geometry = (
+            np.ascontiguousarray(world, dtype=np.float32),
+            np.ascontiguousarray(t, dtype=np.uint32),
+            np.ascontiguousarray(_vertex_normals(world, t), dtype=np.float32) if smooth else None,
+        )
+    if cache is not None:
+        cache[key] = geometry
+    return geometry
+
+
 MAX_SIDE = 32768  # pixels per side (--help states it)
 BYTES_PER_PIXEL = 128  # the frame's float buffers (68 B), outlines and the EXR's conversion
 
@@ -283,8 +327,11 @@ def read_scene(
     file: str,
     camera_path: str | None = None,
     resolution: tuple[int, int] | None = None,
+    surface_cache: dict | None = None,
 ) -> RenderScene:
-    """Everything a render of ``stage`` at time code ``time`` needs (see the module doc)."""
+    """Everything a render of ``stage`` at time code ``time`` needs (see the module doc).
+    ``surface_cache``: a dict kept between reads of one stage (the editor's), holding
+    each surface's world geometry by its content (entries no longer read are dropped)."""
     tc = Usd.TimeCode(time)
     settings = _settings_prim(stage)
     width, height, pixel_aspect = 960, 540, 1.0
@@ -376,20 +423,17 @@ def read_scene(
 
     cache = UsdGeom.XformCache(tc)
     surfaces: list[SurfacePiece] = []
+    used: set = set()
     for prim in stage.Traverse():
-        smooth = False
-        if prim.IsA(UsdGeom.Mesh):
-            v, t = _mesh_triangles(UsdGeom.Mesh(prim), tc, file)
-            smooth = UsdGeom.Mesh(prim).GetSubdivisionSchemeAttr().Get() != UsdGeom.Tokens.none
-        elif prim.IsA(UsdGeom.Sphere):
-            v, t = _sphere(float(UsdGeom.Sphere(prim).GetRadiusAttr().Get(tc)))
-            smooth = True
-        elif prim.IsA(UsdGeom.Cube):
-            v, t = _cube(float(UsdGeom.Cube(prim).GetSizeAttr().Get(tc)))
-        else:
+        if not prim.IsA(UsdGeom.Mesh) and not prim.IsA(UsdGeom.Sphere) and not prim.IsA(UsdGeom.Cube):
             continue
-        if not len(t) or not _visible(prim, tc):
+        if not _visible(prim, tc):
             continue
+        matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+        geometry = _surface_geometry(prim, tc, matrix, file, surface_cache, used)
+        if geometry is None:
+            continue
+        world, t, normals = geometry
         bound = bound_toon_material(prim, file)
         if bound is not None:
             m = material_index(bound, bound.path)
@@ -398,21 +442,21 @@ def read_scene(
                 ToonMaterial.from_display_color(display_color(prim, tc), str(prim.GetPath())),
                 str(prim.GetPath()),
             )
-        matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
-        world = _transform(np.asarray(v, dtype=np.float64), matrix)
-        t = np.asarray(t, dtype=np.int64)
         surfaces.append(
             SurfacePiece(
                 prim=str(prim.GetPath()),
-                vertices=np.ascontiguousarray(world, dtype=np.float32),
-                triangles=np.ascontiguousarray(t, dtype=np.uint32),
+                vertices=world,
+                triangles=t,
                 material=np.full(len(t), m, dtype=np.int32),
                 ids=np.full(len(t), next_id, dtype=np.uint32),
-                normals=np.ascontiguousarray(_vertex_normals(world, t), dtype=np.float32) if smooth else None,
+                normals=normals,
             )
         )
         ids.append((next_id, 1, str(prim.GetPath())))
         next_id += 1
+    if surface_cache is not None:
+        for key in set(surface_cache) - used:  # prims gone or changed
+            del surface_cache[key]
     if not materials:
         materials.append(ToonMaterial())
     head, head_path = head_frame(stage, [sk.path for sk in skeletons], tc)

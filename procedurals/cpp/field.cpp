@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "celhair/cpp/parallel.hpp"
+#include "celhair/cpp/stopwatch.hpp"
 #include "procedurals/cpp/kernel.hpp"
 
 #if defined(__SSE2__)
@@ -24,7 +25,9 @@ BlobbyField::BlobbyField(const float* points, const int* counts, size_t n_curves
       spline_(spline),
       options_(options) {
   if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
+  Stopwatch clock;
   spans_ = build_spans(points, counts, n_curves, radius, weight, spline);
+  build_seconds_.spans = clock.lap();
   finish_build(nullptr, {});
 }
 
@@ -37,6 +40,7 @@ BlobbyField::BlobbyField(const BlobbyField& previous, const float* points, const
       spline_(previous.spline_),
       options_(previous.options_) {
   if (!std::isfinite(threshold)) throw std::invalid_argument("threshold is not finite");
+  Stopwatch clock;
   // The same curves with the same node counts, else this is a new field.
   bool same = n_curves == previous.n_curves_;
   std::vector<size_t> first_node(n_curves + 1, 0);
@@ -54,6 +58,7 @@ BlobbyField::BlobbyField(const BlobbyField& previous, const float* points, const
   for (size_t i = 0; same && i < n_changed; ++i) same = changed[i] < n_curves;
   if (!same) {
     spans_ = build_spans(points, counts, n_curves, radius, weight, spline_);
+    build_seconds_.spans = clock.lap();
     finish_build(nullptr, {});
     return;
   }
@@ -72,10 +77,12 @@ BlobbyField::BlobbyField(const BlobbyField& previous, const float* points, const
       changed_span[first + j] = 1;
     }
   }
+  build_seconds_.spans = clock.lap();
   finish_build(&previous, changed_span);
 }
 
 void BlobbyField::finish_build(const BlobbyField* previous, const std::vector<uint8_t>& changed_span) {
+  Stopwatch clock;
   curve_first_span_.resize(n_curves_);
   for (size_t i = 0; i < spans_.size(); ++i)
     if (spans_[i].first_span == i) curve_first_span_[spans_[i].curve] = static_cast<uint32_t>(i);
@@ -88,8 +95,11 @@ void BlobbyField::finish_build(const BlobbyField* previous, const std::vector<ui
       boxes[6 * i + 3 + k] = std::nextafter(static_cast<float>(s.hi[k] + s.r_max), INFINITY);
     }
   }
+  build_seconds_.spans += clock.lap();
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
+  build_seconds_.span_boxes = clock.lap();
   build_cell_grid(previous, changed_span);
+  build_seconds_.cell_grid = clock.lap();
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
   bound_terms_.resize(spans_.size());
@@ -101,6 +111,7 @@ void BlobbyField::finish_build(const BlobbyField* previous, const std::vector<ui
     b.inv_r_min = 1.0 / s.r_min;
     b.r_min2 = s.r_min * s.r_min;
   }
+  build_seconds_.span_terms = clock.lap();
 }
 
 void BlobbyField::curve_near(const Span& head, const double c[3], double reach,

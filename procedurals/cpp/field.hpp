@@ -76,6 +76,14 @@ struct Contribution {
   double value;     // f_density(D / r) * w
 };
 
+// Seconds the parts of a field's build took (the editor's per-stage timings).
+struct BuildSeconds {
+  double spans = 0.0;       // spline spans (with `previous`: copying them, the changed curves' afresh)
+  double span_boxes = 0.0;  // the SpanBoxScene (an Embree BVH over every span box)
+  double cell_grid = 0.0;   // the cell grid's lists and packed boxes
+  double span_terms = 0.0;  // per-span terms of the Lipschitz bounds
+};
+
 class BlobbyField {
  public:
   // `threads`: how many build it (0: every available CPU); the field is the same
@@ -93,6 +101,7 @@ class BlobbyField {
               size_t n_changed, int threads = 0);
 
   const SpanBoxScene& boxes() const { return *boxes_; }  // one box per span; box id == span id
+  const BuildSeconds& build_seconds() const { return build_seconds_; }
   size_t span_count() const { return spans_.size(); }
   uint32_t span_curve(uint32_t span) const { return spans_[span].curve; }  // global curve index of a span
   float threshold() const { return threshold_; }
@@ -197,6 +206,7 @@ class BlobbyField {
   std::vector<uint32_t> curve_first_span_;  // per curve, its first span
   FieldOptions options_;
   std::unique_ptr<SpanBoxScene> boxes_;
+  BuildSeconds build_seconds_;
   // Cell grid over the span boxes: cell (i, j, k) lists cell_ids_[cell_start_[c] .. cell_start_[c + 1]).
   float grid_lo_[3] = {0, 0, 0};
   float grid_inv_cell_ = 0.0f;

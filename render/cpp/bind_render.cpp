@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "celhair/cpp/nb_helpers.hpp"
+#include "celhair/cpp/stopwatch.hpp"
 #include "procedurals/cpp/field_options.hpp"
 #include "render/cpp/renderer.hpp"
 
@@ -41,6 +42,29 @@ MarchMode march_mode(const std::string& token) {
 }
 const char* march_mode_token(MarchMode mode) { return mode == MarchMode::Paper ? "paper" : "lipschitz"; }
 
+// The packet box scene and capsules of a layer whose field is built.
+void finish_hair_layer(HairLayer& layer) {
+  Stopwatch clock;
+  layer.packets = std::make_unique<PacketBoxScene>(layer.field->boxes());
+  layer.packets_seconds = clock.lap();
+  layer.capsules = span_capsules(*layer.field);
+  layer.chunk = march_chunk(layer.capsules);
+  layer.capsules_seconds = clock.lap();
+}
+
+// Seconds each part of a layer's build took, in build order.
+nb::dict layer_build_seconds(const HairLayer& layer) {
+  const procedurals::BuildSeconds& f = layer.field->build_seconds();
+  nb::dict out;
+  out["spans"] = f.spans;
+  out["span_boxes"] = f.span_boxes;
+  out["cell_grid"] = f.cell_grid;
+  out["span_terms"] = f.span_terms;
+  out["packet_boxes"] = layer.packets_seconds;
+  out["capsules"] = layer.capsules_seconds;
+  return out;
+}
+
 void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
                     In<float, -1> weight, float threshold, const std::string& spline,
                     const std::string& distance, const std::string& primitive, In<int32_t, -1> curve_material,
@@ -60,9 +84,7 @@ void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> co
     nb::gil_scoped_release release;
     layer.field = std::make_unique<BlobbyField>(points.data(), counts.data(), counts.shape(0), radius.data(),
                                                 weight.data(), threshold, kind, options);
-    layer.packets = std::make_unique<PacketBoxScene>(layer.field->boxes());
-    layer.capsules = span_capsules(*layer.field);
-    layer.chunk = march_chunk(layer.capsules);
+    finish_hair_layer(layer);
   }
   layer.curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
   layer.id_base = id_base;
@@ -86,9 +108,7 @@ HairLayer* changed_hair_layer(const HairLayer& previous, In<float, -1, 3> points
     layer->field = std::make_unique<BlobbyField>(*previous.field, points.data(), counts.data(),
                                                  counts.shape(0), radius.data(), weight.data(), threshold,
                                                  changed.data(), changed.shape(0));
-    layer->packets = std::make_unique<PacketBoxScene>(layer->field->boxes());
-    layer->capsules = span_capsules(*layer->field);
-    layer->chunk = march_chunk(layer->capsules);
+    finish_hair_layer(*layer);
   }
   layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
   layer->id_base = id_base;
@@ -341,6 +361,9 @@ void bind_render(nb::module_& m) {
            "This layer with the curves `changed` (uint32 curve indices) rebuilt from the new arrays (every "
            "curve's; the others must be as here), with this layer's spline, distance and primitive: renders "
            "exactly as a new HairLayer of those arrays, building only what the changed curves touch.")
+      .def_prop_ro("build_seconds", &layer_build_seconds,
+                   "Seconds each part of this layer's build took: spans, span_boxes (Embree), cell_grid, "
+                   "span_terms, packet_boxes (Embree), capsules.")
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })

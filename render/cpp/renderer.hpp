@@ -56,6 +56,7 @@ struct HairLayer {
   float chunk = 0.0f;             // first length of ray queried for boxes at a time (lipschitz)
   std::vector<int> curve_material;
   uint32_t id_base = 1;
+  double packets_seconds = 0.0, capsules_seconds = 0.0;  // how long their builds took
 };
 
 struct RenderInputs {

@@ -49,7 +49,7 @@ def test_cancel_stops_a_full_head_refine_within_a_tile_per_thread(tmp_path):
     assert stats["tiles"] < stats["tiles_total"]
     # only the tiles in flight when the cancel came finished after it: one per thread at most
     assert stats["tiles_after_cancel"] <= THREADS
-    assert not frame.outline.any()  # a cancelled frame is not post-processed
+    assert not frame.outline.any() and frame.lit is None  # a cancelled frame is not finished
     # tiles never started stay empty: fewer covered pixels than the full render has
     full = render_frame(scene, RenderOptions(threads=THREADS, outlines=False))
     assert (frame.alpha > 0).sum() < (full.alpha > 0).sum()
@@ -64,3 +64,19 @@ def test_a_token_cancelled_before_the_render_renders_nothing(tmp_path):
     token.cancel()
     stats = render_frame(scene, RenderOptions(threads=THREADS), cancel=token).stats
     assert stats["tiles"] == 0 and stats["cancelled"] and stats["tiles_after_cancel"] == 0
+
+
+def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, monkeypatch):
+    """A newer frame is waiting: a cancel arriving in the shade clean-up ends the frame
+    there, with no outlines drawn after it."""
+    from celhair._core import render as core
+    from celhair.render import renderer
+
+    scene = _scene(tmp_path, (96, 54))
+    token = core.CancelToken()
+    clean = renderer.clean_shade_regions
+    monkeypatch.setattr(renderer, "clean_shade_regions", lambda *a: (token.cancel(), clean(*a))[1])
+    frame = render_frame(scene, RenderOptions(threads=THREADS), cancel=token)
+    assert frame.stats["cancelled"] is True and frame.stats["tiles"] == frame.stats["tiles_total"]
+    assert not frame.outline.any() and frame.lit is None
+    assert render_frame(scene, RenderOptions(threads=THREADS)).outline.any()  # uncancelled: outlined
