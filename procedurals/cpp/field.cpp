@@ -268,12 +268,20 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
       for (int x = span_cells[6 * e]; x < span_cells[6 * e + 1]; ++x) slab_spans[at[x]++] = e;
   }
   // One x slab of cells at a time, each into arrays of its own (no vector per cell),
-  // joined in cell order afterwards: the result does not depend on the threads.
+  // joined in cell order afterwards: the result does not depend on the threads. With
+  // a kept grid, runs of cells no changed span meets are not listed again: the join
+  // copies them (lists, groups, reach lists, packed boxes) straight from `previous`.
+  struct Segment {
+    uint32_t begin, end;  // cells of the slab (y * n_z + z), [begin, end)
+    bool kept;            // copied from `previous` (else listed in the slab's arrays)
+  };
   struct Slab {
-    std::vector<uint32_t> cell_count, ids;           // per cell: listed spans; the lists, joined
-    std::vector<uint32_t> group_count, group_curve;  // per cell: groups; per group: its curve
-    std::vector<uint32_t> group_first, reach_count;  // per group: first entry in ids, reach spans
-    std::vector<uint32_t> reach_ids;                 // the reach lists, joined
+    std::vector<Segment> segments;                         // the slab's cells in order
+    std::vector<uint32_t> cell_count, ids;                 // per listed cell: listed spans; the lists, joined
+    std::vector<uint32_t> group_count, group_curve;        // per listed cell: groups; per group: its curve
+    std::vector<uint32_t> group_first, reach_count;        // per group: first entry in ids, reach spans
+    std::vector<uint32_t> reach_ids;                       // the reach lists, joined
+    size_t kept_ids = 0, kept_groups = 0, kept_reach = 0;  // what the kept segments hold
   };
   std::vector<Slab> slabs(grid_n_[0]);
   parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
@@ -302,36 +310,22 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
         const size_t c = x * slab_cells + yz;
         const size_t list_at = slab.ids.size();
         if (previous && !affected[c]) {
-          // A run of cells no changed span meets: copied from the previous field at once.
+          // A run of cells no changed span meets: the join copies it from the previous field.
           size_t run_end = yz + 1;
           while (run_end < slab_cells && !affected[x * slab_cells + run_end]) ++run_end;
           const size_t c_end = x * slab_cells + run_end;
-          const uint32_t id0 = previous->cell_start_[c], id1 = previous->cell_start_[c_end];
           const uint32_t g0 = previous->group_start_[c], g1 = previous->group_start_[c_end];
-          const uint32_t r0 = previous->reach_start_[g0], r1 = previous->reach_start_[g1];
-          for (size_t i = yz; i < run_end; ++i) {
-            const size_t old = x * slab_cells + i;
-            slab.cell_count[i] = previous->cell_start_[old + 1] - previous->cell_start_[old];
-            slab.group_count[i] = previous->group_start_[old + 1] - previous->group_start_[old];
-          }
-          slab.ids.insert(slab.ids.end(), previous->cell_ids_.begin() + id0,
-                          previous->cell_ids_.begin() + id1);
-          slab.group_curve.insert(slab.group_curve.end(), previous->group_curve_.begin() + g0,
-                                  previous->group_curve_.begin() + g1);
-          slab.reach_ids.insert(slab.reach_ids.end(), previous->reach_ids_.begin() + r0,
-                                previous->reach_ids_.begin() + r1);
-          const size_t groups_at = slab.group_first.size();
-          slab.group_first.resize(groups_at + (g1 - g0));
-          slab.reach_count.resize(groups_at + (g1 - g0));
-          const uint32_t shift = static_cast<uint32_t>(list_at) - id0;  // modulo 2^32, as the sums below
-          for (uint32_t g = g0; g < g1; ++g) {
-            slab.group_first[groups_at + (g - g0)] = previous->group_first_[g] + shift;
-            slab.reach_count[groups_at + (g - g0)] =
-                previous->reach_start_[g + 1] - previous->reach_start_[g];
-          }
+          slab.kept_ids += previous->cell_start_[c_end] - previous->cell_start_[c];
+          slab.kept_groups += g1 - g0;
+          slab.kept_reach += previous->reach_start_[g1] - previous->reach_start_[g0];
+          slab.segments.push_back({uint32_t(yz), uint32_t(run_end), true});
           yz = run_end - 1;
           continue;
         }
+        if (slab.segments.empty() || slab.segments.back().kept)
+          slab.segments.push_back({uint32_t(yz), uint32_t(yz + 1), false});
+        else
+          slab.segments.back().end = uint32_t(yz + 1);
         const uint32_t* raw = raw_ids.data() + raw_start[yz];
         size_t n_raw = raw_start[yz + 1] - raw_start[yz];
         if (previous) {
@@ -392,50 +386,6 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
       }
     }
   });
-  // Join the slabs: offsets first, then each slab copied in parallel.
-  std::vector<size_t> ids_at(grid_n_[0] + 1, 0), groups_at(grid_n_[0] + 1, 0), reach_at(grid_n_[0] + 1, 0);
-  for (int x = 0; x < grid_n_[0]; ++x) {
-    ids_at[x + 1] = ids_at[x] + slabs[x].ids.size();
-    groups_at[x + 1] = groups_at[x] + slabs[x].group_curve.size();
-    reach_at[x + 1] = reach_at[x] + slabs[x].reach_ids.size();
-  }
-  const size_t n_groups = groups_at[grid_n_[0]];
-  cell_start_.resize(cells + 1);
-  group_start_.resize(cells + 1);
-  cell_ids_.resize(ids_at[grid_n_[0]]);
-  group_curve_.resize(n_groups);
-  group_first_.resize(n_groups + 1);
-  reach_start_.resize(n_groups + 1);
-  reach_ids_.resize(reach_at[grid_n_[0]]);
-  cell_start_[0] = group_start_[0] = reach_start_[0] = 0;
-  parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
-    for (size_t x = x_begin; x < x_end; ++x) {
-      const Slab& slab = slabs[x];
-      const size_t c0 = x * slab_cells;
-      uint32_t ids = static_cast<uint32_t>(ids_at[x]), groups = static_cast<uint32_t>(groups_at[x]);
-      for (size_t yz = 0; yz < slab_cells; ++yz) {
-        ids += slab.cell_count[yz];
-        groups += slab.group_count[yz];
-        cell_start_[c0 + yz + 1] = ids;
-        group_start_[c0 + yz + 1] = groups;
-      }
-      std::copy(slab.ids.begin(), slab.ids.end(), cell_ids_.begin() + ids_at[x]);
-      std::copy(slab.group_curve.begin(), slab.group_curve.end(), group_curve_.begin() + groups_at[x]);
-      std::copy(slab.reach_ids.begin(), slab.reach_ids.end(), reach_ids_.begin() + reach_at[x]);
-      uint32_t reach = static_cast<uint32_t>(reach_at[x]);
-      for (size_t g = 0; g < slab.group_curve.size(); ++g) {
-        group_first_[groups_at[x] + g] = static_cast<uint32_t>(ids_at[x] + slab.group_first[g]);
-        reach += slab.reach_count[g];
-        reach_start_[groups_at[x] + g + 1] = reach;
-      }
-    }
-  });
-  std::vector<Slab>().swap(slabs);
-  group_first_[n_groups] = static_cast<uint32_t>(cell_ids_.size());
-  // curve_closest reads a null list as "scan the whole curve": keep data() non-null when
-  // no group needs a second stage (a skeleton of constant radius), or every evaluation
-  // would scan its whole curve.
-  reach_ids_.reserve(reach_ids_.size() + 1);
   // The boxes with the scene's padding, packed for the containment tests.
   padded_boxes_.resize(6 * m);
   for (size_t i = 0; i < m; ++i) {
@@ -445,20 +395,93 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
       padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
   }
-  // Per list entry {lo x, y, z, -inf, hi x, y, z, +inf}: the fourth lane always passes.
+  // Join the slabs: offsets first, then each slab copied in parallel, with each list
+  // entry's packed box {lo x, y, z, -inf, hi x, y, z, +inf} (the fourth lane always
+  // passes): a listed entry's from padded_boxes_, a kept one's copied from `previous`.
+  std::vector<size_t> ids_at(grid_n_[0] + 1, 0), groups_at(grid_n_[0] + 1, 0), reach_at(grid_n_[0] + 1, 0);
+  for (int x = 0; x < grid_n_[0]; ++x) {
+    ids_at[x + 1] = ids_at[x] + slabs[x].ids.size() + slabs[x].kept_ids;
+    groups_at[x + 1] = groups_at[x] + slabs[x].group_curve.size() + slabs[x].kept_groups;
+    reach_at[x + 1] = reach_at[x] + slabs[x].reach_ids.size() + slabs[x].kept_reach;
+  }
+  const size_t n_groups = groups_at[grid_n_[0]];
+  cell_start_.resize(cells + 1);
+  group_start_.resize(cells + 1);
+  cell_ids_.resize(ids_at[grid_n_[0]]);
   cell_boxes_.resize(8 * cell_ids_.size());
-  parallel_for(cell_ids_.size(), build_threads_, 1 << 14, [&](size_t begin, size_t end) {
-    for (size_t i = begin; i < end; ++i) {
-      const float* b = padded_boxes_.data() + 6 * cell_ids_[i];
-      float* o = cell_boxes_.data() + 8 * i;
-      for (int k = 0; k < 3; ++k) {
-        o[k] = b[k];
-        o[4 + k] = b[3 + k];
+  group_curve_.resize(n_groups);
+  group_first_.resize(n_groups + 1);
+  reach_start_.resize(n_groups + 1);
+  reach_ids_.resize(reach_at[grid_n_[0]]);
+  cell_start_[0] = group_start_[0] = reach_start_[0] = 0;
+  parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
+    for (size_t x = x_begin; x < x_end; ++x) {
+      const Slab& slab = slabs[x];
+      const size_t c0 = x * slab_cells;
+      // Cursors: into the joined arrays, and into the slab's own (listed cells only).
+      uint32_t ids = static_cast<uint32_t>(ids_at[x]), groups = static_cast<uint32_t>(groups_at[x]);
+      uint32_t reach = static_cast<uint32_t>(reach_at[x]);
+      size_t own_ids = 0, own_groups = 0, own_reach = 0;
+      for (const Segment& seg : slab.segments) {
+        if (seg.kept) {
+          const BlobbyField& p = *previous;
+          const size_t a = c0 + seg.begin, b = c0 + seg.end;
+          const uint32_t id0 = p.cell_start_[a], id1 = p.cell_start_[b];
+          const uint32_t g0 = p.group_start_[a], g1 = p.group_start_[b];
+          const uint32_t r0 = p.reach_start_[g0], r1 = p.reach_start_[g1];
+          std::copy(p.cell_ids_.begin() + id0, p.cell_ids_.begin() + id1, cell_ids_.begin() + ids);
+          std::copy(p.cell_boxes_.begin() + 8 * size_t(id0), p.cell_boxes_.begin() + 8 * size_t(id1),
+                    cell_boxes_.begin() + 8 * size_t(ids));
+          std::copy(p.group_curve_.begin() + g0, p.group_curve_.begin() + g1, group_curve_.begin() + groups);
+          std::copy(p.reach_ids_.begin() + r0, p.reach_ids_.begin() + r1, reach_ids_.begin() + reach);
+          // Offsets shifted to where the run lands (modulo 2^32, as the sums here).
+          for (size_t c = a; c < b; ++c) {
+            cell_start_[c + 1] = ids + (p.cell_start_[c + 1] - id0);
+            group_start_[c + 1] = groups + (p.group_start_[c + 1] - g0);
+          }
+          for (uint32_t g = g0; g < g1; ++g) {
+            group_first_[groups + (g - g0)] = ids + (p.group_first_[g] - id0);
+            reach_start_[groups + (g - g0) + 1] = reach + (p.reach_start_[g + 1] - r0);
+          }
+          ids += id1 - id0, groups += g1 - g0, reach += r1 - r0;
+          continue;
+        }
+        const size_t ids_from = own_ids, reach_from = own_reach, ids_to = ids, reach_to = reach;
+        for (uint32_t yz = seg.begin; yz < seg.end; ++yz) {
+          for (uint32_t g = 0; g < slab.group_count[yz]; ++g, ++own_groups, ++groups) {
+            group_curve_[groups] = slab.group_curve[own_groups];
+            group_first_[groups] = static_cast<uint32_t>(ids_to + (slab.group_first[own_groups] - ids_from));
+            reach += slab.reach_count[own_groups];
+            own_reach += slab.reach_count[own_groups];
+            reach_start_[groups + 1] = reach;
+          }
+          ids += slab.cell_count[yz];
+          own_ids += slab.cell_count[yz];
+          cell_start_[c0 + yz + 1] = ids;
+          group_start_[c0 + yz + 1] = groups;
+        }
+        std::copy(slab.ids.begin() + ids_from, slab.ids.begin() + own_ids, cell_ids_.begin() + ids_to);
+        std::copy(slab.reach_ids.begin() + reach_from, slab.reach_ids.begin() + own_reach,
+                  reach_ids_.begin() + reach_to);
+        for (size_t i = ids_to; i < ids; ++i) {
+          const float* box = padded_boxes_.data() + 6 * cell_ids_[i];
+          float* o = cell_boxes_.data() + 8 * i;
+          for (int k = 0; k < 3; ++k) {
+            o[k] = box[k];
+            o[4 + k] = box[3 + k];
+          }
+          o[3] = -INFINITY;
+          o[7] = INFINITY;
+        }
       }
-      o[3] = -INFINITY;
-      o[7] = INFINITY;
     }
   });
+  std::vector<Slab>().swap(slabs);
+  group_first_[n_groups] = static_cast<uint32_t>(cell_ids_.size());
+  // curve_closest reads a null list as "scan the whole curve": keep data() non-null when
+  // no group needs a second stage (a skeleton of constant radius), or every evaluation
+  // would scan its whole curve.
+  reach_ids_.reserve(reach_ids_.size() + 1);
 }
 
 void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {

@@ -31,29 +31,12 @@
 #include <utility>
 #include <vector>
 
+#include "celhair/cpp/block_cache.hpp"
 #include "procedurals/cpp/distance.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
 #include "procedurals/cpp/spline.hpp"
 
 namespace celhair::procedurals {
-
-// An allocator whose resize leaves new elements uninitialised, for a large buffer
-// written in full right after it grows (zeroing it first cost a pass over it).
-template <class T>
-struct UninitialisedAllocator : std::allocator<T> {
-  template <class U>
-  struct rebind {
-    using other = UninitialisedAllocator<U>;
-  };
-  template <class U>
-  void construct(U* p) noexcept {
-    ::new (static_cast<void*>(p)) U;
-  }
-  template <class U, class... Args>
-  void construct(U* p, Args&&... args) {
-    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-  }
-};
 
 enum class DistanceMethod { Paper, Exact };  // paper: 4 quadratic-min + 4 Newton (section 6.2.1)
 enum class Primitive {
@@ -220,7 +203,7 @@ class BlobbyField {
   std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
   // Group g's spans in the cell list: cell_ids_[group_first_[g] .. group_first_[g + 1]).
   std::vector<uint32_t> group_first_;
-  std::vector<float, UninitialisedAllocator<float>>
+  std::vector<float, CachedBlockAllocator<float>>
       cell_boxes_;                   // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
   std::vector<float> padded_boxes_;  // 6 per span
   double grid_origin_[3] = {0, 0, 0}, grid_cell_ = 0.0;  // grid_lo_ and the cell size in double
