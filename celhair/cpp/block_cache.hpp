@@ -1,11 +1,13 @@
 // BlockCache: large buffers kept for reuse once freed, and an allocator drawing on it.
 //
-// The editor rebuilds a field on every drag step. Its largest array (the full head's
-// packed cell boxes, ~40 MB) is past glibc's largest mmap threshold (32 MB), so each
-// build got fresh pages that the kernel faulted in and zeroed: ~10k page faults, most
-// of the incremental cell grid's time. A freed block waits here for the next build of
-// about its size instead (the new field is built while the old one still holds its
-// block, so two are kept).
+// The editor rebuilds a field on every drag step and renders a frame per change. The
+// largest arrays (the full head's packed cell boxes, ~40 MB; a 960x540 frame's nine
+// buffers, ~60 MB) are freed back to the system by glibc (past its mmap threshold, or
+// trimmed off the top of the heap), so each build or frame got fresh pages that the
+// kernel faulted in and zeroed: 10-20k page faults, most of the incremental cell
+// grid's time and ~40 ms of a refined frame. A freed block waits here for the next
+// allocation of about its size instead (a new field is built while the old one still
+// holds its blocks, and a frame is shown while the next renders, so several are kept).
 #pragma once
 
 #include <cstddef>
@@ -21,8 +23,8 @@ namespace celhair {
 
 class BlockCache {
  public:
-  static constexpr size_t kMinBytes = size_t(1) << 24;  // 16 MB: glibc recycles smaller ones itself
-  static constexpr size_t kKept = 2;                    // freed blocks kept at most
+  static constexpr size_t kMinBytes = size_t(1) << 20;   // smaller blocks glibc recycles itself
+  static constexpr size_t kKeptBytes = size_t(1) << 28;  // freed bytes kept at most (256 MB)
 
   // A block of at least `bytes`: a kept one of about that size, else a new one.
   static void* take(size_t bytes) {
@@ -36,6 +38,7 @@ class BlockCache {
     std::pair<void*, size_t> block;
     if (best != s.kept.end()) {
       block = *best;
+      s.kept_bytes -= block.second;
       s.kept.erase(best);
     } else {
       block = {std::malloc(bytes), bytes};
@@ -51,9 +54,11 @@ class BlockCache {
     std::lock_guard<std::mutex> lock(s.mutex);
     auto it = s.sizes.find(p);
     s.kept.emplace_back(p, it->second);
+    s.kept_bytes += it->second;
     s.sizes.erase(it);
-    if (s.kept.size() > kKept) {
+    while (s.kept_bytes > kKeptBytes) {  // the oldest go first
       std::free(s.kept.front().first);
+      s.kept_bytes -= s.kept.front().second;
       s.kept.pop_front();
     }
   }
@@ -63,6 +68,7 @@ class BlockCache {
     std::mutex mutex;
     std::deque<std::pair<void*, size_t>> kept;  // oldest first
     std::unordered_map<void*, size_t> sizes;    // blocks out, by address
+    size_t kept_bytes = 0;
     ~State() {
       for (auto& block : kept) std::free(block.first);
     }
@@ -73,18 +79,18 @@ class BlockCache {
   }
 };
 
-// A std::vector allocator that leaves new elements uninitialised (for a buffer written
-// in full right after it grows) and takes blocks of BlockCache::kMinBytes and more
-// from the BlockCache.
-template <class T>
+// A std::vector allocator taking blocks of BlockCache::kMinBytes and more from the
+// BlockCache. `Uninitialised`: new elements are left as they are (for a buffer written
+// in full right after it grows), else value-initialised (zeroed) as std::allocator's.
+template <class T, bool Uninitialised = true>
 struct CachedBlockAllocator : std::allocator<T> {
   template <class U>
   struct rebind {
-    using other = CachedBlockAllocator<U>;
+    using other = CachedBlockAllocator<U, Uninitialised>;
   };
   CachedBlockAllocator() = default;
   template <class U>
-  CachedBlockAllocator(const CachedBlockAllocator<U>&) noexcept {}
+  CachedBlockAllocator(const CachedBlockAllocator<U, Uninitialised>&) noexcept {}
   T* allocate(size_t n) {
     if (n * sizeof(T) >= BlockCache::kMinBytes) return static_cast<T*>(BlockCache::take(n * sizeof(T)));
     return std::allocator<T>::allocate(n);
@@ -95,12 +101,19 @@ struct CachedBlockAllocator : std::allocator<T> {
   }
   template <class U>
   void construct(U* p) noexcept {
-    ::new (static_cast<void*>(p)) U;
+    if constexpr (Uninitialised)
+      ::new (static_cast<void*>(p)) U;
+    else
+      ::new (static_cast<void*>(p)) U();
   }
   template <class U, class... Args>
   void construct(U* p, Args&&... args) {
     ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
   }
 };
+
+// A zero-filled buffer drawing large blocks from the BlockCache.
+template <class T>
+using CachedVector = std::vector<T, CachedBlockAllocator<T, false>>;
 
 }  // namespace celhair

@@ -26,14 +26,14 @@ template <class T, long... S>
 using Out = nb::ndarray<T, nb::shape<S...>, nb::c_contig, nb::device::cpu>;
 
 // A numpy array owning `values` (moved, not copied), of the given shape (default 1-D).
-template <class T>
-nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& values, std::initializer_list<size_t> shape) {
-  auto* owned = new std::vector<T>(std::move(values));
-  nb::capsule deleter(owned, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
+template <class T, class A>
+nb::ndarray<nb::numpy, T> to_numpy(std::vector<T, A>&& values, std::initializer_list<size_t> shape) {
+  auto* owned = new std::vector<T, A>(std::move(values));
+  nb::capsule deleter(owned, [](void* p) noexcept { delete static_cast<std::vector<T, A>*>(p); });
   return nb::ndarray<nb::numpy, T>(owned->data(), shape, deleter);
 }
-template <class T>
-nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& values) {
+template <class T, class A>
+nb::ndarray<nb::numpy, T> to_numpy(std::vector<T, A>&& values) {
   const size_t n = values.size();
   return to_numpy(std::move(values), {n});
 }
