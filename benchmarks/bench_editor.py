@@ -10,10 +10,22 @@
   its refined 960x540 frame, target < 1 s.
 - ``drag``: the full head in the real window, one skeleton's middle node moved
   again and again as a drag does: the seconds from each move to its coarse frame
-  (the stage read, the field rebuilt for the moved skeleton alone, the coarse
-  pass), as updates per second, and from the last move to its refined frame; beside
-  the same drag with every move rebuilding the whole field and ``coarse_seconds``
-  (the coarse pass with every part built already), both of this run.
+  on screen (the stage read, the field rebuilt for the moved skeleton alone, the
+  coarse pass), as updates per second, and from the last move to its refined frame;
+  beside the same drag with every move rebuilding the whole field and
+  ``coarse_seconds`` (the coarse pass with every part built already), both of this
+  run; ``drag_coarse_480x270``: the same drag with the coarse pass at 480x270 (a
+  quarter of the pixels), the target's resolution.
+- Stages (``stages``, ``move_to_coarse_stages``, ``last_move_to_refined_stages``):
+  where an edit's time goes on its way to the screen (the window's StageClock):
+  edit (the Session call and its undo step), panel, scene (the stage read), queue
+  (until the worker takes the job: a cancelled frame stopping), digests, each part
+  of the hair layer's build (timed in C++: spans, span_boxes and packet_boxes are
+  the Embree scenes, cell_grid the field's lists), surfaces, march, finishing
+  (shade clean-up, outlines), display (OCIO, 8 bit), delivery (the signal to the UI
+  thread) and paint (the frame and the overlay on screen); a refined frame's stages
+  follow its coarse one's (``coarse ...``). Medians in seconds and as shares of the
+  median whole.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
   orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
   the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
@@ -112,18 +124,21 @@ def stage_table(runs: list[dict[str, float]]) -> dict:
     }
 
 
-def _drag(shot: Path, moves: int = 8, incremental: bool = True) -> dict:
+def _drag(shot: Path, moves: int = 8, incremental: bool = True, coarse_divisor: int | None = None) -> dict:
     """The full head's window: move one skeleton's middle node ``moves`` times, each
-    time until its coarse frame is in, then until the refined frame is in. Not
-    ``incremental``: every move rebuilds the whole field (the baseline)."""
+    time until its coarse frame is on screen, then until the refined frame is. Not
+    ``incremental``: every move rebuilds the whole field (the baseline).
+    ``coarse_divisor``: the coarse pass at 1/that of the resolution per side (default
+    the viewport's, render_worker.COARSE_DIVISOR)."""
     from celhair.editor import render_worker
 
-    share = render_worker.INCREMENTAL_SHARE
+    share, divisor = render_worker.INCREMENTAL_SHARE, render_worker.COARSE_DIVISOR
     render_worker.INCREMENTAL_SHARE = share if incremental else -1.0
+    render_worker.COARSE_DIVISOR = coarse_divisor or divisor
     try:
         return _drag_window(shot, moves)
     finally:
-        render_worker.INCREMENTAL_SHARE = share
+        render_worker.INCREMENTAL_SHARE, render_worker.COARSE_DIVISOR = share, divisor
 
 
 def _drag_window(shot: Path, moves: int) -> dict:
@@ -255,6 +270,7 @@ def run() -> dict:
         head_coarse, head_refined = _coarse_and_refined(head)
         drag = _drag(head)
         drag_whole = _drag(head, incremental=False)
+        drag_quarter = _drag(head, coarse_divisor=2)  # the target's coarse pass: 480x270, 1/4 of the pixels
         stall = _longest_stall(head)
         refining = _longest_stall(head, orbit=False)
         idle = _idle_stall(head)
@@ -279,6 +295,7 @@ def run() -> dict:
                 "drag_speedup_over_whole_field_rebuild": ratio(
                     drag_whole["move_to_coarse_median_seconds"], drag["move_to_coarse_median_seconds"]
                 ),
+                "drag_coarse_480x270": drag_quarter,
                 **stall,
                 "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
                 "longest_ui_stall_idle_ms": idle,
@@ -288,6 +305,8 @@ def run() -> dict:
             "edit_to_refined_under_100_ms": tail_edit < 0.1,
             "coarse_at_least_10_per_second": 1.0 / head_coarse >= 10.0,
             "drag_coarse_at_least_10_per_second": drag["drag_coarse_updates_per_second"] >= 10.0,
+            "drag_coarse_480x270_at_least_10_per_second": drag_quarter["drag_coarse_updates_per_second"]
+            >= 10.0,
             "refined_under_1_s": head_refined < 1.0,
             "ui_stall_under_30_ms": max(stall["longest_ui_stall_ms"], refining["longest_ui_stall_ms"]) < 30.0,
         }
