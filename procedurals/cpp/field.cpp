@@ -502,12 +502,15 @@ Contribution BlobbyField::from_closest(uint32_t span, const ClosestPoint& cp) co
 }
 
 bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                                const uint32_t* reach_list, size_t n_reach, Contribution& out) const {
+                                const uint32_t* reach_list, size_t n_reach, Contribution& out,
+                                double* lower) const {
   double best = std::numeric_limits<double>::infinity();
   uint32_t best_span = 0;
   ClosestPoint best_cp{};
+  double last_distance = 0.0;
   auto visit = [&](uint32_t e) {
     const ClosestPoint cp = closest(e, p);
+    last_distance = cp.distance;
     if (cp.distance < best) {
       best = cp.distance;
       best_span = e;
@@ -517,7 +520,13 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
   // 1. Candidates that can reach p.
   for (size_t i = first; i < last; ++i) {
     const uint32_t e = spans[i];
-    if (may_be_within(spans_[e], p, std::min(spans_[e].r_max, best))) visit(e);
+    const double limit = std::min(spans_[e].r_max, best);
+    if (may_be_within(spans_[e], p, limit)) {
+      visit(e);
+      if (lower) lower[i] = options_.distance == DistanceMethod::Exact ? last_distance : 0.0;
+    } else if (lower) {
+      lower[i] = limit;
+    }
   }
   if (!(best < std::numeric_limits<double>::infinity())) return false;
   Contribution c = from_closest(best_span, best_cp);
@@ -549,13 +558,17 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
 }
 
 void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t n_spans,
-                                std::vector<Contribution>& out) const {
+                                std::vector<Contribution>& out, double* lower) const {
   out.clear();
   if (options_.primitive == Primitive::Span) {
     for (size_t i = 0; i < n_spans; ++i) {
       const uint32_t e = spans[i];
-      if (!may_be_within(spans_[e], p, spans_[e].r_max)) continue;
+      if (!may_be_within(spans_[e], p, spans_[e].r_max)) {
+        if (lower) lower[i] = spans_[e].r_max;
+        continue;
+      }
       const Contribution c = from_closest(e, closest(e, p));
+      if (lower) lower[i] = options_.distance == DistanceMethod::Exact ? c.distance : 0.0;
       if (c.distance < c.radius) out.push_back(c);
     }
     return;
@@ -581,7 +594,7 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
     const uint32_t* reach = listed ? reach_ids_.data() + reach_start_[g] : nullptr;
     const size_t n_reach = listed ? reach_start_[g + 1] - reach_start_[g] : 0;
     Contribution c;
-    if (curve_closest(p, spans, i, j, reach, n_reach, c)) out.push_back(c);
+    if (curve_closest(p, spans, i, j, reach, n_reach, c, lower)) out.push_back(c);
     i = j;
   }
 }
@@ -786,7 +799,7 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
     if (n == first) continue;
     Contribution c;
     if (curve_closest(q, ids, first, n, reach_ids_.data() + reach_start_[g],
-                      reach_start_[g + 1] - reach_start_[g], c)) {
+                      reach_start_[g + 1] - reach_start_[g], c, nullptr)) {
       f += c.value;
       if (grad) add_gradient(q, c, g3);
     }

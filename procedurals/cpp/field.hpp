@@ -118,8 +118,11 @@ class BlobbyField {
   // Closest point on one span by the configured method.
   ClosestPoint closest(uint32_t span, const double p[3]) const;
   // Every non-zero primitive contribution at p, appended to `out` (cleared first).
-  void contributions(const double p[3], const uint32_t* spans, size_t n_spans,
-                     std::vector<Contribution>& out) const;
+  // Where `lower` is not null, lower[i] receives a lower bound of span spans[i]'s own
+  // distance to p: exact where its closest point was found, else the distance its
+  // box-and-hull test proved it beyond (the marcher narrows its bounds with them).
+  void contributions(const double p[3], const uint32_t* spans, size_t n_spans, std::vector<Contribution>& out,
+                     double* lower = nullptr) const;
   // Upper bound L on |f(x) - f(y)| / |x - y| for x, y in the box [lo, hi], from the
   // candidate spans (those whose boxes overlap it).
   float lipschitz_box(const float lo[3], const float hi[3], const uint32_t* spans, size_t n_spans) const;
@@ -159,7 +162,7 @@ class BlobbyField {
   // `reach` lists, ascending, every span of the curve that the second stage may
   // need (see build_cell_grid), or is null to scan the whole curve.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                     const uint32_t* reach, size_t n_reach, Contribution& out) const;
+                     const uint32_t* reach, size_t n_reach, Contribution& out, double* lower) const;
   // The spans of `head`'s curve whose padded boxes may meet the cube of half-size
   // `reach` around c, ascending, as [first, end) into `scratch`:
   // the whole curve when it has at most kScanSpans spans, else a box query, so work

@@ -13,10 +13,12 @@
 
 namespace celhair::procedurals {
 
-inline double density(double x) {
-  if (x > 1.0) return 0.0;
-  if (x > 1.0 / 3.0) return 1.5 * (1.0 - x) * (1.0 - x);
-  return 1.0 - 3.0 * x * x;
+// In the precision of its argument (the marcher's kernel bound sums it in float).
+template <class T>
+inline T density(T x) {
+  if (x > T(1)) return T(0);
+  if (x > T(1) / T(3)) return T(1.5) * (T(1) - x) * (T(1) - x);
+  return T(1) - T(3) * x * x;
 }
 
 // d f_density / dx (zero beyond 1 and at 0).

@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 #include "procedurals/cpp/kernel.hpp"
 
 namespace celhair::render {
@@ -124,11 +128,14 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
 }
 
 // Kernel-shape safe step along the ray. For each active span i, reach holds
-// (D0, k, D_c, r_max, w_max): the distance from p + s d to the span's curve is at
-// least D_i(s) = max(D0 + k s, D_c - s), with D0 + k s the supporting line of the
-// span's convex distance lower bound (span_distance_lower_bound_along; k <= 0, the
-// smallest over [0, s], so D_i never grows with s) and D_c its curve's exact
-// distance at p where the field found one (else 0; distance is 1-Lipschitz).
+// (D0_j, k_j, D_c, r_max, w_max): the distance from p + s d to the span is at least
+// D_i(s) = max(min_j (D0_j + k_j s), D_c - s), with D0_j + k_j s the supporting
+// line of piece j's convex distance lower bound (span_lower_bounds_along; k_j <= 0,
+// the smallest over [0, s], so D_i never grows with s) and D_c a lower bound of the
+// span's distance at p: its exact distance where the field computed it, the distance
+// the field's box test proved it beyond, or its curve's exact distance where the
+// field found the curve reaching (else 0; distance is 1-Lipschitz). Where the curve's
+// closest point at p + s d is on span i, the curve's distance there is span i's.
 // kernel_solve returns the largest s <= s_max such that
 //   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_i(s)) / r_max)
 // stays below the threshold (per span instead of per curve for span primitives).
@@ -143,22 +150,26 @@ void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>&
   reach.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const Capsule& c = caps[active[i]];
-    float slope;
+    float slope[4];
     ReachTerm& r = reach[i];
-    r.d0 = span_distance_lower_bound_along(c, p, d, slope);
-    r.k = std::min(slope, 0.0f);
+    span_lower_bounds_along(c, p, d, r.d0, slope);
+    for (int j = 0; j < 4; ++j) r.k[j] = std::min(slope[j], 0.0f);
     r.dc = 0.0f;
-    r.r_max = c.r_max;
+    r.inv_r_max = (1.0f / c.r_max) * (1.0f - 1e-6f);
     r.w_max = c.w_max;
     r.curve = c.curve;
   }
 }
 
-// Raises each span's D_c to its curve's exact distance where the field found one
-// (a reaching curve's closest point over all its spans, Curve primitives).
-void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps,
-                  const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
+// Raises each span's D_c to the distance bound the field's evaluation at p gave it
+// (`lower`, BlobbyField::contributions) and, Curve primitives, to its curve's exact
+// distance where the field found the curve reaching (its closest point over all
+// its spans).
+void kernel_raise(const BlobbyField& field, const std::vector<uint32_t>& active,
+                  const std::vector<Contribution>& found, const std::vector<double>& lower,
                   std::vector<ReachTerm>& reach) {
+  for (size_t i = 0; i < active.size(); ++i)
+    reach[i].dc = std::max(reach[i].dc, static_cast<float>(lower[i]) * (1.0f - 1e-5f));
   if (field.options().primitive != Primitive::Curve) return;
   for (const Contribution& c : found) {
     const uint32_t curve = field.span_curve(c.span);
@@ -169,19 +180,33 @@ void kernel_raise(const BlobbyField& field, const std::vector<Capsule>& caps,
   }
 }
 
+// min_j (D0_j + k_j s) over a span's pieces.
+inline float min_line(const ReachTerm& r, float s) {
+#if defined(__SSE2__)
+  __m128 v = _mm_add_ps(_mm_load_ps(r.d0), _mm_mul_ps(_mm_load_ps(r.k), _mm_set1_ps(s)));
+  v = _mm_min_ps(v, _mm_shuffle_ps(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+  v = _mm_min_ps(v, _mm_shuffle_ps(v, v, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm_cvtss_f32(v);
+#else
+  return std::min(std::min(r.d0[0] + r.k[0] * s, r.d0[1] + r.k[1] * s),
+                  std::min(r.d0[2] + r.k[2] * s, r.d0[3] + r.k[3] * s));
+#endif
+}
+
 float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
                    const std::vector<uint32_t>& active, const std::vector<ReachTerm>& reach, float s_max,
                    float& bound0) {
   const size_t n = active.size();
   const bool per_curve = field.options().primitive == Primitive::Curve;
-  const double limit = field.threshold() * (1.0 - 1e-5);
+  // Summed in float: a few terms' rounding is far inside the 1e-5 margin.
+  const float limit = field.threshold() * (1.0f - 1e-5f);
   auto bound = [&](float s) {
-    double total = 0.0, curve_max = 0.0;
+    float total = 0.0f, curve_max = 0.0f;
     uint32_t curve = UINT32_MAX;
     for (size_t i = 0; i < n; ++i) {
       const ReachTerm& r = reach[i];
-      const double d = std::max(std::max(0.0f, r.d0 + r.k * s), r.dc - s);
-      const double term = r.w_max * density(d / r.r_max);
+      const float d = std::max(std::max(0.0f, min_line(r, s)), r.dc - s);
+      const float term = r.w_max * density(d * r.inv_r_max);
       if (!per_curve) {
         total += term;
         continue;
@@ -189,7 +214,7 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
       const uint32_t c = r.curve;
       if (c != curve) {
         total += curve_max;
-        curve_max = 0.0;
+        curve_max = 0.0f;
         curve = c;
       }
       curve_max = std::max(curve_max, term);
@@ -240,12 +265,13 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
 // at p keep that lower end and no upper one.
 float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
                       const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
-                      const float p[3], const float d[3], float len) {
+                      const std::vector<double>& lower, const float p[3], const float d[3], float len) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   double total = 0.0, curve_max = 0.0;
   uint32_t curve = UINT32_MAX;
   double dc = -INFINITY;  // exact distance at p of the primitive in hand, -inf where none was found
-  for (const uint32_t id : active) {
+  for (size_t i = 0; i < active.size(); ++i) {
+    const uint32_t id = active[i];
     const Span& s = field.span(id);
     if (per_curve && s.curve != curve) {
       total += curve_max;
@@ -259,11 +285,9 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
       for (const Contribution& c : found)
         if (c.span == id) dc = c.distance;
     }
-    float slope_along;
-    const float line = span_distance_lower_bound_along(caps[id], p, d, slope_along);
     // (D_c carries the closest point's rounding: shrunk and grown a little.)
-    const double d_lo =
-        std::max(static_cast<double>(line) + std::min(slope_along, 0.0f) * len, dc * (1.0 - 1e-5) - len);
+    const double d_lo = std::max(static_cast<double>(span_lower_bound_over(caps[id], p, d, len)),
+                                 std::max(dc, lower[i]) * (1.0 - 1e-5) - len);
     const double x_lo = std::max(d_lo, 0.0) / s.r_max;
     if (x_lo >= 1.0) continue;
     const double d_hi = dc > -INFINITY ? dc * (1.0 + 1e-5) + len : INFINITY;
@@ -328,9 +352,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   };
 
   // f at p over the active spans, its contributions left in `found`.
-  auto evaluate = [&](const float p[3], std::vector<Contribution>& found) {
+  auto evaluate = [&](const float p[3], std::vector<Contribution>& found, std::vector<double>& lower) {
     const double q[3] = {p[0], p[1], p[2]};
-    field.contributions(q, scratch.active.data(), scratch.active.size(), found);
+    lower.resize(scratch.active.size());
+    field.contributions(q, scratch.active.data(), scratch.active.size(), found, lower.data());
     ++stats.evaluations;
     stats.span_visits += scratch.active.size();
     double sum = -static_cast<double>(field.threshold());
@@ -444,8 +469,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         if (probed) {
           f = f_probe;  // the probe's evaluation at t
           std::swap(scratch.found, scratch.probe_found);
+          std::swap(scratch.lower, scratch.probe_lower);
         } else {
-          f = evaluate(pa, scratch.found);
+          f = evaluate(pa, scratch.found, scratch.lower);
         }
         probed = false;
         known = true;
@@ -467,7 +493,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           }
         }
         if (capsules && !lipschitz_phase && shape < b - t) {
-          kernel_raise(field, *capsules, active, scratch.found, scratch.reach);
+          kernel_raise(field, active, scratch.found, scratch.lower, scratch.reach);
           float ignored;
           shape = std::max(shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, ignored));
         }
@@ -495,7 +521,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
               float pp[3];
               ray.at(t + h, pp);
               ++stats.steps;
-              const float fp = evaluate(pp, scratch.probe_found);
+              const float fp = evaluate(pp, scratch.probe_found, scratch.probe_lower);
               if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
               probe = h;
               f_probe = fp;
@@ -504,7 +530,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
-        const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, pa, dir, window)
+        const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower,
+                                                     pa, dir, window)
                                    : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         const float safe = lip > 0.0f ? -f / lip : b - t;

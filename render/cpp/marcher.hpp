@@ -89,9 +89,11 @@ struct MarchHit {
 
 // One active span's term of the kernel-shape bound (marcher.cpp, kernel_solve).
 struct ReachTerm {
-  float d0, k;  // supporting line D0 + k s of the span's convex distance lower bound
-  float dc;     // its curve's exact distance where the field found one, else 0
-  float r_max, w_max;
+  alignas(16) float d0[4];  // supporting lines D0 + k s of its pieces' convex distance lower
+  alignas(16) float k[4];   // bounds (span_capsules.hpp), k <= 0
+  float dc;                 // a lower bound of its distance at the march's point (0 where none)
+  float inv_r_max;          // 1 / r_max, rounded down
+  float w_max;
   uint32_t curve;
 };
 
@@ -104,6 +106,8 @@ struct MarchScratch {
   std::vector<ReachTerm> reach;           // kernel step, per active span
   std::vector<Contribution> found;        // at the march's current point
   std::vector<Contribution> probe_found;  // at a probe past it (marcher.cpp)
+  std::vector<double> lower;              // per active span, its distance bound where found was taken
+  std::vector<double> probe_lower;        // the same at the probe
 };
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the

@@ -13,6 +13,10 @@
 #include <cstdint>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "procedurals/cpp/field.hpp"
 #include "procedurals/cpp/kernel.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
@@ -30,6 +34,18 @@ using procedurals::Span;
 using procedurals::SpanBoxScene;
 
 struct Capsule {
+  // The span's Bezier split at u = j / kPieces into kPieces pieces (de Casteljau):
+  // piece j lies within piece_hull[j] of its own chord, about 1 / kPieces^2 of the
+  // span's hull, so the pieces bound the distance to a curved span far more tightly
+  // than its one chord less its hull (the kernel step and the local Lipschitz bound
+  // use them; see span_lower_bounds_along). Component k of piece j's chord start and
+  // unit direction is piece_start[k][j], piece_axis[k][j] (four lanes of one SSE
+  // register each).
+  static constexpr int kPieces = 4;
+  alignas(16) float piece_start[3][kPieces];
+  alignas(16) float piece_axis[3][kPieces];
+  alignas(16) float piece_length[kPieces];
+  alignas(16) float piece_hull[kPieces];
   float a[3];          // chord start
   float axis[3];       // unit chord direction (zero for a point span)
   float length;        // chord length
@@ -41,62 +57,117 @@ struct Capsule {
   uint32_t curve;
 };
 
-// A lower bound of the distance from p to the span's curve: the larger of the
-// distance to its control-point box and the distance to its chord less the hull.
-inline float span_distance_lower_bound(const Capsule& c, const float p[3]) {
-  float box2 = 0.0f, w[3], along = 0.0f;
+// Lower bounds lb[j] of the distance from p = o + t d (d unit) to each piece j of
+// the span (its chord's distance less its hull), with their slopes along the ray:
+// the distance to a segment is a convex function of t, so lb[j](t + s) >=
+// lb[j] + slope[j] s for every s (supporting lines; slopes a little steeper against
+// float rounding). The span's distance is at least min_j of them.
+inline void span_lower_bounds_along(const Capsule& c, const float p[3], const float d[3], float lb[4],
+                                    float slope[4]) {
+  static_assert(Capsule::kPieces == 4, "four pieces, one SSE register");
+#if defined(__SSE2__)
+  __m128 w[3], along = _mm_setzero_ps();
   for (int k = 0; k < 3; ++k) {
-    const float gap = std::max(std::max(c.lo[k] - p[k], 0.0f), p[k] - c.hi[k]);
-    box2 += gap * gap;
-    w[k] = p[k] - c.a[k];
-    along += w[k] * c.axis[k];
+    w[k] = _mm_sub_ps(_mm_set1_ps(p[k]), _mm_load_ps(c.piece_start[k]));
+    along = _mm_add_ps(along, _mm_mul_ps(w[k], _mm_load_ps(c.piece_axis[k])));
   }
-  along = std::clamp(along, 0.0f, c.length);
-  float chord2 = 0.0f;
+  along = _mm_min_ps(_mm_max_ps(along, _mm_setzero_ps()), _mm_load_ps(c.piece_length));
+  __m128 chord2 = _mm_setzero_ps(), chord_d = _mm_setzero_ps();
   for (int k = 0; k < 3; ++k) {
-    const float q = w[k] - along * c.axis[k];
-    chord2 += q * q;
+    const __m128 q = _mm_sub_ps(w[k], _mm_mul_ps(along, _mm_load_ps(c.piece_axis[k])));
+    chord2 = _mm_add_ps(chord2, _mm_mul_ps(q, q));
+    chord_d = _mm_add_ps(chord_d, _mm_mul_ps(q, _mm_set1_ps(d[k])));
   }
-  // Shrink a little against float rounding (a lower bound must never be too large).
-  return std::max(std::sqrt(box2), std::sqrt(chord2) - c.hull) * (1.0f - 1e-5f) - 1e-7f;
+  const __m128 chord = _mm_sqrt_ps(chord2);
+  // slope = chord_d / chord where chord > 1e-12, else -1 (p on the chord: any way out)
+  const __m128 has = _mm_cmpgt_ps(chord, _mm_set1_ps(1e-12f));
+  const __m128 g = _mm_or_ps(_mm_and_ps(has, _mm_div_ps(chord_d, _mm_max_ps(chord, _mm_set1_ps(1e-12f)))),
+                             _mm_andnot_ps(has, _mm_set1_ps(-1.0f)));
+  const __m128 clamped = _mm_min_ps(_mm_max_ps(g, _mm_set1_ps(-1.0f)), _mm_set1_ps(1.0f));
+  _mm_storeu_ps(slope, _mm_sub_ps(clamped, _mm_set1_ps(1e-4f)));
+  const __m128 value = _mm_sub_ps(chord, _mm_load_ps(c.piece_hull));
+  _mm_storeu_ps(lb, _mm_sub_ps(_mm_mul_ps(value, _mm_set1_ps(1.0f - 1e-5f)), _mm_set1_ps(1e-7f)));
+#else
+  for (int j = 0; j < 4; ++j) {
+    float w[3], along = 0.0f;
+    for (int k = 0; k < 3; ++k) {
+      w[k] = p[k] - c.piece_start[k][j];
+      along += w[k] * c.piece_axis[k][j];
+    }
+    along = std::min(std::max(along, 0.0f), c.piece_length[j]);
+    float chord2 = 0.0f, chord_d = 0.0f;
+    for (int k = 0; k < 3; ++k) {
+      const float q = w[k] - along * c.piece_axis[k][j];
+      chord2 += q * q;
+      chord_d += q * d[k];
+    }
+    const float chord = std::sqrt(chord2);
+    const float g = chord > 1e-12f ? chord_d / std::max(chord, 1e-12f) : -1.0f;
+    slope[j] = std::min(std::max(g, -1.0f), 1.0f) - 1e-4f;
+    lb[j] = (chord - c.piece_hull[j]) * (1.0f - 1e-5f) - 1e-7f;
+  }
+#endif
 }
 
-// span_distance_lower_bound at p = o + t d (d unit) with its slope along the ray:
-// both the distance to the control-point box and the distance to the chord
-// segment are convex functions of t (distances to convex sets), and so is their
-// maximum, so lb(t + s) >= lb(t) + slope * s for every s (a supporting line; the
-// slope is made a little steeper against float rounding). Near a tube that the
-// ray runs along, the slope is close to 0, so the bound stays high over a long
-// stretch where the plain lower bound minus s would not.
-inline float span_distance_lower_bound_along(const Capsule& c, const float p[3], const float d[3],
-                                             float& slope) {
-  float box2 = 0.0f, gap_d = 0.0f, w[3], along = 0.0f;
+// A lower bound of the span's distance over the segment p + s d, 0 <= s <= len:
+// the smallest of the pieces' supporting lines at its far end (or near end, where
+// a line rises).
+inline float span_lower_bound_over(const Capsule& c, const float p[3], const float d[3], float len) {
+  float lb[4], slope[4];
+  span_lower_bounds_along(c, p, d, lb, slope);
+  float out = INFINITY;
+  for (int j = 0; j < 4; ++j) out = std::min(out, lb[j] + std::min(slope[j], 0.0f) * len);
+  return out;
+}
+
+// Splits the span's Bezier at [u0, u1] (blossoms b(u0,u0,u0) .. b(u1,u1,u1)) into
+// piece j of the capsule, in double, rounded outwards to float.
+inline void set_capsule_piece(const Span& s, int j, Capsule& cap) {
+  const double u0 = static_cast<double>(j) / Capsule::kPieces,
+               u1 = static_cast<double>(j + 1) / Capsule::kPieces;
+  const double blossom[4][3] = {{u0, u0, u0}, {u0, u0, u1}, {u0, u1, u1}, {u1, u1, u1}};
+  double q[4][3];
+  for (int m = 0; m < 4; ++m) {
+    for (int k = 0; k < 3; ++k) {
+      double v[4] = {s.bez[k][0], s.bez[k][1], s.bez[k][2], s.bez[k][3]};
+      for (int level = 0; level < 3; ++level) {
+        const double u = blossom[m][level];
+        for (int i = 0; i < 3 - level; ++i) v[i] = (1.0 - u) * v[i] + u * v[i + 1];
+      }
+      q[m][k] = v[0];
+    }
+  }
+  double axis[3], len2 = 0.0;
   for (int k = 0; k < 3; ++k) {
-    const float gap =
-        c.lo[k] - p[k] > 0.0f ? p[k] - c.lo[k] : (p[k] - c.hi[k] > 0.0f ? p[k] - c.hi[k] : 0.0f);
-    box2 += gap * gap;
-    gap_d += gap * d[k];  // gap points from the box to p
-    w[k] = p[k] - c.a[k];
-    along += w[k] * c.axis[k];
+    axis[k] = q[3][k] - q[0][k];
+    len2 += axis[k] * axis[k];
   }
-  along = std::clamp(along, 0.0f, c.length);
-  float chord2 = 0.0f, chord_d = 0.0f;
+  const double len = std::sqrt(len2);
+  for (int k = 0; k < 3; ++k) axis[k] = len > 0.0 ? axis[k] / len : 0.0;
+  // The piece lies in its control points' hull; the farthest of them from the chord
+  // bounds its distance to it (distance to a segment is convex).
+  double hull = 0.0;
+  for (int m = 1; m <= 2; ++m) {
+    double w[3], along = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      w[k] = q[m][k] - q[0][k];
+      along += w[k] * axis[k];
+    }
+    along = std::clamp(along, 0.0, len);
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) d2 += (w[k] - along * axis[k]) * (w[k] - along * axis[k]);
+    hull = std::max(hull, std::sqrt(d2));
+  }
   for (int k = 0; k < 3; ++k) {
-    const float q = w[k] - along * c.axis[k];  // from the nearest chord point to p
-    chord2 += q * q;
-    chord_d += q * d[k];
+    cap.piece_start[k][j] = static_cast<float>(q[0][k]);
+    cap.piece_axis[k][j] = static_cast<float>(axis[k]);
   }
-  const float box = std::sqrt(box2), chord = std::sqrt(chord2);
-  float value, g;
-  if (box >= chord - c.hull) {
-    value = box;
-    g = box > 1e-12f ? gap_d / box : 0.0f;
-  } else {
-    value = chord - c.hull;
-    g = chord > 1e-12f ? chord_d / chord : -1.0f;
-  }
-  slope = std::clamp(g, -1.0f, 1.0f) - 1e-4f;
-  return value * (1.0f - 1e-5f) - 1e-7f;
+  cap.piece_length[j] = static_cast<float>(len);
+  // The float start, axis and length move the chord by a few float ulps of the
+  // coordinates: grown by 1e-6 (absolute, coordinates of order 1) and 1e-5 relative.
+  cap.piece_hull[j] =
+      static_cast<float>(hull * (1.0 + 1e-5) +
+                         1e-6 * (1.0 + std::fabs(q[0][0]) + std::fabs(q[0][1]) + std::fabs(q[0][2]) + len));
 }
 
 inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
@@ -140,6 +211,7 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
       cap.hi[k] = std::nextafter(static_cast<float>(s.hi[k]), INFINITY);
     }
     cap.curve = s.curve;
+    for (int j = 0; j < Capsule::kPieces; ++j) set_capsule_piece(s, j, cap);
     // Grow a little so float rounding never makes the capsule too small.
     cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
   }
@@ -158,26 +230,28 @@ inline float march_chunk(const std::vector<Capsule>& caps) {
 // Clips [t0, t1] of ray o + t d (d unit) to the capsule's capped cylinder;
 // false when nothing is left.
 inline bool clip_capsule(const Capsule& c, const float o[3], const float d[3], float& t0, float& t1) {
+  const float* a = c.a;
+  const float* axis = c.axis;
+  const float length = c.length, r = c.radius;
   float w[3];
-  for (int k = 0; k < 3; ++k) w[k] = o[k] - c.a[k];
-  const float du = d[0] * c.axis[0] + d[1] * c.axis[1] + d[2] * c.axis[2];
-  const float wu = w[0] * c.axis[0] + w[1] * c.axis[1] + w[2] * c.axis[2];
-  const float r = c.radius;
+  for (int k = 0; k < 3; ++k) w[k] = o[k] - a[k];
+  const float du = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2];
+  const float wu = w[0] * axis[0] + w[1] * axis[1] + w[2] * axis[2];
   // Slab along the axis: -R <= (p - a).u <= length + R.
   if (std::fabs(du) > 1e-12f) {
-    float ta = (-r - wu) / du, tb = (c.length + r - wu) / du;
+    float ta = (-r - wu) / du, tb = (length + r - wu) / du;
     if (ta > tb) std::swap(ta, tb);
     t0 = std::max(t0, ta);
     t1 = std::min(t1, tb);
     if (t0 > t1) return false;
-  } else if (wu < -r || wu > c.length + r) {
+  } else if (wu < -r || wu > length + r) {
     return false;
   }
   // Infinite cylinder: |w_perp + t d_perp|^2 <= R^2.
   float dp[3], wp[3];
   for (int k = 0; k < 3; ++k) {
-    dp[k] = d[k] - du * c.axis[k];
-    wp[k] = w[k] - wu * c.axis[k];
+    dp[k] = d[k] - du * axis[k];
+    wp[k] = w[k] - wu * axis[k];
   }
   const float A = dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2];
   const float B = wp[0] * dp[0] + wp[1] * dp[1] + wp[2] * dp[2];
