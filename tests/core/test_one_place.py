@@ -16,6 +16,7 @@ PACKAGES = ("celhair", "schemas", *ENGINES, "editor")
 # What an engine may import besides itself: core modules, schemas, the field door.
 CORE = (
     "celhair._core",
+    "celhair.digest",
     "celhair.errors",
     "celhair.fileio",
     "celhair.frames",
