@@ -5,7 +5,10 @@ on a ``QUndoStack`` (one command per Session step). The picture is celhair's
 renderer in a worker thread (``render_worker.py``): a coarse pass at 1/4
 resolution right after a change, then the refined pass, at once when nothing is
 being dragged, else once the drag ends (or the cursor has rested for
-``REFINE_AFTER_MS``); a change cancels the render in flight. A QPainter
+``REFINE_AFTER_MS``); a change cancels the render in flight. Changes coming one
+after another (the one before still unrefined: keys held, the wheel, a script)
+refine only once ``REFINE_AFTER_MS`` pass with none after the coarse frame, so
+each coarse pass starts at once rather than behind a refined one. A QPainter
 overlay draws each skeleton through its spline, the nodes as circles of their
 blobby radius, the selection highlighted.
 
@@ -289,6 +292,7 @@ class EditorWindow(QMainWindow):
         self._overlay_world: tuple[int, dict] | None = None
         self._content_generation = 0
         self._surface_cache: dict = {}  # the meshes' world geometry by content, between stage reads
+        self._streaming = False  # the last change came before the one before it was refined
         self._edit_clock: StageClock | None = None  # started by an edit, handed to its render
         self.shown_stages: dict[str, dict[str, float]] = {}  # per pass, the stages of the last frame shown
         self.shown_generation: dict[str, int] = {}  # per pass, the generation of the last frame shown
@@ -535,6 +539,8 @@ class EditorWindow(QMainWindow):
             self._content_generation += 1
             self._sync_panel()
             clock.mark("panel")
+        # The change before this one was not refined yet: changes are streaming in.
+        self._streaming = self.generation > 0 and self._refined_generation != self.generation
         self.generation += 1
         self._scene_cache = None
         self.last_refined = None
@@ -618,7 +624,10 @@ class EditorWindow(QMainWindow):
             self._refined_generation = result.job.generation
         else:
             self._coarse_shown = result.job.generation
-            self._submit_refined(result)  # at once unless a drag goes on
+            if self._streaming:  # refine once no change follows for a while
+                self._refine_timer.start(REFINE_AFTER_MS)
+            else:
+                self._submit_refined(result)  # at once unless a drag goes on
         self._show_status()
         self.viewport.update()
 

@@ -117,6 +117,33 @@ def _wheel(widget, pos: QPoint, notches: int, modifiers) -> None:
     QApplication.sendEvent(widget, event)
 
 
+def test_edits_in_a_row_start_each_coarse_pass_at_once_and_refine_when_they_stop(qtbot, window):
+    """An edit after a refined frame refines at once; edits coming one after another
+    (the one before still unrefined) refine only when they stop, so no refined pass
+    is started and cancelled between them."""
+    submitted = []
+    submit = window.worker.submit
+    window.worker.submit = lambda job: (submitted.append((job.generation, job.kind)), submit(job))
+    window.session.select(TAIL, 0, 3)
+
+    def edit_until_coarse_shown() -> int:
+        window.edit("radius", lambda: window.session.scale_radius(1.02))
+        qtbot.waitUntil(lambda: window.shown_generation.get("coarse") == window.generation, timeout=WAIT_MS)
+        return window.generation
+
+    first = edit_until_coarse_shown()  # the frame before it was refined: refined at once
+    assert (first, "refined") in submitted
+    second = edit_until_coarse_shown()  # cancels the first one's refined pass, if still out
+    assert submitted[-1] == (second, "coarse")  # its coarse frame is on screen, no refined pass yet
+    cancelled = len(window.worker.cancelled_stats)
+    third = edit_until_coarse_shown()
+    assert len(window.worker.cancelled_stats) == cancelled  # nothing was in flight to cancel
+    assert [kind for generation, kind in submitted if generation in (second, third)] == ["coarse", "coarse"]
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)  # they stopped: refined
+    assert submitted[-1] == (third, "refined")
+    assert window.shown_stages["coarse"]["edit"] >= 0 and "march" in window.shown_stages["coarse"]
+
+
 def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
     ref = _clickable(window, 0)
     pos = _node_pixel(window, ref)
