@@ -107,6 +107,7 @@ class BlobbyField {
   const Span& span(uint32_t id) const { return spans_[id]; }
   const std::vector<Span>& spans() const { return spans_; }
   FieldOptions options() const { return options_; }
+  SplineKind spline() const { return spline_; }
   // Closest point on one span by the configured method.
   ClosestPoint closest(uint32_t span, const double p[3]) const;
   // Every non-zero primitive contribution at p, appended to `out` (cleared first).

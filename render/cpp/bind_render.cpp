@@ -53,6 +53,46 @@ void finish_hair_layer(HairLayer& layer) {
   layer.capsules_seconds = clock.lap();
 }
 
+// finish_hair_layer for a layer whose field is `previous`'s with the curves `changed`
+// rebuilt: the capsules of the other spans are the previous layer's (a capsule is
+// its span's alone, and those spans are as they were); each changed curve's come
+// from a field of that curve alone (its spans equal the whole field's). Where the
+// field was built afresh (other node counts), every capsule is computed.
+void finish_changed_hair_layer(const HairLayer& previous, HairLayer& layer, const float* points,
+                               const int* counts, const float* radius, const float* weight,
+                               const uint32_t* changed, size_t n_changed) {
+  const BlobbyField& field = *layer.field;
+  const BlobbyField& old = *previous.field;
+  bool same = field.span_count() == old.span_count() && previous.capsules.size() == old.span_count();
+  for (size_t i = 0; same && i < field.span_count(); ++i) {
+    const Span &a = field.span(uint32_t(i)), &b = old.span(uint32_t(i));
+    same = a.curve == b.curve && a.first_span == b.first_span && a.span_count == b.span_count;
+  }
+  if (!same) return finish_hair_layer(layer);
+  Stopwatch clock;
+  layer.packets = std::make_unique<PacketBoxScene>(field.boxes());
+  layer.packets_seconds = clock.lap();
+  layer.capsules = previous.capsules;
+  std::vector<uint32_t> first_span(field.curve_count(), 0), first_node(field.curve_count() + 1, 0);
+  for (size_t i = 0; i < field.span_count(); ++i)
+    first_span[field.span(uint32_t(i)).curve] = field.span(uint32_t(i)).first_span;
+  for (size_t c = 0; c < field.curve_count(); ++c) first_node[c + 1] = first_node[c] + size_t(counts[c]);
+  for (size_t i = 0; i < n_changed; ++i) {
+    const uint32_t c = changed[i];
+    const size_t node = first_node[c];
+    const BlobbyField alone(points + 3 * node, counts + c, 1, radius + node, weight + node, field.threshold(),
+                            field.spline(), field.options(), 1);
+    const std::vector<Capsule> fresh = span_capsules(alone);
+    for (size_t j = 0; j < fresh.size(); ++j) {
+      Capsule& cap = layer.capsules[first_span[c] + j];
+      cap = fresh[j];
+      cap.curve = c;
+    }
+  }
+  layer.chunk = march_chunk(layer.capsules);
+  layer.capsules_seconds = clock.lap();
+}
+
 // Seconds each part of a layer's build took, in build order.
 nb::dict layer_build_seconds(const HairLayer& layer) {
   const procedurals::BuildSeconds& f = layer.field->build_seconds();
@@ -109,7 +149,8 @@ HairLayer* changed_hair_layer(const HairLayer& previous, In<float, -1, 3> points
     layer->field = std::make_unique<BlobbyField>(*previous.field, points.data(), counts.data(),
                                                  counts.shape(0), radius.data(), weight.data(), threshold,
                                                  changed.data(), changed.shape(0));
-    finish_hair_layer(*layer);
+    finish_changed_hair_layer(previous, *layer, points.data(), counts.data(), radius.data(), weight.data(),
+                              changed.data(), changed.shape(0));
   }
   layer->curve_material.assign(curve_material.data(), curve_material.data() + curve_material.shape(0));
   layer->id_base = id_base;
