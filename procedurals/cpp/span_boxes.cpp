@@ -13,7 +13,7 @@ namespace {
 // Context passed through rtcIntersect1 so the intersect callback can record every
 // overlap; RTCIntersectContext must be the first member.
 struct CollectContext {
-  RTCIntersectContext context;
+  BoxQueryContext base;
   const SpanBoxScene* scene;
   float inv_dir[3];
   std::vector<BoxHit>* hits;
@@ -46,6 +46,11 @@ void span_box_intersect(const RTCIntersectFunctionNArguments* args) {
     }
     // No hit is committed: tfar stays as it is, so traversal visits every box.
   }
+}
+
+// The geometry's intersect callback: the one the query's context names.
+void box_query_intersect(const RTCIntersectFunctionNArguments* args) {
+  reinterpret_cast<const BoxQueryContext*>(args->context)->intersect(args);
 }
 
 void span_box_occluded(const RTCOccludedFunctionNArguments* args) {
@@ -82,7 +87,7 @@ RTCScene create_span_box_scene(SpanBoxScene* self, size_t count) {
   rtcSetGeometryUserPrimitiveCount(geom, static_cast<unsigned>(count));
   rtcSetGeometryUserData(geom, self);
   rtcSetGeometryBoundsFunction(geom, span_box_bounds, self);
-  rtcSetGeometryIntersectFunction(geom, span_box_intersect);
+  rtcSetGeometryIntersectFunction(geom, box_query_intersect);
   rtcSetGeometryOccludedFunction(geom, span_box_occluded);
   rtcSetGeometryPointQueryFunction(geom, span_box_point_query);
   rtcCommitGeometry(geom);
@@ -144,7 +149,8 @@ void SpanBoxScene::query_ray(const float origin[3], const float dir[3], float tn
   out.clear();
   if (boxes_.empty()) return;
   CollectContext ctx;
-  rtcInitIntersectContext(&ctx.context);
+  rtcInitIntersectContext(&ctx.base.context);
+  ctx.base.intersect = span_box_intersect;
   ctx.scene = this;
   ctx.hits = &out;
   for (int k = 0; k < 3; ++k) ctx.inv_dir[k] = 1.0f / dir[k];  // +-inf for an axis-parallel ray
@@ -165,7 +171,7 @@ void SpanBoxScene::query_ray(const float origin[3], const float dir[3], float tn
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(scene_, &ctx.context, &rh);
+  rtcIntersect1(scene_, &ctx.base.context, &rh);
 
   std::sort(out.begin(), out.end(), [](const BoxHit& a, const BoxHit& b) {
     return a.t_enter < b.t_enter || (a.t_enter == b.t_enter && a.id < b.id);

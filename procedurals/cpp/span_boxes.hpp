@@ -20,6 +20,15 @@ struct Box {
   float hi[3];
 };
 
+// What every ray query of a SpanBoxScene's Embree scene passes: the scene's one user
+// geometry hands each query to the intersect callback its context names, so the
+// field's overlap queries and the renderer's packet queries (render/cpp/packet_boxes)
+// share one BVH rather than building the same one twice.
+struct BoxQueryContext {
+  RTCIntersectContext context;  // first: Embree passes a pointer to it
+  RTCIntersectFunctionN intersect;
+};
+
 struct BoxHit {
   uint32_t id;
   float t_enter;

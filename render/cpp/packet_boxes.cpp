@@ -10,9 +10,11 @@
 namespace celhair::render {
 namespace {
 
-// Passed through rtcIntersect16; RTCIntersectContext must be the first member.
+using procedurals::BoxQueryContext;
+
+// Passed through rtcIntersect16 into the span box scene (BoxQueryContext first).
 struct PacketContext {
-  RTCIntersectContext context;
+  BoxQueryContext base;
   const SpanBoxScene* boxes;
   std::vector<BoxHit>* lanes;
   const Capsule* capsules;  // null: boxes only
@@ -23,11 +25,7 @@ struct PacketContext {
   float inv_dir[16][3];
 };
 
-// ---- user geometry: span boxes, packet queries ------------------------------------
-
-void packet_box_bounds(const RTCBoundsFunctionArguments* args) {
-  static_cast<const SpanBoxScene*>(args->geometryUserPtr)->padded_bounds(args->primID, args->bounds_o);
-}
+// ---- packet queries of the span box scene's user geometry ----------------------
 
 void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   auto* ctx = reinterpret_cast<PacketContext*>(args->context);
@@ -60,30 +58,6 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   }
 }
 
-void packet_box_occluded(const RTCOccludedFunctionNArguments*) {}
-
-RTCScene create_packet_box_scene(const SpanBoxScene& boxes) {
-  RTCDevice device = embree_device();
-  RTCScene scene = rtcNewScene(device);
-  rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
-  RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_USER);
-  rtcSetGeometryUserPrimitiveCount(geom, static_cast<unsigned>(boxes.size()));
-  rtcSetGeometryUserData(geom, const_cast<SpanBoxScene*>(&boxes));
-  rtcSetGeometryBoundsFunction(geom, packet_box_bounds, const_cast<SpanBoxScene*>(&boxes));
-  rtcSetGeometryIntersectFunction(geom, packet_box_intersect);
-  rtcSetGeometryOccludedFunction(geom, packet_box_occluded);
-  rtcCommitGeometry(geom);
-  rtcAttachGeometry(scene, geom);
-  rtcReleaseGeometry(geom);
-  try {
-    commit_scene_checked(scene, "packet box scene");
-  } catch (...) {
-    rtcReleaseScene(scene);
-    throw;
-  }
-  return scene;
-}
-
 void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
   for (int i = 0; i < 16; ++i) {
     const float o[3] = {rays.ray.org_x[i], rays.ray.org_y[i], rays.ray.org_z[i]};
@@ -98,31 +72,26 @@ void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
 
 }  // namespace
 
-PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {
-  if (boxes.size() > 0) scene_ = create_packet_box_scene(boxes);
-}
-
-PacketBoxScene::~PacketBoxScene() {
-  if (scene_) rtcReleaseScene(scene_);
-}
+PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {}
 
 void PacketBoxScene::trace(const int* valid, RTCRayHit16& rays, std::vector<BoxHit>* lanes, float* first,
                            const std::vector<Capsule>* capsules) const {
   PacketContext ctx;
-  rtcInitIntersectContext(&ctx.context);
-  ctx.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  rtcInitIntersectContext(&ctx.base.context);
+  ctx.base.context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  ctx.base.intersect = packet_box_intersect;
   ctx.boxes = &boxes_;
   ctx.lanes = lanes;
   ctx.first = first;
   ctx.capsules = capsules ? capsules->data() : nullptr;
   set_lanes(ctx, rays);
-  rtcIntersect16(valid, scene_, &ctx.context, &rays);
+  rtcIntersect16(valid, boxes_.scene(), &ctx.base.context, &rays);
 }
 
 void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vector<BoxHit> lanes[16],
                                   bool sorted, const std::vector<Capsule>* capsules) const {
   for (int i = 0; i < 16; ++i) lanes[i].clear();
-  if (!scene_) return;
+  if (boxes_.size() == 0) return;
   trace(valid, rays, lanes, nullptr, capsules);
   if (!sorted) return;
   for (int i = 0; i < 16; ++i) {
@@ -135,7 +104,7 @@ void PacketBoxScene::query_packet(const int* valid, RTCRayHit16& rays, std::vect
 void PacketBoxScene::query_first(const int* valid, RTCRayHit16& rays, const std::vector<Capsule>* capsules,
                                  float first[16]) const {
   for (int i = 0; i < 16; ++i) first[i] = INFINITY;
-  if (!scene_) return;
+  if (boxes_.size() == 0) return;
   trace(valid, rays, nullptr, first, capsules);
 }
 

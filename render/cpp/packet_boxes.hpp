@@ -1,5 +1,6 @@
-// PacketBoxScene: the span boxes of a field as an Embree user geometry answering
-// 16-ray packets (rtcIntersect16 over a 4x4 pixel tile), in two ways: query_packet
+// PacketBoxScene: the span boxes of a field (its SpanBoxScene's Embree scene, whose
+// BVH it shares through BoxQueryContext) answering 16-ray packets (rtcIntersect16
+// over a 4x4 pixel tile), in two ways: query_packet
 // records every overlap of every lane without committing a hit (like SpanBoxScene's
 // single-ray query), so traversal visits all boxes each lane crosses; query_first
 // commits each nearer entry as a hit, so traversal culls the boxes behind it.
@@ -37,7 +38,6 @@ class PacketBoxScene {
  public:
   // `boxes` must outlive this scene (the field's SpanBoxScene).
   explicit PacketBoxScene(const SpanBoxScene& boxes);
-  ~PacketBoxScene();
   PacketBoxScene(const PacketBoxScene&) = delete;
   PacketBoxScene& operator=(const PacketBoxScene&) = delete;
 
@@ -61,8 +61,7 @@ class PacketBoxScene {
   // One rtcIntersect16 over the packet with either per-lane hit lists or first entries.
   void trace(const int* valid, RTCRayHit16& rays, std::vector<BoxHit>* lanes, float* first,
              const std::vector<Capsule>* capsules) const;
-  const SpanBoxScene& boxes_;
-  RTCScene scene_ = nullptr;
+  const SpanBoxScene& boxes_;  // its Embree scene is the one traced (BoxQueryContext)
 };
 
 }  // namespace celhair::render
