@@ -53,11 +53,15 @@ NodeRef = tuple[str, int, int]  # (prim path, curve index, node index within the
 
 @dataclasses.dataclass
 class Step:
-    """One undoable step: the edit layer's text before and after it."""
+    """One undoable step: snapshots of the edit layer before and after it (anonymous
+    layers holding its content: taking one shares the arrays, where exporting the full
+    head's edit layer as text takes milliseconds), and the layer's states then."""
 
     label: str
-    before: str
-    after: str
+    before: Sdf.Layer
+    after: Sdf.Layer
+    before_state: int
+    after_state: int
 
 
 def _read_only(path: Path) -> bool:
@@ -103,15 +107,19 @@ class Session:
         self.groom = placement.groom
         self.time = Usd.TimeCode(stage.GetStartTimeCode()) if stage.HasAuthoredTimeCodeRange() else REST
         self._saved = self._layer.ExportToString()  # the layer as on disk (or empty, when new)
-        # The layer's text while it is known, None once the layer changes (exporting the
-        # full head's edit layer takes milliseconds: each undo step exports it once).
+        # What is known of the layer's content, dropped when a change notice comes: its
+        # text (exported only when asked), a snapshot (see Step) and a state number
+        # (a new one per change, an undo's or redo's back to the step's).
         self._text: str | None = self._saved
+        self._snap: Sdf.Layer | None = None
+        self._state = self._saved_state = 0
+        self._states = 0
         self._listener = Tf.Notice.Register(
             Sdf.Notice.LayersDidChangeSentPerLayer, self._layer_changed, self._layer
         )
         self._undo: list[Step] = []
         self._redo: list[Step] = []
-        self._group: tuple[str, str] | None = None
+        self._group: tuple[str, Sdf.Layer, int] | None = None
         self._group_depth = 0
         self.selection: list[NodeRef] = []
         self.read_skeletons()  # bad skeletons fail here, before any edit
@@ -193,19 +201,39 @@ class Session:
 
     @property
     def dirty(self) -> bool:
-        """Whether there are edits not yet saved (inside a step that changed the layer:
-        True, without exporting it mid-drag)."""
-        if self._group is not None and self._text is None:
-            return True
+        """Whether there are edits not yet saved: the layer's text against the saved one
+        (exported when it changed since it was last asked)."""
         return self._layer_text() != self._saved
 
+    @property
+    def edited(self) -> bool:
+        """Whether the layer may differ from the saved one, without exporting it (the
+        window's status after every change): a change since the save that no undo or
+        redo took back. Edits that cancel out by hand still count."""
+        return self._state != self._saved_state
+
     def _layer_changed(self, _notice, _sender) -> None:
-        self._text = None
+        self._text = self._snap = None
+        self._states += 1
+        self._state = self._states
 
     def _import(self, text: str) -> None:
         """Put the edit layer back to ``text`` (an export of it), which is then its text."""
         self._layer.ImportFromString(text)
         self._text = text
+
+    def _snapshot(self) -> Sdf.Layer:
+        """A snapshot of the edit layer's content (kept while it is unchanged)."""
+        if self._snap is None:
+            snap = Sdf.Layer.CreateAnonymous(".usda")
+            snap.TransferContent(self._layer)
+            self._snap = snap
+        return self._snap
+
+    def _restore(self, snap: Sdf.Layer, state: int) -> None:
+        """Put the edit layer's content back to a snapshot of it, taken at ``state``."""
+        self._layer.TransferContent(snap)
+        self._snap, self._state = snap, state
 
     def _layer_text(self) -> str:
         """The edit layer as text, exported only when it changed since the last time."""
@@ -354,7 +382,7 @@ class Session:
         """Open an undoable step; edits until the matching :meth:`end_step` form one
         step (a mouse drag is one step). Steps nest; the outermost one counts."""
         if self._group_depth == 0:
-            self._group = (label, self._layer_text())
+            self._group = (label, self._snapshot(), self._state)
         self._group_depth += 1
 
     def end_step(self, *, rollback: bool = False) -> None:
@@ -362,14 +390,13 @@ class Session:
         self._group_depth -= 1
         if self._group_depth:
             return
-        label, before = self._group
+        label, before, before_state = self._group
         self._group = None
         if rollback:
-            self._import(before)
+            self._restore(before, before_state)
             return
-        after = self._layer_text()
-        if after != before:
-            self._undo.append(Step(label, before, after))
+        if self._snap is not before:  # the layer changed inside the step
+            self._undo.append(Step(label, before, self._snapshot(), before_state, self._state))
             self._redo.clear()
 
     @contextlib.contextmanager
@@ -388,7 +415,7 @@ class Session:
         if not self._undo:
             return None
         last = self._undo.pop()
-        self._import(last.before)
+        self._restore(last.before, last.before_state)
         self._redo.append(last)
         self._prune_selection()
         return last.label
@@ -397,7 +424,7 @@ class Session:
         if not self._redo:
             return None
         last = self._redo.pop()
-        self._import(last.after)
+        self._restore(last.after, last.after_state)
         self._undo.append(last)
         self._prune_selection()
         return last.label
@@ -716,6 +743,7 @@ class Session:
             )
         export_layer(self._layer, self._layer_path)
         self._saved = self._layer_text()
+        self._saved_state = self._state
         if self._entry_added is not None:
             parent = self._parent
             on_disk = Sdf.Layer.OpenAsAnonymous(parent.realPath)

@@ -665,7 +665,7 @@ class EditorWindow(QMainWindow):
     def _show_status(self) -> None:
         parts = [f"{len(self.session.selection)} node(s) selected"]
         parts += [f"{kind} {1000 * s:.0f} ms" for kind, s in sorted(self.render_seconds.items())]
-        if self.session.dirty:
+        if self.session.edited:  # not dirty: that exports the layer, after every change
             parts.append("unsaved edits")
         stale = bool(self.simulation_layers and self.session.undo_labels)
         if stale:

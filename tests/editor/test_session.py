@@ -112,7 +112,7 @@ def test_undo_restores_the_edit_layer_byte_identical_and_redo_reapplies(shot):
         assert session.undo() == "move" and session.undo() is None
 
 
-def test_each_undo_step_exports_the_edit_layer_once_and_sees_outside_changes(shot, monkeypatch):
+def test_undo_steps_export_nothing_and_see_changes_made_beside_the_session(shot, monkeypatch):
     exports = []
     export = Sdf.Layer.ExportToString
     monkeypatch.setattr(Sdf.Layer, "ExportToString", lambda layer: exports.append(1) or export(layer))
@@ -120,11 +120,11 @@ def test_each_undo_step_exports_the_edit_layer_once_and_sees_outside_changes(sho
         session.select(TAIL, 0, 1)
         exports.clear()
         texts = []
-        for i in range(3):  # a step's "before" is the previous step's "after"
+        for i in range(3):  # each step snapshots the layer; its text is never needed
             session.move((0.0, 0.001 * (i + 1), 0.0))
             texts.append(export(session.layer))
-        assert len(exports) == 3
-        assert session.dirty and len(exports) == 3  # the text of the last step, not exported again
+        assert len(exports) == 0 and session.edited
+        assert session.dirty and session.dirty and len(exports) == 1  # exported once, when asked
         # a change made beside the Session's own edits is seen: undo goes back to it exactly
         with Usd.EditContext(session.stage, Usd.EditTarget(session.layer)):
             session.stage.GetPrimAtPath(TAIL).SetCustomDataByKey("note", "beside")
@@ -136,14 +136,21 @@ def test_each_undo_step_exports_the_edit_layer_once_and_sees_outside_changes(sho
         assert export(session.layer) == texts[1]
         session.undo()
         assert export(session.layer) == texts[0]
-        # a drag: one step around many moves, its "dirty" mid-way without an export
+        assert session.redo() == "move" and export(session.layer) == texts[1]
+        # a drag: one step around many moves, edited all along, nothing exported
         exports.clear()
         session.begin_step("move")
         for _ in range(4):
             session.move((0.001, 0.0, 0.0))
-            assert session.dirty
+            assert session.edited
         session.end_step()
-        assert len(exports) == 1 and session.undo_labels[-1] == "move"
+        assert len(exports) == 0 and session.undo_labels[-1] == "move"
+        session.save()
+        assert not session.edited and not session.dirty
+        session.undo()
+        assert session.edited and session.dirty
+        session.redo()  # back to the saved content
+        assert not session.edited and not session.dirty
 
 
 def test_radius_weight_and_threshold_author_whole_arrays(shot):
