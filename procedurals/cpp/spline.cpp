@@ -131,8 +131,10 @@ void span_bounds(Span& s) {
   // Speed and acceleration bounds on 8 pieces of the span: on [t0, t1] the speed is
   // at least |S'(mid)| - (t1 - t0) / 2 * max|S''|, and |S''| (linear in t) peaks at
   // an end of the piece.
+  // The same pieces bound A = |S'|^2 - e.S'' (e from the closest point to q, |e| <=
+  // r_max within reach) below by speed_min^2 - r_max accel: inv_a_max.
   constexpr int kPieces = 8;
-  double speed_max = 0.0, t_grad = 0.0;
+  double speed_max = 0.0, t_grad = 0.0, inv_a = 0.0, accel_max = 0.0;
   bool curled = false;
   for (int piece = 0; piece < kPieces; ++piece) {
     const double t0 = double(piece) / kPieces, t1 = double(piece + 1) / kPieces, tm = 0.5 * (t0 + t1);
@@ -146,12 +148,23 @@ void span_bounds(Span& s) {
     const double speed_mid = norm3(d1[0], d1[1], d1[2]);
     const double speed_min = speed_mid - 0.5 * (t1 - t0) * accel;
     speed_max = std::max(speed_max, speed_mid + 0.5 * (t1 - t0) * accel);
+    accel_max = std::max(accel_max, accel);
     const double den = speed_min > 0.0 ? speed_min - s.r_max * accel / speed_min : 0.0;
-    if (den > 0.0)
+    if (den > 0.0) {
       t_grad = std::max(t_grad, 1.0 / den);
-    else
+      inv_a = std::max(inv_a, 1.0 / (speed_min * den));
+    } else {
       curled = true;
+    }
   }
+  s.speed_max = speed_max;
+  s.accel_max = accel_max;
+  s.jerk = 6.0 * norm3(s.coef[0][0], s.coef[1][0], s.coef[2][0]);
+  s.inv_a_max = inv_a;
+  s.second_order = !curled && r_lo > 1e-4 * s.r_max;
+  // d2/dt2 of a cubic channel is linear in t: its largest size is at an end.
+  s.r_curv_max = std::max(std::fabs(2.0 * s.coef[3][1]), std::fabs(6.0 * s.coef[3][0] + 2.0 * s.coef[3][1]));
+  s.w_curv_max = std::max(std::fabs(2.0 * s.coef[4][1]), std::fabs(6.0 * s.coef[4][0] + 2.0 * s.coef[4][1]));
   s.is_point = speed_max == 0.0;
   if (s.r_slope_max == 0.0 && s.w_slope_max == 0.0) {
     s.t_grad_max = 0.0;  // r and w do not depend on t*: its gradient never matters

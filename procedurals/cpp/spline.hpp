@@ -54,7 +54,16 @@ struct Span {
   double r_slope_max;   // max |dr/dt|
   double w_slope_max;   // max |dw/dt|
   double t_grad_max;    // bound on |grad t*| within reach (see spline.cpp)
-  bool is_point;        // all position coefficients but d are zero
+  // For the marcher's second-order step (render/cpp/marcher.cpp, local_bounds):
+  double speed_max;   // max |S'|
+  double accel_max;   // max |S''|
+  double jerk;        // |S'''| (constant on a cubic)
+  double inv_a_max;   // bound on 1 / (|S'|^2 - e.S'') within reach (see spline.cpp)
+  double r_curv_max;  // max |d2r/dt2|
+  double w_curv_max;  // max |d2w/dt2|
+  bool second_order;  // the bounds above hold: the span does not curl within its radius
+                      // and its radius stays above the floor
+  bool is_point;      // all position coefficients but d are zero
 
   // Channel value and derivatives at t in [0, 1].
   double value(int ch, double t) const {

@@ -313,6 +313,37 @@ nb::tuple march_rays(const HairLayer& layer, In<float, -1, 3> origins, In<float,
   return nb::make_tuple(to_numpy(std::move(hit)), to_numpy(std::move(t)), to_numpy(std::move(curve)));
 }
 
+// The lipschitz march's local bounds (marcher.hpp, local_bounds) at each point along
+// its direction over its window, from every span of the layer, for tests.
+nb::tuple march_bounds(const HairLayer& layer, In<float, -1, 3> points, In<float, -1, 3> directions,
+                       In<float, -1> windows) {
+  const size_t n = points.shape(0);
+  if (directions.shape(0) != n || windows.shape(0) != n)
+    throw nb::value_error("one direction and one window per point");
+  std::vector<float> f(n), slope(n), lipschitz(n), curvature(n);
+  {
+    nb::gil_scoped_release release;
+    std::vector<uint32_t> spans(layer.field->span_count());
+    for (size_t i = 0; i < spans.size(); ++i) spans[i] = static_cast<uint32_t>(i);
+    for (size_t r = 0; r < n; ++r) {
+      float p[3], d[3], len2 = 0.0f;
+      for (int k = 0; k < 3; ++k) {
+        p[k] = points(r, k);
+        d[k] = directions(r, k);
+        len2 += d[k] * d[k];
+      }
+      for (int k = 0; k < 3; ++k) d[k] /= std::sqrt(len2);
+      const LocalBounds b = local_bounds(*layer.field, layer.capsules, spans, p, d, windows(r));
+      f[r] = b.f;
+      slope[r] = b.slope;
+      lipschitz[r] = b.lipschitz;
+      curvature[r] = b.curvature;
+    }
+  }
+  return nb::make_tuple(to_numpy(std::move(f)), to_numpy(std::move(slope)), to_numpy(std::move(lipschitz)),
+                        to_numpy(std::move(curvature)));
+}
+
 }  // namespace
 
 void bind_post_process(nb::module_& m);  // bind_post_process.cpp
@@ -347,6 +378,10 @@ void bind_render(nb::module_& m) {
       .def("march", &march_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tfar"), nb::arg("march"),
            "March rays (origins, directions (N, 3)) over [0, tfar] as the renderer does: (hit (N,) uint8, "
            "t (N,), dominant curve (N,), within the layer) at the first surface crossing.")
+      .def("march_bounds", &march_bounds, nb::arg("points"), nb::arg("directions"), nb::arg("windows"),
+           "The lipschitz march's bounds at each point along its direction over its window (every span a "
+           "candidate): (f, f' along the direction, Lipschitz bound, second-order bound (inf: none)), each "
+           "(N,).")
       .def("round_bezier", &round_bezier,
            "Spans as round Bezier curves of the iso radius: (control (4S,4), segments (S,), curve (S,)).");
 

@@ -263,19 +263,42 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
 // The lower end is also at least the capsule's supporting line at len (its
 // convex distance lower bound, as kernel_reach takes it). Primitives not found
 // at p keep that lower end and no upper one.
+//
+// `curvature` receives M >= |d2f/ds2| on the segment (the second-order step; +inf
+// where it cannot be bounded), from each primitive's g = w f_density(D / r) with
+// D, r, w taken at the closest point t*(q) on the span holding it, e = q - S(t*),
+// n = e / D, A = |S'|^2 - e.S'' > 0 (spline.cpp bounds 1 / A within reach),
+// u = grad t*.d = S'.d / A (|u| <= t_grad_max):
+//   D' = n.d, |D'| <= 1;  D'' = (1 - (n.d)^2 - (S'.d)^2 / A) / D, within
+//     [-|S''| / A, 1 / D] (as (n.d)^2 + (S'.d)^2 / |S'|^2 <= 1, n . S' = 0);
+//   r' = r_t u;  r'' = r_tt u^2 + r_t u (2 S''.d - (3 S'.S'' - e.S''') u) / A;
+//   the same for w; x = D / r: x' = D'/r - D r'/r^2,
+//   x'' = D''/r - 2 D' r'/r^2 - D r''/r^2 + 2 D r'^2/r^3;
+//   g'' = w'' f + 2 w' f' x' + w (f'' x'^2 + f' x''),
+// each factor bounded over the segment's D range (f'' is -6 below x = 1/3, 3 above:
+// f_density is C1, so its f' is continuous and the Taylor bound holds across). A
+// curve's closest point moves continuously along consecutive spans; where a curve's
+// active spans are not one consecutive run (two parts of it may hold the closest
+// point, so D has a ridge), or a span curls within its radius, M is +inf.
 float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
                       const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
-                      const std::vector<double>& lower, const float p[3], const float d[3], float len) {
+                      const std::vector<double>& lower, const float p[3], const float d[3], float len,
+                      float& curvature) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   double total = 0.0, curve_max = 0.0;
-  uint32_t curve = UINT32_MAX;
+  double m_total = 0.0, m_curve = 0.0;
+  uint32_t curve = UINT32_MAX, prev_id = UINT32_MAX;
   double dc = -INFINITY;  // exact distance at p of the primitive in hand, -inf where none was found
   for (size_t i = 0; i < active.size(); ++i) {
     const uint32_t id = active[i];
     const Span& s = field.span(id);
+    if (per_curve && s.curve == curve && id != prev_id + 1) m_curve = INFINITY;
+    prev_id = id;
     if (per_curve && s.curve != curve) {
       total += curve_max;
       curve_max = 0.0;
+      m_total += m_curve;
+      m_curve = 0.0;
       curve = s.curve;
       dc = -INFINITY;
       for (const Contribution& c : found)
@@ -296,19 +319,56 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
     const double l =
         slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
         s.w_slope_max * density(x_lo) * s.t_grad_max;
+    double m = INFINITY;
+    if (s.second_order && d_lo > 0.0) {
+      const double inv_r = 1.0 / s.r_min, tg = s.t_grad_max;
+      const double t2 =
+          tg > 0.0 ? tg * (2.0 * s.accel_max + (3.0 * s.speed_max * s.accel_max + d_eff * s.jerk) * tg) *
+                         s.inv_a_max
+                   : 0.0;
+      const double r1 = s.r_slope_max * tg, r2 = s.r_curv_max * tg * tg + s.r_slope_max * t2;
+      const double w1 = s.w_slope_max * tg, w2 = s.w_curv_max * tg * tg + s.w_slope_max * t2;
+      const double dpp = std::max(1.0 / d_lo, s.accel_max * s.inv_a_max);
+      const double x1 = inv_r + d_eff * r1 * inv_r * inv_r;
+      const double x2 = inv_r * (dpp + inv_r * (2.0 * r1 + d_eff * r2 + 2.0 * d_eff * r1 * r1 * inv_r));
+      const double f2 = x_lo <= 1.0 / 3.0 ? 6.0 : 3.0;
+      m = w2 * density(x_lo) + 2.0 * w1 * slope * x1 + s.w_abs_max * (f2 * x1 * x1 + slope * x2);
+    }
     if (per_curve) {
       curve_max = std::max(curve_max, l);
+      m_curve = std::max(m_curve, m);
     } else {
       total += l;
+      m_total += m;
     }
   }
   total += curve_max;
+  m_total += m_curve;
+  curvature = std::nextafter(static_cast<float>(m_total * (1.0 + 1e-6)), INFINITY);
   // Round up so float rounding of the bound never makes it too small.
   if (total == 0.0) return 0.0f;
   return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
 }
 
 }  // namespace
+
+LocalBounds local_bounds(const BlobbyField& field, const std::vector<Capsule>& capsules,
+                         const std::vector<uint32_t>& spans, const float p[3], const float d[3], float len) {
+  std::vector<Contribution> found;
+  std::vector<double> lower(spans.size());
+  const double q[3] = {p[0], p[1], p[2]};
+  field.contributions(q, spans.data(), spans.size(), found, lower.data());
+  double sum = -static_cast<double>(field.threshold()), g[3] = {0.0, 0.0, 0.0};
+  for (const Contribution& c : found) {
+    sum += c.value;
+    field.add_gradient(q, c, g);
+  }
+  LocalBounds out;
+  out.f = static_cast<float>(sum);
+  out.slope = static_cast<float>(g[0] * d[0] + g[1] * d[1] + g[2] * d[2]);
+  out.lipschitz = local_lipschitz(field, capsules, spans, found, lower, p, d, len, out.curvature);
+  return out;
+}
 
 bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
                const std::vector<BoxHit>& hits, const float origin[3], const float dir[3], float tnear,
@@ -509,11 +569,13 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         // crossing within the hit tolerance, probe just past it (see the header).
         const float hit_tol = settings.tolerance * std::max(t, 1e-3f);
         float probe = 0.0f;
+        double along = 0.0, grad_len = 0.0;
         if (known) {
           const double q[3] = {pa[0], pa[1], pa[2]};
           double g[3] = {0.0, 0.0, 0.0};
           for (const Contribution& c : scratch.found) field.add_gradient(q, c, g);
-          const double along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
+          along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
+          grad_len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
           const double reach = -f / along;  // first-order distance to the crossing
           if (along > 0.0 && reach < hit_tol) {
             const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
@@ -530,11 +592,20 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         }
         window = std::min(window, b - t);
         ray.at(t + window, pb);
+        float curvature = INFINITY;
         const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower,
-                                                     pa, dir, window)
+                                                     pa, dir, window, curvature)
                                    : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
-        const float safe = lip > 0.0f ? -f / lip : b - t;
+        float safe = lip > 0.0f ? -f / lip : b - t;
+        if (known && curvature < INFINITY) {
+          // Second order: f(t + s) <= f + f' s + M s^2 / 2 on the window, with f' = grad f . d
+          // (raised a little against rounding); its first root is a safe step.
+          const double slope_hi = along + 1e-6 * grad_len + 1e-9;
+          const double q = -static_cast<double>(f) * (1.0 - 1e-6);
+          const double root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));
+          safe = std::max(safe, static_cast<float>(std::min(root, static_cast<double>(window))));
+        }
         if (probe > 0.0f) {
           // The probe, outside, is kept where its Lipschitz ball covers the gap
           // [t + safe, t + probe] (L holds on the window); else it was wasted.

@@ -21,21 +21,26 @@
 //   bounds below the threshold is safe too. Near the edge of a kernel's support
 //   the kernel is flat (slope 0 at x = 1), where the Lipschitz bound (slope 2)
 //   is very pessimistic; the march takes the longer of the two safe steps. The
-//   kernel step bounds each span's distance along the ray by the supporting line
-//   of its convex lower bound, so a ray running along a tube keeps long steps,
+//   kernel step bounds each span's distance along the ray by the supporting lines
+//   of its four pieces' convex lower bounds (span_capsules.hpp) and by the distance
+//   the last evaluation found, so a ray running along a tube keeps long steps,
 //   and Lipschitz steps are over-relaxed (1.35x, checked at their end). A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
 //   on a surface, where the kernel bound fails again: the next step skips it.
 //   There the Lipschitz bound narrows each primitive's distance range on the
 //   window to within the window's length of its exact distance at t (found by
 //   the evaluation there), so it takes the kernel's slope over a sliver of its
-//   support rather than over most of it. And where f's slope along the ray at t
-//   puts the crossing within the hit tolerance `tolerance * t`, a probe
-//   evaluates f just past it: a probe inside
-//   brackets a crossing no farther than the tolerance from the first one (every
-//   point before t is proven outside); a probe outside is kept where its
-//   Lipschitz ball covers the gap back to the proven step, so the geometric crawl
-//   of safe steps towards the surface ends in one or two evaluations. Once f >= 0
+//   support rather than over most of it. Where the field's second derivative
+//   along the ray is bounded on the window (M, marcher.cpp, local_lipschitz), the
+//   step is at least the first root of f + f' s + M s^2 / 2 (f' = grad f . d): a
+//   second-order step, close to exact where a ray meets a tube and long where it
+//   grazes one (f' near 0, where the Lipschitz step crawls). And where f's slope
+//   along the ray at t puts the crossing within the hit tolerance `tolerance * t`,
+//   a probe evaluates f just past it: a probe inside brackets a crossing no
+//   farther than the tolerance from the first one (every point before t is proven
+//   outside); a probe outside is kept where its Lipschitz ball covers the gap back
+//   to the proven step, so the geometric crawl of safe steps towards the surface
+//   ends in one or two evaluations. Once f >= 0
 //   the bracket [outside, inside] is refined by the Illinois variant of regula
 //   falsi to `tolerance * t` (its secant point is the hit), and the normal is the
 //   analytic gradient, N = -grad f / |grad f| (f grows inwards).
@@ -109,6 +114,17 @@ struct MarchScratch {
   std::vector<double> lower;              // per active span, its distance bound where found was taken
   std::vector<double> probe_lower;        // the same at the probe
 };
+
+// The lipschitz march's bounds at p over the segment p + s d, 0 <= s <= len (d unit
+// length), from the candidate `spans` (ascending; any superset of those whose boxes
+// the segment meets): f(p), f' = grad f . d, the Lipschitz bound L and the
+// second-order bound M (+inf where it has none) that its steps rely on
+// (marcher.cpp, local_lipschitz). For tests.
+struct LocalBounds {
+  float f, slope, lipschitz, curvature;
+};
+LocalBounds local_bounds(const BlobbyField& field, const std::vector<Capsule>& capsules,
+                         const std::vector<uint32_t>& spans, const float p[3], const float d[3], float len);
 
 // Marches origin + t * dir (dir unit length) over t in [tnear, tfar] through the
 // boxes `hits` (in any order). Returns true and fills `out` at the nearest

@@ -1,0 +1,99 @@
+"""The lipschitz march's local bounds hold over the segments its steps rely on: at
+seeded points near the tubes of random grooms (radius and weight varying along each
+skeleton) and of the side tail, along directions that approach a tube, graze it or
+run between merging wisps, f sampled densely on p + s d, 0 <= s <= len, stays within
+the Lipschitz bound, |f(s) - f(0)| <= L s, and under the second-order bound the step
+takes, f(s) <= f(0) + f'(0) s + M s^2 / 2 (marcher.cpp, local_lipschitz). Bounds an
+eighth of M's size fail somewhere, so the check can fail."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from celhair._core import procedurals as pcore
+from celhair._core import render as core
+from celhair.fileio import open_stage
+from celhair.render.renderer import build_layers
+from celhair.render.scene import read_scene
+from tests.procedurals.grooms import random_groom
+
+POINTS = 400
+SAMPLES = 48  # along each segment
+
+
+def segments(points, radius, counts, rng, n):
+    """Points within 0.3-1.6 radii of a random spot on a random span, along random
+    directions and along the span's tangent (tilted a little), with windows of
+    2-60 % of the radius."""
+    curve = np.repeat(np.arange(len(counts)), counts)
+    starts = np.flatnonzero(curve[:-1] == curve[1:])
+    i = rng.choice(starts, n)
+    u = rng.uniform(0.0, 1.0, n)[:, None]
+    tangent = points[i + 1] - points[i]
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    offset = rng.normal(size=(n, 3))
+    offset -= (offset * tangent).sum(1, keepdims=True) * tangent
+    offset /= np.linalg.norm(offset, axis=1, keepdims=True)
+    r = radius[i] * rng.uniform(0.3, 1.6, n)
+    at = (1.0 - u) * points[i] + u * points[i + 1] + offset * r[:, None]
+    direction = rng.normal(size=(n, 3))
+    along = rng.uniform(size=n) < 0.4
+    direction[along] = tangent[along] + 0.15 * direction[along]
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    window = radius[i] * rng.uniform(0.02, 0.6, n)
+    return at.astype(np.float32), direction.astype(np.float32), window.astype(np.float32)
+
+
+def check_bounds(layer, field, points, radius, counts, seed):
+    rng = np.random.default_rng(seed)
+    p, d, window = segments(points, radius, counts, rng, POINTS)
+    f0, slope, lip, curvature = layer.march_bounds(p, d, window)
+    s = window[:, None] * np.linspace(0.0, 1.0, SAMPLES + 1)[None, 1:]
+    samples = (p[:, None, :] + s[..., None] * d[:, None, :]).reshape(-1, 3).astype(np.float32)
+    f = field.value(samples).reshape(s.shape).astype(np.float64)
+    f0 = f0.astype(np.float64)[:, None]
+    slack = 1e-5 * (1.0 + np.abs(f0))  # float evaluation of f at the samples
+    assert np.all(np.abs(f - f0) <= lip[:, None].astype(np.float64) * s + slack)
+    bounded = np.isfinite(curvature)
+    reached = (f > -field.threshold + 1e-6).any(axis=1)  # some kernel reaches the segment
+    assert (bounded & reached).sum() > POINTS // 2, (bounded.sum(), reached.sum())
+    m = curvature[bounded, None].astype(np.float64)
+    rise = f[bounded] - f0[bounded] - slope[bounded, None] * s[bounded]
+    assert np.all(rise <= 0.5 * m * s[bounded] ** 2 + slack[bounded])
+    # The same check with an eighth of M fails somewhere: the bound is not vacuous.
+    assert np.any(rise > 0.5 * (m / 8.0) * s[bounded] ** 2 + slack[bounded])
+
+
+@pytest.mark.parametrize("primitive", ["curve", "span"])
+@pytest.mark.parametrize("seed", [3, 4, 5, 6])
+def test_march_bounds_hold_random_grooms(seed, primitive):
+    sk = random_groom(seed, curves=8, nodes=7)
+    points = sk.points.astype(np.float32)
+    counts = sk.counts.astype(np.int32)
+    radius, weight = sk.radius.astype(np.float32), sk.weight.astype(np.float32)
+    layer = core.HairLayer(
+        points,
+        counts,
+        radius,
+        weight,
+        sk.threshold,
+        "naturalCubic",
+        "exact",
+        primitive,
+        np.zeros(len(counts), np.int32),
+        1,
+    )
+    field = pcore.BlobbyField(
+        points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", primitive
+    )
+    check_bounds(layer, field, points, radius, counts, seed)
+
+
+def test_march_bounds_hold_side_tail(examples_dir):
+    stage = open_stage(examples_dir / "side-tail" / "shot.usda")
+    scene = read_scene(stage, 13.0, file="side-tail", resolution=(320, 180))
+    (layer,) = build_layers(scene, "lipschitz")
+    (h,) = scene.hair
+    field = pcore.BlobbyField(h.points, h.counts, h.radius, h.weight, h.threshold, h.spline, "exact", "curve")
+    check_bounds(layer, field, h.points, h.radius, h.counts, seed=21)
