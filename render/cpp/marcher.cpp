@@ -495,17 +495,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     // kernel and Lipschitz steps is taken.
     float t = a;
     float window = b - a;
-    // Over-relaxed Lipschitz steps: near a surface that the ray runs along, |f|
-    // changes little from step to step, so a step of kOver x the safe one is
-    // taken and checked at its end: f there is evaluated, and the gap between
-    // the proven-safe end and it is safe when the Lipschitz ball around the new
-    // point covers it (the same bound L holds on the whole window). Otherwise
-    // the march goes back to the proven end.
-    constexpr float kOver = 1.35f;
-    bool speculative = false, may_speculate = true, lipschitz_phase = false;
+    bool lipschitz_phase = false;
     bool probed = false;  // f at t is f_probe, scratch.probe_found its contributions
     float f_probe = 0.0f;
-    float spec_safe_end = 0.0f, spec_lip = 0.0f;
     while (t < b) {
       float pa[3], pb[3];
       ray.at(t, pa);
@@ -525,7 +517,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       float f = 0.0f;
       // A short step is worth an evaluation (for the Lipschitz step) unless it
       // already reaches the end of the sub-interval.
-      if (probed || speculative || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
+      if (probed || !proved_outside || (shape <= 8.0f * eps && shape < b - t)) {
         if (probed) {
           f = f_probe;  // the probe's evaluation at t
           std::swap(scratch.found, scratch.probe_found);
@@ -542,15 +534,6 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             f_prev = ray.value(t_prev, bracket);
           }
           return hit_between(t_prev, f_prev, t, f, settings.tolerance * std::max(t, 1e-3f));
-        }
-        if (speculative) {
-          speculative = false;
-          if (!(-f > spec_lip * (t - spec_safe_end))) {  // the gap is not proved: go back
-            t = spec_safe_end;
-            may_speculate = false;
-            ++stats.steps;
-            continue;
-          }
         }
         if (capsules && !lipschitz_phase && shape < b - t) {
           kernel_raise(field, active, scratch.found, scratch.lower, scratch.reach);
@@ -616,7 +599,6 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             next = t + std::max(std::max(safe, shape), eps);
           }
           lipschitz_phase = true;
-          may_speculate = true;
           window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
         } else if (safe >= window) {
           next = t + std::max(window, shape);
@@ -624,14 +606,6 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         } else {
           next = t + std::max(std::max(safe, shape), eps);
           lipschitz_phase = known;
-          const float over = t + std::min(kOver * safe, window);
-          if (may_speculate && safe > shape && safe > eps && over > next && over < b) {
-            speculative = true;
-            spec_safe_end = next;
-            spec_lip = lip;
-            next = over;
-          }
-          may_speculate = true;
           window = std::max(2.0f * std::max(safe, shape), 2.0f * eps);
         }
       }

@@ -24,7 +24,7 @@
 //   kernel step bounds each span's distance along the ray by the supporting lines
 //   of its four pieces' convex lower bounds (span_capsules.hpp) and by the distance
 //   the last evaluation found, so a ray running along a tube keeps long steps,
-//   and Lipschitz steps are over-relaxed (1.35x, checked at their end). A step
+//   and the local bounds below take over where it fails. A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
 //   on a surface, where the kernel bound fails again: the next step skips it.
 //   There the Lipschitz bound narrows each primitive's distance range on the
