@@ -283,6 +283,7 @@ def run() -> dict:
                 "edit_to_refined_seconds": tail_edit,
                 "edit_coarse_seconds": edit["coarse_seconds"],
                 "edit_to_refined_over_render": tail_edit / tail_render,
+                "edit_to_refined_stages": edit["stages"],
             },
             "full-head": {
                 "render_seconds": head_refined,
