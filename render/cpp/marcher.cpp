@@ -548,10 +548,12 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       } else if (shape > 8.0f * eps) {
         next = t + shape;
       } else {
-        // Closing on a surface: where f's slope along the ray at t puts the
-        // crossing within the hit tolerance, probe just past it (see the header).
+        // Closing on a surface: f's local bounds give a safe step; where f's slope
+        // along the ray at t puts the crossing within the hit tolerance, the
+        // second-order bounds may already enclose it that closely, else a probe
+        // just past it (see the header).
         const float hit_tol = settings.tolerance * std::max(t, 1e-3f);
-        float probe = 0.0f;
+        window = std::min(window, b - t);
         double along = 0.0, grad_len = 0.0;
         if (known) {
           const double q[3] = {pa[0], pa[1], pa[2]};
@@ -559,21 +561,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           for (const Contribution& c : scratch.found) field.add_gradient(q, c, g);
           along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
           grad_len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-          const double reach = -f / along;  // first-order distance to the crossing
-          if (along > 0.0 && reach < hit_tol) {
-            const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
-            if (t + h < b) {
-              float pp[3];
-              ray.at(t + h, pp);
-              ++stats.steps;
-              const float fp = evaluate(pp, scratch.probe_found, scratch.probe_lower);
-              if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
-              probe = h;
-              f_probe = fp;
-            }
-          }
         }
-        window = std::min(window, b - t);
         ray.at(t + window, pb);
         float curvature = INFINITY;
         const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower,
@@ -582,12 +570,40 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         ++stats.lipschitz;
         float safe = lip > 0.0f ? -f / lip : b - t;
         if (known && curvature < INFINITY) {
-          // Second order: f(t + s) <= f + f' s + M s^2 / 2 on the window, with f' = grad f . d
-          // (raised a little against rounding); its first root is a safe step.
-          const double slope_hi = along + 1e-6 * grad_len + 1e-9;
+          // Second order: on the window f' = grad f . d (widened a little against
+          // rounding) and M bound f(t + s) between f + f' s - M s^2 / 2 and
+          // f + f' s + M s^2 / 2. The upper one's first root is a safe step; where
+          // the lower one reaches 0 within the hit tolerance of it, the first
+          // crossing lies between the two roots: the hit, with no probe.
+          const double slack = 1e-6 * grad_len + 1e-9;
+          const double slope_hi = along + slack, slope_lo = along - slack;
           const double q = -static_cast<double>(f) * (1.0 - 1e-6);
           const double root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));
           safe = std::max(safe, static_cast<float>(std::min(root, static_cast<double>(window))));
+          const double q_hi = -static_cast<double>(f) * (1.0 + 1e-6);
+          const double disc = slope_lo * slope_lo - 2.0 * curvature * q_hi;
+          if (slope_lo > 0.0 && disc >= 0.0) {
+            const double reached = 2.0 * q_hi / (slope_lo + std::sqrt(disc));  // the lower bound's root
+            if (reached <= window && reached - root <= hit_tol) {
+              const double newton = std::clamp(-static_cast<double>(f) / along, root, reached);
+              ++stats.steps;
+              return hit_at(t + static_cast<float>(newton));
+            }
+          }
+        }
+        float probe = 0.0f;
+        const double reach = known ? -f / along : INFINITY;  // first-order distance to the crossing
+        if (known && along > 0.0 && reach < hit_tol) {
+          const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
+          if (t + h < b) {
+            float pp[3];
+            ray.at(t + h, pp);
+            ++stats.steps;
+            const float fp = evaluate(pp, scratch.probe_found, scratch.probe_lower);
+            if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
+            probe = h;
+            f_probe = fp;
+          }
         }
         if (probe > 0.0f) {
           // The probe, outside, is kept where its Lipschitz ball covers the gap
