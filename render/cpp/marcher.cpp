@@ -309,30 +309,21 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
         if (c.span == id) dc = c.distance;
     }
     // (D_c carries the closest point's rounding: shrunk and grown a little.)
-    const double d_lo = std::max(static_cast<double>(span_lower_bound_over(caps[id], p, d, len)),
+    const Capsule& cap = caps[id];
+    const double d_lo = std::max(static_cast<double>(span_lower_bound_over(cap, p, d, len)),
                                  std::max(dc, lower[i]) * (1.0 - 1e-5) - len);
-    const double x_lo = std::max(d_lo, 0.0) / s.r_max;
+    const double x_lo = std::max(d_lo, 0.0) * cap.inv_r_max;
     if (x_lo >= 1.0) continue;
     const double d_hi = dc > -INFINITY ? dc * (1.0 + 1e-5) + len : INFINITY;
-    const double slope = procedurals::density_max_slope(x_lo, d_hi / s.r_min);
+    const double slope = procedurals::density_max_slope(x_lo, d_hi * cap.inv_r_min);
     const double d_eff = std::min(d_hi, s.r_max);
-    const double l =
-        slope * s.w_abs_max * (1.0 / s.r_min + d_eff * s.r_slope_max * s.t_grad_max / (s.r_min * s.r_min)) +
-        s.w_slope_max * density(x_lo) * s.t_grad_max;
+    const double kernel = density(x_lo);
+    const double l = slope * (cap.lip_slope + d_eff * cap.lip_radius) + cap.lip_weight * kernel;
     double m = INFINITY;
-    if (s.second_order && d_lo > 0.0) {
-      const double inv_r = 1.0 / s.r_min, tg = s.t_grad_max;
-      const double t2 =
-          tg > 0.0 ? tg * (2.0 * s.accel_max + (3.0 * s.speed_max * s.accel_max + d_eff * s.jerk) * tg) *
-                         s.inv_a_max
-                   : 0.0;
-      const double r1 = s.r_slope_max * tg, r2 = s.r_curv_max * tg * tg + s.r_slope_max * t2;
-      const double w1 = s.w_slope_max * tg, w2 = s.w_curv_max * tg * tg + s.w_slope_max * t2;
-      const double dpp = std::max(1.0 / d_lo, s.accel_max * s.inv_a_max);
-      const double x1 = inv_r + d_eff * r1 * inv_r * inv_r;
-      const double x2 = inv_r * (dpp + inv_r * (2.0 * r1 + d_eff * r2 + 2.0 * d_eff * r1 * r1 * inv_r));
+    if (cap.second_order && d_lo > 0.0) {
+      const double x2 = cap.inv_r_min * std::max(1.0 / d_lo, cap.d2_floor) + cap.x2_rest;
       const double f2 = x_lo <= 1.0 / 3.0 ? 6.0 : 3.0;
-      m = w2 * density(x_lo) + 2.0 * w1 * slope * x1 + s.w_abs_max * (f2 * x1 * x1 + slope * x2);
+      m = cap.w2 * kernel + 2.0 * cap.w1 * slope * cap.x1 + s.w_abs_max * (f2 * cap.x1 * cap.x1 + slope * x2);
     }
     if (per_curve) {
       curve_max = std::max(curve_max, l);

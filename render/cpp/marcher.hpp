@@ -34,9 +34,11 @@
 //   along the ray is bounded on the window (M, marcher.cpp, local_lipschitz), the
 //   step is at least the first root of f + f' s + M s^2 / 2 (f' = grad f . d): a
 //   second-order step, close to exact where a ray meets a tube and long where it
-//   grazes one (f' near 0, where the Lipschitz step crawls). And where f's slope
-//   along the ray at t puts the crossing within the hit tolerance `tolerance * t`,
-//   a probe evaluates f just past it: a probe inside brackets a crossing no
+//   grazes one (f' near 0, where the Lipschitz step crawls); where the lower
+//   bound f + f' s - M s^2 / 2 reaches 0 within the hit tolerance of that root,
+//   the first crossing lies between the two and is the hit. Otherwise, where
+//   f's slope along the ray at t puts the crossing within the hit tolerance
+//   `tolerance * t`, a probe evaluates f just past it: a probe inside brackets a crossing no
 //   farther than the tolerance from the first one (every point before t is proven
 //   outside); a probe outside is kept where its Lipschitz ball covers the gap back
 //   to the proven step, so the geometric crawl of safe steps towards the surface

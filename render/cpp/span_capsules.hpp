@@ -55,7 +55,37 @@ struct Capsule {
   float w_max;         // the span's largest |weight|
   float lo[3], hi[3];  // control-point box (not grown)
   uint32_t curve;
+  // The local bounds' per-span factors (marcher.cpp, local_lipschitz), from the
+  // Span's: 1 / r_min, 1 / r_max; the Lipschitz bound's w_abs_max / r_min,
+  // w_abs_max r_slope_max t_grad_max / r_min^2 (times the distance) and
+  // w_slope_max t_grad_max; the second-order bound's x', the part of x'' past
+  // D'' / r, w', w'' and the floor of |D''|, with the distance at its largest
+  // (r_max); second_order as the Span's.
+  double inv_r_min, inv_r_max, lip_slope, lip_radius, lip_weight;
+  double x1, x2_rest, w1, w2, d2_floor;
+  bool second_order;
 };
+
+// Fills the capsule's local-bound factors from its span (see Capsule).
+inline void set_bound_factors(const Span& s, Capsule& cap) {
+  const double inv_r = 1.0 / s.r_min, tg = s.t_grad_max, far = s.r_max;
+  cap.inv_r_min = inv_r;
+  cap.inv_r_max = s.r_max > 0.0 ? 1.0 / s.r_max : INFINITY;
+  cap.lip_slope = s.w_abs_max * inv_r;
+  cap.lip_radius = s.w_abs_max * s.r_slope_max * tg * inv_r * inv_r;
+  cap.lip_weight = s.w_slope_max * tg;
+  cap.second_order = s.second_order;
+  const double t2 =
+      tg > 0.0
+          ? tg * (2.0 * s.accel_max + (3.0 * s.speed_max * s.accel_max + far * s.jerk) * tg) * s.inv_a_max
+          : 0.0;
+  const double r1 = s.r_slope_max * tg, r2 = s.r_curv_max * tg * tg + s.r_slope_max * t2;
+  cap.w1 = s.w_slope_max * tg;
+  cap.w2 = s.w_curv_max * tg * tg + s.w_slope_max * t2;
+  cap.x1 = inv_r + far * r1 * inv_r * inv_r;
+  cap.x2_rest = inv_r * inv_r * (2.0 * r1 + far * r2 + 2.0 * far * r1 * r1 * inv_r);
+  cap.d2_floor = s.accel_max * s.inv_a_max;
+}
 
 // Lower bounds lb[j] of the distance from p = o + t d (d unit) to each piece j of
 // the span (its chord's distance less its hull), with their slopes along the ray:
@@ -212,6 +242,7 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
     }
     cap.curve = s.curve;
     for (int j = 0; j < Capsule::kPieces; ++j) set_capsule_piece(s, j, cap);
+    set_bound_factors(s, cap);
     // Grow a little so float rounding never makes the capsule too small.
     cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
   }
