@@ -82,7 +82,7 @@ void finish_changed_hair_layer(const HairLayer& previous, HairLayer& layer, cons
     const size_t node = first_node[c];
     const BlobbyField alone(points + 3 * node, counts + c, 1, radius + node, weight + node, field.threshold(),
                             field.spline(), field.options(), 1);
-    const std::vector<Capsule> fresh = span_capsules(alone);
+    const std::vector<Capsule> fresh = span_capsules(alone, 1);
     for (size_t j = 0; j < fresh.size(); ++j) {
       Capsule& cap = layer.capsules[first_span[c] + j];
       cap = fresh[j];

@@ -17,6 +17,7 @@
 #include <emmintrin.h>
 #endif
 
+#include "celhair/cpp/parallel.hpp"
 #include "procedurals/cpp/field.hpp"
 #include "procedurals/cpp/kernel.hpp"
 #include "procedurals/cpp/span_boxes.hpp"
@@ -200,52 +201,56 @@ inline void set_capsule_piece(const Span& s, int j, Capsule& cap) {
                          1e-6 * (1.0 + std::fabs(q[0][0]) + std::fabs(q[0][1]) + std::fabs(q[0][2]) + len));
 }
 
-inline std::vector<Capsule> span_capsules(const BlobbyField& field) {
-  std::vector<Capsule> out(field.span_count());
-  for (size_t i = 0; i < out.size(); ++i) {
-    const Span& s = field.span(static_cast<uint32_t>(i));
-    double a[3], b[3], u[3], len2 = 0.0;
-    for (int k = 0; k < 3; ++k) {
-      a[k] = s.bez[k][0];
-      b[k] = s.bez[k][3];
-      u[k] = b[k] - a[k];
-      len2 += u[k] * u[k];
-    }
-    const double len = std::sqrt(len2);
-    double hull = 0.0;
-    for (int c = 1; c <= 2; ++c) {
-      double w[3], along = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        w[k] = s.bez[k][c] - a[k];
-        along += len > 0.0 ? w[k] * u[k] / len : 0.0;
-      }
-      along = std::clamp(along, 0.0, len);
-      double d2 = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        const double q = w[k] - (len > 0.0 ? along * u[k] / len : 0.0);
-        d2 += q * q;
-      }
-      hull = std::max(hull, std::sqrt(d2));
-    }
-    Capsule& cap = out[i];
-    for (int k = 0; k < 3; ++k) {
-      cap.a[k] = static_cast<float>(a[k]);
-      cap.axis[k] = len > 0.0 ? static_cast<float>(u[k] / len) : 0.0f;
-    }
-    cap.length = static_cast<float>(len);
-    cap.hull = static_cast<float>(hull * (1.0 + 1e-5) + 1e-7);
-    cap.r_max = static_cast<float>(s.r_max * (1.0 + 1e-6));
-    cap.w_max = static_cast<float>(s.w_abs_max * (1.0 + 1e-6));
-    for (int k = 0; k < 3; ++k) {  // round outwards
-      cap.lo[k] = std::nextafter(static_cast<float>(s.lo[k]), -INFINITY);
-      cap.hi[k] = std::nextafter(static_cast<float>(s.hi[k]), INFINITY);
-    }
-    cap.curve = s.curve;
-    for (int j = 0; j < Capsule::kPieces; ++j) set_capsule_piece(s, j, cap);
-    set_bound_factors(s, cap);
-    // Grow a little so float rounding never makes the capsule too small.
-    cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
+// The capsule of one span (see Capsule).
+inline void set_capsule(const Span& s, Capsule& cap) {
+  double a[3], b[3], u[3], len2 = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    a[k] = s.bez[k][0];
+    b[k] = s.bez[k][3];
+    u[k] = b[k] - a[k];
+    len2 += u[k] * u[k];
   }
+  const double len = std::sqrt(len2);
+  double hull = 0.0;
+  for (int c = 1; c <= 2; ++c) {
+    double w[3], along = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      w[k] = s.bez[k][c] - a[k];
+      along += len > 0.0 ? w[k] * u[k] / len : 0.0;
+    }
+    along = std::clamp(along, 0.0, len);
+    double d2 = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const double q = w[k] - (len > 0.0 ? along * u[k] / len : 0.0);
+      d2 += q * q;
+    }
+    hull = std::max(hull, std::sqrt(d2));
+  }
+  for (int k = 0; k < 3; ++k) {
+    cap.a[k] = static_cast<float>(a[k]);
+    cap.axis[k] = len > 0.0 ? static_cast<float>(u[k] / len) : 0.0f;
+  }
+  cap.length = static_cast<float>(len);
+  cap.hull = static_cast<float>(hull * (1.0 + 1e-5) + 1e-7);
+  cap.r_max = static_cast<float>(s.r_max * (1.0 + 1e-6));
+  cap.w_max = static_cast<float>(s.w_abs_max * (1.0 + 1e-6));
+  for (int k = 0; k < 3; ++k) {  // round outwards
+    cap.lo[k] = std::nextafter(static_cast<float>(s.lo[k]), -INFINITY);
+    cap.hi[k] = std::nextafter(static_cast<float>(s.hi[k]), INFINITY);
+  }
+  cap.curve = s.curve;
+  for (int j = 0; j < Capsule::kPieces; ++j) set_capsule_piece(s, j, cap);
+  set_bound_factors(s, cap);
+  // Grow a little so float rounding never makes the capsule too small.
+  cap.radius = static_cast<float>((hull + s.r_max) * (1.0 + 1e-5) + 1e-7);
+}
+
+// One capsule per span, on `threads` threads (0: every available CPU).
+inline std::vector<Capsule> span_capsules(const BlobbyField& field, int threads = 0) {
+  std::vector<Capsule> out(field.span_count());
+  parallel_for(out.size(), threads, 512, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) set_capsule(field.span(static_cast<uint32_t>(i)), out[i]);
+  });
   return out;
 }
 
