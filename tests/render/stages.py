@@ -1,5 +1,6 @@
 """Small stages built for the render tests: straight skeletons seen side-on by a
-camera on -Y looking along +Y, a distant light, render settings."""
+camera on -Y looking along +Y, a distant light, render settings; and hair layers
+of skeleton arrays for the tests that march or bound one directly."""
 
 from __future__ import annotations
 
@@ -96,3 +97,24 @@ def hanging_curve(folder: Path, nodes: int, spacing: float = 0.002, radius: floa
     points = np.stack([wobble, np.zeros(nodes), -t], axis=1)
     curve = dict(points=points, radius=np.full(nodes, radius), weight=np.ones(nodes))
     return write_stage(folder / f"curve{nodes}.usda", [curve], 0.5, resolution=(64, 36))
+
+
+def groom_arrays(sk: Skeletons) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A groom's points, counts, radius and weight as the C++ kernels take them."""
+    return (
+        sk.points.astype(np.float32),
+        sk.counts.astype(np.int32),
+        sk.radius.astype(np.float32),
+        sk.weight.astype(np.float32),
+    )
+
+
+def hair_layer(points, counts, radius, weight, threshold: float, primitive: str = "curve"):
+    """A render HairLayer of skeleton arrays: natural cubic splines, exact distance,
+    material 0, ids from 1."""
+    from celhair._core import render as core
+
+    material = np.zeros(len(counts), np.int32)
+    return core.HairLayer(
+        points, counts, radius, weight, threshold, "naturalCubic", "exact", primitive, material, 1
+    )

@@ -19,6 +19,7 @@ from celhair.fileio import open_stage
 from celhair.render.renderer import build_layers, march_settings
 from celhair.render.scene import read_scene
 from tests.procedurals.grooms import random_groom
+from tests.render.stages import groom_arrays, hair_layer
 
 RESOLUTION = (320, 180)
 RAYS = 240  # per kind of ray and groom
@@ -153,21 +154,8 @@ def test_march_never_steps_past_first_crossing_examples(examples_dir, example):
 @pytest.mark.parametrize("seed", [3, 4, 5])
 def test_march_never_steps_past_first_crossing_random_grooms(seed):
     sk = random_groom(seed, curves=8, nodes=7)
-    points = sk.points.astype(np.float32)
-    counts = sk.counts.astype(np.int32)
-    radius, weight = sk.radius.astype(np.float32), sk.weight.astype(np.float32)
-    layer = core.HairLayer(
-        points,
-        counts,
-        radius,
-        weight,
-        sk.threshold,
-        "naturalCubic",
-        "exact",
-        "curve",
-        np.zeros(len(counts), np.int32),
-        1,
-    )
+    points, counts, radius, weight = groom_arrays(sk)
+    layer = hair_layer(points, counts, radius, weight, sk.threshold)
     field = pcore.BlobbyField(points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", "curve")
     # The tolerance of a 320-pixel-wide frame with a 45 degree field of view.
     settings = core.MarchSettings(

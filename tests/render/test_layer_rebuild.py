@@ -9,17 +9,11 @@ import pytest
 
 from celhair._core import render as core
 from tests.procedurals import grooms
+from tests.render.stages import hair_layer
 
 SETTINGS = dict(
     mode="lipschitz", paper_step=1e-3, bisection_steps=20, normal_delta=1e-5, tolerance=0.4 * 0.83 / 320
 )
-
-
-def _layer(points, counts, radius, weight, threshold):
-    material = np.zeros(len(counts), np.int32)
-    return core.HairLayer(
-        points, counts, radius, weight, threshold, "naturalCubic", "exact", "curve", material, 1
-    )
 
 
 def _rays(sk, count: int, seed: int):
@@ -39,7 +33,7 @@ def test_a_layer_rebuilt_for_changed_curves_marches_as_one_built_afresh(curves, 
     sk = grooms.random_groom(7, curves=120, nodes=12, radius=0.012)
     points, radius = sk.points.astype(np.float32).copy(), sk.radius.astype(np.float32).copy()
     counts, weight = sk.counts.astype(np.int32).copy(), sk.weight.astype(np.float32).copy()
-    before = _layer(points, counts, radius, weight, sk.threshold)
+    before = hair_layer(points, counts, radius, weight, sk.threshold)
     first = np.concatenate([[0], np.cumsum(counts)[:-1]])
     for c in curves:
         points[first[c] + 2 : first[c] + counts[c] - 2] += np.float32(0.006)
@@ -53,7 +47,7 @@ def test_a_layer_rebuilt_for_changed_curves_marches_as_one_built_afresh(curves, 
     rebuilt = before.with_changed_curves(
         points, counts, radius, weight, sk.threshold, np.array(curves, np.uint32), material, 1
     )
-    fresh = _layer(points, counts, radius, weight, sk.threshold)
+    fresh = hair_layer(points, counts, radius, weight, sk.threshold)
     origins, directions = _rays(sk, 6000, seed=11)
     tfar = 1.0
     march = core.MarchSettings(**SETTINGS)

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from celhair._core import procedurals as pcore
-from celhair._core import render as core
 from celhair.fileio import open_stage
 from celhair.render.renderer import build_layers
 from celhair.render.scene import read_scene
 from tests.procedurals.grooms import random_groom
+from tests.render.stages import groom_arrays, hair_layer
 
 POINTS = 400
 SAMPLES = 48  # along each segment
@@ -69,21 +69,8 @@ def check_bounds(layer, field, points, radius, counts, seed):
 @pytest.mark.parametrize("seed", [3, 4, 5, 6])
 def test_march_bounds_hold_random_grooms(seed, primitive):
     sk = random_groom(seed, curves=8, nodes=7)
-    points = sk.points.astype(np.float32)
-    counts = sk.counts.astype(np.int32)
-    radius, weight = sk.radius.astype(np.float32), sk.weight.astype(np.float32)
-    layer = core.HairLayer(
-        points,
-        counts,
-        radius,
-        weight,
-        sk.threshold,
-        "naturalCubic",
-        "exact",
-        primitive,
-        np.zeros(len(counts), np.int32),
-        1,
-    )
+    points, counts, radius, weight = groom_arrays(sk)
+    layer = hair_layer(points, counts, radius, weight, sk.threshold, primitive)
     field = pcore.BlobbyField(
         points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", primitive
     )
