@@ -106,16 +106,23 @@ nb::dict layer_build_seconds(const HairLayer& layer) {
   return out;
 }
 
-void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
-                    In<float, -1> weight, float threshold, const std::string& spline,
-                    const std::string& distance, const std::string& primitive, In<int32_t, -1> curve_material,
-                    uint32_t id_base) {
+// One radius and weight per point, one material per curve, counts adding up to the
+// points: what a hair layer's arrays must hold (ValueError otherwise).
+void check_layer_arrays(In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
+                        In<float, -1> weight, In<int32_t, -1> curve_material) {
   const size_t n = points.shape(0);
   if (radius.shape(0) != n || weight.shape(0) != n) throw nb::value_error("one radius and weight per point");
   if (curve_material.shape(0) != counts.shape(0)) throw nb::value_error("one material per curve");
   size_t total = 0;
   for (size_t i = 0; i < counts.shape(0); ++i) total += static_cast<size_t>(std::max(0, counts.data()[i]));
   if (total != n) throw nb::value_error("curve vertex counts do not add up to the number of points");
+}
+
+void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
+                    In<float, -1> weight, float threshold, const std::string& spline,
+                    const std::string& distance, const std::string& primitive, In<int32_t, -1> curve_material,
+                    uint32_t id_base) {
+  check_layer_arrays(points, counts, radius, weight, curve_material);
   // Either distance method with either field: "curve" (one primitive per skeleton,
   // render --field skeleton) or "span" (eq. 9 read literally, --field span).
   const procedurals::FieldOptions options = procedurals::field_options(distance, primitive);
@@ -137,12 +144,7 @@ void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> co
 HairLayer* changed_hair_layer(const HairLayer& previous, In<float, -1, 3> points, In<int32_t, -1> counts,
                               In<float, -1> radius, In<float, -1> weight, float threshold,
                               In<uint32_t, -1> changed, In<int32_t, -1> curve_material, uint32_t id_base) {
-  const size_t n = points.shape(0);
-  if (radius.shape(0) != n || weight.shape(0) != n) throw nb::value_error("one radius and weight per point");
-  if (curve_material.shape(0) != counts.shape(0)) throw nb::value_error("one material per curve");
-  size_t total = 0;
-  for (size_t i = 0; i < counts.shape(0); ++i) total += static_cast<size_t>(std::max(0, counts.data()[i]));
-  if (total != n) throw nb::value_error("curve vertex counts do not add up to the number of points");
+  check_layer_arrays(points, counts, radius, weight, curve_material);
   auto layer = std::make_unique<HairLayer>();
   {
     nb::gil_scoped_release release;
