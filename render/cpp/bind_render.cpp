@@ -385,7 +385,7 @@ nb::tuple march_bounds(const HairLayer& layer, In<float, -1, 3> points, In<float
   const size_t n = points.shape(0);
   if (directions.shape(0) != n || windows.shape(0) != n)
     throw nb::value_error("one direction and one window per point");
-  std::vector<float> f(n), slope(n), lipschitz(n), curvature(n);
+  std::vector<float> f(n), slope(n), lipschitz(n), curvature(n), kink(n);
   {
     nb::gil_scoped_release release;
     std::vector<uint32_t> spans(layer.field->span_count());
@@ -403,10 +403,11 @@ nb::tuple march_bounds(const HairLayer& layer, In<float, -1, 3> points, In<float
       slope[r] = b.slope;
       lipschitz[r] = b.lipschitz;
       curvature[r] = b.curvature;
+      kink[r] = b.kink;
     }
   }
   return nb::make_tuple(to_numpy(std::move(f)), to_numpy(std::move(slope)), to_numpy(std::move(lipschitz)),
-                        to_numpy(std::move(curvature)));
+                        to_numpy(std::move(curvature)), to_numpy(std::move(kink)));
 }
 
 }  // namespace
@@ -448,8 +449,8 @@ void bind_render(nb::module_& m) {
            "t (N,), dominant curve (N,), within the layer) at the first surface crossing.")
       .def("march_bounds", &march_bounds, nb::arg("points"), nb::arg("directions"), nb::arg("windows"),
            "The lipschitz march's bounds at each point along its direction over its window (every span a "
-           "candidate): (f, f' along the direction, Lipschitz bound, second-order bound (inf: none)), each "
-           "(N,).")
+           "candidate): (f, f' along the direction, Lipschitz bound, second-order bound (inf: none), kink "
+           "bound), each (N,).")
       .def("round_bezier", &round_bezier,
            "Spans as round Bezier curves of the iso radius: (control (4S,4), segments (S,), curve (S,)).");
 

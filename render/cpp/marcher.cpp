@@ -279,14 +279,18 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
 // f_density is C1, so its f' is continuous and the Taylor bound holds across). A
 // curve's closest point moves continuously along consecutive spans; where a curve's
 // active spans are not one consecutive run (two parts of it may hold the closest
-// point, so D has a ridge), or a span curls within its radius, M is +inf.
+// point, so D has a ridge), or a span curls within its radius, M is +inf. Where the
+// closest point reaches an end of the primitive (a curve's first or last node, any
+// span's ends for Span primitives) t* stops moving: r' and w' drop to 0 there, a kink
+// in f' of at most the primitive's r and w terms of its slope, which `kink` sums (f'
+// stays within f'(0) +- (M s + kink) on the segment).
 float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
                       const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
                       const std::vector<double>& lower, const float p[3], const float d[3], float len,
-                      float& curvature) {
+                      float& curvature, float& kink) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   double total = 0.0, curve_max = 0.0;
-  double m_total = 0.0, m_curve = 0.0;
+  double m_total = 0.0, m_curve = 0.0, kink_total = 0.0, kink_curve = 0.0;
   uint32_t curve = UINT32_MAX, prev_id = UINT32_MAX;
   double dc = -INFINITY;  // exact distance at p of the primitive in hand, -inf where none was found
   for (size_t i = 0; i < active.size(); ++i) {
@@ -299,6 +303,8 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
       curve_max = 0.0;
       m_total += m_curve;
       m_curve = 0.0;
+      kink_total += kink_curve;
+      kink_curve = 0.0;
       curve = s.curve;
       dc = -INFINITY;
       for (const Contribution& c : found)
@@ -318,7 +324,9 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
     const double slope = procedurals::density_max_slope(x_lo, d_hi * cap.inv_r_min);
     const double d_eff = std::min(d_hi, s.r_max);
     const double kernel = density(x_lo);
-    const double l = slope * (cap.lip_slope + d_eff * cap.lip_radius) + cap.lip_weight * kernel;
+    const double moving = slope * d_eff * cap.lip_radius + cap.lip_weight * kernel;  // r and w terms of l
+    const double l = slope * cap.lip_slope + moving;
+    const bool end = !per_curve || id == s.first_span || id + 1 == s.first_span + s.span_count;
     double m = INFINITY;
     if (cap.second_order && d_lo > 0.0) {
       const double x2 = cap.inv_r_min * std::max(1.0 / d_lo, cap.d2_floor) + cap.x2_rest;
@@ -328,14 +336,18 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
     if (per_curve) {
       curve_max = std::max(curve_max, l);
       m_curve = std::max(m_curve, m);
+      if (end) kink_curve = std::max(kink_curve, moving);
     } else {
       total += l;
       m_total += m;
+      kink_total += moving;
     }
   }
   total += curve_max;
   m_total += m_curve;
+  kink_total += kink_curve;
   curvature = std::nextafter(static_cast<float>(m_total * (1.0 + 1e-6)), INFINITY);
+  kink = kink_total > 0.0 ? std::nextafter(static_cast<float>(kink_total * (1.0 + 1e-6)), INFINITY) : 0.0f;
   // Round up so float rounding of the bound never makes it too small.
   if (total == 0.0) return 0.0f;
   return std::nextafter(static_cast<float>(total * (1.0 + 1e-6)), INFINITY);
@@ -357,7 +369,7 @@ LocalBounds local_bounds(const BlobbyField& field, const std::vector<Capsule>& c
   LocalBounds out;
   out.f = static_cast<float>(sum);
   out.slope = static_cast<float>(g[0] * d[0] + g[1] * d[1] + g[2] * d[2]);
-  out.lipschitz = local_lipschitz(field, capsules, spans, found, lower, p, d, len, out.curvature);
+  out.lipschitz = local_lipschitz(field, capsules, spans, found, lower, p, d, len, out.curvature, out.kink);
   return out;
 }
 
@@ -554,9 +566,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           grad_len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
         }
         ray.at(t + window, pb);
-        float curvature = INFINITY;
+        float curvature = INFINITY, kink = 0.0f;
         const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower,
-                                                     pa, dir, window, curvature)
+                                                     pa, dir, window, curvature, kink)
                                    : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         float safe = lip > 0.0f ? -f / lip : b - t;
@@ -566,7 +578,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           // f + f' s + M s^2 / 2. The upper one's first root is a safe step; where
           // the lower one reaches 0 within the hit tolerance of it, the first
           // crossing lies between the two roots: the hit, with no probe.
-          const double slack = 1e-6 * grad_len + 1e-9;
+          const double slack = 1e-6 * grad_len + 1e-9 + kink;
           const double slope_hi = along + slack, slope_lo = along - slack;
           const double q = -static_cast<double>(f) * (1.0 - 1e-6);
           const double root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));

@@ -119,11 +119,12 @@ struct MarchScratch {
 
 // The lipschitz march's bounds at p over the segment p + s d, 0 <= s <= len (d unit
 // length), from the candidate `spans` (ascending; any superset of those whose boxes
-// the segment meets): f(p), f' = grad f . d, the Lipschitz bound L and the
-// second-order bound M (+inf where it has none) that its steps rely on
-// (marcher.cpp, local_lipschitz). For tests.
+// the segment meets): f(p), f' = grad f . d, the Lipschitz bound L, the
+// second-order bound M (+inf where it has none) and the kink bound K that its steps
+// rely on (marcher.cpp, local_lipschitz). For tests.
 struct LocalBounds {
   float f, slope, lipschitz, curvature;
+  float kink;  // f' stays within slope +- (curvature s + kink) on the segment
 };
 LocalBounds local_bounds(const BlobbyField& field, const std::vector<Capsule>& capsules,
                          const std::vector<uint32_t>& spans, const float p[3], const float d[3], float len);

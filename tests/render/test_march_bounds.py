@@ -3,7 +3,8 @@ seeded points near the tubes of random grooms (radius and weight varying along e
 skeleton) and of the side tail, along directions that approach a tube, graze it or
 run between merging wisps, f sampled densely on p + s d, 0 <= s <= len, stays within
 the Lipschitz bound, |f(s) - f(0)| <= L s, and under the second-order bound the step
-takes, f(s) <= f(0) + f'(0) s + M s^2 / 2 (marcher.cpp, local_lipschitz). Bounds an
+takes, f(s) <= f(0) + (f'(0) + K) s + M s^2 / 2, K the kinks where a closest point
+reaches a skeleton's end (marcher.cpp, local_lipschitz). Bounds an
 eighth of M's size fail somewhere, so the check can fail."""
 
 from __future__ import annotations
@@ -45,10 +46,28 @@ def segments(points, radius, counts, rng, n):
     return at.astype(np.float32), direction.astype(np.float32), window.astype(np.float32)
 
 
-def check_bounds(layer, field, points, radius, counts, seed):
+def end_segments(points, radius, counts, rng, n):
+    """Points within 0.3-1 radii of a skeleton's last node, up to 0.6 radii before or
+    past it, along random directions, with windows of 5-60 % of the radius: where the
+    closest point reaches the skeleton's end and stops moving."""
+    last = np.cumsum(counts) - 1
+    e = rng.choice(last, n)
+    tangent = points[e] - points[e - 1]
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    offset = rng.normal(size=(n, 3))
+    offset /= np.linalg.norm(offset, axis=1, keepdims=True)
+    at = points[e] + tangent * (radius[e] * rng.uniform(-0.6, 0.6, n))[:, None]
+    at += offset * (radius[e] * rng.uniform(0.3, 1.0, n))[:, None]
+    direction = rng.normal(size=(n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    window = radius[e] * rng.uniform(0.05, 0.6, n)
+    return at.astype(np.float32), direction.astype(np.float32), window.astype(np.float32)
+
+
+def check_bounds(layer, field, points, radius, counts, seed, pick=segments, count=POINTS):
     rng = np.random.default_rng(seed)
-    p, d, window = segments(points, radius, counts, rng, POINTS)
-    f0, slope, lip, curvature = layer.march_bounds(p, d, window)
+    p, d, window = pick(points, radius, counts, rng, count)
+    f0, slope, lip, curvature, kink = layer.march_bounds(p, d, window)
     s = window[:, None] * np.linspace(0.0, 1.0, SAMPLES + 1)[None, 1:]
     samples = (p[:, None, :] + s[..., None] * d[:, None, :]).reshape(-1, 3).astype(np.float32)
     f = field.value(samples).reshape(s.shape).astype(np.float64)
@@ -57,9 +76,9 @@ def check_bounds(layer, field, points, radius, counts, seed):
     assert np.all(np.abs(f - f0) <= lip[:, None].astype(np.float64) * s + slack)
     bounded = np.isfinite(curvature)
     reached = (f > -field.threshold + 1e-6).any(axis=1)  # some kernel reaches the segment
-    assert (bounded & reached).sum() > POINTS // 2, (bounded.sum(), reached.sum())
+    assert (bounded & reached).sum() > count // 2, (bounded.sum(), reached.sum())
     m = curvature[bounded, None].astype(np.float64)
-    rise = f[bounded] - f0[bounded] - slope[bounded, None] * s[bounded]
+    rise = f[bounded] - f0[bounded] - (slope + kink)[bounded, None] * s[bounded]
     assert np.all(rise <= 0.5 * m * s[bounded] ** 2 + slack[bounded])
     # The same check with an eighth of M fails somewhere: the bound is not vacuous.
     assert np.any(rise > 0.5 * (m / 8.0) * s[bounded] ** 2 + slack[bounded])
@@ -84,3 +103,17 @@ def test_march_bounds_hold_side_tail(examples_dir):
     (h,) = scene.hair
     field = pcore.BlobbyField(h.points, h.counts, h.radius, h.weight, h.threshold, h.spline, "exact", "curve")
     check_bounds(layer, field, h.points, h.radius, h.counts, seed=21)
+
+
+@pytest.mark.parametrize("primitive", ["curve", "span"])
+@pytest.mark.parametrize("seed", [2, 8])
+def test_march_bounds_hold_at_skeleton_ends(seed, primitive):
+    # These grooms have segments at their tips where f' rises past f'(0) + M s by the
+    # kink alone (one each in 2,000, found by search): the bound must hold there too.
+    sk = random_groom(seed, curves=8, nodes=7)
+    points, counts, radius, weight = groom_arrays(sk)
+    layer = hair_layer(points, counts, radius, weight, sk.threshold, primitive)
+    field = pcore.BlobbyField(
+        points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", primitive
+    )
+    check_bounds(layer, field, points, radius, counts, seed, pick=end_segments, count=2000)
