@@ -140,10 +140,13 @@ def write_exr(
 
 def display_rgb(beauty: np.ndarray, colour, threads: int = 0) -> np.ndarray:
     """Straight display-encoded RGB (H, W, 3) float32 of a premultiplied scene-linear
-    beauty, unclipped: un-premultiplied in C++ and through OCIO, neither holding the GIL."""
+    beauty, unclipped: un-premultiplied in C++ and through OCIO (on ``threads``
+    threads, 0: every CPU), neither holding the GIL."""
     from celhair._core import render as core
 
-    return colour.to_display_in_place(core.unpremultiply(np.ascontiguousarray(beauty, np.float32), threads))
+    return colour.to_display_in_place(
+        core.unpremultiply(np.ascontiguousarray(beauty, np.float32), threads), threads
+    )
 
 
 def display_pixels(beauty: np.ndarray, colour) -> np.ndarray:

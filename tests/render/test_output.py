@@ -108,6 +108,22 @@ def test_png_returns_a_flat_authored_colour(tmp_path):
     np.testing.assert_allclose(exr[inside][:, :3], np.broadcast_to(linear, (inside.sum(), 3)), rtol=2e-3)
 
 
+def test_display_transform_in_slices_equals_one_ocio_call():
+    # A buffer past PARALLEL_PIXELS goes through OCIO in slices on threads: the same
+    # values as one call over it, for even and uneven slice counts.
+    from celhair.render.colour import PARALLEL_PIXELS
+
+    colour = ColourPipeline()
+    rng = np.random.default_rng(5)
+    rgb = rng.uniform(-0.1, 4.0, (PARALLEL_PIXELS // 250 + 7, 251, 3)).astype(np.float32)
+    whole = rgb.copy()
+    colour._to_display.applyRGB(whole)
+    assert not np.array_equal(whole, rgb)
+    for threads in (2, 3):
+        sliced = colour.to_display_in_place(rgb.copy(), threads)
+        assert np.array_equal(sliced, whole)
+
+
 def test_frame_range_skips_overwrites_and_goes_on_after_a_failure(tmp_path):
     stage_path = write_stage(tmp_path / "tube.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(32, 32))
     stage = Usd.Stage.Open(str(stage_path))
