@@ -118,3 +118,14 @@ def hair_layer(points, counts, radius, weight, threshold: float, primitive: str 
     return core.HairLayer(
         points, counts, radius, weight, threshold, "naturalCubic", "exact", primitive, material, 1
     )
+
+
+def groom_layer_and_field(sk: Skeletons, primitive: str = "curve"):
+    """A groom's arrays (groom_arrays), its HairLayer (hair_layer) and the matching
+    procedurals BlobbyField: the marcher's answers and the field to check them against."""
+    from celhair._core import procedurals as pcore
+
+    arrays = groom_arrays(sk)
+    layer = hair_layer(*arrays, sk.threshold, primitive)
+    field = pcore.BlobbyField(*arrays, sk.threshold, "naturalCubic", "exact", primitive)
+    return arrays, layer, field

@@ -19,7 +19,7 @@ from celhair.fileio import open_stage
 from celhair.render.renderer import build_layers, march_settings
 from celhair.render.scene import read_scene
 from tests.procedurals.grooms import random_groom
-from tests.render.stages import groom_arrays, hair_layer
+from tests.render.stages import groom_layer_and_field
 
 RESOLUTION = (320, 180)
 RAYS = 240  # per kind of ray and groom
@@ -154,9 +154,7 @@ def test_march_never_steps_past_first_crossing_examples(examples_dir, example):
 @pytest.mark.parametrize("seed", [3, 4, 5])
 def test_march_never_steps_past_first_crossing_random_grooms(seed):
     sk = random_groom(seed, curves=8, nodes=7)
-    points, counts, radius, weight = groom_arrays(sk)
-    layer = hair_layer(points, counts, radius, weight, sk.threshold)
-    field = pcore.BlobbyField(points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", "curve")
+    (points, counts, radius, weight), layer, field = groom_layer_and_field(sk)
     # The tolerance of a 320-pixel-wide frame with a 45 degree field of view.
     settings = core.MarchSettings(
         mode="lipschitz", paper_step=1e-3, bisection_steps=20, normal_delta=1e-5, tolerance=0.4 * 0.83 / 320

@@ -17,7 +17,7 @@ from celhair.fileio import open_stage
 from celhair.render.renderer import build_layers
 from celhair.render.scene import read_scene
 from tests.procedurals.grooms import random_groom
-from tests.render.stages import groom_arrays, hair_layer
+from tests.render.stages import groom_layer_and_field
 
 POINTS = 400
 SAMPLES = 48  # along each segment
@@ -87,11 +87,8 @@ def check_bounds(layer, field, points, radius, counts, seed, pick=segments, coun
 @pytest.mark.parametrize("primitive", ["curve", "span"])
 @pytest.mark.parametrize("seed", [3, 4, 5, 6])
 def test_march_bounds_hold_random_grooms(seed, primitive):
-    sk = random_groom(seed, curves=8, nodes=7)
-    points, counts, radius, weight = groom_arrays(sk)
-    layer = hair_layer(points, counts, radius, weight, sk.threshold, primitive)
-    field = pcore.BlobbyField(
-        points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", primitive
+    (points, counts, radius, _), layer, field = groom_layer_and_field(
+        random_groom(seed, curves=8, nodes=7), primitive
     )
     check_bounds(layer, field, points, radius, counts, seed)
 
@@ -110,10 +107,7 @@ def test_march_bounds_hold_side_tail(examples_dir):
 def test_march_bounds_hold_at_skeleton_ends(seed, primitive):
     # These grooms have segments at their tips where f' rises past f'(0) + M s by the
     # kink alone (one each in 2,000, found by search): the bound must hold there too.
-    sk = random_groom(seed, curves=8, nodes=7)
-    points, counts, radius, weight = groom_arrays(sk)
-    layer = hair_layer(points, counts, radius, weight, sk.threshold, primitive)
-    field = pcore.BlobbyField(
-        points, counts, radius, weight, sk.threshold, "naturalCubic", "exact", primitive
+    (points, counts, radius, _), layer, field = groom_layer_and_field(
+        random_groom(seed, curves=8, nodes=7), primitive
     )
     check_bounds(layer, field, points, radius, counts, seed, pick=end_segments, count=2000)
