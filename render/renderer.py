@@ -133,11 +133,14 @@ def core_camera(camera: PinholeCamera):
     )
 
 
-def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
-    """Per pixel, the index of the prim that the id belongs to (-1 where empty)."""
-    firsts = np.array([first for first, _, _ in scene.ids] or [1], dtype=np.int64)
-    obj = np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1
-    return np.where(ids == 0, -1, obj)
+def object_ids(scene: RenderScene, ids: np.ndarray, threads: int = 0) -> np.ndarray:
+    """Per pixel (any shape of uint32 ids), the index of the prim that the id belongs
+    to (-1 where empty); in C++, with no per-pixel temporaries."""
+    from celhair._core import render as core
+
+    firsts = [first for first, _, _ in scene.ids] or [1]
+    flat = np.ascontiguousarray(ids, dtype=np.uint32).reshape(-1)
+    return core.object_ids(flat, firsts, threads).reshape(np.shape(ids))
 
 
 def id_materials(scene: RenderScene) -> np.ndarray:
@@ -313,7 +316,7 @@ def render_frame(
             normal,
             position,
             ids,
-            object_ids(scene, ids),
+            object_ids(scene, ids, options.threads),
             material,
             settings,
             pixel_angle=2.0 * scene.camera.tan_x / scene.width,

@@ -116,4 +116,8 @@ struct CachedBlockAllocator : std::allocator<T> {
 template <class T>
 using CachedVector = std::vector<T, CachedBlockAllocator<T, false>>;
 
+// The same left uninitialised, for a buffer its first pass writes in full.
+template <class T>
+using CachedBuffer = std::vector<T, CachedBlockAllocator<T, true>>;
+
 }  // namespace celhair

@@ -6,10 +6,12 @@
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <vector>
 
+#include "celhair/cpp/block_cache.hpp"
 #include "celhair/cpp/nb_helpers.hpp"
 #include "render/cpp/post_process.hpp"
 
@@ -70,8 +72,9 @@ auto outlines(Out<float, -1, -1, 4> beauty, In<float, -1, -1> depth, In<float, -
     thin = {coverage_ids->data(), coverage->data(), coverage->shape(2), id_material->data(),
             id_material->shape(0)};
   }
-  std::vector<float> cover(H * W);
-  std::vector<uint32_t> owner(H * W);
+  // Written in full; freed blocks are reused frame after frame (BlockCache).
+  CachedBuffer<float> cover(H * W);
+  CachedBuffer<uint32_t> owner(H * W);
   {
     nb::gil_scoped_release release;
     draw_outlines(frame, t, materials, thin, threads, cover.data(), owner.data());
@@ -99,12 +102,22 @@ auto shade(Out<float, -1, -1, 4> beauty, In<float, -1, -1, 4> intensity, In<int3
   if (edge_margin < 0) throw nb::value_error("edge_margin must be >= 0");
   FrameView frame;
   frame.height = H, frame.width = W, frame.beauty = beauty.data(), frame.material = material.data();
-  std::vector<uint8_t> lit(H * W);
+  CachedBuffer<uint8_t> lit(H * W);
   {
     nb::gil_scoped_release release;
     clean_shade(frame, intensity.data(), materials, min_region, edge_margin, threads, lit.data());
   }
   return to_numpy(std::move(lit), {H, W});
+}
+
+auto objects_of(In<uint32_t, -1> ids, const std::vector<uint32_t>& firsts, int threads) {
+  if (!std::is_sorted(firsts.begin(), firsts.end())) throw nb::value_error("firsts must be ascending");
+  CachedBuffer<int64_t> object(ids.shape(0));
+  {
+    nb::gil_scoped_release release;
+    object_indices(ids.data(), ids.shape(0), firsts, threads, object.data());
+  }
+  return to_numpy(std::move(object));
 }
 
 auto straight(In<float, -1, -1, 4> rgba, int threads) {
@@ -147,6 +160,9 @@ void bind_post_process(nb::module_& m) {
         nb::arg("threads") = 0,
         "Recolour small interior lit / shade specks in place (render/shade_regions.py); returns the lit "
         "classes after, (H, W) uint8 (1 = lit).");
+  m.def("object_ids", &objects_of, nb::arg("ids"), nb::arg("firsts"), nb::arg("threads") = 0,
+        "Per id (N,) uint32, the index of its object (N,) int64: of the ascending first ids `firsts`, the "
+        "last at or below it (-1 below the first, and where the id is 0).");
   m.def("unpremultiply", &straight, nb::arg("rgba"), nb::arg("threads") = 0,
         "Straight RGB (H, W, 3) of a premultiplied RGBA image (H, W, 4); 0 where alpha is 0.");
   m.def("to_rgba8", &rgba8, nb::arg("rgb"), nb::arg("rgba"), nb::arg("threads") = 0,

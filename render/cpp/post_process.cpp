@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <numeric>
 
+#include "celhair/cpp/block_cache.hpp"
 #include "celhair/cpp/parallel.hpp"
 
 namespace celhair::render {
@@ -48,15 +48,16 @@ bool jump(const FrameView& f, const OutlineThresholds& t, float slope_jump, cons
 }
 
 // Near side of a jump with any 4-neighbour (a pair's line goes on its nearer pixel).
+// The depth order is tested first: of a pair, only the nearer pixel tests the jump.
 bool edge_pixel(const FrameView& f, const OutlineThresholds& t, float slope_jump, const float* slope,
                 size_t y, size_t x) {
   const size_t W = f.width, p = y * W + x;
   const float z = f.depth[p];
   if (!std::isfinite(z)) return false;
-  if (y + 1 < f.height && jump(f, t, slope_jump, slope, p, p + W) && z <= f.depth[p + W]) return true;
-  if (x + 1 < W && jump(f, t, slope_jump, slope, p, p + 1) && z <= f.depth[p + 1]) return true;
-  if (y > 0 && jump(f, t, slope_jump, slope, p - W, p) && !(f.depth[p - W] <= z)) return true;
-  if (x > 0 && jump(f, t, slope_jump, slope, p - 1, p) && !(f.depth[p - 1] <= z)) return true;
+  if (y + 1 < f.height && z <= f.depth[p + W] && jump(f, t, slope_jump, slope, p, p + W)) return true;
+  if (x + 1 < W && z <= f.depth[p + 1] && jump(f, t, slope_jump, slope, p, p + 1)) return true;
+  if (y > 0 && !(f.depth[p - W] <= z) && jump(f, t, slope_jump, slope, p - W, p)) return true;
+  if (x > 0 && !(f.depth[p - 1] <= z) && jump(f, t, slope_jump, slope, p - 1, p)) return true;
   return false;
 }
 
@@ -94,92 +95,147 @@ std::vector<Offset> line_offsets(double width) {
 
 }  // namespace
 
+void object_indices(const uint32_t* ids, size_t pixels, const std::vector<uint32_t>& firsts, int threads,
+                    int64_t* object) {
+  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      const uint32_t id = ids[p];
+      object[p] = id == 0 ? -1 : std::upper_bound(firsts.begin(), firsts.end(), id) - firsts.begin() - 1;
+    }
+  });
+}
+
 void draw_outlines(const FrameView& f, const OutlineThresholds& t,
                    const std::vector<OutlineMaterial>& materials, const ThinTips& thin, int threads,
                    float* coverage, uint32_t* owner) {
   const size_t H = f.height, W = f.width, n = H * W;
   const float slope_jump = static_cast<float>(t.slope_jump);
-  std::vector<float> slope(n);
+  // A jump reads the slopes only of pixels with a finite depth; the others' are left unset.
+  CachedBuffer<float> slope(n);
   for_rows(H, threads, [&](size_t y) {
-    for (size_t x = 0; x < W; ++x) slope[y * W + x] = depth_slope(f, t, y * W + x);
+    for (size_t p = y * W; p < (y + 1) * W; ++p)
+      if (std::isfinite(f.depth[p])) slope[p] = depth_slope(f, t, p);
   });
-  std::vector<uint8_t> centre_edge(n);
+  CachedBuffer<uint8_t> centre_edge(n);
   for_rows(H, threads, [&](size_t y) {
     for (size_t x = 0; x < W; ++x) centre_edge[y * W + x] = edge_pixel(f, t, slope_jump, slope.data(), y, x);
   });
 
   // Thin tips: uncentred pixels with no edge pixel at or beside them become edge
-  // pixels of the id covering most of them (and of that id's material).
-  std::vector<uint8_t> edge(centre_edge);
-  std::vector<int64_t> line_material(f.material, f.material + n);
-  std::vector<uint32_t> line_id(f.ids, f.ids + n);
+  // pixels of the id covering most of them (and of that id's material). Without
+  // sample coverage the lines are the centre samples' own edges, ids and materials.
+  const uint8_t* edge = centre_edge.data();
+  const int32_t* line_material = f.material;
+  const uint32_t* line_id = f.ids;
+  CachedBuffer<uint8_t> thin_edge;
+  CachedBuffer<int32_t> thin_material;
+  CachedBuffer<uint32_t> thin_id;
   if (thin.coverage != nullptr) {
+    thin_edge.resize(n), thin_material.resize(n), thin_id.resize(n);
     const float thin_coverage = t.thin_coverage;
+    const int64_t material_count = static_cast<int64_t>(materials.size());
     for_rows(H, threads, [&](size_t y) {
       for (size_t x = 0; x < W; ++x) {
         const size_t p = y * W + x;
+        thin_edge[p] = centre_edge[p], thin_material[p] = f.material[p], thin_id[p] = f.ids[p];
         const uint32_t id = uncentred_id(f, thin, thin_coverage, p);
         if (id == 0) continue;
         const bool near = centre_edge[p] || (y > 0 && centre_edge[p - W]) ||
                           (y + 1 < H && centre_edge[p + W]) || (x > 0 && centre_edge[p - 1]) ||
                           (x + 1 < W && centre_edge[p + 1]);
         if (near) continue;
-        edge[p] = 1;
-        line_id[p] = id;
-        line_material[p] = id < thin.id_count ? thin.id_material[id] : -1;
+        thin_edge[p] = 1;
+        thin_id[p] = id;
+        // An id's material outside the materials draws no line, as -1 does.
+        const int64_t m = id < thin.id_count ? thin.id_material[id] : -1;
+        thin_material[p] = m >= 0 && m < material_count ? static_cast<int32_t>(m) : -1;
       }
     });
+    edge = thin_edge.data(), line_material = thin_material.data(), line_id = thin_id.data();
   }
 
-  // Summed edge counts, so a pixel far from every edge skips the line offsets.
-  std::vector<uint32_t> integral((H + 1) * (W + 1), 0);
-  for (size_t y = 0; y < H; ++y) {
-    uint32_t row = 0;
-    for (size_t x = 0; x < W; ++x) {
-      row += edge[y * W + x];
-      integral[(y + 1) * (W + 1) + x + 1] = integral[y * (W + 1) + x + 1] + row;
-    }
-  }
-  std::vector<std::vector<Offset>> offsets(materials.size());
+  // The line offsets of every material as one list of taps in raster order (the
+  // order of each material's own offsets), with each material's coverage at each
+  // tap (0: not one of its offsets), so a pixel visits each neighbour once.
+  const size_t M = materials.size();
+  std::vector<std::vector<Offset>> offsets(M);
   int reach = 0;
-  for (size_t m = 0; m < materials.size(); ++m) {
+  for (size_t m = 0; m < M; ++m) {
     if (!materials[m].enabled) continue;
     offsets[m] = line_offsets(materials[m].width);
     for (const Offset& o : offsets[m]) reach = std::max({reach, std::abs(o.dy), std::abs(o.dx)});
   }
+  std::vector<Offset> taps;
+  std::vector<float> tap_cover;  // taps x M
+  for (int dy = -reach; dy <= reach; ++dy) {
+    for (int dx = -reach; dx <= reach; ++dx) {
+      std::vector<float> cover(M, 0.0f);
+      for (size_t m = 0; m < M; ++m)
+        for (const Offset& o : offsets[m])
+          if (o.dy == dy && o.dx == dx) cover[m] = o.cover;
+      if (std::all_of(cover.begin(), cover.end(), [](float c) { return c == 0.0f; })) continue;
+      taps.push_back({dy, dx, 0.0f});
+      tap_cover.insert(tap_cover.end(), cover.begin(), cover.end());
+    }
+  }
+  // Per pixel, whether its row holds an edge pixel within `reach` columns, so a
+  // pixel with none in the rows within `reach` either skips the taps.
+  CachedBuffer<uint8_t> row_near(n);
+  for_rows(H, threads, [&](size_t y) {
+    const uint8_t* row = edge + y * W;
+    size_t count = 0;  // edge pixels in columns [x - reach, x + reach]
+    for (size_t x = 0; x < std::min<size_t>(reach, W); ++x) count += row[x];
+    for (size_t x = 0; x < W; ++x) {
+      if (x + reach < W) count += row[x + reach];
+      if (x > size_t(reach)) count -= row[x - reach - 1];
+      row_near[y * W + x] = count > 0;
+    }
+  });
 
   for_rows(H, threads, [&](size_t y) {
     const size_t y0 = y >= size_t(reach) ? y - reach : 0, y1 = std::min(H, y + reach + 1);
+    std::vector<float> cover(M);
+    std::vector<uint32_t> cover_id(M);
     for (size_t x = 0; x < W; ++x) {
       const size_t p = y * W + x;
       float total = 0.0f, rgb[3] = {0.0f, 0.0f, 0.0f};
       uint32_t who = 0;
-      const size_t x0 = x >= size_t(reach) ? x - reach : 0, x1 = std::min(W, x + reach + 1);
-      const uint32_t nearby = integral[y1 * (W + 1) + x1] - integral[y0 * (W + 1) + x1] -
-                              integral[y1 * (W + 1) + x0] + integral[y0 * (W + 1) + x0];
-      for (size_t m = 0; nearby && m < materials.size(); ++m) {
-        float cover = 0.0f;
-        uint32_t id = 0;
-        for (const Offset& o : offsets[m]) {
-          const long sy = static_cast<long>(y) - o.dy, sx = static_cast<long>(x) - o.dx;
+      bool nearby = false;
+      for (size_t sy = y0; sy < y1 && !nearby; ++sy) nearby = row_near[sy * W + x];
+      if (nearby) {
+        std::fill(cover.begin(), cover.end(), 0.0f);
+        std::fill(cover_id.begin(), cover_id.end(), 0u);
+        for (size_t i = 0; i < taps.size(); ++i) {
+          const long sy = static_cast<long>(y) - taps[i].dy, sx = static_cast<long>(x) - taps[i].dx;
           if (sy < 0 || sx < 0 || sy >= long(H) || sx >= long(W)) continue;
           const size_t s = static_cast<size_t>(sy) * W + static_cast<size_t>(sx);
-          if (!edge[s] || line_material[s] != static_cast<int64_t>(m)) continue;
-          if (o.cover > cover) id = line_id[s];
-          cover = nan_max(cover, o.cover);
+          if (!edge[s]) continue;
+          const int32_t m = line_material[s];
+          if (m < 0 || static_cast<size_t>(m) >= M) continue;
+          const float c = tap_cover[i * M + m];
+          if (c == 0.0f) continue;
+          if (c > cover[m]) cover_id[m] = line_id[s];
+          cover[m] = nan_max(cover[m], c);
         }
-        if (cover > total) {
-          total = cover;
-          for (int k = 0; k < 3; ++k) rgb[k] = materials[m].rgb[k];
-          who = id;
+        for (size_t m = 0; m < M; ++m) {
+          if (cover[m] > total) {
+            total = cover[m];
+            for (int k = 0; k < 3; ++k) rgb[k] = materials[m].rgb[k];
+            who = cover_id[m];
+          }
         }
       }
+      coverage[p] = total;
+      owner[p] = who;
       float* b = f.beauty + 4 * p;
+      if (total == 0.0f) {  // b * 1 + 0: b itself, but for -0, which becomes +0
+        for (int k = 0; k < 4; ++k)
+          if (b[k] == 0.0f && std::signbit(b[k])) b[k] = 0.0f;
+        continue;
+      }
       const float keep = 1.0f - total;
       for (int k = 0; k < 3; ++k) b[k] = b[k] * keep + rgb[k] * total;
       b[3] = b[3] * keep + total;
-      coverage[p] = total;
-      owner[p] = who;
     }
   });
 }
@@ -189,6 +245,7 @@ void fold_outline_coverage(uint32_t* slot_ids, float* slot_cover, size_t slots, 
   parallel_for(pixels, threads, 4096, [&](size_t begin, size_t end) {
     for (size_t p = begin; p < end; ++p) {
       const float c = outline[p];
+      if (c == 0.0f) continue;  // the slots would scale by exactly 1: most pixels, left unwritten
       uint32_t* ids = slot_ids + slots * p;
       float* cover = slot_cover + slots * p;
       for (size_t s = 0; s < slots; ++s) cover[s] *= 1.0f - c;
@@ -212,7 +269,9 @@ void fold_outline_coverage(uint32_t* slot_ids, float* slot_cover, size_t slots, 
 
 namespace {
 
-size_t find_root(std::vector<uint32_t>& parent, size_t p) {
+// Union-find over pixel indices. unite links the larger root under the smaller, so a
+// component's root is its smallest pixel index: a raster scan meets the root first.
+uint32_t find_root(uint32_t* parent, uint32_t p) {
   while (parent[p] != p) {
     parent[p] = parent[parent[p]];
     p = parent[p];
@@ -220,11 +279,14 @@ size_t find_root(std::vector<uint32_t>& parent, size_t p) {
   return p;
 }
 
-void unite(std::vector<uint32_t>& parent, size_t a, size_t b) {
+void unite(uint32_t* parent, uint32_t a, uint32_t b) {
   a = find_root(parent, a);
   b = find_root(parent, b);
-  if (a != b) parent[std::max(a, b)] = static_cast<uint32_t>(std::min(a, b));
+  if (a != b) parent[std::max(a, b)] = std::min(a, b);
 }
+
+// Rows a band of the shade clean-up's labelling holds at least.
+constexpr size_t kMinBandRows = 8;
 
 }  // namespace
 
@@ -233,60 +295,91 @@ void clean_shade(const FrameView& f, const float* intensity, const std::vector<T
   const size_t H = f.height, W = f.width, n = H * W;
   const long M = static_cast<long>(materials.size());
   // Pixel-centre classes of eq. 26 (shade_regions.py's lit_classes).
-  for_rows(H, threads, [&](size_t y) {
-    for (size_t x = 0; x < W; ++x) {
-      const size_t p = y * W + x;
-      const int32_t m = f.material[p];
-      lit[p] = M > 0 && m >= 0 && intensity[4 * p + 1] > materials[std::min<long>(m, M - 1)].t_diffuse;
-    }
-  });
-  // A pixel is interior when nothing within edge_margin (4-connected steps, inside
-  // the image) shows another material.
-  std::vector<uint8_t> interior(n);
-  for_rows(H, threads, [&](size_t y) {
-    for (size_t x = 0; x < W; ++x) {
-      const int32_t m = f.material[y * W + x];
-      bool inside = true;
-      for (int dy = -edge_margin; inside && dy <= edge_margin; ++dy) {
-        const long sy = static_cast<long>(y) + dy;
-        if (sy < 0 || sy >= long(H)) continue;
-        const int span = edge_margin - std::abs(dy);
-        for (int dx = -span; dx <= span; ++dx) {
-          const long sx = static_cast<long>(x) + dx;
-          if (sx < 0 || sx >= long(W)) continue;
-          if (f.material[static_cast<size_t>(sy) * W + static_cast<size_t>(sx)] != m) {
-            inside = false;
-            break;
-          }
-        }
-      }
-      interior[y * W + x] = inside;
-    }
-  });
+  auto lit_class = [&](size_t p) -> uint8_t {
+    const int32_t m = f.material[p];
+    return M > 0 && m >= 0 && intensity[4 * p + 1] > materials[std::min<long>(m, M - 1)].t_diffuse;
+  };
   // 4-connected regions of one material and one class.
   auto key = [&](size_t p) -> long {
     const int32_t m = f.material[p];
     return m >= 0 && m < M ? 2L * m + lit[p] : -1L;
   };
-  std::vector<uint32_t> parent(n);
-  std::iota(parent.begin(), parent.end(), 0u);
-  for (size_t y = 0; y < H; ++y) {
-    for (size_t x = 0; x < W; ++x) {
-      const size_t p = y * W + x;
+  // A pixel is interior when nothing within edge_margin (4-connected steps, inside
+  // the image) shows another material.
+  auto interior = [&](size_t y, size_t x) -> bool {
+    const int32_t m = f.material[y * W + x];
+    for (int dy = -edge_margin; dy <= edge_margin; ++dy) {
+      const long sy = static_cast<long>(y) + dy;
+      if (sy < 0 || sy >= long(H)) continue;
+      const int span = edge_margin - std::abs(dy);
+      for (int dx = -span; dx <= span; ++dx) {
+        const long sx = static_cast<long>(x) + dx;
+        if (sx < 0 || sx >= long(W)) continue;
+        if (f.material[static_cast<size_t>(sy) * W + static_cast<size_t>(sx)] != m) return false;
+      }
+    }
+    return true;
+  };
+
+  // The regions are labelled in row bands on the threads (a band's unions stay
+  // inside it, so no two threads write one entry), then joined where they meet
+  // across the bands' seams. Per region root: its pixel count and whether all its
+  // pixels are interior; each band lists the roots it found.
+  const size_t workers = static_cast<size_t>(resolve_threads(threads));
+  const size_t band_rows = std::max(kMinBandRows, (H + 4 * workers - 1) / (4 * workers));
+  const size_t bands = (H + band_rows - 1) / band_rows;
+  std::vector<uint32_t, CachedBlockAllocator<uint32_t>> parent(n), size(n);
+  std::vector<uint8_t, CachedBlockAllocator<uint8_t>> all_interior(n);
+  std::vector<std::vector<uint32_t>> band_roots(bands);
+  parallel_for(bands, threads, 1, [&](size_t first_band, size_t end_band) {
+    for (size_t b = first_band; b < end_band; ++b) {
+      const size_t y0 = b * band_rows, y1 = std::min(H, y0 + band_rows);
+      for (size_t y = y0; y < y1; ++y) {
+        for (size_t x = 0; x < W; ++x) {
+          const size_t p = y * W + x;
+          lit[p] = lit_class(p);
+          parent[p] = static_cast<uint32_t>(p);
+          const long k = key(p);
+          if (k < 0) continue;
+          if (x > 0 && key(p - 1) == k) unite(parent.data(), p, p - 1);
+          if (y > y0 && key(p - W) == k) unite(parent.data(), p, p - W);
+        }
+      }
+      for (size_t y = y0; y < y1; ++y) {
+        for (size_t x = 0; x < W; ++x) {
+          const size_t p = y * W + x;
+          if (key(p) < 0) continue;
+          const uint32_t r = find_root(parent.data(), p);
+          parent[p] = r;
+          if (r == p) {  // the region's first pixel in this band
+            size[r] = 0;
+            all_interior[r] = 1;
+            band_roots[b].push_back(r);
+          }
+          ++size[r];
+          if (all_interior[r] && !interior(y, x)) all_interior[r] = 0;
+        }
+      }
+    }
+  });
+  // Join the bands at their seams, then fold each band root's counts into its
+  // region's root and point it there: a pixel's region root is then
+  // parent[parent[p]] (a pixel points at its band root or beyond).
+  for (size_t b = 1; b < bands; ++b) {
+    const size_t seam = b * band_rows * W;
+    for (size_t p = seam; p < seam + W; ++p) {
       const long k = key(p);
-      if (k < 0) continue;
-      if (x > 0 && key(p - 1) == k) unite(parent, p, p - 1);
-      if (y > 0 && key(p - W) == k) unite(parent, p, p - W);
+      if (k >= 0 && key(p - W) == k) unite(parent.data(), p, p - W);
     }
   }
-  std::vector<uint32_t> size(n, 0);
-  std::vector<uint8_t> all_interior(n, 1);
-  for (size_t p = 0; p < n; ++p) {
-    if (key(p) < 0) continue;
-    const size_t r = find_root(parent, p);
-    parent[p] = static_cast<uint32_t>(r);
-    ++size[r];
-    all_interior[r] &= interior[p];
+  for (const std::vector<uint32_t>& roots : band_roots) {
+    for (const uint32_t r : roots) {
+      const uint32_t g = find_root(parent.data(), r);
+      if (g == r) continue;
+      size[g] += size[r];
+      all_interior[g] &= all_interior[r];
+      parent[r] = g;
+    }
   }
   // Small interior specks take the other class: recoloured with its diffuse colour,
   // the highlight of eq. 25 kept.
@@ -294,7 +387,7 @@ void clean_shade(const FrameView& f, const float* intensity, const std::vector<T
     for (size_t x = 0; x < W; ++x) {
       const size_t p = y * W + x;
       if (key(p) < 0) continue;
-      const size_t r = parent[p];
+      const uint32_t r = parent[parent[p]];
       if (size[r] >= min_region || !all_interior[r]) continue;
       const ToonMaterial& toon = materials[f.material[p]];
       const float* colour = lit[p] ? toon.c_shade : toon.c_diffuse;

@@ -19,7 +19,7 @@ from celhair.render.image import display_pixels, display_rgba8
 from celhair.render.outlines import apply_outlines
 from celhair.render.renderer import RenderOptions, core_materials, id_materials, object_ids, render_frame
 from celhair.render.scene import read_scene
-from celhair.render.shade_regions import clean_shade_regions
+from celhair.render.shade_regions import clean_shade_regions, lit_classes
 from tests.render import post_oracle
 
 RAW = dict(outlines=False, clean_shade=False)
@@ -121,6 +121,145 @@ def test_shade_clean_up_equals_the_numpy_formulation(examples, name, time_code, 
     assert np.array_equal(got, expected)
     if name == "character":
         assert not np.array_equal(expected, frame.beauty)  # specks were recoloured
+
+
+def test_outlines_of_materials_of_other_widths_equal_the_numpy_formulation():
+    """Lines of three widths (one material's disabled) drawn from one list of taps
+    equal each material's own offsets in the numpy formulation, on every thread count;
+    so do the thin-tip edges with an id whose material is not one of the frame's."""
+    rng = np.random.default_rng(7)
+    h, w = 96, 131
+    depth = np.where(rng.random((h, w)) < 0.15, np.inf, 1.0 + rng.random((h, w))).astype(np.float32)
+    depth[:, : w // 5] = 2.0 + 0.001 * np.arange(w // 5, dtype=np.float32)  # smooth: no depth jumps
+    normal = rng.normal(size=(h, w, 3)).astype(np.float32)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    position = rng.normal(size=(h, w, 3)).astype(np.float32)
+    ids = np.where(np.isfinite(depth), rng.integers(1, 9, (h, w)), 0).astype(np.uint32)
+    obj = np.where(ids == 0, -1, (ids > 4).astype(np.int64))
+    material = np.where(ids == 0, -1, ids % 4).astype(np.int32)
+    settings = [
+        (True, 1.0, np.array([0.1, 0.2, 0.3], np.float32)),
+        (True, 2.5, np.array([0.4, 0.5, 0.6], np.float32)),
+        (False, 3.0, np.array([0.7, 0.8, 0.9], np.float32)),
+        (True, 4.0, np.array([0.2, 0.9, 0.1], np.float32)),
+    ]
+    slots = 4
+    coverage_ids = rng.integers(0, 12, (h, w, slots)).astype(np.uint32)
+    coverage = (rng.random((h, w, slots)) * 0.3).astype(np.float32)
+    id_material = np.array([-1, 0, 1, 2, 3, 0, 1, 2, 3, 7, 1, 0], np.int64)  # id 9: no such material
+    beauty = rng.random((h, w, 4)).astype(np.float32)
+    origin = np.zeros(3, np.float32)
+    expected = beauty.copy()
+    want_cover, want_owner = post_oracle.apply_outlines(
+        expected,
+        depth,
+        normal,
+        obj,
+        material,
+        settings,
+        ids=ids,
+        position=position,
+        pixel_angle=0.01,
+        camera_origin=origin,
+        thin_ids=post_oracle.uncentred_ids(ids, coverage_ids, coverage),
+        id_material=id_material,
+    )
+    assert len(np.unique(want_cover)) > 4  # the widths' coverages, and their overlaps
+    for threads in (1, 3):
+        got = beauty.copy()
+        cover, owner = apply_outlines(
+            got,
+            depth,
+            normal,
+            position,
+            ids,
+            obj,
+            material,
+            settings,
+            pixel_angle=0.01,
+            camera_origin=origin,
+            coverage_ids=coverage_ids,
+            coverage=coverage,
+            id_material=id_material,
+            threads=threads,
+        )
+        assert np.array_equal(cover, want_cover), threads
+        assert np.array_equal(owner, want_owner), threads
+        assert np.array_equal(got, expected), threads
+
+
+def _seam_crossing_classes(height: int, width: int, seed: int):
+    """A synthetic frame whose lit / shade regions cross row-band seams at every
+    scale: a two-armed spiral (two long regions winding through every band), vertical
+    bars 3 to 40 rows tall (pieces below MIN_REGION in each band, some whole regions
+    above it), U shapes joined only a band below, percolating noise, two materials
+    and empty pixels. Returns beauty, intensity, material and the ToonMaterials."""
+    from celhair._core import render as core
+
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
+    cy, cx = height / 2.0, width / 2.0
+    angle = np.arctan2(y - cy, x - cx)
+    radius = np.hypot(y - cy, x - cx)
+    lit = np.sin(angle * 2.0 + radius * 0.35) > 0.0  # the spiral's two arms
+    noise = slice(0, height // 4), slice(0, width // 3)
+    lit[noise] = rng.random(lit[noise].shape) < 0.45
+    bars = slice(height // 4, height), slice(0, width // 3)
+    lit[bars] = False
+    sub = lit[bars]
+    for _ in range(60):
+        length, column = int(rng.integers(3, 41)), int(rng.integers(0, sub.shape[1]))
+        top = int(rng.integers(0, sub.shape[0] - length))
+        sub[top : top + length, column] = True
+    for column in range(2, sub.shape[1] - 4, 6):  # U: two arms of 9 rows, joined at their feet
+        top = int(rng.integers(0, sub.shape[0] - 10))
+        sub[top : top + 9, column] = True
+        sub[top : top + 9, column + 2] = True
+        sub[top + 9, column : column + 3] = True
+    material = np.zeros((height, width), np.int32)
+    material[:, width // 2 :] = 1
+    material[rng.random((height, width)) < 0.002] = -1  # specks of empty pixels
+    material[: height // 10, width // 2 : width // 2 + width // 5] = -1
+    intensity = rng.random((height, width, 4)).astype(np.float32)
+    intensity[..., 1] = np.where(lit, 0.9, 0.1)
+    beauty = rng.random((height, width, 4)).astype(np.float32)
+    materials = [
+        core.ToonMaterial(
+            t_specular=0.7,
+            t_diffuse=0.5,
+            c_specular=(0.3, 0.3, 0.2),
+            c_diffuse=(0.8, 0.5, 0.4),
+            c_shade=(0.3, 0.1, 0.2),
+        ),
+        core.ToonMaterial(
+            t_specular=0.5,
+            t_diffuse=0.5,
+            c_specular=(0.1, 0.2, 0.3),
+            c_diffuse=(0.2, 0.6, 0.9),
+            c_shade=(0.1, 0.2, 0.4),
+        ),
+    ]
+    return beauty, intensity, material, materials
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_shade_clean_up_across_band_seams_equals_one_thread(seed):
+    """The clean-up labels regions in row bands, one set per thread count, and joins
+    them at the seams: on regions crossing many seams, every thread count gives the
+    one-thread frame and the numpy formulation's, bit for bit."""
+    beauty, intensity, material, materials = _seam_crossing_classes(203, 157, seed)
+    expected = beauty.copy()
+    want_lit = post_oracle.clean_shade_regions(expected, intensity, material, materials)
+    before = lit_classes(intensity, material, [m.t_diffuse for m in materials])
+    flipped = want_lit != before
+    bars = np.s_[203 // 4 :, : 157 // 3]
+    assert flipped.sum() > 200  # specks to recolour
+    assert flipped[bars].any() and (before & ~flipped)[bars].any()  # bars that go and bars that stay
+    for threads in (1, 2, 3, 5, 8, 16, 64):
+        got = beauty.copy()
+        lit = clean_shade_regions(got, intensity, material, materials, threads)
+        assert np.array_equal(lit, want_lit), threads
+        assert np.array_equal(got, expected), threads
 
 
 def test_display_image_equals_the_numpy_formulation(examples):
