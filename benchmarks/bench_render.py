@@ -22,6 +22,12 @@ adaptive antialiasing at 1080p (``--spp 4 --adaptive`` against 1 spp, and its
 beauty against a uniform 4 spp render: the share of pixels off by more than
 ``celhair diff``'s CI threshold 0.004, allowed 0.5 %) and the editor's coarse
 pass (480x270, 1 spp) in frames per second.
+
+``finishing``: the passes after the march (shade clean-up, outline inputs,
+outlines, their fold into the Cryptomatte slots; render_frame's
+``stats["finishing_seconds"]`` and ``["finishing_cpu_seconds"]``), wall and CPU
+seconds each, on 1 and on 2 threads, beside the march of the same frames: the
+full head at 1080p and the side tail at the editor's refined 960x540.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from benchmarks.common import best_of, ratio
 
 RESOLUTION = (1920, 1080)
 COARSE = (480, 270)
+REFINED = (960, 540)  # the editor's refined viewport
 PAPER_SCALE = 8
 HEAD_SKELETONS = 1200
 HEAD_NODES = 12
@@ -229,6 +236,33 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     return out
 
 
+def _finishing(shot: Path, resolution: tuple[int, int], repeat: int = 3) -> dict:
+    """One frame's finishing passes by pass (best of ``repeat``), on 1 and 2 threads."""
+    from celhair.fileio import open_stage
+    from celhair.render.renderer import RenderOptions, build_layers, build_surfaces, render_frame
+    from celhair.render.scene import read_scene
+
+    scene = read_scene(open_stage(shot), 1.0, file=str(shot), resolution=resolution)
+    layers, surfaces = build_layers(scene, "lipschitz"), build_surfaces(scene)
+    out: dict = {"resolution": f"{resolution[0]}x{resolution[1]}"}
+    for threads in (1, 2):
+        options = RenderOptions(threads=threads)
+        stats = [render_frame(scene, options, layers=layers, surfaces=surfaces).stats for _ in range(repeat)]
+        passes = stats[0]["finishing_seconds"]
+        out[f"threads_{threads}"] = {
+            "march_seconds": min(s["seconds"]["march"] for s in stats),
+            "finishing_seconds": min(s["seconds"]["finishing"] for s in stats),
+            "passes_seconds": {p: min(s["finishing_seconds"][p] for s in stats) for p in passes},
+            "passes_cpu_seconds": {p: min(s["finishing_cpu_seconds"][p] for s in stats) for p in passes},
+        }
+    one, two = out["threads_1"], out["threads_2"]
+    out["finishing_share_of_frame_2_threads"] = two["finishing_seconds"] / (
+        two["finishing_seconds"] + two["march_seconds"]
+    )
+    out["finishing_2_threads_vs_1"] = ratio(one["finishing_seconds"], two["finishing_seconds"])
+    return out
+
+
 def run() -> dict:
     import celhair  # noqa: F401
     from celhair.examples import write_example
@@ -245,4 +279,8 @@ def run() -> dict:
             "load_average": os.getloadavg()[0],
             "side-tail": _groom(tmp / "side-tail" / "shot.usda", "side-tail"),
             "full-head": _groom(head, "full-head", extras=True),
+            "finishing": {
+                "full-head": _finishing(head, RESOLUTION),
+                "side-tail": _finishing(tmp / "side-tail" / "shot.usda", REFINED),
+            },
         }

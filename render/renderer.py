@@ -234,6 +234,25 @@ def march_settings(scene: RenderScene, mode: str):
     )
 
 
+class _PassClock:
+    """Wall and CPU seconds (process_time: every thread of the process) of each
+    finishing pass, lap by lap, for ``stats["finishing_seconds"]`` and
+    ``stats["finishing_cpu_seconds"]``."""
+
+    def __init__(self) -> None:
+        self.wall: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+
+    def lap(self, name: str) -> None:
+        wall, cpu = time.perf_counter(), time.process_time()
+        self.wall[name], self.cpu[name] = wall - self._wall, cpu - self._cpu
+        self._wall, self._cpu = wall, cpu
+
+    def into(self, stats: dict) -> None:
+        stats["finishing_seconds"], stats["finishing_cpu_seconds"] = dict(self.wall), dict(self.cpu)
+
+
 def render_frame(
     scene: RenderScene,
     options: RenderOptions = RenderOptions(),
@@ -247,7 +266,11 @@ def render_frame(
     prebuilt (build_layers, build_surfaces) to time the marching alone. A
     ``_core.render.CancelToken`` in ``cancel`` stops the render between tiles
     (``stats["cancelled"]``; the image is then partial, with no finishing passes:
-    no outlines, shade clean-up or ``lit``)."""
+    no outlines, shade clean-up or ``lit``). ``stats["seconds"]`` splits the frame's
+    wall time into march and finishing; ``stats["finishing_seconds"]`` (wall) and
+    ``stats["finishing_cpu_seconds"]`` (all threads) split the finishing by pass:
+    shade (clean-up and lit classes), outline_inputs (object per pixel, line
+    colours), outlines, fold (into the Cryptomatte slots)."""
     from celhair._core import render as core
 
     started = time.perf_counter()
@@ -285,6 +308,7 @@ def render_frame(
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
     coverage_ids, coverage = out["coverage_ids"], out["coverage"]
     outline = np.zeros((h, w), np.float32)
+    clock = _PassClock()
 
     def dropped() -> FrameImage | None:
         """Cancelled during the march or a finishing pass: the partial frame as it is
@@ -293,6 +317,7 @@ def render_frame(
             return None
         partial = dict(stats, cancelled=True)
         partial["seconds"] = {"march": marched - started, "finishing": time.perf_counter() - marched}
+        clock.into(partial)
         return FrameImage(beauty, normal, position, depth, ids, intensity, material, outline, partial)
 
     if (frame := dropped()) is not None:
@@ -302,6 +327,7 @@ def render_frame(
         if options.clean_shade
         else lit_classes(intensity, material, [m.t_diffuse for m in materials])
     )
+    clock.lap("shade")
     if (frame := dropped()) is not None:
         return frame
     if options.outlines:
@@ -310,29 +336,34 @@ def render_frame(
             for m in scene.materials
         ]
         thin = options.spp > 1
+        obj, id_material = object_ids(scene, ids, options.threads), id_materials(scene) if thin else None
+        clock.lap("outline_inputs")
         outline, owner = apply_outlines(
             beauty,
             depth,
             normal,
             position,
             ids,
-            object_ids(scene, ids, options.threads),
+            obj,
             material,
             settings,
             pixel_angle=2.0 * scene.camera.tan_x / scene.width,
             camera_origin=scene.camera.origin,
             coverage_ids=coverage_ids if thin else None,
             coverage=coverage if thin else None,
-            id_material=id_materials(scene) if thin else None,
+            id_material=id_material,
             threads=options.threads,
         )
+        clock.lap("outlines")
         fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
+        clock.lap("fold")
         if (frame := dropped()) is not None:
             return frame
     stats = dict(stats)
     # Wall-clock seconds of the march (set-up, layers built here and the C++ render)
     # and of the finishing passes (shade clean-up, outlines, their Cryptomatte fold).
     stats["seconds"] = {"march": marched - started, "finishing": time.perf_counter() - marched}
+    clock.into(stats)
     stats["pixels"] = w * h
     if options.adaptive and options.spp > 1:
         stats["samples"] = w * h + stats["refined_pixels"] * options.spp

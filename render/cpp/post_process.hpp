@@ -70,6 +70,7 @@ void fold_outline_coverage(uint32_t* slot_ids, float* slot_cover, size_t slots, 
                            const float* outline, const uint32_t* owner, int threads);
 
 // Small interior lit / shade specks recoloured in place; fills lit (H x W, the classes after).
+// The regions are labelled in row bands on the threads and joined at the bands' seams.
 void clean_shade(const FrameView& frame, const float* intensity, const std::vector<ToonMaterial>& materials,
                  size_t min_region, int edge_margin, int threads, uint8_t* lit);
 
