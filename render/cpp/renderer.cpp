@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
@@ -403,6 +404,27 @@ class TileRenderer {
   MarchScratch scratch_;
 };
 
+// Every output starts at zero (what a cancelled frame's unrendered tiles show),
+// zeroed in 1 MB pieces on the threads: a 1080p frame's buffers are ~230 MB, ~30 ms
+// on one core.
+void zero_outputs(const RenderOutputs& out, size_t n, int threads) {
+  const size_t slots = out.coverage_ids ? kCoverageSlots * n : 0;
+  const std::pair<void*, size_t> buffers[] = {
+      {out.beauty, 4 * n * sizeof(float)},   {out.normal, 3 * n * sizeof(float)},
+      {out.position, 3 * n * sizeof(float)}, {out.depth, n * sizeof(float)},
+      {out.id, n * sizeof(uint32_t)},        {out.intensity, 4 * n * sizeof(float)},
+      {out.material, n * sizeof(int32_t)},   {out.coverage_ids, slots * sizeof(uint32_t)},
+      {out.coverage, slots * sizeof(float)}};
+  constexpr size_t kPiece = size_t(1) << 20;
+  std::vector<std::pair<char*, size_t>> pieces;
+  for (const auto& [data, bytes] : buffers)
+    for (size_t at = 0; at < bytes; at += kPiece)
+      pieces.emplace_back(static_cast<char*>(data) + at, std::min(kPiece, bytes - at));
+  parallel_for(pieces.size(), threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) std::memset(pieces[i].first, 0, pieces[i].second);
+  });
+}
+
 }  // namespace
 
 MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
@@ -410,11 +432,7 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   if (in.spp < 1) throw std::invalid_argument("samples per pixel must be at least 1");
   if (in.materials.empty()) throw std::invalid_argument("at least one material is needed");
   const size_t n = static_cast<size_t>(in.width) * in.height;
-  std::fill(out.beauty, out.beauty + 4 * n, 0.0f);
-  if (out.coverage_ids) {
-    std::fill(out.coverage_ids, out.coverage_ids + kCoverageSlots * n, 0u);
-    std::fill(out.coverage, out.coverage + kCoverageSlots * n, 0.0f);
-  }
+  zero_outputs(out, n, in.threads);
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
