@@ -193,51 +193,107 @@ inline float min_line(const ReachTerm& r, float s) {
 #endif
 }
 
+// The first s at which one term w_max f_density(D_i(s) / r_max) reaches `limit`:
+// f_density decreases, so where D_i(s) <= x r_max with w_max f_density(x) = limit
+// (iso_fraction), and D_i(s) <= x r_max once every line of the max in D_i is, i.e.
+// from max(min_j (D0_j - x r_max) / -k_j, D_c - x r_max) on. +inf where it never does.
+inline float term_reaches(const ReachTerm& r, float limit) {
+  const float x = procedurals::iso_fraction(r.w_max, limit);
+  if (!(x > 0.0f)) return INFINITY;
+  const float reach = x / r.inv_r_max;
+  float first = INFINITY;
+  for (int j = 0; j < 4; ++j) {
+    const float gap = r.d0[j] - reach;
+    if (gap <= 0.0f) {
+      first = 0.0f;
+    } else if (r.k[j] < 0.0f) {
+      first = std::min(first, gap / -r.k[j]);
+    }
+  }
+  return std::max(first, r.dc - reach);
+}
+
 float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
                    const std::vector<uint32_t>& active, const std::vector<ReachTerm>& reach, float s_max,
-                   float& bound0) {
-  const size_t n = active.size();
+                   std::vector<uint32_t>& reaching, float& bound0) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   // Summed in float: a few terms' rounding is far inside the 1e-5 margin.
   const float limit = field.threshold() * (1.0f - 1e-5f);
-  auto bound = [&](float s) {
+  const auto term = [&](const ReachTerm& r, float s) {
+    const float d = std::max(std::max(0.0f, min_line(r, s)), r.dc - s);
+    return r.w_max * density(d * r.inv_r_max);
+  };
+  // G(s) over the terms `index` lists (all active spans where null).
+  const auto bound = [&](float s, const uint32_t* index, size_t n) {
     float total = 0.0f, curve_max = 0.0f;
     uint32_t curve = UINT32_MAX;
-    for (size_t i = 0; i < n; ++i) {
-      const ReachTerm& r = reach[i];
-      const float d = std::max(std::max(0.0f, min_line(r, s)), r.dc - s);
-      const float term = r.w_max * density(d * r.inv_r_max);
+    for (size_t m = 0; m < n; ++m) {
+      const ReachTerm& r = reach[index ? index[m] : m];
+      const float value = term(r, s);
       if (!per_curve) {
-        total += term;
+        total += value;
         continue;
       }
-      const uint32_t c = r.curve;
-      if (c != curve) {
+      if (r.curve != curve) {
         total += curve_max;
         curve_max = 0.0f;
-        curve = c;
+        curve = r.curve;
       }
-      curve_max = std::max(curve_max, term);
+      curve_max = std::max(curve_max, value);
     }
     return total + curve_max;
   };
-  bound0 = static_cast<float>(bound(0.0f));
+  bound0 = bound(0.0f, nullptr, reach.size());
   if (!(bound0 < limit)) {
     bound0 = INFINITY;
     return 0.0f;
   }
-  double g_hi = bound(s_max);
-  if (g_hi < limit) return s_max;
+  // G(s_max), keeping the terms that are not 0 there: D_i never grows with s, so a
+  // term that is 0 at s_max is 0 over the whole step and the search skips it.
+  reaching.clear();
+  float g_max = 0.0f, curve_max = 0.0f;
+  uint32_t curve = UINT32_MAX;
+  bool one_curve = true;
+  for (size_t i = 0; i < reach.size(); ++i) {
+    const float value = term(reach[i], s_max);
+    if (value > 0.0f) {
+      if (!reaching.empty() && reach[reaching.back()].curve != reach[i].curve) one_curve = false;
+      reaching.push_back(static_cast<uint32_t>(i));
+    }
+    if (!per_curve) {
+      g_max += value;
+    } else {
+      if (reach[i].curve != curve) {
+        g_max += curve_max;
+        curve_max = 0.0f;
+        curve = reach[i].curve;
+      }
+      curve_max = std::max(curve_max, value);
+    }
+  }
+  g_max += curve_max;
+  if (g_max < limit) return s_max;
+  const uint32_t* index = reaching.data();
+  const size_t n = reaching.size();
+  if (n == 1 || (per_curve && one_curve)) {
+    // One primitive reaches: G is its largest term, which first reaches the limit
+    // where the earliest of its spans' terms does (in closed form); a step a little
+    // short of it, checked, is safe.
+    float first = INFINITY;
+    for (size_t m = 0; m < n; ++m) first = std::min(first, term_reaches(reach[index[m]], limit));
+    const float step = std::min(first, s_max) * (1.0f - 1e-4f);
+    if (step > 0.0f && bound(step, index, n) < limit) return step;
+  }
   // G is nondecreasing: keep a bracket [lo, hi] with G(lo) < limit <= G(hi) and
   // narrow it by the Illinois variant of regula falsi; lo is always safe.
   float lo = 0.0f, hi = s_max;
-  double g_lo = bound0;
+  double g_lo = bound0, g_hi = g_max;
   int side = 0;
   // A safe step within 2 % of the longest one is as good: fewer bound sweeps.
   for (int i = 0; i < 8 && hi - lo > 2e-2f * hi; ++i) {
     float mid = static_cast<float>(lo + (limit - g_lo) * (hi - lo) / (g_hi - g_lo));
     if (!(mid > lo && mid < hi)) mid = 0.5f * (lo + hi);
-    const double g = bound(mid);
+    const double g = bound(mid, index, n);
     if (g < limit) {
       lo = mid;
       g_lo = g;
@@ -513,7 +569,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       // again, so the march goes straight to the Lipschitz step.
       if (capsules && !lipschitz_phase) {
         kernel_reach(*capsules, active, pa, dir, scratch.reach);
-        shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, bound0);
+        shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, scratch.reaching, bound0);
       }
       const bool proved_outside = bound0 < field.threshold();
       bool known = false;
@@ -541,7 +597,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         if (capsules && !lipschitz_phase && shape < b - t) {
           kernel_raise(field, active, scratch.found, scratch.lower, scratch.reach);
           float ignored;
-          shape = std::max(shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, ignored));
+          shape = std::max(
+              shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, scratch.reaching, ignored));
         }
       }
       float next;

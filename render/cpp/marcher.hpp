@@ -111,6 +111,7 @@ struct MarchScratch {
   std::vector<float> active_exit;
   std::vector<uint32_t> spans;
   std::vector<ReachTerm> reach;           // kernel step, per active span
+  std::vector<uint32_t> reaching;         // kernel step: the terms of `reach` not 0 over the step
   std::vector<Contribution> found;        // at the march's current point
   std::vector<Contribution> probe_found;  // at a probe past it (marcher.cpp)
   std::vector<double> lower;              // per active span, its distance bound where found was taken
