@@ -68,7 +68,8 @@ double norm3(double x, double y, double z) { return std::sqrt(x * x + y * y + z 
 // Bounds used by the field's Lipschitz bound: radius and weight ranges, their
 // slopes, and |grad t*| within reach. For an interior closest point,
 // grad t* = S' / (|S'|^2 + (S - p).S''), so |grad t*| <= 1 / (s - D a / s) with
-// s = min |S'|, a = max |S''|, D <= r_max. Where that denominator is not positive
+// s = min |S'|, a = max |S''_n| (the part of S'' normal to S': S - p is normal to S'
+// at an interior closest point), D <= r_max. Where that denominator is not positive
 // (a span curled tighter than its radius) a factor 1e3 / max|S'| stands in: the
 // bound is then only a heuristic.
 void span_bounds(Span& s) {
@@ -128,28 +129,43 @@ void span_bounds(Span& s) {
     s.r_slope_max = std::max(s.r_slope_max, 3.0 * std::fabs(rb[i + 1] - rb[i]));
     s.w_slope_max = std::max(s.w_slope_max, 3.0 * std::fabs(wb[i + 1] - wb[i]));
   }
-  // Speed and acceleration bounds on 8 pieces of the span: on [t0, t1] the speed is
-  // at least |S'(mid)| - (t1 - t0) / 2 * max|S''|, and |S''| (linear in t) peaks at
-  // an end of the piece.
-  // The same pieces bound A = |S'|^2 - e.S'' (e from the closest point to q, |e| <=
-  // r_max within reach) below by speed_min^2 - r_max accel: inv_a_max.
-  constexpr int kPieces = 8;
+  // Speed and acceleration bounds on kPieces pieces of the span: on [t0, t1] the
+  // speed is at least |S'(mid)| - (t1 - t0) / 2 * max|S''|, and |S''| (linear in t)
+  // peaks at an end of the piece.
+  // The same pieces bound A = |S'|^2 - e.S'' below (e = q - S(t*), |e| <= r_max
+  // within reach): e is normal to S' at an interior closest point, so only the part
+  // S''_n of S'' normal to S' counts, |e.S''| <= r_max |S''_n|. On a piece |S''_n| is
+  // at most its value at the middle plus (t1 - t0) / 2 times its rate of change,
+  // at most |S'''| + 2 |S''| |u'| (u = S' / |S'|, |u'| <= |S''| / |S'|), and at most
+  // |S''|: A >= speed_min^2 - r_max |S''_n|, hence inv_a_max. (With |S''| in place of
+  // |S''_n| a bend a few radii tight read as a curl.)
+  constexpr int kPieces = 32;
+  const double jerk = 6.0 * norm3(s.coef[0][0], s.coef[1][0], s.coef[2][0]);
   double speed_max = 0.0, t_grad = 0.0, inv_a = 0.0, accel_max = 0.0;
   bool curled = false;
   for (int piece = 0; piece < kPieces; ++piece) {
     const double t0 = double(piece) / kPieces, t1 = double(piece + 1) / kPieces, tm = 0.5 * (t0 + t1);
-    double d1[3], d2a[3], d2b[3];
+    double d1[3], d2a[3], d2b[3], d2m[3];
     for (int k = 0; k < 3; ++k) {
       d1[k] = s.deriv(k, tm);
       d2a[k] = s.deriv2(k, t0);
       d2b[k] = s.deriv2(k, t1);
+      d2m[k] = s.deriv2(k, tm);
     }
     const double accel = std::max(norm3(d2a[0], d2a[1], d2a[2]), norm3(d2b[0], d2b[1], d2b[2]));
     const double speed_mid = norm3(d1[0], d1[1], d1[2]);
     const double speed_min = speed_mid - 0.5 * (t1 - t0) * accel;
     speed_max = std::max(speed_max, speed_mid + 0.5 * (t1 - t0) * accel);
     accel_max = std::max(accel_max, accel);
-    const double den = speed_min > 0.0 ? speed_min - s.r_max * accel / speed_min : 0.0;
+    double normal_accel = accel;
+    if (speed_min > 0.0) {
+      const double along = (d1[0] * d2m[0] + d1[1] * d2m[1] + d1[2] * d2m[2]) / (speed_mid * speed_mid);
+      const double normal_mid = norm3(d2m[0] - along * d1[0], d2m[1] - along * d1[1], d2m[2] - along * d1[2]);
+      const double rate = jerk + 2.0 * accel * accel / speed_min;
+      // (grown a little against the projection's rounding)
+      normal_accel = std::min(accel, (normal_mid + 0.5 * (t1 - t0) * rate) * (1.0 + 1e-9) + 1e-15);
+    }
+    const double den = speed_min > 0.0 ? speed_min - s.r_max * normal_accel / speed_min : 0.0;
     if (den > 0.0) {
       t_grad = std::max(t_grad, 1.0 / den);
       inv_a = std::max(inv_a, 1.0 / (speed_min * den));
@@ -159,7 +175,7 @@ void span_bounds(Span& s) {
   }
   s.speed_max = speed_max;
   s.accel_max = accel_max;
-  s.jerk = 6.0 * norm3(s.coef[0][0], s.coef[1][0], s.coef[2][0]);
+  s.jerk = jerk;
   s.inv_a_max = inv_a;
   s.second_order = !curled && r_lo > 1e-4 * s.r_max;
   // d2/dt2 of a cubic channel is linear in t: its largest size is at an end.

@@ -16,6 +16,7 @@ from celhair._core import procedurals as pcore
 from celhair.fileio import open_stage
 from celhair.render.renderer import build_layers
 from celhair.render.scene import read_scene
+from celhair.schemas.skeleton import Skeletons
 from tests.procedurals.grooms import random_groom
 from tests.render.stages import groom_layer_and_field
 
@@ -64,7 +65,7 @@ def end_segments(points, radius, counts, rng, n):
     return at.astype(np.float32), direction.astype(np.float32), window.astype(np.float32)
 
 
-def check_bounds(layer, field, points, radius, counts, seed, pick=segments, count=POINTS):
+def check_bounds(layer, field, points, radius, counts, seed, pick=segments, count=POINTS, covered=0.5):
     rng = np.random.default_rng(seed)
     p, d, window = pick(points, radius, counts, rng, count)
     f0, slope, lip, curvature, kink = layer.march_bounds(p, d, window)
@@ -76,7 +77,7 @@ def check_bounds(layer, field, points, radius, counts, seed, pick=segments, coun
     assert np.all(np.abs(f - f0) <= lip[:, None].astype(np.float64) * s + slack)
     bounded = np.isfinite(curvature)
     reached = (f > -field.threshold + 1e-6).any(axis=1)  # some kernel reaches the segment
-    assert (bounded & reached).sum() > count // 2, (bounded.sum(), reached.sum())
+    assert (bounded & reached).sum() > covered * count, (bounded.sum(), reached.sum())
     m = curvature[bounded, None].astype(np.float64)
     rise = f[bounded] - f0[bounded] - (slope + kink)[bounded, None] * s[bounded]
     assert np.all(rise <= 0.5 * m * s[bounded] ** 2 + slack[bounded])
@@ -111,3 +112,37 @@ def test_march_bounds_hold_at_skeleton_ends(seed, primitive):
         random_groom(seed, curves=8, nodes=7), primitive
     )
     check_bounds(layer, field, points, radius, counts, seed, pick=end_segments, count=2000)
+
+
+def bent_groom(seed: int, curves: int = 8, nodes: int = 9, radius: float = 0.02) -> Skeletons:
+    """Skeletons bending on arcs only 3-6 radii wide, their nodes unevenly spaced
+    (a spline through them speeds up and slows down): S'' is large along S' but its
+    part normal to S' stays below |S'|^2 / r_max, so the second-order bounds hold."""
+    rng = np.random.default_rng(seed)
+    points, radii = [], []
+    for _ in range(curves):
+        bend = radius * rng.uniform(3.0, 6.0)
+        u, v = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :2].T
+        gaps = rng.uniform(0.25, 0.5, nodes - 1) * np.where(np.arange(nodes - 1) % 2 == 0, 1.0, 2.0)
+        angle = np.concatenate([[0.0], np.cumsum(gaps)])
+        centre = rng.uniform(-0.05, 0.05, 3)
+        points.append(centre + bend * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * v))
+        radii.append(np.full(nodes, radius) * rng.uniform(0.9, 1.1, nodes))
+    return Skeletons(
+        path="/Groom/Bent",
+        points=np.concatenate(points),
+        counts=np.full(curves, nodes),
+        radius=np.concatenate(radii),
+        weight=np.ones(curves * nodes),
+        threshold=0.35,
+    )
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_march_bounds_hold_on_tight_bends(seed):
+    # Tight, unevenly paced bends: the spans' 1 / A bound takes only the part of S''
+    # normal to S' (spline.cpp), so a quarter of the segments near them have a finite
+    # M (with all of S'', 12-21 %), and it holds. (Spans shorter than the radius put
+    # several parts of a curve within reach of most points, where M is +inf.)
+    (points, counts, radius, _), layer, field = groom_layer_and_field(bent_groom(seed))
+    check_bounds(layer, field, points, radius, counts, seed, covered=0.25)
