@@ -80,3 +80,19 @@ def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, mo
     assert frame.stats["cancelled"] is True and frame.stats["tiles"] == frame.stats["tiles_total"]
     assert not frame.outline.any() and frame.lit is None
     assert render_frame(scene, RenderOptions(threads=THREADS)).outline.any()  # uncancelled: outlined
+
+
+def test_a_frame_cancelled_before_its_tiles_shows_nothing_of_the_frame_before(tmp_path):
+    """A frame's buffers reuse the blocks the frame before freed (BlockCache) and are
+    zeroed before its first tile, so a frame cancelled before any tile is all zeros."""
+    from celhair._core import render as core
+
+    scene = _scene(tmp_path, (512, 288))  # buffers past the BlockCache's 1 MB
+    before = render_frame(scene, RenderOptions(threads=THREADS, outlines=False))
+    assert (before.alpha > 0).any() and np.isinf(before.depth).any()
+    del before
+    token = core.CancelToken()
+    token.cancel()
+    frame = render_frame(scene, RenderOptions(threads=THREADS), cancel=token)
+    for name in ("beauty", "normal", "position", "depth", "ids", "intensity", "material"):
+        assert not getattr(frame, name).any(), name
