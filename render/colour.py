@@ -105,7 +105,12 @@ class ColourPipeline:
         self.view = next((v for v in VIEW_NAMES if v in views), self.config.getDefaultView(self.display))
         self._to_linear = self.config.getProcessor(self.srgb, self.linear).getDefaultCPUProcessor()
         transform = ocio.DisplayViewTransform(src=self.linear, display=self.display, view=self.view)
-        self._to_display = self.config.getProcessor(transform).getDefaultCPUProcessor()
+        display = self.config.getProcessor(transform)
+        self._to_display = display.getDefaultCPUProcessor()
+        # The same transform with 8-bit output (OCIO clamps and rounds as to_rgba8 does).
+        self._to_display8 = display.getOptimizedCPUProcessor(
+            ocio.BIT_DEPTH_F32, ocio.BIT_DEPTH_UINT8, ocio.OPTIMIZATION_DEFAULT
+        )
 
     def _find_space(self, names: tuple[str, ...], role: str) -> str:
         for name in names:
@@ -145,6 +150,32 @@ class ColourPipeline:
         else:
             list(_pool(count).map(self._to_display.applyRGB, np.array_split(flat, count)))
         return rgb
+
+    def to_display_rgba8(self, straight: np.ndarray, threads: int = 0) -> np.ndarray:
+        """Straight scene-linear RGBA float32 (H, W, 4) -> display-encoded 8-bit RGBA
+        (H, W, 4): OCIO's processor with 8-bit output, in ``threads`` slices of rows at
+        once as ``to_display_in_place``. Each channel equals the float transform clipped
+        to [0, 1] and rounded half up (``to_rgba8``), in one pass over RGBA scanlines
+        (OCIO's fastest layout) instead of three; the alpha is OCIO's copy of the input's,
+        which a non-finite colour spoils (``image.display_rgba8`` writes it afresh)."""
+        straight = np.ascontiguousarray(straight, np.float32)
+        h, w = straight.shape[:2]
+        out = np.empty((h, w, 4), np.uint8)
+        count = min(_threads(threads) if h * w >= PARALLEL_PIXELS else 1, h)
+
+        def apply(rows: tuple[int, int]) -> None:
+            a, b = rows
+            src = ocio.PackedImageDesc(straight[a:b], w, b - a, 4)
+            dst = ocio.PackedImageDesc(out[a:b], w, b - a, 4, ocio.BIT_DEPTH_UINT8, 1, 4, 4 * w)
+            self._to_display8.apply(src, dst)
+
+        bounds = np.linspace(0, h, count + 1).round().astype(int)
+        slices = list(zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True))
+        if count == 1:
+            apply(slices[0])
+        else:
+            list(_pool(count).map(apply, slices))
+        return out
 
     def linear_chromaticities(self) -> tuple[float, ...] | None:
         """CIE xy of the scene-linear space's red, green, blue and white (the EXR

@@ -10,6 +10,7 @@
 #include <optional>
 #include <vector>
 
+#include "celhair/cpp/block_cache.hpp"
 #include "celhair/cpp/nb_helpers.hpp"
 #include "render/cpp/post_process.hpp"
 
@@ -128,6 +129,23 @@ auto rgba8(In<float, -1, -1, 3> rgb, In<float, -1, -1, 4> rgba, int threads) {
   return to_numpy(std::move(out), {H, W, 4});
 }
 
+auto straight_rgba(In<float, -1, -1, 4> rgba, int threads) {
+  const size_t H = rgba.shape(0), W = rgba.shape(1);
+  std::vector<float, CachedBlockAllocator<float>> out(4 * H * W);  // written in full: not zeroed
+  {
+    nb::gil_scoped_release release;
+    unpremultiply_rgba(rgba.data(), H * W, threads, out.data());
+  }
+  return to_numpy(std::move(out), {H, W, 4});
+}
+
+void alpha8(Out<uint8_t, -1, -1, 4> out, In<float, -1, -1, 4> rgba, int threads) {
+  const size_t H = rgba.shape(0), W = rgba.shape(1);
+  pixel_count(H, W, "out", out.shape(0), out.shape(1));
+  nb::gil_scoped_release release;
+  set_alpha8(rgba.data(), H * W, threads, out.data());
+}
+
 }  // namespace
 
 void bind_post_process(nb::module_& m) {
@@ -152,6 +170,10 @@ void bind_post_process(nb::module_& m) {
   m.def("to_rgba8", &rgba8, nb::arg("rgb"), nb::arg("rgba"), nb::arg("threads") = 0,
         "Display-encoded rgb (H, W, 3) with the alpha of rgba (H, W, 4), clipped to [0, 1], as uint8 "
         "RGBA (H, W, 4), rounded half up.");
+  m.def("unpremultiply_rgba", &straight_rgba, nb::arg("rgba"), nb::arg("threads") = 0,
+        "Straight RGBA (H, W, 4) of a premultiplied RGBA image: RGB as unpremultiply's, alpha as it is.");
+  m.def("set_alpha8", &alpha8, nb::arg("out"), nb::arg("rgba"), nb::arg("threads") = 0,
+        "Write the alpha of rgba (H, W, 4) into uint8 RGBA out (H, W, 4) in place, as to_rgba8 does.");
 }
 
 }  // namespace celhair::render

@@ -316,17 +316,40 @@ void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb) {
   });
 }
 
+namespace {
+
+// [0, 1] -> 0..255, rounded half up; NaN -> 0.
+inline uint8_t byte(float v) {
+  if (std::isnan(v)) return 0;
+  v = std::min(std::max(v, 0.0f), 1.0f);
+  return static_cast<uint8_t>(v * 255.0f + 0.5f);
+}
+
+}  // namespace
+
 void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, uint8_t* out) {
-  auto byte = [](float v) -> uint8_t {
-    if (std::isnan(v)) return 0;
-    v = std::min(std::max(v, 0.0f), 1.0f);
-    return static_cast<uint8_t>(v * 255.0f + 0.5f);
-  };
   parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
     for (size_t p = begin; p < end; ++p) {
       for (int k = 0; k < 3; ++k) out[4 * p + k] = byte(rgb[3 * p + k]);
       out[4 * p + 3] = byte(rgba[4 * p + 3]);
     }
+  });
+}
+
+void unpremultiply_rgba(const float* rgba, size_t pixels, int threads, float* out) {
+  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      const float a = rgba[4 * p + 3];
+      const float d = nan_max(a, 1e-12f);
+      for (int k = 0; k < 3; ++k) out[4 * p + k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
+      out[4 * p + 3] = a;
+    }
+  });
+}
+
+void set_alpha8(const float* rgba, size_t pixels, int threads, uint8_t* out) {
+  parallel_for(pixels, threads, 65536, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) out[4 * p + 3] = byte(rgba[4 * p + 3]);
   });
 }
 

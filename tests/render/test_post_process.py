@@ -134,6 +134,31 @@ def test_display_image_equals_the_numpy_formulation(examples):
     np.testing.assert_allclose(display_pixels(frame.beauty, colour), straight, atol=0.5 / 255 + 1e-6)
 
 
+def test_display_image_through_ocio_8_bit_equals_the_float_transform_rounded():
+    """OCIO's 8-bit display processor over straight RGBA, in slices on threads, gives
+    the bytes of the float transform clipped and rounded (to_rgba8 of display_rgb)
+    for colours over [0, 1], below 0, uncovered, NaN and infinite pixels, and alpha
+    outside [0, 1]: every byte equal."""
+    from celhair._core import render as core
+    from celhair.render.colour import PARALLEL_PIXELS
+    from celhair.render.image import display_rgb
+
+    colour = ColourPipeline()
+    rng = np.random.default_rng(11)
+    beauty = rng.uniform(-0.2, 3.0, (PARALLEL_PIXELS // 300 + 5, 301, 4)).astype(np.float32)
+    beauty[..., 3] = rng.uniform(-0.1, 1.1, beauty.shape[:2])
+    beauty[::7, ::5, 3] = 0.0
+    beauty[1, :10, 0] = np.nan
+    beauty[2, :10, 1] = np.inf
+    beauty[3, :10, 2] = -np.inf
+    beauty[4, :10, 3] = np.nan
+    for threads in (1, 2, 3):
+        want = core.to_rgba8(display_rgb(beauty, colour, threads), beauty, threads)
+        got = display_rgba8(beauty, colour, threads)
+        assert np.array_equal(got, want), threads
+    assert 0 < (want == 255).mean() and 0 < (want == 0).mean() and 0.2 < ((want > 0) & (want < 255)).mean()
+
+
 def test_threads_do_not_change_the_frame(examples):
     scene = read_scene(
         open_stage(examples / "character" / "shot.usda"), 13.0, file="c", resolution=(320, 180)
