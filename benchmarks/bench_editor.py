@@ -3,8 +3,9 @@
 
 - ``edit_to_refined``: on the side tail at 960x540, the real window (Qt's
   offscreen platform): a radius edit until its refined frame is in (the edit,
-  the stage read, the coarse pass, then the refined pass on the worker thread);
-  target 100 ms.
+  the stage read, the refined pass on the worker thread, alone where the last
+  refined frame predicts it cheap: ``edit_first_pass``); target 100 ms; beside
+  the same edits with the coarse pass always first (``..._coarse_first``).
 - ``coarse_updates_per_second``: the full-head benchmark groom's coarse pass
   (1/4 resolution of 960x540) per second, target >= 10; ``refined_seconds``:
   its refined 960x540 frame, target < 1 s.
@@ -79,10 +80,24 @@ def _open_window(shot: Path):
     return app, session, window
 
 
-def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
+def _first_passes(window) -> dict[int, str]:
+    """Per generation, the pass the window submitted first for it ("coarse" or
+    "refined": a refined frame predicted cheap skips the coarse pass)."""
+    first: dict[int, str] = {}
+    submit = window.worker.submit
+    window.worker.submit = lambda job: (first.setdefault(job.generation, job.kind), submit(job))
+    return first
+
+
+def _edit_to_refined(shot: Path, repeat: int = 3, coarse_first: bool = False) -> dict:
     """The real window (offscreen): a radius edit until its refined frame is in (through
-    the worker thread: coarse pass, then refined)."""
+    the worker thread: the refined pass alone where the last refined frame predicts it
+    cheap, else the coarse pass first). ``coarse_first``: always the coarse pass first
+    (the baseline)."""
     app, session, window = _open_window(shot)
+    if coarse_first:
+        window.direct_refine_seconds = 0.0
+    passes = _first_passes(window)
 
     def wait_refined() -> None:
         deadline = time.monotonic() + 120
@@ -92,7 +107,7 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
 
     wait_refined()
     session.select(TAIL, 0, 5)
-    best, coarse, stages = float("inf"), float("inf"), []
+    best, coarse, stages, kinds = float("inf"), float("inf"), [], []
     for _ in range(repeat):
         start = time.perf_counter()
         window.edit("radius", lambda: session.scale_radius(1.01))
@@ -100,10 +115,16 @@ def _edit_to_refined(shot: Path, repeat: int = 3) -> dict:
         best = min(best, time.perf_counter() - start)
         coarse = min(coarse, window.render_seconds.get("coarse", float("inf")))
         stages.append(window.shown_stages["refined"])
+        kinds.append(passes[window.generation])
     window.worker.stop()
     window.close()
     session.close()
-    return {"edit_to_refined_seconds": best, "coarse_seconds": coarse, "stages": stage_table(stages)}
+    return {
+        "edit_to_refined_seconds": best,
+        "coarse_seconds": coarse,
+        "first_pass_per_edit": kinds,
+        "stages": stage_table(stages),
+    }
 
 
 def _on_screen(window, kind: str) -> bool:
@@ -151,6 +172,7 @@ def _drag_window(shot: Path, moves: int) -> dict:
             time.sleep(0.0005)
 
     wait(window.refined_ready)
+    passes = _first_passes(window)
     (prim,) = session.skeleton_paths()
     session.select(prim, 600, 6)
     coarse, stages = [], []
@@ -160,6 +182,8 @@ def _drag_window(shot: Path, moves: int) -> dict:
         wait(lambda: _on_screen(window, "coarse"))  # this move's coarse frame is on screen
         coarse.append(time.perf_counter() - start)
         stages.append(window.shown_stages["coarse"])
+        if i == 0:
+            first_pass = passes[window.generation]
     start = time.perf_counter()
     wait(lambda: _on_screen(window, "refined"))
     refined = time.perf_counter() - start + coarse[-1]
@@ -173,6 +197,7 @@ def _drag_window(shot: Path, moves: int) -> dict:
         "move_to_coarse_median_seconds": median,
         "drag_coarse_updates_per_second": 1.0 / median,
         "move_to_refined_seconds": refined,
+        "first_move_first_pass": first_pass,  # the full head is predicted heavy: coarse first
         "curves_rebuilt_per_move": rebuilt,
         "move_to_coarse_stages": stage_table(stages),
         "last_move_to_refined_stages": stage_table([refined_stages]),
@@ -267,6 +292,7 @@ def run() -> dict:
         tail_render = _render_seconds(tail, RESOLUTION)
         edit = _edit_to_refined(tail)
         tail_edit = edit["edit_to_refined_seconds"]
+        coarse_first = _edit_to_refined(tail, coarse_first=True)
         head_coarse, head_refined = _coarse_and_refined(head)
         drag = _drag(head)
         drag_whole = _drag(head, incremental=False)
@@ -284,6 +310,10 @@ def run() -> dict:
                 "edit_coarse_seconds": edit["coarse_seconds"],
                 "edit_to_refined_over_render": tail_edit / tail_render,
                 "edit_to_refined_stages": edit["stages"],
+                "edit_first_pass": edit["first_pass_per_edit"],
+                "edit_to_refined_coarse_first_seconds": coarse_first["edit_to_refined_seconds"],
+                "skip_coarse_speedup": ratio(coarse_first["edit_to_refined_seconds"], tail_edit),
+                "edit_to_refined_coarse_first_stages": coarse_first["stages"],
             },
             "full-head": {
                 "render_seconds": head_refined,

@@ -121,6 +121,7 @@ class RenderResult:
     frame: FrameImage
     rgba: np.ndarray  # (H, W, 4) uint8, display-encoded, straight alpha
     seconds: float  # from submission to the finished image
+    image_seconds: float = 0.0  # march, finishing and display: the part that grows with the pixels
 
 
 class RenderWorker:
@@ -241,6 +242,7 @@ class RenderWorker:
             try:
                 job.clock.mark("queue")  # waiting for the worker (a cancelled render to stop)
                 layers, surfaces = self._geometry(job)
+                image_start = time.perf_counter()
                 frame = render_frame(
                     job.scene, job.options, self._colour, layers=layers, surfaces=surfaces, cancel=token
                 )
@@ -259,4 +261,5 @@ class RenderWorker:
             if rgba is None:
                 self.cancelled_stats.append(dict(frame.stats, cancelled=True))
                 continue
-            self._on_done(RenderResult(job, frame, rgba, time.perf_counter() - job.submitted))
+            now = time.perf_counter()
+            self._on_done(RenderResult(job, frame, rgba, now - job.submitted, now - image_start))

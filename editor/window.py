@@ -8,7 +8,9 @@ being dragged, else once the drag ends (or the cursor has rested for
 ``REFINE_AFTER_MS``); a change cancels the render in flight. Changes coming one
 after another (the one before still unrefined: keys held, the wheel, a script)
 refine only once ``REFINE_AFTER_MS`` pass with none after the coarse frame, so
-each coarse pass starts at once rather than behind a refined one. A QPainter
+each coarse pass starts at once rather than behind a refined one. Where the last
+refined frame predicts the next one cheap (``DIRECT_REFINE_SECONDS``), a change
+that does not stream renders its refined frame alone, with no coarse pass. A QPainter
 overlay draws each skeleton through its spline, the nodes as circles of their
 blobby radius, the selection highlighted.
 
@@ -94,6 +96,12 @@ from celhair.render.renderer import RenderOptions
 from celhair.render.scene import RenderScene, read_scene
 
 REFINE_AFTER_MS = 120
+# A change goes straight to the refined pass, with no coarse pass before it, when the
+# last refined frame's cost per pixel (march, finishing, display) predicts the new one
+# within this: a coarse frame would only delay it (the side tail at 960x540, ~0.15 s).
+# Heavier stages (the full head, ~0.6 s) and changes coming one after another keep the
+# coarse pass first.
+DIRECT_REFINE_SECONDS = 0.25
 PICK_PIXELS = 7.0
 DRAG_START_PIXELS = 3.0
 SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
@@ -297,6 +305,8 @@ class EditorWindow(QMainWindow):
         self.shown_stages: dict[str, dict[str, float]] = {}  # per pass, the stages of the last frame shown
         self.shown_generation: dict[str, int] = {}  # per pass, the generation of the last frame shown
         self._unpainted: RenderResult | None = None  # a frame in, not yet on screen
+        self.direct_refine_seconds = DIRECT_REFINE_SECONDS
+        self._refined_seconds_per_pixel: float | None = None  # of the last refined frame
 
         self.setWindowTitle(f"celhair edit: {session.path.name} -> {session.edit_layer.name}")
         self.viewport = Viewport(self)
@@ -545,15 +555,28 @@ class EditorWindow(QMainWindow):
         self._scene_cache = None
         self.last_refined = None
         try:
-            scene = coarse_scene(self._scene())
+            scene = self._scene()
+            kind = "refined" if self._refine_directly(scene) else "coarse"
+            if kind == "refined":
+                self._refine_submitted = self.generation
+            else:
+                scene = coarse_scene(scene)
             clock.mark("scene")
-            self.worker.submit(RenderJob(self.generation, "coarse", scene, self._options(), clock=clock))
+            self.worker.submit(RenderJob(self.generation, kind, scene, self._options(), clock=clock))
             self._update_overlay()  # while the worker renders
         except CelHairError as exc:
             self.report(exc)
         self._refine_timer.start(REFINE_AFTER_MS)
         self._show_status()
         self.viewport.update()
+
+    def _refine_directly(self, scene: RenderScene) -> bool:
+        """Whether this change skips the coarse pass: not streaming, and the refined
+        frame predicted within ``direct_refine_seconds`` by the last one's cost per pixel."""
+        if self._streaming or self._refined_seconds_per_pixel is None:
+            return False
+        predicted = self._refined_seconds_per_pixel * scene.width * scene.height
+        return predicted <= self.direct_refine_seconds
 
     def _options(self) -> RenderOptions:
         return RenderOptions(outlines=self.show_outlines)
@@ -622,6 +645,7 @@ class EditorWindow(QMainWindow):
         if result.job.kind == "refined":
             self.last_refined = result
             self._refined_generation = result.job.generation
+            self._refined_seconds_per_pixel = result.image_seconds / (w * h)
         else:
             self._coarse_shown = result.job.generation
             if self._streaming:  # refine once no change follows for a while

@@ -121,6 +121,7 @@ def test_edits_in_a_row_start_each_coarse_pass_at_once_and_refine_when_they_stop
     """An edit after a refined frame refines at once; edits coming one after another
     (the one before still unrefined) refine only when they stop, so no refined pass
     is started and cancelled between them."""
+    window.direct_refine_seconds = 0.0  # every change starts with a coarse pass
     submitted = []
     submit = window.worker.submit
     window.worker.submit = lambda job: (submitted.append((job.generation, job.kind)), submit(job))
@@ -142,6 +143,43 @@ def test_edits_in_a_row_start_each_coarse_pass_at_once_and_refine_when_they_stop
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)  # they stopped: refined
     assert submitted[-1] == (third, "refined")
     assert window.shown_stages["coarse"]["edit"] >= 0 and "march" in window.shown_stages["coarse"]
+
+
+def test_a_cheap_refined_frame_skips_the_coarse_pass_and_equals_a_fresh_render(qtbot, window):
+    """After a refined frame whose cost per pixel predicts the next within the budget,
+    an edit renders its refined frame alone (no coarse pass first), and that frame is
+    a from-scratch render of the edited stage; a stage predicted heavy keeps the coarse
+    pass, and so do edits that come while the one before is still unrefined."""
+    from celhair.render.renderer import RenderOptions, render_frame
+    from celhair.render.scene import read_scene
+
+    submitted = []
+    submit = window.worker.submit
+    window.worker.submit = lambda job: (submitted.append((job.generation, job.kind)), submit(job))
+    window.session.select(TAIL, 0, 3)
+    predicted = window._refined_seconds_per_pixel * SIZE[0] * SIZE[1]
+    assert predicted > 0
+
+    window.direct_refine_seconds = predicted * 2
+    window.edit("radius", lambda: window.session.scale_radius(1.05))
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+    assert [kind for generation, kind in submitted if generation == window.generation] == ["refined"]
+    assert window.shown_generation.get("coarse") != window.generation  # no coarse frame was shown
+    fresh = render_frame(
+        read_scene(window.session.stage, 1.0, file=str(window.session.path), resolution=SIZE),
+        RenderOptions(outlines=window.show_outlines),
+    )
+    shown = window.last_refined.frame
+    for name in ("beauty", "depth", "ids", "normal", "outline"):
+        assert np.array_equal(getattr(shown, name), getattr(fresh, name)), name
+
+    window.direct_refine_seconds = window._refined_seconds_per_pixel * SIZE[0] * SIZE[1] / 2
+    window.edit("radius", lambda: window.session.scale_radius(1.05))
+    assert submitted[-1] == (window.generation, "coarse")  # predicted over the budget
+    window.direct_refine_seconds = float("inf")
+    window.edit("radius", lambda: window.session.scale_radius(1.05))  # the one before is unrefined
+    assert submitted[-1] == (window.generation, "coarse")
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
 def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
