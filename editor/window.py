@@ -184,6 +184,7 @@ class Viewport(QWidget):
         self.setMouseTracking(False)
         self.setFocusPolicy(Qt.StrongFocus)
         self.setMinimumSize(160, 90)
+        self._overlay: tuple[tuple, QImage] | None = None  # the overlay drawn once, by what it shows
 
     def paintEvent(self, _event) -> None:
         w = self.window_
@@ -194,7 +195,7 @@ class Viewport(QWidget):
             painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
         painter.setRenderHint(QPainter.Antialiasing, True)
         if w.show_overlay and w.nodes is not None and w.view_frame is None:
-            self._paint_overlay(painter, w.nodes, set(w.session.selection))
+            painter.drawImage(0, 0, self._overlay_image(w.nodes, tuple(w.session.selection)))
         if w.box is not None:
             painter.setPen(QPen(SELECTED, 1, Qt.DashLine))
             painter.drawRect(QRectF(w.box[0], w.box[1]).normalized())
@@ -213,6 +214,27 @@ class Viewport(QWidget):
                 painter.drawEllipse(p, 4, 4)
         painter.end()
         w.painted()
+
+    def _overlay_image(self, nodes: OverlayNodes, selection: tuple) -> QImage:
+        """The overlay on a transparent image, drawn again only when the nodes, the
+        selection or the size change: a new frame from the worker (the refined one
+        after its coarse one, or after the edit's own paint) is then one image over
+        another (~0.5 ms) instead of every curve and circle again (~6 ms on the side
+        tail at 960x540)."""
+        ratio = self.devicePixelRatioF()
+        key = (nodes, selection, self.width(), self.height(), ratio)
+        cached = self._overlay
+        if cached is not None and cached[0][0] is nodes and cached[0][1:] == key[1:]:
+            return cached[1]
+        size = (round(self.width() * ratio), round(self.height() * ratio))
+        image = QImage(*size, QImage.Format_ARGB32_Premultiplied)
+        image.setDevicePixelRatio(ratio)
+        image.fill(Qt.transparent)
+        painter = QPainter(image)
+        self._paint_overlay(painter, nodes, set(selection))
+        painter.end()
+        self._overlay = (key, image)
+        return image
 
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)

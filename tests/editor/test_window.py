@@ -182,6 +182,31 @@ def test_a_cheap_refined_frame_skips_the_coarse_pass_and_equals_a_fresh_render(q
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
+def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, window):
+    """A new frame from the worker paints over the overlay drawn before; a selection or
+    an edit (new node positions) draws it again, with the selected node highlighted."""
+    viewport = window.viewport
+    viewport.repaint()
+    drawn = viewport._overlay[1]
+    window._on_rendered(window.last_refined)  # the same frame delivered again
+    viewport.repaint()
+    assert viewport._overlay[1] is drawn
+
+    ref = _clickable(window, 0)
+    window.session.select(*ref)
+    viewport.repaint()
+    redrawn = viewport._overlay[1]
+    assert redrawn is not drawn
+    p = _node_pixel(window, ref)
+    highlight = [redrawn.pixelColor(p.x() + dx, p.y() + dy) for dx in range(-6, 7) for dy in range(-6, 7)]
+    assert any(c.red() > 200 and 120 < c.green() < 220 and c.blue() < 120 for c in highlight)
+
+    window.edit("move", lambda: window.session.move((0.0, 0.01, 0.0)))
+    viewport.repaint()
+    assert viewport._overlay[1] is not redrawn
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
 def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
     ref = _clickable(window, 0)
     pos = _node_pixel(window, ref)
