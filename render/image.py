@@ -155,15 +155,28 @@ def display_pixels(beauty: np.ndarray, colour) -> np.ndarray:
     return np.clip(np.concatenate([rgb, beauty[..., 3:4]], axis=-1), 0.0, 1.0).astype(np.float32)
 
 
+# A palette of up to this share of a frame's pixels goes through OCIO once a colour.
+PALETTE_SHARE = 1 / 8
+
+
 def display_rgba8(beauty: np.ndarray, colour, threads: int = 0) -> np.ndarray:
-    """8-bit RGBA (H, W, 4) in the display encoding, straight alpha (the viewport's image):
-    un-premultiplied in C++, then OCIO's 8-bit display transform, equal to
-    ``to_rgba8(display_rgb(...))`` byte for byte (tested): one OCIO pass over RGBA
-    scanlines instead of an RGB pass and two conversions (960x540: 1.5x sooner alone,
-    the viewport's display stage 45 -> 12 ms at load 3)."""
+    """8-bit RGBA (H, W, 4) in the display encoding, straight alpha (the viewport's image),
+    equal to ``to_rgba8(display_rgb(...))`` byte for byte (tested). A toon-shaded frame
+    holds a few distinct colours (the side tail at 960x540: 14): they go through OCIO
+    once each and the pixels take theirs by index (OCIO's CPU processor works pixel by
+    pixel, so a colour's value does not depend on where it is). Frames with more
+    colours than ``PALETTE_SHARE`` of their pixels (many samples a pixel, soft edges)
+    go un-premultiplied through OCIO's 8-bit display processor in one pass over RGBA
+    scanlines, the alpha written after it."""
     from celhair._core import render as core
 
     beauty = np.ascontiguousarray(beauty, np.float32)
+    h, w = beauty.shape[:2]
+    found = core.straight_palette(beauty, max(256, int(h * w * PALETTE_SHARE)))
+    if found is not None:
+        index, palette = found
+        rgb = colour.to_display(palette[None, :, :3])
+        return core.gather_rgba8(index, core.to_rgba8(rgb, palette[None], 1)[0], threads)
     rgba8 = colour.to_display_rgba8(core.unpremultiply_rgba(beauty, threads), threads)
     core.set_alpha8(rgba8, beauty, threads)
     return rgba8

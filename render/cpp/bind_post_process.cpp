@@ -4,6 +4,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/pair.h>
+#include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
@@ -146,6 +147,32 @@ void alpha8(Out<uint8_t, -1, -1, 4> out, In<float, -1, -1, 4> rgba, int threads)
   set_alpha8(rgba.data(), H * W, threads, out.data());
 }
 
+std::optional<nb::tuple> palette(In<float, -1, -1, 4> rgba, size_t max_colours) {
+  const size_t H = rgba.shape(0), W = rgba.shape(1);
+  std::vector<uint32_t, CachedBlockAllocator<uint32_t>> index(H * W);
+  std::vector<float> colours;
+  bool complete;
+  {
+    nb::gil_scoped_release release;
+    complete = straight_palette(rgba.data(), H * W, max_colours, index.data(), colours);
+  }
+  if (!complete) return std::nullopt;
+  const size_t K = colours.size() / 4;
+  return nb::make_tuple(to_numpy(std::move(index), {H, W}), to_numpy(std::move(colours), {K, 4}));
+}
+
+auto gather(In<uint32_t, -1, -1> index, In<uint8_t, -1, 4> palette8, int threads) {
+  const size_t H = index.shape(0), W = index.shape(1);
+  std::vector<uint8_t, CachedBlockAllocator<uint8_t>> out(4 * H * W);
+  bool valid;
+  {
+    nb::gil_scoped_release release;
+    valid = gather_rgba8(index.data(), H * W, palette8.data(), palette8.shape(0), threads, out.data());
+  }
+  if (!valid) throw nb::value_error("an index is not below the palette's length");
+  return to_numpy(std::move(out), {H, W, 4});
+}
+
 }  // namespace
 
 void bind_post_process(nb::module_& m) {
@@ -172,6 +199,11 @@ void bind_post_process(nb::module_& m) {
         "RGBA (H, W, 4), rounded half up.");
   m.def("unpremultiply_rgba", &straight_rgba, nb::arg("rgba"), nb::arg("threads") = 0,
         "Straight RGBA (H, W, 4) of a premultiplied RGBA image: RGB as unpremultiply's, alpha as it is.");
+  m.def("straight_palette", &palette, nb::arg("rgba"), nb::arg("max_colours"),
+        "The straight RGBA of a premultiplied RGBA image (H, W, 4) as (index (H, W) uint32, palette (K, 4) "
+        "float32) of its distinct colours, bit for bit; None where there are more than max_colours.");
+  m.def("gather_rgba8", &gather, nb::arg("index"), nb::arg("palette8"), nb::arg("threads") = 0,
+        "uint8 RGBA (H, W, 4) of palette8 (K, 4) at each index (H, W).");
   m.def("set_alpha8", &alpha8, nb::arg("out"), nb::arg("rgba"), nb::arg("threads") = 0,
         "Write the alpha of rgba (H, W, 4) into uint8 RGBA out (H, W, 4) in place, as to_rgba8 does.");
 }

@@ -1,8 +1,11 @@
 #include "render/cpp/post_process.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstring>
 #include <numeric>
+#include <unordered_map>
 
 #include "celhair/cpp/parallel.hpp"
 
@@ -351,6 +354,61 @@ void set_alpha8(const float* rgba, size_t pixels, int threads, uint8_t* out) {
   parallel_for(pixels, threads, 65536, [&](size_t begin, size_t end) {
     for (size_t p = begin; p < end; ++p) out[4 * p + 3] = byte(rgba[4 * p + 3]);
   });
+}
+
+bool straight_palette(const float* rgba, size_t pixels, size_t max_colours, uint32_t* index,
+                      std::vector<float>& palette) {
+  struct Colour {
+    uint32_t bits[4];
+    bool operator==(const Colour& o) const { return std::memcmp(bits, o.bits, sizeof(bits)) == 0; }
+  };
+  struct Hash {
+    size_t operator()(const Colour& c) const {
+      uint64_t h = 1469598103934665603ull;
+      for (uint32_t b : c.bits) h = (h ^ b) * 1099511628211ull;
+      return static_cast<size_t>(h);
+    }
+  };
+  std::unordered_map<Colour, uint32_t, Hash> found;
+  palette.clear();
+  Colour previous{};
+  uint32_t previous_index = 0;
+  for (size_t p = 0; p < pixels; ++p) {
+    const float a = rgba[4 * p + 3];
+    const float d = nan_max(a, 1e-12f);
+    float straight[4];
+    for (int k = 0; k < 3; ++k) straight[k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
+    straight[3] = a;
+    Colour c;
+    std::memcpy(c.bits, straight, sizeof(c.bits));
+    if (p == 0 || !(c == previous)) {  // toon regions: runs of one colour along a row
+      auto [it, added] = found.try_emplace(c, static_cast<uint32_t>(found.size()));
+      if (added) {
+        if (found.size() > max_colours) return false;
+        palette.insert(palette.end(), straight, straight + 4);
+      }
+      previous = c;
+      previous_index = it->second;
+    }
+    index[p] = previous_index;
+  }
+  return true;
+}
+
+bool gather_rgba8(const uint32_t* index, size_t pixels, const uint8_t* palette8, size_t colours, int threads,
+                  uint8_t* out) {
+  std::atomic<bool> valid{true};
+  parallel_for(pixels, threads, 65536, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      const uint32_t i = index[p];
+      if (i >= colours) {
+        valid = false;
+        return;
+      }
+      std::memcpy(out + 4 * p, palette8 + 4 * size_t(i), 4);
+    }
+  });
+  return valid;
 }
 
 }  // namespace celhair::render

@@ -83,4 +83,15 @@ void unpremultiply_rgba(const float* rgba, size_t pixels, int threads, float* ou
 // 8-bit display transform, whose alpha a non-finite colour can spoil).
 void set_alpha8(const float* rgba, size_t pixels, int threads, uint8_t* out);
 
+// A toon-shaded frame holds a few colours: the straight RGBA of each pixel of a
+// premultiplied image as an index into a palette of its distinct colours (equal bit
+// for bit), so the display transform runs once a colour. False, with the palette
+// left partial, once it would hold more than max_colours.
+bool straight_palette(const float* rgba, size_t pixels, size_t max_colours, uint32_t* index,
+                      std::vector<float>& palette);
+
+// out[p] = palette8[index[p]] (8-bit RGBA); false where an index is not below colours.
+bool gather_rgba8(const uint32_t* index, size_t pixels, const uint8_t* palette8, size_t colours, int threads,
+                  uint8_t* out);
+
 }  // namespace celhair::render

@@ -124,39 +124,65 @@ def test_shade_clean_up_equals_the_numpy_formulation(examples, name, time_code, 
 
 
 def test_display_image_equals_the_numpy_formulation(examples):
+    from celhair._core import render as core
+
     scene, frame = _raw_frame(examples, "character", 13.0, (480, 270), 4)
     colour = ColourPipeline()
     want = post_oracle.display_rgba8(frame.beauty, colour)
     got = display_rgba8(frame.beauty, colour)
     assert 0 < (want[..., 3] == 255).mean() < 1  # opaque and empty pixels, and edges between
+    assert core.straight_palette(frame.beauty, 10_000) is not None  # a few colours: by palette
     assert np.array_equal(got, want)
     straight = np.clip(post_oracle.display_rgba8(frame.beauty, colour).astype(np.float32) / 255.0, 0, 1)
     np.testing.assert_allclose(display_pixels(frame.beauty, colour), straight, atol=0.5 / 255 + 1e-6)
 
 
-def test_display_image_through_ocio_8_bit_equals_the_float_transform_rounded():
-    """OCIO's 8-bit display processor over straight RGBA, in slices on threads, gives
-    the bytes of the float transform clipped and rounded (to_rgba8 of display_rgb)
-    for colours over [0, 1], below 0, uncovered, NaN and infinite pixels, and alpha
-    outside [0, 1]: every byte equal."""
+def _odd_pixels(beauty: np.ndarray) -> np.ndarray:
+    """``beauty`` with uncovered, NaN and infinite pixels and alpha outside [0, 1]."""
+    beauty[::7, ::5, 3] = 0.0
+    beauty[1, :10, 0] = np.nan
+    beauty[2, :10, 1] = np.inf
+    beauty[3, :10, 2] = -np.inf
+    beauty[4, :10, 3] = np.nan
+    beauty[5, :10, 3] = 1.5
+    beauty[6, :10, 3] = -0.5
+    return beauty
+
+
+@pytest.mark.parametrize("colours", [40, None])
+def test_display_image_by_palette_or_ocio_8_bit_equals_the_float_transform_rounded(colours):
+    """A frame of a few colours (through OCIO once a colour) and one of a colour a
+    pixel (OCIO's 8-bit display processor over straight RGBA, in slices on threads)
+    both give the bytes of the float transform clipped and rounded (to_rgba8 of
+    display_rgb), for colours over [0, 1] and below 0, uncovered, NaN and infinite
+    pixels and alpha outside [0, 1]: every byte equal."""
     from celhair._core import render as core
     from celhair.render.colour import PARALLEL_PIXELS
     from celhair.render.image import display_rgb
 
     colour = ColourPipeline()
     rng = np.random.default_rng(11)
-    beauty = rng.uniform(-0.2, 3.0, (PARALLEL_PIXELS // 300 + 5, 301, 4)).astype(np.float32)
-    beauty[..., 3] = rng.uniform(-0.1, 1.1, beauty.shape[:2])
-    beauty[::7, ::5, 3] = 0.0
-    beauty[1, :10, 0] = np.nan
-    beauty[2, :10, 1] = np.inf
-    beauty[3, :10, 2] = -np.inf
-    beauty[4, :10, 3] = np.nan
+    shape = (PARALLEL_PIXELS // 300 + 5, 301)
+    pixel_colours = colours or shape[0] * shape[1]
+    palette = rng.uniform(-0.2, 3.0, (pixel_colours, 4)).astype(np.float32)
+    palette[:, 3] = rng.uniform(0.0, 1.0, pixel_colours)
+    beauty = palette[rng.integers(0, pixel_colours, shape)] if colours else palette.reshape(*shape, 4)
+    beauty = _odd_pixels(np.ascontiguousarray(beauty))
+    assert (core.straight_palette(beauty, 1000) is None) == (colours is None)
     for threads in (1, 2, 3):
         want = core.to_rgba8(display_rgb(beauty, colour, threads), beauty, threads)
         got = display_rgba8(beauty, colour, threads)
         assert np.array_equal(got, want), threads
     assert 0 < (want == 255).mean() and 0 < (want == 0).mean() and 0.2 < ((want > 0) & (want < 255)).mean()
+
+
+def test_palette_gather_refuses_an_index_past_the_palette():
+    from celhair._core import render as core
+
+    index = np.zeros((4, 5), np.uint32)
+    index[3, 4] = 2
+    with pytest.raises(ValueError, match="palette"):
+        core.gather_rgba8(index, np.zeros((2, 4), np.uint8))
 
 
 def test_threads_do_not_change_the_frame(examples):
