@@ -601,7 +601,8 @@ class EditorWindow(QMainWindow):
         return predicted <= self.direct_refine_seconds
 
     def _options(self) -> RenderOptions:
-        return RenderOptions(outlines=self.show_outlines)
+        # The viewport shows no Cryptomatte: its march writes no id coverage for it.
+        return RenderOptions(outlines=self.show_outlines, cryptomatte=False)
 
     def camera(self) -> PinholeCamera:
         """The camera the viewport shows at its current size."""

@@ -72,6 +72,9 @@ class RenderOptions:
     seed: int = 0
     outlines: bool = True
     clean_shade: bool = True  # render/shade_regions.py: no shade specks
+    # The per-sample id coverage of the Cryptomatte layers (FrameImage.coverage); the
+    # viewport shows none and renders without it (7-13 % of its march at 1 spp).
+    cryptomatte: bool = True
 
 
 @dataclasses.dataclass
@@ -274,13 +277,13 @@ def render_frame(
         seed=options.seed,
         adaptive=options.adaptive,
         objects=[first for first, _, _ in scene.ids],
-        coverage=True,
+        coverage=options.cryptomatte or (options.outlines and options.spp > 1),  # thin outlines read it
         cancel=cancel,
     )
     marched = time.perf_counter()
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
-    coverage_ids, coverage = out["coverage_ids"], out["coverage"]
+    coverage_ids, coverage = out.get("coverage_ids"), out.get("coverage")
     outline = np.zeros((h, w), np.float32)
 
     def dropped() -> FrameImage | None:
@@ -323,7 +326,8 @@ def render_frame(
             id_material=id_materials(scene) if thin else None,
             threads=options.threads,
         )
-        fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
+        if options.cryptomatte:
+            fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
         if (frame := dropped()) is not None:
             return frame
     stats = dict(stats)
@@ -335,6 +339,8 @@ def render_frame(
         stats["samples"] = w * h + stats["refined_pixels"] * options.spp
     else:
         stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    if not options.cryptomatte:
+        coverage_ids = coverage = None
     return FrameImage(
         beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
     )

@@ -170,6 +170,7 @@ def test_a_cheap_refined_frame_skips_the_coarse_pass_and_equals_a_fresh_render(q
         RenderOptions(outlines=window.show_outlines),
     )
     shown = window.last_refined.frame
+    assert shown.coverage_ids is None and fresh.coverage_ids is not None  # the viewport: no Cryptomatte
     for name in ("beauty", "depth", "ids", "normal", "outline"):
         assert np.array_equal(getattr(shown, name), getattr(fresh, name)), name
 
@@ -295,7 +296,8 @@ def test_box_select_then_frame_and_orbit_keep_rendering(qtbot, window):
 
 
 def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
-    from celhair.render import cryptomatte
+    import OpenImageIO as oiio
+
     from celhair.render.colour import ColourPipeline
     from celhair.render.frames import metadata
     from celhair.render.image import write_exr
@@ -303,18 +305,20 @@ def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
     result = window.last_refined
     scene = result.job.scene
     assert (scene.width, scene.height) == SIZE and scene.camera.path == "/Cameras/Main"
-    # written as celhair render writes its frames: beauty, AOVs and the Cryptomatte layers
-    view = write_exr(
-        result.frame,
-        tmp_path / "viewport.exr",
-        metadata(scene, result.job.options, ColourPipeline(), str(shot)),
-        layers=cryptomatte.frame_layers(scene, result.frame),
-    )
+    # written as celhair render writes its frames: beauty and AOVs (the viewport renders
+    # no Cryptomatte: compared with the render's other channels, every one of them)
+    header = metadata(scene, result.job.options, ColourPipeline(), str(shot))
+    view = write_exr(result.frame, tmp_path / "viewport.exr", header)
     rendered = run_cli(
         "render", shot, "-o", tmp_path / "render.####.exr", "--frames", "1", "--res", "320x180", "-q"
     )
     assert rendered.code == 0, rendered.err
-    diff = run_cli("diff", view, tmp_path / "render.0001.exr")
+    names = oiio.ImageBuf(str(view)).spec().channelnames
+    full = oiio.ImageBuf(str(tmp_path / "render.0001.exr"))
+    assert any(n.startswith("Crypto") for n in full.spec().channelnames)
+    assert set(names) < set(full.spec().channelnames) and len(names) >= 8
+    assert oiio.ImageBufAlgo.channels(full, tuple(names)).write(str(tmp_path / "render_channels.exr"))
+    diff = run_cli("diff", view, tmp_path / "render_channels.exr")
     assert diff.code == 0, diff.out + diff.err
     pixels, _ = read_image(view)
     assert (pixels[..., 3] > 0.5).mean() > 0.02  # the hair and head are in the picture

@@ -185,6 +185,21 @@ def test_palette_gather_refuses_an_index_past_the_palette():
         core.gather_rgba8(index, np.zeros((2, 4), np.uint8))
 
 
+@pytest.mark.parametrize("spp", [1, 4])
+def test_a_frame_without_cryptomatte_is_the_same_picture(examples, spp):
+    """The viewport renders no Cryptomatte coverage (RenderOptions.cryptomatte False):
+    the beauty, outlines and every AOV equal a render with it, at 1 sample a pixel and
+    at 4 (whose thin-tip outlines read the samples' coverage)."""
+    stage = open_stage(examples / "character" / "shot.usda")
+    scene = read_scene(stage, 13.0, file="c", resolution=(320, 180))
+    with_ids = render_frame(scene, RenderOptions(spp=spp))
+    without = render_frame(scene, RenderOptions(spp=spp, cryptomatte=False))
+    assert without.coverage_ids is None and without.coverage is None and with_ids.coverage is not None
+    assert with_ids.outline.max() > 0.5
+    for name in ("beauty", "depth", "ids", "normal", "position", "intensity", "material", "outline", "lit"):
+        assert np.array_equal(getattr(without, name), getattr(with_ids, name)), name
+
+
 def test_threads_do_not_change_the_frame(examples):
     scene = read_scene(
         open_stage(examples / "character" / "shot.usda"), 13.0, file="c", resolution=(320, 180)
