@@ -156,8 +156,9 @@ class ColourPipeline:
         (H, W, 4): OCIO's processor with 8-bit output, in ``threads`` slices of rows at
         once as ``to_display_in_place``. Each channel equals the float transform clipped
         to [0, 1] and rounded half up (``to_rgba8``), in one pass over RGBA scanlines
-        (OCIO's fastest layout) instead of three; the alpha is OCIO's copy of the input's,
-        which a non-finite colour spoils (``image.display_rgba8`` writes it afresh)."""
+        (OCIO's fastest layout) instead of an RGB pass and a conversion; the alpha is
+        OCIO's copy of the input's, which a non-finite colour spoils
+        (``image.display_rgba8`` writes it afresh)."""
         straight = np.ascontiguousarray(straight, np.float32)
         h, w = straight.shape[:2]
         out = np.empty((h, w, 4), np.uint8)
