@@ -185,6 +185,28 @@ def test_palette_gather_refuses_an_index_past_the_palette():
         core.gather_rgba8(index, np.zeros((2, 4), np.uint8))
 
 
+def test_object_ids_by_table_equal_a_search_per_pixel(examples):
+    """The prim of each pixel's id, from a table of the id values, equals the binary
+    search over the prims' first ids pixel by pixel: on a real frame, on ids in gaps
+    between the prims' ranges and past the last, and on sparse huge ids (searched)."""
+    import dataclasses
+
+    scene, frame = _raw_frame(examples, "character", 13.0, (160, 90), 1)
+
+    def searched(scene, ids):
+        firsts = np.array([first for first, _, _ in scene.ids], dtype=np.int64)
+        return np.where(ids == 0, -1, np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1)
+
+    assert len(np.unique(object_ids(scene, frame.ids))) > 3
+    gappy = dataclasses.replace(scene, ids=[(3, 2, "/A"), (9, 4, "/B"), (20, 1, "/C")])
+    rng = np.random.default_rng(2)
+    sparse = np.array([[0, 2**31, 5]], np.uint32)
+    for ids in (frame.ids, rng.integers(0, 30, (40, 50)).astype(np.uint32), sparse):
+        for s in (scene, gappy):
+            got = object_ids(s, ids)
+            assert got.dtype == np.int64 and np.array_equal(got, searched(s, ids))
+
+
 @pytest.mark.parametrize("spp", [1, 4])
 def test_a_frame_without_cryptomatte_is_the_same_picture(examples, spp):
     """The viewport renders no Cryptomatte coverage (RenderOptions.cryptomatte False):
