@@ -8,7 +8,9 @@ being dragged, else once the drag ends (or the cursor has rested for
 ``REFINE_AFTER_MS``); a change cancels the render in flight. Changes coming one
 after another (the one before still unrefined: keys held, the wheel, a script)
 refine only once ``REFINE_AFTER_MS`` pass with none after the coarse frame, so
-each coarse pass starts at once rather than behind a refined one. A QPainter
+each coarse pass starts at once rather than behind a refined one. Where the last
+refined frame predicts the next one cheap (``DIRECT_REFINE_SECONDS``), a change
+that does not stream renders its refined frame alone, with no coarse pass. A QPainter
 overlay draws each skeleton through its spline, the nodes as circles of their
 blobby radius, the selection highlighted.
 
@@ -94,6 +96,12 @@ from celhair.render.renderer import RenderOptions
 from celhair.render.scene import RenderScene, read_scene
 
 REFINE_AFTER_MS = 120
+# A change goes straight to the refined pass, with no coarse pass before it, when the
+# last refined frame's cost per pixel (march, finishing, display) predicts the new one
+# within this: a coarse frame would only delay it (the side tail at 960x540, ~0.15 s).
+# Heavier stages (the full head, ~0.6 s) and changes coming one after another keep the
+# coarse pass first.
+DIRECT_REFINE_SECONDS = 0.25
 PICK_PIXELS = 7.0
 DRAG_START_PIXELS = 3.0
 SPLINE_SAMPLES = 6  # overlay points per span of each skeleton's spline
@@ -176,6 +184,7 @@ class Viewport(QWidget):
         self.setMouseTracking(False)
         self.setFocusPolicy(Qt.StrongFocus)
         self.setMinimumSize(160, 90)
+        self._overlay: tuple[tuple, QImage] | None = None  # the overlay drawn once, by what it shows
 
     def paintEvent(self, _event) -> None:
         w = self.window_
@@ -186,7 +195,7 @@ class Viewport(QWidget):
             painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
         painter.setRenderHint(QPainter.Antialiasing, True)
         if w.show_overlay and w.nodes is not None and w.view_frame is None:
-            self._paint_overlay(painter, w.nodes, set(w.session.selection))
+            painter.drawImage(0, 0, self._overlay_image(w.nodes, tuple(w.session.selection)))
         if w.box is not None:
             painter.setPen(QPen(SELECTED, 1, Qt.DashLine))
             painter.drawRect(QRectF(w.box[0], w.box[1]).normalized())
@@ -205,6 +214,27 @@ class Viewport(QWidget):
                 painter.drawEllipse(p, 4, 4)
         painter.end()
         w.painted()
+
+    def _overlay_image(self, nodes: OverlayNodes, selection: tuple) -> QImage:
+        """The overlay on a transparent image, drawn again only when the nodes, the
+        selection or the size change: a new frame from the worker (the refined one
+        after its coarse one, or after the edit's own paint) is then one image over
+        another (~0.5 ms) instead of every curve and circle again (~6 ms on the side
+        tail at 960x540)."""
+        ratio = self.devicePixelRatioF()
+        key = (nodes, selection, self.width(), self.height(), ratio)
+        cached = self._overlay
+        if cached is not None and cached[0][0] is nodes and cached[0][1:] == key[1:]:
+            return cached[1]
+        size = (round(self.width() * ratio), round(self.height() * ratio))
+        image = QImage(*size, QImage.Format_ARGB32_Premultiplied)
+        image.setDevicePixelRatio(ratio)
+        image.fill(Qt.transparent)
+        painter = QPainter(image)
+        self._paint_overlay(painter, nodes, set(selection))
+        painter.end()
+        self._overlay = (key, image)
+        return image
 
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
@@ -297,6 +327,8 @@ class EditorWindow(QMainWindow):
         self.shown_stages: dict[str, dict[str, float]] = {}  # per pass, the stages of the last frame shown
         self.shown_generation: dict[str, int] = {}  # per pass, the generation of the last frame shown
         self._unpainted: RenderResult | None = None  # a frame in, not yet on screen
+        self.direct_refine_seconds = DIRECT_REFINE_SECONDS
+        self._refined_seconds_per_pixel: float | None = None  # of the last refined frame
 
         self.setWindowTitle(f"celhair edit: {session.path.name} -> {session.edit_layer.name}")
         self.viewport = Viewport(self)
@@ -545,9 +577,14 @@ class EditorWindow(QMainWindow):
         self._scene_cache = None
         self.last_refined = None
         try:
-            scene = coarse_scene(self._scene())
+            scene = self._scene()
+            kind = "refined" if self._refine_directly(scene) else "coarse"
+            if kind == "refined":
+                self._refine_submitted = self.generation
+            else:
+                scene = coarse_scene(scene)
             clock.mark("scene")
-            self.worker.submit(RenderJob(self.generation, "coarse", scene, self._options(), clock=clock))
+            self.worker.submit(RenderJob(self.generation, kind, scene, self._options(), clock=clock))
             self._update_overlay()  # while the worker renders
         except CelHairError as exc:
             self.report(exc)
@@ -555,8 +592,17 @@ class EditorWindow(QMainWindow):
         self._show_status()
         self.viewport.update()
 
+    def _refine_directly(self, scene: RenderScene) -> bool:
+        """Whether this change skips the coarse pass: not streaming, and the refined
+        frame predicted within ``direct_refine_seconds`` by the last one's cost per pixel."""
+        if self._streaming or self._refined_seconds_per_pixel is None:
+            return False
+        predicted = self._refined_seconds_per_pixel * scene.width * scene.height
+        return predicted <= self.direct_refine_seconds
+
     def _options(self) -> RenderOptions:
-        return RenderOptions(outlines=self.show_outlines)
+        # The viewport shows no Cryptomatte: its march writes no id coverage for it.
+        return RenderOptions(outlines=self.show_outlines, cryptomatte=False)
 
     def camera(self) -> PinholeCamera:
         """The camera the viewport shows at its current size."""
@@ -622,6 +668,7 @@ class EditorWindow(QMainWindow):
         if result.job.kind == "refined":
             self.last_refined = result
             self._refined_generation = result.job.generation
+            self._refined_seconds_per_pixel = result.image_seconds / (w * h)
         else:
             self._coarse_shown = result.job.generation
             if self._streaming:  # refine once no change follows for a while

@@ -72,6 +72,9 @@ class RenderOptions:
     seed: int = 0
     outlines: bool = True
     clean_shade: bool = True  # render/shade_regions.py: no shade specks
+    # The per-sample id coverage of the Cryptomatte layers (FrameImage.coverage); the
+    # viewport shows none and renders without it (7-13 % of its march at 1 spp).
+    cryptomatte: bool = True
 
 
 @dataclasses.dataclass
@@ -133,14 +136,19 @@ def core_camera(camera: PinholeCamera):
     )
 
 
-def object_ids(scene: RenderScene, ids: np.ndarray, threads: int = 0) -> np.ndarray:
-    """Per pixel (any shape of uint32 ids), the index of the prim that the id belongs
-    to (-1 where empty); in C++, with no per-pixel temporaries."""
-    from celhair._core import render as core
-
-    firsts = [first for first, _, _ in scene.ids] or [1]
-    flat = np.ascontiguousarray(ids, dtype=np.uint32).reshape(-1)
-    return core.object_ids(flat, firsts, threads).reshape(np.shape(ids))
+def object_ids(scene: RenderScene, ids: np.ndarray) -> np.ndarray:
+    """Per pixel, the index of the prim that the id belongs to (-1 where empty), int64.
+    The prim of each id value is looked up once (ids count curves and meshes, far fewer
+    than pixels) and the pixels take theirs from that table: one gather instead of a
+    binary search a pixel (960x540: 5.4 -> ~1 ms)."""
+    firsts = np.array([first for first, _, _ in scene.ids] or [1], dtype=np.int64)
+    top = int(ids.max()) if ids.size else 0
+    if top > 4 * ids.size:  # sparse huge ids: search per pixel
+        obj = np.searchsorted(firsts, ids.astype(np.int64), side="right") - 1
+        return np.where(ids == 0, -1, obj)
+    table = np.searchsorted(firsts, np.arange(top + 1, dtype=np.int64), side="right") - 1
+    table[0] = -1
+    return table.take(ids)
 
 
 def id_materials(scene: RenderScene) -> np.ndarray:
@@ -300,13 +308,13 @@ def render_frame(
         seed=options.seed,
         adaptive=options.adaptive,
         objects=[first for first, _, _ in scene.ids],
-        coverage=True,
+        coverage=options.cryptomatte or (options.outlines and options.spp > 1),  # thin outlines read it
         cancel=cancel,
     )
     marched = time.perf_counter()
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
-    coverage_ids, coverage = out["coverage_ids"], out["coverage"]
+    coverage_ids, coverage = out.get("coverage_ids"), out.get("coverage")
     outline = np.zeros((h, w), np.float32)
     clock = _PassClock()
 
@@ -336,7 +344,7 @@ def render_frame(
             for m in scene.materials
         ]
         thin = options.spp > 1
-        obj, id_material = object_ids(scene, ids, options.threads), id_materials(scene) if thin else None
+        obj, id_material = object_ids(scene, ids), id_materials(scene) if thin else None
         clock.lap("outline_inputs")
         outline, owner = apply_outlines(
             beauty,
@@ -355,7 +363,8 @@ def render_frame(
             threads=options.threads,
         )
         clock.lap("outlines")
-        fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
+        if options.cryptomatte:
+            fold_outlines(coverage_ids, coverage, outline, owner, options.threads)
         clock.lap("fold")
         if (frame := dropped()) is not None:
             return frame
@@ -369,6 +378,8 @@ def render_frame(
         stats["samples"] = w * h + stats["refined_pixels"] * options.spp
     else:
         stats["samples"] = w * h * options.spp + (w * h if options.spp > 1 else 0)
+    if not options.cryptomatte:
+        coverage_ids = coverage = None
     return FrameImage(
         beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
     )

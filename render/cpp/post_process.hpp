@@ -52,12 +52,6 @@ struct ThinTips {
   size_t id_count = 0;
 };
 
-// Per pixel, the index of the object an id belongs to: of the ascending first ids
-// `firsts`, the last at or below the id (numpy's searchsorted(firsts, ids, "right")
-// - 1, so -1 below the first); -1 where the id is 0 (nothing hit).
-void object_indices(const uint32_t* ids, size_t pixels, const std::vector<uint32_t>& firsts, int threads,
-                    int64_t* object);
-
 // Edge pixels, their lines per material, composited over the beauty in place;
 // fills coverage (H x W) and owner (H x W: the id of the edge pixel whose line covers it).
 void draw_outlines(const FrameView& frame, const OutlineThresholds& thresholds,
@@ -80,5 +74,25 @@ void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb);
 // Display-encoded RGB and the alpha of `rgba`, clipped to [0, 1], as 8-bit RGBA
 // (rounded half up).
 void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, uint8_t* out);
+
+// Straight (un-premultiplied) RGBA of a premultiplied RGBA image, RGB as
+// unpremultiply's and alpha as it is: the display transform's 4-channel input (OCIO
+// runs RGBA scanlines 2.4x faster than RGB ones).
+void unpremultiply_rgba(const float* rgba, size_t pixels, int threads, float* out);
+
+// The alpha of `rgba` as to_rgba8 writes it, into 8-bit RGBA `out` (after OCIO's
+// 8-bit display transform, whose alpha a non-finite colour can spoil).
+void set_alpha8(const float* rgba, size_t pixels, int threads, uint8_t* out);
+
+// A toon-shaded frame holds a few colours: the straight RGBA of each pixel of a
+// premultiplied image as an index into a palette of its distinct colours (equal bit
+// for bit), so the display transform runs once a colour. False, with the palette
+// left partial, once it would hold more than max_colours.
+bool straight_palette(const float* rgba, size_t pixels, size_t max_colours, uint32_t* index,
+                      std::vector<float>& palette);
+
+// out[p] = palette8[index[p]] (8-bit RGBA); false where an index is not below colours.
+bool gather_rgba8(const uint32_t* index, size_t pixels, const uint8_t* palette8, size_t colours, int threads,
+                  uint8_t* out);
 
 }  // namespace celhair::render

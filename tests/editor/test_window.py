@@ -121,6 +121,7 @@ def test_edits_in_a_row_start_each_coarse_pass_at_once_and_refine_when_they_stop
     """An edit after a refined frame refines at once; edits coming one after another
     (the one before still unrefined) refine only when they stop, so no refined pass
     is started and cancelled between them."""
+    window.direct_refine_seconds = 0.0  # every change starts with a coarse pass
     submitted = []
     submit = window.worker.submit
     window.worker.submit = lambda job: (submitted.append((job.generation, job.kind)), submit(job))
@@ -142,6 +143,69 @@ def test_edits_in_a_row_start_each_coarse_pass_at_once_and_refine_when_they_stop
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)  # they stopped: refined
     assert submitted[-1] == (third, "refined")
     assert window.shown_stages["coarse"]["edit"] >= 0 and "march" in window.shown_stages["coarse"]
+
+
+def test_a_cheap_refined_frame_skips_the_coarse_pass_and_equals_a_fresh_render(qtbot, window):
+    """After a refined frame whose cost per pixel predicts the next within the budget,
+    an edit renders its refined frame alone (no coarse pass first), and that frame is
+    a from-scratch render of the edited stage; a stage predicted heavy keeps the coarse
+    pass, and so do edits that come while the one before is still unrefined."""
+    from celhair.render.renderer import RenderOptions, render_frame
+    from celhair.render.scene import read_scene
+
+    submitted = []
+    submit = window.worker.submit
+    window.worker.submit = lambda job: (submitted.append((job.generation, job.kind)), submit(job))
+    window.session.select(TAIL, 0, 3)
+    predicted = window._refined_seconds_per_pixel * SIZE[0] * SIZE[1]
+    assert predicted > 0
+
+    window.direct_refine_seconds = predicted * 2
+    window.edit("radius", lambda: window.session.scale_radius(1.05))
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+    assert [kind for generation, kind in submitted if generation == window.generation] == ["refined"]
+    assert window.shown_generation.get("coarse") != window.generation  # no coarse frame was shown
+    fresh = render_frame(
+        read_scene(window.session.stage, 1.0, file=str(window.session.path), resolution=SIZE),
+        RenderOptions(outlines=window.show_outlines),
+    )
+    shown = window.last_refined.frame
+    assert shown.coverage_ids is None and fresh.coverage_ids is not None  # the viewport: no Cryptomatte
+    for name in ("beauty", "depth", "ids", "normal", "outline"):
+        assert np.array_equal(getattr(shown, name), getattr(fresh, name)), name
+
+    window.direct_refine_seconds = window._refined_seconds_per_pixel * SIZE[0] * SIZE[1] / 2
+    window.edit("radius", lambda: window.session.scale_radius(1.05))
+    assert submitted[-1] == (window.generation, "coarse")  # predicted over the budget
+    window.direct_refine_seconds = float("inf")
+    window.edit("radius", lambda: window.session.scale_radius(1.05))  # the one before is unrefined
+    assert submitted[-1] == (window.generation, "coarse")
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
+def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, window):
+    """A new frame from the worker paints over the overlay drawn before; a selection or
+    an edit (new node positions) draws it again, with the selected node highlighted."""
+    viewport = window.viewport
+    viewport.repaint()
+    drawn = viewport._overlay[1]
+    window._on_rendered(window.last_refined)  # the same frame delivered again
+    viewport.repaint()
+    assert viewport._overlay[1] is drawn
+
+    ref = _clickable(window, 0)
+    window.session.select(*ref)
+    viewport.repaint()
+    redrawn = viewport._overlay[1]
+    assert redrawn is not drawn
+    p = _node_pixel(window, ref)
+    highlight = [redrawn.pixelColor(p.x() + dx, p.y() + dy) for dx in range(-6, 7) for dy in range(-6, 7)]
+    assert any(c.red() > 200 and 120 < c.green() < 220 and c.blue() < 120 for c in highlight)
+
+    window.edit("move", lambda: window.session.move((0.0, 0.01, 0.0)))
+    viewport.repaint()
+    assert viewport._overlay[1] is not redrawn
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
 def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
@@ -232,7 +296,8 @@ def test_box_select_then_frame_and_orbit_keep_rendering(qtbot, window):
 
 
 def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
-    from celhair.render import cryptomatte
+    import OpenImageIO as oiio
+
     from celhair.render.colour import ColourPipeline
     from celhair.render.frames import metadata
     from celhair.render.image import write_exr
@@ -240,18 +305,20 @@ def test_refined_viewport_equals_celhair_render(qtbot, window, shot, tmp_path):
     result = window.last_refined
     scene = result.job.scene
     assert (scene.width, scene.height) == SIZE and scene.camera.path == "/Cameras/Main"
-    # written as celhair render writes its frames: beauty, AOVs and the Cryptomatte layers
-    view = write_exr(
-        result.frame,
-        tmp_path / "viewport.exr",
-        metadata(scene, result.job.options, ColourPipeline(), str(shot)),
-        layers=cryptomatte.frame_layers(scene, result.frame),
-    )
+    # written as celhair render writes its frames: beauty and AOVs (the viewport renders
+    # no Cryptomatte: compared with the render's other channels, every one of them)
+    header = metadata(scene, result.job.options, ColourPipeline(), str(shot))
+    view = write_exr(result.frame, tmp_path / "viewport.exr", header)
     rendered = run_cli(
         "render", shot, "-o", tmp_path / "render.####.exr", "--frames", "1", "--res", "320x180", "-q"
     )
     assert rendered.code == 0, rendered.err
-    diff = run_cli("diff", view, tmp_path / "render.0001.exr")
+    names = oiio.ImageBuf(str(view)).spec().channelnames
+    full = oiio.ImageBuf(str(tmp_path / "render.0001.exr"))
+    assert any(n.startswith("Crypto") for n in full.spec().channelnames)
+    assert set(names) < set(full.spec().channelnames) and len(names) >= 8
+    assert oiio.ImageBufAlgo.channels(full, tuple(names)).write(str(tmp_path / "render_channels.exr"))
+    diff = run_cli("diff", view, tmp_path / "render_channels.exr")
     assert diff.code == 0, diff.out + diff.err
     pixels, _ = read_image(view)
     assert (pixels[..., 3] > 0.5).mean() > 0.02  # the hair and head are in the picture
