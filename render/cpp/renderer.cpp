@@ -82,12 +82,30 @@ class TileRenderer {
   // samples averaged into the beauty. Adaptive sampling's first pass: the centre
   // sample alone, as both beauty and AOVs.
   void tile(int x0, int y0) {
+    clear_tile(x0, y0);
     if (in_.spp == 1 || in_.adaptive) {
       trace(tile_lanes(x0, y0, -1), 1.0f, true);
       return;
     }
     trace(tile_lanes(x0, y0, -1), 0.0f, true);
     for (int s = 0; s < in_.spp; ++s) trace(tile_lanes(x0, y0, s), 1.0f / in_.spp, false);
+  }
+
+  // Zeroes the tile's pixels of the buffers its samples add to (the beauty and the
+  // coverage): here, on the tile's thread, rather than the whole frame on one
+  // thread before the tiles start (100 MB of coverage at 1080p).
+  void clear_tile(int x0, int y0) {
+    const int x1 = std::min(x0 + kTile, in_.width), y1 = std::min(y0 + kTile, in_.height);
+    for (int py = y0; py < y1; ++py) {
+      const size_t first = static_cast<size_t>(py) * in_.width + x0, count = static_cast<size_t>(x1 - x0);
+      std::fill(out_.beauty + 4 * first, out_.beauty + 4 * (first + count), 0.0f);
+      if (out_.coverage_ids) {
+        std::fill(out_.coverage_ids + kCoverageSlots * first,
+                  out_.coverage_ids + kCoverageSlots * (first + count), 0u);
+        std::fill(out_.coverage + kCoverageSlots * first, out_.coverage + kCoverageSlots * (first + count),
+                  0.0f);
+      }
+    }
   }
 
   // Adaptive sampling's second pass (after every tile's first), over tiles [begin,
@@ -409,12 +427,6 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   if (in.width <= 0 || in.height <= 0) throw std::invalid_argument("image size must be positive");
   if (in.spp < 1) throw std::invalid_argument("samples per pixel must be at least 1");
   if (in.materials.empty()) throw std::invalid_argument("at least one material is needed");
-  const size_t n = static_cast<size_t>(in.width) * in.height;
-  std::fill(out.beauty, out.beauty + 4 * n, 0.0f);
-  if (out.coverage_ids) {
-    std::fill(out.coverage_ids, out.coverage_ids + kCoverageSlots * n, 0u);
-    std::fill(out.coverage, out.coverage + kCoverageSlots * n, 0.0f);
-  }
   const int tiles_x = (in.width + kTile - 1) / kTile, tiles_y = (in.height + kTile - 1) / kTile;
   MarchStats total;
   std::mutex total_mutex;
@@ -423,8 +435,13 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   const size_t tiles = static_cast<size_t>(tiles_x) * tiles_y;
   parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
     TileRenderer renderer(in, out);
-    for (size_t t = begin; t < end && !token.is_cancelled(); ++t) {
-      renderer.tile(static_cast<int>(t % tiles_x) * kTile, static_cast<int>(t / tiles_x) * kTile);
+    for (size_t t = begin; t < end; ++t) {
+      const int x0 = static_cast<int>(t % tiles_x) * kTile, y0 = static_cast<int>(t / tiles_x) * kTile;
+      if (token.is_cancelled()) {
+        renderer.clear_tile(x0, y0);  // a cancelled frame's tiles not rendered are empty
+        continue;
+      }
+      renderer.tile(x0, y0);
       token.tiles_done.fetch_add(1, std::memory_order_relaxed);
     }
     std::lock_guard<std::mutex> lock(total_mutex);
