@@ -115,5 +115,9 @@ struct CachedBlockAllocator : std::allocator<T> {
 // A zero-filled buffer drawing large blocks from the BlockCache.
 template <class T>
 using CachedVector = std::vector<T, CachedBlockAllocator<T, false>>;
+// The same with its elements left as they are: for a buffer its writer fills in full
+// (on its own threads: a frame's tiles), where zeroing it first would be a serial pass.
+template <class T>
+using CachedBuffer = std::vector<T, CachedBlockAllocator<T, true>>;
 
 }  // namespace celhair

@@ -211,14 +211,15 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   in.surfaces = surfaces;
   const size_t H = static_cast<size_t>(height), W = static_cast<size_t>(width), n = H * W;
   // The frame's buffers reuse freed blocks (BlockCache): a viewport renders frame after frame.
-  CachedVector<float> beauty(4 * n), normal(3 * n), position(3 * n), depth(n), intensity(4 * n);
-  CachedVector<uint32_t> ids(n);
-  CachedVector<int32_t> material(n);
+  // Each tile writes (or clears) all of its pixels on its thread: none is zeroed here.
+  CachedBuffer<float> beauty(4 * n), normal(3 * n), position(3 * n), depth(n), intensity(4 * n);
+  CachedBuffer<uint32_t> ids(n);
+  CachedBuffer<int32_t> material(n);
   RenderOutputs out{beauty.data(), normal.data(),    position.data(), depth.data(),
                     ids.data(),    intensity.data(), material.data()};
   // Per-sample id coverage (Cryptomatte), kCoverageSlots (id, share) pairs a pixel.
-  CachedVector<uint32_t> coverage_ids(coverage ? kCoverageSlots * n : 0);
-  CachedVector<float> coverage_share(coverage ? kCoverageSlots * n : 0);
+  CachedBuffer<uint32_t> coverage_ids(coverage ? kCoverageSlots * n : 0);
+  CachedBuffer<float> coverage_share(coverage ? kCoverageSlots * n : 0);
   if (coverage) {
     out.coverage_ids = coverage_ids.data();
     out.coverage = coverage_share.data();

@@ -82,7 +82,7 @@ class TileRenderer {
   // samples averaged into the beauty. Adaptive sampling's first pass: the centre
   // sample alone, as both beauty and AOVs.
   void tile(int x0, int y0) {
-    clear_tile(x0, y0);
+    clear_tile(x0, y0, false);
     if (in_.spp == 1 || in_.adaptive) {
       trace(tile_lanes(x0, y0, -1), 1.0f, true);
       return;
@@ -92,9 +92,10 @@ class TileRenderer {
   }
 
   // Zeroes the tile's pixels of the buffers its samples add to (the beauty and the
-  // coverage): here, on the tile's thread, rather than the whole frame on one
-  // thread before the tiles start (100 MB of coverage at 1080p).
-  void clear_tile(int x0, int y0) {
+  // coverage), and where `empty` writes its AOVs as an empty pixel's (a cancelled
+  // frame's tiles that never ran): here, on the tile's thread, rather than the whole
+  // frame on one thread before the tiles start (100 MB of coverage at 1080p).
+  void clear_tile(int x0, int y0, bool empty) {
     const int x1 = std::min(x0 + kTile, in_.width), y1 = std::min(y0 + kTile, in_.height);
     for (int py = y0; py < y1; ++py) {
       const size_t first = static_cast<size_t>(py) * in_.width + x0, count = static_cast<size_t>(x1 - x0);
@@ -105,6 +106,13 @@ class TileRenderer {
         std::fill(out_.coverage + kCoverageSlots * first, out_.coverage + kCoverageSlots * (first + count),
                   0.0f);
       }
+      if (!empty) continue;
+      std::fill(out_.normal + 3 * first, out_.normal + 3 * (first + count), 0.0f);
+      std::fill(out_.position + 3 * first, out_.position + 3 * (first + count), 0.0f);
+      std::fill(out_.depth + first, out_.depth + first + count, std::numeric_limits<float>::infinity());
+      std::fill(out_.id + first, out_.id + first + count, 0u);
+      std::fill(out_.material + first, out_.material + first + count, -1);
+      std::fill(out_.intensity + 4 * first, out_.intensity + 4 * (first + count), 0.0f);
     }
   }
 
@@ -438,7 +446,7 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
     for (size_t t = begin; t < end; ++t) {
       const int x0 = static_cast<int>(t % tiles_x) * kTile, y0 = static_cast<int>(t / tiles_x) * kTile;
       if (token.is_cancelled()) {
-        renderer.clear_tile(x0, y0);  // a cancelled frame's tiles not rendered are empty
+        renderer.clear_tile(x0, y0, true);  // a cancelled frame's tiles not rendered are empty
         continue;
       }
       renderer.tile(x0, y0);

@@ -60,10 +60,15 @@ def test_a_token_cancelled_before_the_render_renders_nothing(tmp_path):
     from celhair._core import render as core
 
     scene = _scene(tmp_path, (64, 36))
+    # a finished frame first, freed: its buffers are reused (BlockCache) by the next
+    assert render_frame(scene, RenderOptions(threads=THREADS)).alpha.any()
     token = core.CancelToken()
     token.cancel()
-    stats = render_frame(scene, RenderOptions(threads=THREADS), cancel=token).stats
+    frame = render_frame(scene, RenderOptions(threads=THREADS), cancel=token)
+    stats = frame.stats
     assert stats["tiles"] == 0 and stats["cancelled"] and stats["tiles_after_cancel"] == 0
+    # every tile is empty, however its buffers were used before
+    assert not frame.beauty.any()
 
 
 def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, monkeypatch):
