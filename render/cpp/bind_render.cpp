@@ -211,7 +211,7 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   in.surfaces = surfaces;
   const size_t H = static_cast<size_t>(height), W = static_cast<size_t>(width), n = H * W;
   // The frame's buffers reuse freed blocks (BlockCache): a viewport renders frame after frame.
-  // Left uninitialised: render_image zeroes them on its threads.
+  // Each tile writes (or clears) all of its pixels on its thread: none is zeroed here.
   CachedBuffer<float> beauty(4 * n), normal(3 * n), position(3 * n), depth(n), intensity(4 * n);
   CachedBuffer<uint32_t> ids(n);
   CachedBuffer<int32_t> material(n);

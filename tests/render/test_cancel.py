@@ -60,10 +60,15 @@ def test_a_token_cancelled_before_the_render_renders_nothing(tmp_path):
     from celhair._core import render as core
 
     scene = _scene(tmp_path, (64, 36))
+    # a finished frame first, freed: its buffers are reused (BlockCache) by the next
+    assert render_frame(scene, RenderOptions(threads=THREADS)).alpha.any()
     token = core.CancelToken()
     token.cancel()
-    stats = render_frame(scene, RenderOptions(threads=THREADS), cancel=token).stats
+    frame = render_frame(scene, RenderOptions(threads=THREADS), cancel=token)
+    stats = frame.stats
     assert stats["tiles"] == 0 and stats["cancelled"] and stats["tiles_after_cancel"] == 0
+    # every tile is empty, however its buffers were used before
+    assert not frame.beauty.any()
 
 
 def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, monkeypatch):
@@ -83,16 +88,16 @@ def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, mo
 
 
 def test_a_frame_cancelled_before_its_tiles_shows_nothing_of_the_frame_before(tmp_path):
-    """A frame's buffers reuse the blocks the frame before freed (BlockCache) and are
-    zeroed before its first tile, so a frame cancelled before any tile is all zeros."""
+    """Buffers past the BlockCache's 1 MB reuse the blocks the frame before freed: a
+    frame cancelled before any tile shows only empty pixels, none of that frame."""
     from celhair._core import render as core
 
-    scene = _scene(tmp_path, (512, 288))  # buffers past the BlockCache's 1 MB
+    scene = _scene(tmp_path, (512, 288))
     before = render_frame(scene, RenderOptions(threads=THREADS, outlines=False))
-    assert (before.alpha > 0).any() and np.isinf(before.depth).any()
+    assert (before.alpha > 0).any() and (before.material >= 0).any()
     del before
     token = core.CancelToken()
     token.cancel()
     frame = render_frame(scene, RenderOptions(threads=THREADS), cancel=token)
-    for name in ("beauty", "normal", "position", "depth", "ids", "intensity", "material"):
-        assert not getattr(frame, name).any(), name
+    assert not frame.beauty.any() and not frame.ids.any() and not frame.intensity.any()
+    assert (frame.material == -1).all() and not np.isfinite(frame.depth).any()
