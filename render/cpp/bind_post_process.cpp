@@ -7,6 +7,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <vector>
@@ -92,6 +93,16 @@ void fold(Out<uint32_t, -1, -1, -1> slot_ids, Out<float, -1, -1, -1> slot_cover,
   nb::gil_scoped_release release;
   fold_outline_coverage(slot_ids.data(), slot_cover.data(), slots, H * W, outline.data(), owner.data(),
                         threads);
+}
+
+auto objects_of(In<uint32_t, -1> ids, const std::vector<uint32_t>& firsts, int threads) {
+  if (!std::is_sorted(firsts.begin(), firsts.end())) throw nb::value_error("firsts must be ascending");
+  CachedBuffer<int64_t> object(ids.shape(0));
+  {
+    nb::gil_scoped_release release;
+    object_indices(ids.data(), ids.shape(0), firsts, threads, object.data());
+  }
+  return to_numpy(std::move(object));
 }
 
 auto shade(Out<float, -1, -1, 4> beauty, In<float, -1, -1, 4> intensity, In<int32_t, -1, -1> material,
@@ -188,6 +199,9 @@ void bind_post_process(nb::module_& m) {
   m.def("fold_outlines", &fold, nb::arg("coverage_ids"), nb::arg("coverage"), nb::arg("outline"),
         nb::arg("owner"), nb::arg("threads") = 0,
         "Fold outline coverage into the per-pixel (id, share) slots in place (render/cryptomatte.py).");
+  m.def("object_ids", &objects_of, nb::arg("ids"), nb::arg("firsts"), nb::arg("threads") = 0,
+        "Per id (N,) uint32, the index of its object (N,) int64: of the ascending first ids `firsts`, the "
+        "last at or below it (-1 below the first, and where the id is 0).");
   m.def("clean_shade", &shade, nb::arg("beauty"), nb::arg("intensity"), nb::arg("material"),
         nb::arg("materials"), nb::kw_only(), nb::arg("min_region"), nb::arg("edge_margin"),
         nb::arg("threads") = 0,

@@ -99,6 +99,29 @@ std::vector<Offset> line_offsets(double width) {
 
 }  // namespace
 
+void object_indices(const uint32_t* ids, size_t pixels, const std::vector<uint32_t>& firsts, int threads,
+                    int64_t* object) {
+  const auto search = [&](uint32_t id) -> int64_t {
+    return id == 0 ? -1 : std::upper_bound(firsts.begin(), firsts.end(), id) - firsts.begin() - 1;
+  };
+  // The ids count curves and meshes, far fewer than pixels: each id value's object is
+  // looked up once, into a table the pixels read without a branch (sparse huge ids
+  // are searched pixel by pixel instead).
+  uint32_t top = 0;
+  for (size_t p = 0; p < pixels; ++p) top = std::max(top, ids[p]);
+  if (top > 4 * pixels + 1024) {
+    parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+      for (size_t p = begin; p < end; ++p) object[p] = search(ids[p]);
+    });
+    return;
+  }
+  std::vector<int64_t> table(size_t(top) + 1);
+  for (uint32_t v = 0; v <= top; ++v) table[v] = search(v);
+  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) object[p] = table[ids[p]];
+  });
+}
+
 void draw_outlines(const FrameView& f, const OutlineThresholds& t,
                    const std::vector<OutlineMaterial>& materials, const ThinTips& thin, int threads,
                    float* coverage, uint32_t* owner) {

@@ -52,6 +52,12 @@ struct ThinTips {
   size_t id_count = 0;
 };
 
+// Per pixel, the index of the object an id belongs to: of the ascending first ids
+// `firsts`, the last at or below the id (numpy's searchsorted(firsts, ids, "right")
+// - 1, so -1 below the first); -1 where the id is 0 (nothing hit).
+void object_indices(const uint32_t* ids, size_t pixels, const std::vector<uint32_t>& firsts, int threads,
+                    int64_t* object);
+
 // Edge pixels, their lines per material, composited over the beauty in place;
 // fills coverage (H x W) and owner (H x W: the id of the edge pixel whose line covers it).
 void draw_outlines(const FrameView& frame, const OutlineThresholds& thresholds,

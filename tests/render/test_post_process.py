@@ -324,10 +324,10 @@ def test_palette_gather_refuses_an_index_past_the_palette():
         core.gather_rgba8(index, np.zeros((2, 4), np.uint8))
 
 
-def test_object_ids_by_table_equal_a_search_per_pixel(examples):
-    """The prim of each pixel's id, from a table of the id values, equals the binary
-    search over the prims' first ids pixel by pixel: on a real frame, on ids in gaps
-    between the prims' ranges and past the last, and on sparse huge ids (searched)."""
+def test_object_ids_equal_a_search_per_pixel(examples):
+    """The prim of each pixel's id (object_ids, in C++ on threads) equals numpy's
+    binary search over the prims' first ids pixel by pixel: on a real frame, on ids in
+    gaps between the prims' ranges and past the last, and on sparse huge ids."""
     import dataclasses
 
     scene, frame = _raw_frame(examples, "character", 13.0, (160, 90), 1)
@@ -342,8 +342,9 @@ def test_object_ids_by_table_equal_a_search_per_pixel(examples):
     sparse = np.array([[0, 2**31, 5]], np.uint32)
     for ids in (frame.ids, rng.integers(0, 30, (40, 50)).astype(np.uint32), sparse):
         for s in (scene, gappy):
-            got = object_ids(s, ids)
-            assert got.dtype == np.int64 and np.array_equal(got, searched(s, ids))
+            for threads in (1, 3):
+                got = object_ids(s, ids, threads)
+                assert got.dtype == np.int64 and np.array_equal(got, searched(s, ids))
 
 
 @pytest.mark.parametrize("spp", [1, 4])
