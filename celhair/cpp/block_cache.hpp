@@ -23,8 +23,11 @@ namespace celhair {
 
 class BlockCache {
  public:
-  static constexpr size_t kMinBytes = size_t(1) << 20;   // smaller blocks glibc recycles itself
-  static constexpr size_t kKeptBytes = size_t(1) << 28;  // freed bytes kept at most (256 MB)
+  static constexpr size_t kMinBytes = size_t(1) << 20;  // smaller blocks glibc recycles itself
+  // Freed bytes kept at most (512 MB): a 1080p frame's buffers with their Cryptomatte
+  // coverage and finishing passes come to ~290 MB, so the next frame of a sequence
+  // reuses them (at 256 MB some were returned and faulted in again: 3 % of a frame).
+  static constexpr size_t kKeptBytes = size_t(1) << 29;
 
   // A block of at least `bytes`: a kept one of about that size, else a new one.
   static void* take(size_t bytes) {
