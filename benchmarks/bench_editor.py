@@ -27,6 +27,9 @@
   thread) and paint (the frame and the overlay on screen); a refined frame's stages
   follow its coarse one's (``coarse ...``). Medians in seconds and as shares of the
   median whole.
+- ``orbit``: the same window orbiting the camera 4 degrees at a time, each move
+  until its coarse frame is on screen (the field is re-marched, not rebuilt), as
+  updates per second, at the viewport's coarse pass and at 480x270.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
   orbits and re-renders the full head for a few seconds, a 5 ms QTimer measuring
   the longest gap of the event loop; ``longest_ui_stall_refining_ms``: the same
@@ -230,6 +233,40 @@ def _idle_stall(shot: Path, seconds: float = 4.0) -> float:
         RenderWorker.submit = submit
 
 
+def _orbit(shot: Path, moves: int = 12, coarse_divisor: int | None = None) -> dict:
+    """The full head's window: orbit the camera by 4 degrees ``moves`` times, each time
+    until its coarse frame is on screen (a camera change re-marches the field as it
+    is: nothing is rebuilt); ``coarse_divisor`` as for ``_drag``."""
+    from celhair.editor import render_worker
+
+    divisor = render_worker.COARSE_DIVISOR
+    render_worker.COARSE_DIVISOR = coarse_divisor or divisor
+    try:
+        app, session, window = _open_window(shot)
+
+        def wait(done) -> None:
+            deadline = time.monotonic() + 120
+            while not done() and time.monotonic() < deadline:
+                app.processEvents()
+                time.sleep(0.0005)
+
+        wait(window.refined_ready)
+        coarse = []
+        for _ in range(moves):
+            start = time.perf_counter()
+            window.orbit.orbit(4.0, 0.0)
+            window.changed(camera_only=True)
+            wait(lambda: _on_screen(window, "coarse"))
+            coarse.append(time.perf_counter() - start)
+        window.worker.stop()
+        window.close()
+        session.close()
+    finally:
+        render_worker.COARSE_DIVISOR = divisor
+    median = float(np.median(coarse))
+    return {"orbit_to_coarse_median_seconds": median, "orbit_coarse_updates_per_second": 1.0 / median}
+
+
 def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True, until_refined: bool = True) -> dict:
     """The event loop's longest gap: while orbiting at 10 Hz for ``seconds`` (each move
     cancels the render in flight), or (``orbit`` False) from opening the window until
@@ -297,6 +334,7 @@ def run() -> dict:
         drag = _drag(head)
         drag_whole = _drag(head, incremental=False)
         drag_quarter = _drag(head, coarse_divisor=2)  # the target's coarse pass: 480x270, 1/4 of the pixels
+        orbit, orbit_quarter = _orbit(head), _orbit(head, coarse_divisor=2)
         stall = _longest_stall(head)
         refining = _longest_stall(head, orbit=False)
         idle = _idle_stall(head)
@@ -327,6 +365,8 @@ def run() -> dict:
                     drag_whole["move_to_coarse_median_seconds"], drag["move_to_coarse_median_seconds"]
                 ),
                 "drag_coarse_480x270": drag_quarter,
+                **orbit,
+                "orbit_coarse_480x270": orbit_quarter,
                 **stall,
                 "longest_ui_stall_refining_ms": refining["longest_ui_stall_ms"],
                 "longest_ui_stall_idle_ms": idle,
@@ -337,6 +377,9 @@ def run() -> dict:
             "coarse_at_least_10_per_second": 1.0 / head_coarse >= 10.0,
             "drag_coarse_at_least_10_per_second": drag["drag_coarse_updates_per_second"] >= 10.0,
             "drag_coarse_480x270_at_least_10_per_second": drag_quarter["drag_coarse_updates_per_second"]
+            >= 10.0,
+            "orbit_coarse_at_least_10_per_second": orbit["orbit_coarse_updates_per_second"] >= 10.0,
+            "orbit_coarse_480x270_at_least_10_per_second": orbit_quarter["orbit_coarse_updates_per_second"]
             >= 10.0,
             "refined_under_1_s": head_refined < 1.0,
             "ui_stall_under_30_ms": max(stall["longest_ui_stall_ms"], refining["longest_ui_stall_ms"]) < 30.0,
