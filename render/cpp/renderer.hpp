@@ -79,7 +79,9 @@ struct RenderInputs {
 
 constexpr int kCoverageSlots = 6;
 
-// Caller-owned buffers, row-major with row 0 at the top of the image.
+// Caller-owned buffers, row-major with row 0 at the top of the image. render_image
+// writes every pixel of each (a cancelled frame's tiles that never ran as empty
+// pixels), so they need no zeroing beforehand.
 struct RenderOutputs {
   float* beauty;      // H*W*4, scene-linear RGB + alpha (coverage)
   float* normal;      // H*W*3
