@@ -86,6 +86,7 @@ from PySide6.QtWidgets import (
 )
 
 from celhair.editor.fingertip_dock import FingertipDock
+from celhair.editor.gc_pacing import CollectorPacing
 from celhair.editor.node_refs import NodeRefs
 from celhair.editor.orbit_camera import OrbitCamera
 from celhair.editor.render_worker import RenderJob, RenderResult, RenderWorker, StageClock, coarse_scene
@@ -357,6 +358,7 @@ class EditorWindow(QMainWindow):
         self._refine_timer.timeout.connect(self._rested)
         self.rendered.connect(self._on_rendered, Qt.QueuedConnection)
         self.render_failed.connect(self._on_render_failed, Qt.QueuedConnection)
+        self.gc_pacing = CollectorPacing(self)  # full collections in the user's pauses
         self.worker = RenderWorker(self.rendered.emit, lambda job, exc: self.render_failed.emit(str(exc)))
         self.changed()
 
@@ -567,6 +569,7 @@ class EditorWindow(QMainWindow):
         if not hasattr(self, "worker"):
             return
         clock, self._edit_clock = self._edit_clock or StageClock(), None
+        self.gc_pacing.activity()
         if not camera_only:
             self._content_generation += 1
             self._sync_panel()
@@ -1163,6 +1166,7 @@ class EditorWindow(QMainWindow):
             self.resim.kill()
             self.resim.waitForFinished(5000)
         self.worker.stop()
+        self.gc_pacing.stop()
         event.accept()
 
 
