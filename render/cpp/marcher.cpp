@@ -223,13 +223,16 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
     const float d = std::max(std::max(0.0f, min_line(r, s)), r.dc - s);
     return r.w_max * density(d * r.inv_r_max);
   };
-  // G(s) over the terms `index` lists (all active spans where null).
-  const auto bound = [&](float s, const uint32_t* index, size_t n) {
+  // G(s) over the terms `index` lists (all active spans where null); `nonzero`, where
+  // not null, receives the indices of the terms not 0 at s.
+  const auto bound = [&](float s, const uint32_t* index, size_t n, std::vector<uint32_t>* nonzero = nullptr) {
     float total = 0.0f, curve_max = 0.0f;
     uint32_t curve = UINT32_MAX;
     for (size_t m = 0; m < n; ++m) {
-      const ReachTerm& r = reach[index ? index[m] : m];
+      const uint32_t i = index ? index[m] : static_cast<uint32_t>(m);
+      const ReachTerm& r = reach[i];
       const float value = term(r, s);
+      if (nonzero && value > 0.0f) nonzero->push_back(i);
       if (!per_curve) {
         total += value;
         continue;
@@ -251,30 +254,12 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
   // G(s_max), keeping the terms that are not 0 there: D_i never grows with s, so a
   // term that is 0 at s_max is 0 over the whole step and the search skips it.
   reaching.clear();
-  float g_max = 0.0f, curve_max = 0.0f;
-  uint32_t curve = UINT32_MAX;
-  bool one_curve = true;
-  for (size_t i = 0; i < reach.size(); ++i) {
-    const float value = term(reach[i], s_max);
-    if (value > 0.0f) {
-      if (!reaching.empty() && reach[reaching.back()].curve != reach[i].curve) one_curve = false;
-      reaching.push_back(static_cast<uint32_t>(i));
-    }
-    if (!per_curve) {
-      g_max += value;
-    } else {
-      if (reach[i].curve != curve) {
-        g_max += curve_max;
-        curve_max = 0.0f;
-        curve = reach[i].curve;
-      }
-      curve_max = std::max(curve_max, value);
-    }
-  }
-  g_max += curve_max;
+  const float g_max = bound(s_max, nullptr, reach.size(), &reaching);
   if (g_max < limit) return s_max;
   const uint32_t* index = reaching.data();
   const size_t n = reaching.size();
+  // (the terms come in span order, so grouped by curve)
+  const bool one_curve = n > 0 && reach[reaching.front()].curve == reach[reaching.back()].curve;
   if (n == 1 || (per_curve && one_curve)) {
     // One primitive reaches: G is its largest term, which first reaches the limit
     // where the earliest of its spans' terms does (in closed form); a step a little
