@@ -103,10 +103,7 @@ def _edit_to_refined(shot: Path, repeat: int = 3, coarse_first: bool = False) ->
     passes = _first_passes(window)
 
     def wait_refined() -> None:
-        deadline = time.monotonic() + 120
-        while not _on_screen(window, "refined") and time.monotonic() < deadline:
-            app.processEvents()
-            time.sleep(0.0005)
+        _wait(app, lambda: _on_screen(window, "refined"))
 
     wait_refined()
     session.select(TAIL, 0, 5)
@@ -128,6 +125,14 @@ def _edit_to_refined(shot: Path, repeat: int = 3, coarse_first: bool = False) ->
         "first_pass_per_edit": kinds,
         "stages": stage_table(stages),
     }
+
+
+def _wait(app, done, seconds: float = 120.0) -> None:
+    """Runs the window's event loop until ``done()`` or ``seconds`` pass."""
+    deadline = time.monotonic() + seconds
+    while not done() and time.monotonic() < deadline:
+        app.processEvents()
+        time.sleep(0.0005)
 
 
 def _on_screen(window, kind: str) -> bool:
@@ -167,14 +172,7 @@ def _drag(shot: Path, moves: int = 8, incremental: bool = True, coarse_divisor: 
 
 def _drag_window(shot: Path, moves: int) -> dict:
     app, session, window = _open_window(shot)
-
-    def wait(done) -> None:
-        deadline = time.monotonic() + 120
-        while not done() and time.monotonic() < deadline:
-            app.processEvents()
-            time.sleep(0.0005)
-
-    wait(window.refined_ready)
+    _wait(app, window.refined_ready)
     passes = _first_passes(window)
     (prim,) = session.skeleton_paths()
     session.select(prim, 600, 6)
@@ -182,13 +180,13 @@ def _drag_window(shot: Path, moves: int) -> dict:
     for i in range(moves):
         start = time.perf_counter()
         window.edit("move", lambda i=i: session.move((0.0, 0.002 * (-1) ** i, 0.001)))
-        wait(lambda: _on_screen(window, "coarse"))  # this move's coarse frame is on screen
+        _wait(app, lambda: _on_screen(window, "coarse"))  # this move's coarse frame is on screen
         coarse.append(time.perf_counter() - start)
         stages.append(window.shown_stages["coarse"])
         if i == 0:
             first_pass = passes[window.generation]
     start = time.perf_counter()
-    wait(lambda: _on_screen(window, "refined"))
+    _wait(app, lambda: _on_screen(window, "refined"))
     refined = time.perf_counter() - start + coarse[-1]
     refined_stages = window.shown_stages["refined"]
     rebuilt = window.worker.rebuilt_curves
@@ -243,20 +241,13 @@ def _orbit(shot: Path, moves: int = 12, coarse_divisor: int | None = None) -> di
     render_worker.COARSE_DIVISOR = coarse_divisor or divisor
     try:
         app, session, window = _open_window(shot)
-
-        def wait(done) -> None:
-            deadline = time.monotonic() + 120
-            while not done() and time.monotonic() < deadline:
-                app.processEvents()
-                time.sleep(0.0005)
-
-        wait(window.refined_ready)
+        _wait(app, window.refined_ready)
         coarse = []
         for _ in range(moves):
             start = time.perf_counter()
             window.orbit.orbit(4.0, 0.0)
             window.changed(camera_only=True)
-            wait(lambda: _on_screen(window, "coarse"))
+            _wait(app, lambda: _on_screen(window, "coarse"))
             coarse.append(time.perf_counter() - start)
         window.worker.stop()
         window.close()
