@@ -126,7 +126,7 @@ auto straight(In<float, -1, -1, 4> rgba, int threads) {
   std::vector<float> rgb(3 * H * W);
   {
     nb::gil_scoped_release release;
-    unpremultiply(rgba.data(), H * W, threads, rgb.data());
+    unpremultiply(rgba.data(), H * W, threads, rgb.data(), 3);
   }
   return to_numpy(std::move(rgb), {H, W, 3});
 }
@@ -147,7 +147,7 @@ auto straight_rgba(In<float, -1, -1, 4> rgba, int threads) {
   std::vector<float, CachedBlockAllocator<float>> out(4 * H * W);  // written in full: not zeroed
   {
     nb::gil_scoped_release release;
-    unpremultiply_rgba(rgba.data(), H * W, threads, out.data());
+    unpremultiply(rgba.data(), H * W, threads, out.data(), 4);
   }
   return to_numpy(std::move(out), {H, W, 4});
 }

@@ -416,12 +416,14 @@ void clean_shade(const FrameView& f, const float* intensity, const std::vector<T
   });
 }
 
-void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb) {
+void unpremultiply(const float* rgba, size_t pixels, int threads, float* out, int channels) {
+  const size_t stride = channels == 4 ? 4 : 3;
   parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
     for (size_t p = begin; p < end; ++p) {
       const float a = rgba[4 * p + 3];
       const float d = nan_max(a, 1e-12f);
-      for (int k = 0; k < 3; ++k) rgb[3 * p + k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
+      for (int k = 0; k < 3; ++k) out[stride * p + k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
+      if (stride == 4) out[4 * p + 3] = a;
     }
   });
 }
@@ -442,17 +444,6 @@ void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, u
     for (size_t p = begin; p < end; ++p) {
       for (int k = 0; k < 3; ++k) out[4 * p + k] = byte(rgb[3 * p + k]);
       out[4 * p + 3] = byte(rgba[4 * p + 3]);
-    }
-  });
-}
-
-void unpremultiply_rgba(const float* rgba, size_t pixels, int threads, float* out) {
-  parallel_for(pixels, threads, 16384, [&](size_t begin, size_t end) {
-    for (size_t p = begin; p < end; ++p) {
-      const float a = rgba[4 * p + 3];
-      const float d = nan_max(a, 1e-12f);
-      for (int k = 0; k < 3; ++k) out[4 * p + k] = a > 0.0f ? rgba[4 * p + k] / d : 0.0f;
-      out[4 * p + 3] = a;
     }
   });
 }

@@ -74,17 +74,14 @@ void fold_outline_coverage(uint32_t* slot_ids, float* slot_cover, size_t slots, 
 void clean_shade(const FrameView& frame, const float* intensity, const std::vector<ToonMaterial>& materials,
                  size_t min_region, int edge_margin, int threads, uint8_t* lit);
 
-// Straight (un-premultiplied) RGB of a premultiplied RGBA image: 0 where alpha is 0.
-void unpremultiply(const float* rgba, size_t pixels, int threads, float* rgb);
+// Straight (un-premultiplied) colour of a premultiplied RGBA image, 0 where alpha is 0,
+// `channels` a pixel in `out`: 3 (RGB), or 4 (RGBA, alpha as it is: the display
+// transform's input, as OCIO runs RGBA scanlines 2.4x faster than RGB ones).
+void unpremultiply(const float* rgba, size_t pixels, int threads, float* out, int channels);
 
 // Display-encoded RGB and the alpha of `rgba`, clipped to [0, 1], as 8-bit RGBA
 // (rounded half up).
 void to_rgba8(const float* rgb, const float* rgba, size_t pixels, int threads, uint8_t* out);
-
-// Straight (un-premultiplied) RGBA of a premultiplied RGBA image, RGB as
-// unpremultiply's and alpha as it is: the display transform's 4-channel input (OCIO
-// runs RGBA scanlines 2.4x faster than RGB ones).
-void unpremultiply_rgba(const float* rgba, size_t pixels, int threads, float* out);
 
 // The alpha of `rgba` as to_rgba8 writes it, into 8-bit RGBA `out` (after OCIO's
 // 8-bit display transform, whose alpha a non-finite colour can spoil).
