@@ -331,6 +331,78 @@ void bind_values(nb::module_& m) {
       .def_ro("tolerance", &MarchSettings::tolerance);
 }
 
+// Every span box each ray crosses within [0, tfar] (clipped to the span's capsule
+// where `capsules`), twice: as the packet query's Embree callback records them and
+// as SpanBoxScene::clip_ray and clip_capsule give them box by box. Each is (ray,
+// box, t0, t1) arrays sorted by (ray, box); then each ray's first entry from
+// query_first and from the boxes (inf: none). For tests of the packet callback.
+nb::tuple box_crossings(const HairLayer& layer, In<float, -1, 3> origins, In<float, -1, 3> directions,
+                        float tfar, bool capsules) {
+  const size_t n = origins.shape(0);
+  if (directions.shape(0) != n) throw nb::value_error("one direction per origin");
+  struct Crossing {
+    uint32_t ray, box;
+    float t0, t1;
+    bool operator<(const Crossing& o) const { return ray < o.ray || (ray == o.ray && box < o.box); }
+  };
+  std::vector<Crossing> packet, boxes;
+  std::vector<float> first_packet(n, INFINITY), first_boxes(n, INFINITY);
+  const std::vector<Capsule>* caps = capsules ? &layer.capsules : nullptr;
+  {
+    nb::gil_scoped_release release;
+    std::vector<BoxHit> lanes[16];
+    for (size_t start = 0; start < n; start += 16) {
+      alignas(64) int valid[16];
+      alignas(64) RTCRayHit16 rays;
+      float o[16][3], d[16][3];
+      for (int i = 0; i < 16; ++i) {
+        const size_t r = start + i;
+        valid[i] = r < n ? -1 : 0;
+        for (int k = 0; k < 3; ++k) {
+          o[i][k] = r < n ? origins(r, k) : 0.0f;
+          d[i][k] = r < n ? directions(r, k) : (k == 0 ? 1.0f : 0.0f);
+        }
+        set_lane(rays, i, o[i], d[i], 0.0f, tfar);
+      }
+      layer.packets->query_packet(valid, rays, lanes, false, caps);
+      float first[16];
+      for (int i = 0; i < 16; ++i) set_lane(rays, i, o[i], d[i], 0.0f, tfar);
+      layer.packets->query_first(valid, rays, caps, first);
+      for (int i = 0; i < 16 && start + i < n; ++i) {
+        const uint32_t r = static_cast<uint32_t>(start + i);
+        for (const BoxHit& h : lanes[i]) packet.push_back({r, h.id, h.t_enter, h.t_exit});
+        first_packet[r] = first[i];
+        const float inv[3] = {1.0f / d[i][0], 1.0f / d[i][1], 1.0f / d[i][2]};
+        const SpanBoxScene& scene = layer.packets->boxes();
+        for (uint32_t b = 0; b < scene.size(); ++b) {
+          float t0, t1;
+          if (scene.clip_ray(b, o[i], inv, 0.0f, tfar, t0, t1) &&
+              (!caps || clip_capsule((*caps)[b], o[i], d[i], t0, t1))) {
+            boxes.push_back({r, b, t0, t1});
+            first_boxes[r] = std::min(first_boxes[r], t0);
+          }
+        }
+      }
+    }
+    std::sort(packet.begin(), packet.end());
+    std::sort(boxes.begin(), boxes.end());
+  }
+  const auto arrays = [](const std::vector<Crossing>& c) {
+    std::vector<uint32_t> ray(c.size()), box(c.size());
+    std::vector<float> t0(c.size()), t1(c.size());
+    for (size_t i = 0; i < c.size(); ++i) {
+      ray[i] = c[i].ray;
+      box[i] = c[i].box;
+      t0[i] = c[i].t0;
+      t1[i] = c[i].t1;
+    }
+    return nb::make_tuple(to_numpy(std::move(ray)), to_numpy(std::move(box)), to_numpy(std::move(t0)),
+                          to_numpy(std::move(t1)));
+  };
+  return nb::make_tuple(arrays(packet), arrays(boxes), to_numpy(std::move(first_packet)),
+                        to_numpy(std::move(first_boxes)));
+}
+
 // Marches arbitrary rays through a layer's field (lipschitz or paper, as the
 // renderer does, with every box of the whole ray in [0, tfar] gathered at once):
 // the marcher's own answers, for tests that check them against a reference.
@@ -448,6 +520,12 @@ void bind_render(nb::module_& m) {
       .def("march", &march_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tfar"), nb::arg("march"),
            "March rays (origins, directions (N, 3)) over [0, tfar] as the renderer does: (hit (N,) uint8, "
            "t (N,), dominant curve (N,), within the layer) at the first surface crossing.")
+      .def("box_crossings", &box_crossings, nb::arg("origins"), nb::arg("directions"), nb::arg("tfar"),
+           nb::arg("capsules"),
+           "Every span box each ray (unit directions) crosses in [0, tfar], clipped to the span capsules "
+           "where "
+           "`capsules`, from the packet query and box by box: ((ray, box, t0, t1), the same, first entry "
+           "(N,) from query_first, the same box by box); for tests of the packet query.")
       .def("march_bounds", &march_bounds, nb::arg("points"), nb::arg("directions"), nb::arg("windows"),
            "The lipschitz march's bounds at each point along its direction over its window (every span a "
            "candidate): (f, f' along the direction, Lipschitz bound, second-order bound (inf: none), kink "
