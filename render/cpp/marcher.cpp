@@ -150,12 +150,10 @@ void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>&
   reach.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const Capsule& c = caps[active[i]];
-    float slope[4];
     ReachTerm& r = reach[i];
-    span_lower_bounds_along(c, p, d, r.d0, slope);
-    for (int j = 0; j < 4; ++j) r.k[j] = std::min(slope[j], 0.0f);
+    span_lower_lines_falling(c, p, d, r.d0, r.k);
     r.dc = 0.0f;
-    r.inv_r_max = (1.0f / c.r_max) * (1.0f - 1e-6f);
+    r.inv_r_max = c.kernel_inv_r;
     r.w_max = c.w_max;
     r.curve = c.curve;
   }

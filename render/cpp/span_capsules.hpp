@@ -54,6 +54,7 @@ struct Capsule {
   float hull;          // h: the curve is within h of the chord
   float r_max;         // the span's largest radius
   float w_max;         // the span's largest |weight|
+  float kernel_inv_r;  // (1 / r_max) * (1 - 1e-6) in float: the kernel step's 1 / r_max, rounded down
   float lo[3], hi[3];  // control-point box (not grown)
   uint32_t curve;
   // The local bounds' per-span factors (marcher.cpp, local_lipschitz), from the
@@ -88,15 +89,11 @@ inline void set_bound_factors(const Span& s, Capsule& cap) {
   cap.d2_floor = s.accel_max * s.inv_a_max;
 }
 
-// Lower bounds lb[j] of the distance from p = o + t d (d unit) to each piece j of
-// the span (its chord's distance less its hull), with their slopes along the ray:
-// the distance to a segment is a convex function of t, so lb[j](t + s) >=
-// lb[j] + slope[j] s for every s (supporting lines; slopes a little steeper against
-// float rounding). The span's distance is at least min_j of them.
-inline void span_lower_bounds_along(const Capsule& c, const float p[3], const float d[3], float lb[4],
-                                    float slope[4]) {
-  static_assert(Capsule::kPieces == 4, "four pieces, one SSE register");
 #if defined(__SSE2__)
+// span_lower_bounds_along's lb and slope, the four pieces in one register each.
+inline void span_lower_bounds_sse(const Capsule& c, const float p[3], const float d[3], __m128& lb,
+                                  __m128& slope) {
+  static_assert(Capsule::kPieces == 4, "four pieces, one SSE register");
   __m128 w[3], along = _mm_setzero_ps();
   for (int k = 0; k < 3; ++k) {
     w[k] = _mm_sub_ps(_mm_set1_ps(p[k]), _mm_load_ps(c.piece_start[k]));
@@ -115,9 +112,24 @@ inline void span_lower_bounds_along(const Capsule& c, const float p[3], const fl
   const __m128 g = _mm_or_ps(_mm_and_ps(has, _mm_div_ps(chord_d, _mm_max_ps(chord, _mm_set1_ps(1e-12f)))),
                              _mm_andnot_ps(has, _mm_set1_ps(-1.0f)));
   const __m128 clamped = _mm_min_ps(_mm_max_ps(g, _mm_set1_ps(-1.0f)), _mm_set1_ps(1.0f));
-  _mm_storeu_ps(slope, _mm_sub_ps(clamped, _mm_set1_ps(1e-4f)));
+  slope = _mm_sub_ps(clamped, _mm_set1_ps(1e-4f));
   const __m128 value = _mm_sub_ps(chord, _mm_load_ps(c.piece_hull));
-  _mm_storeu_ps(lb, _mm_sub_ps(_mm_mul_ps(value, _mm_set1_ps(1.0f - 1e-5f)), _mm_set1_ps(1e-7f)));
+  lb = _mm_sub_ps(_mm_mul_ps(value, _mm_set1_ps(1.0f - 1e-5f)), _mm_set1_ps(1e-7f));
+}
+#endif
+
+// Lower bounds lb[j] of the distance from p = o + t d (d unit) to each piece j of
+// the span (its chord's distance less its hull), with their slopes along the ray:
+// the distance to a segment is a convex function of t, so lb[j](t + s) >=
+// lb[j] + slope[j] s for every s (supporting lines; slopes a little steeper against
+// float rounding). The span's distance is at least min_j of them.
+inline void span_lower_bounds_along(const Capsule& c, const float p[3], const float d[3], float lb[4],
+                                    float slope[4]) {
+#if defined(__SSE2__)
+  __m128 lb4, slope4;
+  span_lower_bounds_sse(c, p, d, lb4, slope4);
+  _mm_storeu_ps(lb, lb4);
+  _mm_storeu_ps(slope, slope4);
 #else
   for (int j = 0; j < 4; ++j) {
     float w[3], along = 0.0f;
@@ -137,6 +149,23 @@ inline void span_lower_bounds_along(const Capsule& c, const float p[3], const fl
     slope[j] = std::min(std::max(g, -1.0f), 1.0f) - 1e-4f;
     lb[j] = (chord - c.piece_hull[j]) * (1.0f - 1e-5f) - 1e-7f;
   }
+#endif
+}
+
+// The same lines with each slope clamped to at most 0 (a rising line kept level: the
+// bound then never grows along the ray), as the marcher's kernel step takes them;
+// lb and falling 16-byte aligned.
+inline void span_lower_lines_falling(const Capsule& c, const float p[3], const float d[3], float lb[4],
+                                     float falling[4]) {
+#if defined(__SSE2__)
+  __m128 lb4, slope4;
+  span_lower_bounds_sse(c, p, d, lb4, slope4);
+  _mm_store_ps(lb, lb4);
+  _mm_store_ps(falling, _mm_min_ps(slope4, _mm_setzero_ps()));
+#else
+  float slope[4];
+  span_lower_bounds_along(c, p, d, lb, slope);
+  for (int j = 0; j < 4; ++j) falling[j] = std::min(slope[j], 0.0f);
 #endif
 }
 
@@ -234,6 +263,7 @@ inline void set_capsule(const Span& s, Capsule& cap) {
   cap.hull = static_cast<float>(hull * (1.0 + 1e-5) + 1e-7);
   cap.r_max = static_cast<float>(s.r_max * (1.0 + 1e-6));
   cap.w_max = static_cast<float>(s.w_abs_max * (1.0 + 1e-6));
+  cap.kernel_inv_r = (1.0f / cap.r_max) * (1.0f - 1e-6f);
   for (int k = 0; k < 3; ++k) {  // round outwards
     cap.lo[k] = std::nextafter(static_cast<float>(s.lo[k]), -INFINITY);
     cap.hi[k] = std::nextafter(static_cast<float>(s.hi[k]), INFINITY);
