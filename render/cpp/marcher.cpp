@@ -300,8 +300,9 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
 // surface its kernel slope is taken over a sliver of x rather than over most of
 // [0, 1], and a primitive whose D_c - len is beyond its support adds nothing.
 // The lower end is also at least the capsule's supporting line at len (its
-// convex distance lower bound, as kernel_reach takes it). Primitives not found
-// at p keep that lower end and no upper one.
+// convex distance lower bound, as kernel_reach takes it; `lines`, where given, holds
+// kernel_reach's terms at this p and d, the same lines). Primitives not found at p
+// keep that lower end and no upper one.
 //
 // `curvature` receives M >= |d2f/ds2| on the segment (the second-order step; +inf
 // where it cannot be bounded), from each primitive's g = w f_density(D / r) with
@@ -326,7 +327,7 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
 float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps,
                       const std::vector<uint32_t>& active, const std::vector<Contribution>& found,
                       const std::vector<double>& lower, const float p[3], const float d[3], float len,
-                      float& curvature, float& kink) {
+                      float& curvature, float& kink, const std::vector<ReachTerm>* lines = nullptr) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   double total = 0.0, curve_max = 0.0;
   double m_total = 0.0, m_curve = 0.0, kink_total = 0.0, kink_curve = 0.0;
@@ -355,8 +356,8 @@ float local_lipschitz(const BlobbyField& field, const std::vector<Capsule>& caps
     }
     // (D_c carries the closest point's rounding: shrunk and grown a little.)
     const Capsule& cap = caps[id];
-    const double d_lo = std::max(static_cast<double>(span_lower_bound_over(cap, p, d, len)),
-                                 std::max(dc, lower[i]) * (1.0 - 1e-5) - len);
+    const float line_lo = lines ? min_line((*lines)[i], len) : span_lower_bound_over(cap, p, d, len);
+    const double d_lo = std::max(static_cast<double>(line_lo), std::max(dc, lower[i]) * (1.0 - 1e-5) - len);
     const double x_lo = std::max(d_lo, 0.0) * cap.inv_r_max;
     if (x_lo >= 1.0) continue;
     const double d_hi = dc > -INFINITY ? dc * (1.0 + 1e-5) + len : INFINITY;
@@ -550,7 +551,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       // Once the kernel bound has failed to give a useful step and the last step was
       // Lipschitz-limited, the ray is closing on a surface: the bound would fail
       // again, so the march goes straight to the Lipschitz step.
-      if (capsules && !lipschitz_phase) {
+      const bool reach_here = capsules && !lipschitz_phase;  // scratch.reach holds the lines at t
+      if (reach_here) {
         kernel_reach(*capsules, active, pa, dir, scratch.reach);
         shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, scratch.reaching, bound0);
       }
@@ -607,9 +609,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         }
         ray.at(t + window, pb);
         float curvature = INFINITY, kink = 0.0f;
-        const float lip = capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower,
-                                                     pa, dir, window, curvature, kink)
-                                   : field.lipschitz(pa, pb, active.data(), active.size());
+        const float lip =
+            capsules ? local_lipschitz(field, *capsules, active, scratch.found, scratch.lower, pa, dir,
+                                       window, curvature, kink, reach_here ? &scratch.reach : nullptr)
+                     : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         float safe = lip > 0.0f ? -f / lip : b - t;
         if (known && curvature < INFINITY) {
