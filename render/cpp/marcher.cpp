@@ -417,9 +417,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
                const std::vector<BoxHit>& hits, const float origin[3], const float dir[3], float tnear,
                float tfar, const MarchSettings& settings, MarchScratch& scratch, MarchHit& out,
                MarchStats& stats) {
-  // The intervals not yet entered, clipped to [tnear, tfar], as a min-heap on their
-  // entry: a ray usually stops within its first few boxes, so sorting them all
-  // would be wasted.
+  // The intervals clipped to [tnear, tfar], sorted by entry; pending[next] is the
+  // next to enter. The renderer hands a ray its boxes a short chunk of ray at a time
+  // (a handful), where sorting them costs less than keeping a heap.
   std::vector<BoxHit>& pending = scratch.pending;
   pending.clear();
   for (const BoxHit& h : hits) {
@@ -428,8 +428,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   }
   if (pending.empty()) return false;
   ++stats.rays;
-  const auto enters_later = [](const BoxHit& x, const BoxHit& y) { return x.t_enter > y.t_enter; };
-  std::make_heap(pending.begin(), pending.end(), enters_later);
+  std::sort(pending.begin(), pending.end(),
+            [](const BoxHit& x, const BoxHit& y) { return x.t_enter < y.t_enter; });
+  size_t next = 0;
 
   const Ray ray{field, origin, dir, settings, stats};
   std::vector<uint32_t>& bracket = scratch.spans;
@@ -472,12 +473,10 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
   std::vector<float>& active_exit = scratch.active_exit;
   active.clear();
   active_exit.clear();
-  float a = pending.front().t_enter;
+  float a = pending[0].t_enter;
   for (;;) {
-    while (!pending.empty() && pending.front().t_enter <= a) {
-      std::pop_heap(pending.begin(), pending.end(), enters_later);
-      const BoxHit h = pending.back();
-      pending.pop_back();
+    while (next < pending.size() && pending[next].t_enter <= a) {
+      const BoxHit h = pending[next++];
       if (!(h.t_exit > a)) continue;
       const size_t at = std::lower_bound(active.begin(), active.end(), h.id) - active.begin();
       if (at < active.size() && active[at] == h.id) {
@@ -487,7 +486,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         active_exit.insert(active_exit.begin() + at, h.t_exit);
       }
     }
-    float b = pending.empty() ? INFINITY : pending.front().t_enter;
+    float b = next < pending.size() ? pending[next].t_enter : INFINITY;
     size_t kept = 0;
     for (size_t i = 0; i < active.size(); ++i) {
       if (active_exit[i] > a) {
@@ -502,8 +501,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     if (active.empty()) {  // a gap between boxes: the field is -threshold there
       in_segment = false;
       have_prev = false;
-      if (pending.empty()) return false;
-      a = pending.front().t_enter;
+      if (next == pending.size()) return false;
+      a = pending[next].t_enter;
       continue;
     }
     if (!in_segment) {
