@@ -161,17 +161,38 @@ static nb::ndarray<nb::numpy, uint32_t> field_dominant(const BlobbyField& field,
 
 // Closest point on span ids[i] to points[i]: (t, distance). `reference`: the exact
 // method's reference refinement (closest_point_exhaustive), for its tests.
-static nb::tuple field_closest(const BlobbyField& field, FloatRows3 points, UIntVec ids, bool reference) {
+// `together`: runs of rows with the same point (up to kClosestBatch) are found by one
+// closest_points_exact call, as a field evaluation finds them.
+static nb::tuple field_closest(const BlobbyField& field, FloatRows3 points, UIntVec ids, bool reference,
+                               bool together) {
   const size_t n = points.shape(0);
   if (ids.shape(0) != n) throw nb::value_error("points and span ids must have the same length");
+  if (together && (reference || field.options().distance != DistanceMethod::Exact))
+    throw nb::value_error("together needs the exact distance and no reference");
   std::vector<double> t(n), d(n);
-  for (size_t i = 0; i < n; ++i) {
-    if (ids.data()[i] >= field.span_count()) throw nb::index_error("span id out of range");
-    const double p[3] = {points.data()[3 * i], points.data()[3 * i + 1], points.data()[3 * i + 2]};
-    const ClosestPoint cp =
-        reference ? closest_point_exhaustive(field.span(ids.data()[i]), p) : field.closest(ids.data()[i], p);
-    t[i] = cp.t;
-    d[i] = cp.distance;
+  const float* xyz = points.data();
+  for (size_t i = 0; i < n;) {
+    const double p[3] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
+    size_t end = i + 1;
+    if (together)
+      while (end < n && end - i < kClosestBatch && xyz[3 * end] == xyz[3 * i] &&
+             xyz[3 * end + 1] == xyz[3 * i + 1] && xyz[3 * end + 2] == xyz[3 * i + 2])
+        ++end;
+    const Span* spans[kClosestBatch];
+    ClosestPoint found[kClosestBatch];
+    for (size_t k = i; k < end; ++k) {
+      if (ids.data()[k] >= field.span_count()) throw nb::index_error("span id out of range");
+      spans[k - i] = &field.span(ids.data()[k]);
+    }
+    if (together)
+      closest_points_exact(spans, end - i, p, found);
+    else
+      found[0] = reference ? closest_point_exhaustive(*spans[0], p) : field.closest(ids.data()[i], p);
+    for (size_t k = i; k < end; ++k) {
+      t[k] = found[k - i].t;
+      d[k] = found[k - i].distance;
+    }
+    i = end;
   }
   return nb::make_tuple(to_numpy(std::move(t)), to_numpy(std::move(d)));
 }
@@ -415,8 +436,11 @@ void bind_procedurals(nb::module_& m) {
           nb::arg("lo"), nb::arg("hi"), nb::arg("threads") = 0,
           "Upper bound of |f(x) - f(y)| / |x - y| for x, y in each box [lo_i, hi_i], (M,).")
       .def("closest", &field_closest, nb::arg("points"), nb::arg("spans"), nb::arg("reference") = false,
+           nb::arg("together") = false,
            "Closest point on span spans[i] to points[i] by the field's method: (t, distance), float64; "
-           "reference: the exact method's reference refinement (Newton stopped by a measured step).");
+           "reference: the exact method's reference refinement (Newton stopped by a measured step); "
+           "together: runs of rows with the same point (up to 32) found at once, as a field evaluation "
+           "finds them (the same results).");
 }
 
 }  // namespace celhair::procedurals

@@ -82,6 +82,7 @@ struct Poly {
   double h[6];
   double ae, be, ce;
 
+  Poly() = default;
   Poly(const Span& s, const double p[3]) {
     ae = be = ce = 0.0;
     double ee = 0.0;
@@ -144,16 +145,33 @@ enum class Stop {
 };
 
 // The single root of h in (lo, hi), where h(lo) < 0 < h(hi): Newton safeguarded by
-// bisection.
+// bisection, one iteration a call of step(), so that several spans' refinements can
+// run in lockstep (closest_points_exact), each exactly as it would alone.
 template <Stop stop>
-double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
-  double t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
-  if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
-  double last_newton_step = 0.0;  // 0 where the last step was a bisection
-  for (int it = 0; it < 60; ++it) {
+struct RootRefiner {
+  const Poly* poly;
+  double lo, hi;
+  double t;                 // the estimate; the root once step() returned true
+  double last_newton_step;  // 0 where the last step was a bisection
+  int iterations;
+
+  void start(const Poly& poly_, double lo_, double hi_, double h_lo, double h_hi) {
+    poly = &poly_;
+    lo = lo_;
+    hi = hi_;
+    t = lo - h_lo * (hi - lo) / (h_hi - h_lo);
+    if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
+    last_newton_step = 0.0;
+    iterations = 0;
+  }
+
+  // One Newton (or bisection) iteration; true when converged (or after 60).
+  bool step() {
+    if (iterations >= 60) return true;
+    ++iterations;
     double h, dh;
-    poly.h_and_slope(t, h, dh);
-    if (h == 0.0) return t;
+    poly->h_and_slope(t, h, dh);
+    if (h == 0.0) return true;
     if (h < 0.0)
       lo = t;
     else
@@ -163,14 +181,33 @@ double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h
     if (!newton) next = 0.5 * (lo + hi);
     const double step = std::fabs(next - t);
     t = next;
-    if (step < 1e-10 || hi - lo < 1e-10) break;
+    if (step < 1e-10 || hi - lo < 1e-10) return true;
     if constexpr (stop == Stop::Predicted) {
       // Steps are at most 1, so the prediction can only hold below 2.2e-4.
-      if (step < 2.2e-4 && newton && step * step * step < 1e-11 * last_newton_step * last_newton_step) break;
+      if (step < 2.2e-4 && newton && step * step * step < 1e-11 * last_newton_step * last_newton_step)
+        return true;
       last_newton_step = newton ? step : 0.0;
     }
+    return iterations >= 60;
   }
-  return t;
+};
+
+template <Stop stop>
+double refine_root(const Poly& poly, double lo, double hi, double h_lo, double h_hi) {
+  RootRefiner<stop> root;
+  root.start(poly, lo, hi, h_lo, h_hi);
+  while (!root.step()) {
+  }
+  return root.t;
+}
+
+// Keeps t where g(t) is below the best so far.
+inline void consider(const Poly& poly, double t, double& best_t, double& best_d2) {
+  const double d2 = poly.sq_distance(t);
+  if (d2 < best_d2) {
+    best_d2 = d2;
+    best_t = t;
+  }
 }
 
 template <Stop stop>
@@ -179,13 +216,7 @@ struct Isolator {
   double best_t;
   double best_d2;
 
-  void consider(double t) {
-    const double d2 = poly.sq_distance(t);
-    if (d2 < best_d2) {
-      best_d2 = d2;
-      best_t = t;
-    }
-  }
+  void consider(double t) { procedurals::consider(poly, t, best_t, best_d2); }
 
   // c: Bernstein coefficients of h on [lo, hi].
   void isolate(const double c[6], double lo, double hi, int depth) {
@@ -289,6 +320,64 @@ double segment_lower_bound_distance(const Span& s, const Segment& seg) {
 
 ClosestPoint closest_point_exact(const Span& s, const double p[3]) {
   return isolate_closest<Stop::Predicted>(s, p);
+}
+
+void closest_points_exact(const Span* const* spans, size_t n, const double p[3], ClosestPoint* out) {
+  // isolate_closest, its first level inline: h with at most one sign change on
+  // [0, 1] (nearly every span) needs at most one root refined, and those roots are
+  // refined in lockstep; a span with more changes takes the whole isolation.
+  struct Lane {
+    Poly poly;
+    double best_t, best_d2;
+    RootRefiner<Stop::Predicted> root;
+  };
+  Lane lanes[kClosestBatch];
+  size_t refining[kClosestBatch];
+  size_t n_refining = 0;
+  for (size_t k = 0; k < n; ++k) {
+    if (!spans[k]) continue;
+    const Span& s = *spans[k];
+    if (s.is_point) {
+      out[k] = make(s, p, 0.0);
+      continue;
+    }
+    Lane& lane = lanes[k];
+    lane.poly = Poly(s, p);
+    double c[6];
+    lane.poly.bernstein(s, c);
+    const double d0 = lane.poly.g[0], d1 = lane.poly.sq_distance(1.0);
+    lane.best_t = d1 < d0 ? 1.0 : 0.0;
+    lane.best_d2 = std::min(d0, d1);
+    const int v = sign_changes(c);
+    if (v > 1) {
+      out[k] = closest_point_exact(s, p);
+      continue;
+    }
+    if (v == 1) {
+      if (c[0] < 0.0 && c[5] > 0.0) {
+        lane.root.start(lane.poly, 0.0, 1.0, c[0], c[5]);
+        refining[n_refining++] = k;
+        continue;
+      }
+      if (c[0] < 0.0 || c[5] > 0.0) consider(lane.poly, c[0] == 0.0 ? 0.0 : 1.0, lane.best_t, lane.best_d2);
+    }
+    out[k] = make(s, p, lane.best_t);
+  }
+  // One iteration of every unconverged root a round: independent dependency chains.
+  while (n_refining > 0) {
+    size_t still = 0;
+    for (size_t j = 0; j < n_refining; ++j) {
+      const size_t k = refining[j];
+      Lane& lane = lanes[k];
+      if (!lane.root.step()) {
+        refining[still++] = k;
+        continue;
+      }
+      consider(lane.poly, lane.root.t, lane.best_t, lane.best_d2);
+      out[k] = make(*spans[k], p, lane.best_t);
+    }
+    n_refining = still;
+  }
 }
 
 ClosestPoint closest_point_exhaustive(const Span& s, const double p[3]) {

@@ -36,6 +36,12 @@ struct ClosestPoint {
 
 ClosestPoint closest_point_paper(const Span& span, const double p[3]);
 ClosestPoint closest_point_exact(const Span& span, const double p[3]);
+// closest_point_exact(*spans[k], p) into out[k] for each k < n (n <= kClosestBatch)
+// whose spans[k] is not null, the same results bit for bit, with the spans' Newton
+// refinements run in lockstep: their dependency chains are independent, so the CPU
+// overlaps them (a field evaluation finds about three spans' closest points).
+constexpr size_t kClosestBatch = 32;
+void closest_points_exact(const Span* const* spans, size_t n, const double p[3], ClosestPoint* out);
 // The same isolation with Newton stopped by a measured step below 1e-10 (what
 // closest_point_exact did before): the reference its tests compare it with,
 // within the bound above.

@@ -536,14 +536,13 @@ Contribution BlobbyField::from_closest(uint32_t span, const ClosestPoint& cp) co
 }
 
 bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                                const uint32_t* reach_list, size_t n_reach, Contribution& out,
-                                double* lower) const {
+                                const uint32_t* reach_list, size_t n_reach, Contribution& out, double* lower,
+                                const ClosestPoint* known, const Span* const* within) const {
   double best = std::numeric_limits<double>::infinity();
   uint32_t best_span = 0;
   ClosestPoint best_cp{};
   double last_distance = 0.0;
-  auto visit = [&](uint32_t e) {
-    const ClosestPoint cp = closest(e, p);
+  auto take = [&](uint32_t e, const ClosestPoint& cp) {
     last_distance = cp.distance;
     if (cp.distance < best) {
       best = cp.distance;
@@ -551,11 +550,21 @@ bool BlobbyField::curve_closest(const double p[3], const uint32_t* spans, size_t
       best_cp = cp;
     }
   };
+  auto visit = [&](uint32_t e) { take(e, closest(e, p)); };
   // 1. Candidates that can reach p.
   for (size_t i = first; i < last; ++i) {
     const uint32_t e = spans[i];
     const double limit = std::min(spans_[e].r_max, best);
-    if (may_be_within(spans_[e], p, limit)) {
+    if (known) {
+      // may_be_within grows with its limit: where it holds for `limit`, it holds for
+      // r_max, so known[i] was found.
+      if (limit == spans_[e].r_max ? within[i] != nullptr : may_be_within(spans_[e], p, limit)) {
+        take(e, known[i]);
+        if (lower) lower[i] = last_distance;
+      } else if (lower) {
+        lower[i] = limit;
+      }
+    } else if (may_be_within(spans_[e], p, limit)) {
       visit(e);
       if (lower) lower[i] = options_.distance == DistanceMethod::Exact ? last_distance : 0.0;
     } else if (lower) {
@@ -617,6 +626,25 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
     g = group_start_[cell];
     g_end = group_start_[cell + 1];
   }
+  // The exact closest point of every candidate that may reach p, found together
+  // (closest_points_exact overlaps their work) before curve_closest's sequential
+  // first stage reads them: it visits those whose test passes with its limit
+  // min(r_max, best), a subset of these (about 1 in 12 more are found). On the
+  // stack: a thread_local costs a call in a shared library. Longer lists, rare,
+  // are visited one by one.
+  ClosestPoint known_cp[kClosestBatch];
+  const Span* known_span[kClosestBatch];
+  const ClosestPoint* known = nullptr;
+  const Span* const* within = nullptr;
+  if (options_.distance == DistanceMethod::Exact && n_spans > 0 && n_spans <= kClosestBatch) {
+    for (size_t k = 0; k < n_spans; ++k) {
+      const Span& s = spans_[spans[k]];
+      known_span[k] = may_be_within(s, p, s.r_max) ? &s : nullptr;
+    }
+    closest_points_exact(known_span, n_spans, p, known_cp);
+    known = known_cp;
+    within = known_span;
+  }
   size_t i = 0;
   while (i < n_spans) {
     const uint32_t curve = spans_[spans[i]].curve;
@@ -628,7 +656,7 @@ void BlobbyField::contributions(const double p[3], const uint32_t* spans, size_t
     const uint32_t* reach = listed ? reach_ids_.data() + reach_start_[g] : nullptr;
     const size_t n_reach = listed ? reach_start_[g + 1] - reach_start_[g] : 0;
     Contribution c;
-    if (curve_closest(p, spans, i, j, reach, n_reach, c, lower)) out.push_back(c);
+    if (curve_closest(p, spans, i, j, reach, n_reach, c, lower, known, within)) out.push_back(c);
     i = j;
   }
 }

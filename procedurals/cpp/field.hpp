@@ -153,9 +153,12 @@ class BlobbyField {
  private:
   // Closest point on the whole curve holding candidate spans [first, last) of `spans`.
   // `reach` lists, ascending, every span of the curve that the second stage may
-  // need (see build_cell_grid), or is null to scan the whole curve.
+  // need (see build_cell_grid), or is null to scan the whole curve. Where `known` is
+  // not null, known[i] is closest(spans[i], p) wherever may_be_within(spans[i], p,
+  // r_max) holds (where within[i] is not null), so the first stage need not find it.
   bool curve_closest(const double p[3], const uint32_t* spans, size_t first, size_t last,
-                     const uint32_t* reach, size_t n_reach, Contribution& out, double* lower) const;
+                     const uint32_t* reach, size_t n_reach, Contribution& out, double* lower,
+                     const ClosestPoint* known = nullptr, const Span* const* within = nullptr) const;
   // The spans of `head`'s curve whose padded boxes may meet the cube of half-size
   // `reach` around c, ascending, as [first, end) into `scratch`:
   // the whole curve when it has at most kScanSpans spans, else a box query, so work

@@ -98,3 +98,33 @@ def test_exact_distance_equals_the_reference_refinement_within_its_bound():
         np.testing.assert_allclose(
             np.linalg.norm(foot - p.astype(np.float64), axis=1), d, rtol=1e-9, atol=1e-15
         )
+
+
+def test_closest_points_found_together_equal_each_alone_bit_for_bit():
+    # A field evaluation finds the closest points of all its candidate spans at
+    # once (closest_points_exact, their Newton refinements in lockstep): the same
+    # t and distance, bit for bit, as each span alone, and so within the stated
+    # bound of the reference refinement. Runs of 1 to 32 spans of every kind share
+    # a point, near and far from them.
+    for seed in range(6):
+        field = _span_zoo(seed)
+        rng = np.random.default_rng(200 + seed)
+        coef = field.core.span_coefficients
+        runs = rng.integers(1, 33, 300)
+        count = int(runs.sum())
+        ids = rng.integers(0, len(coef), count).astype(np.uint32)
+        owner = np.repeat(np.arange(len(runs)), runs)  # the run each row belongs to
+        anchor = rng.integers(0, len(coef), len(runs))
+        on = oracle.evaluate(coef[anchor, :3, :], rng.uniform(0, 1, len(runs))[:, None])
+        scale = rng.choice([1e-4, 0.003, 0.02, 0.1], len(runs))
+        p = (on + rng.normal(size=(len(runs), 3)) * scale[:, None]).astype(np.float32)[owner]
+        t, d = field.core.closest(p, ids)
+        t_together, d_together = field.core.closest(p, ids, together=True)
+        np.testing.assert_array_equal(t_together, t)
+        np.testing.assert_array_equal(d_together, d)
+        # every run was found together (consecutive runs never share a point)
+        assert np.all(np.any(p[1:] != p[:-1], axis=1)[np.diff(owner) > 0])
+        t_ref, d_ref = field.core.closest(p, ids, reference=True)
+        speed = np.abs(oracle.evaluate(coef[ids, :3, None, :], np.linspace(0, 1, 2001), 1)).max(axis=(1, 2))
+        assert np.all(np.abs(d_together - d_ref) <= speed * np.sqrt(3) * 1e-10 + 1e-15)
+        assert np.mean((t > 0) & (t < 1)) > 0.15  # many interior roots were refined
