@@ -137,23 +137,38 @@ class OverlayNodes:
     depth: np.ndarray  # (N,)
     polylines: list[QPolygonF]  # the skeletons' splines in pixels, ready to paint
     dense: bool = False  # too many nodes to draw each circle: dots, circles for the selection only
+    segments: QPolygonF | None = None  # dense: every curve's segments as point pairs, one drawLines
+
+
+def _qpolygon(points: np.ndarray) -> QPolygonF:
+    """A QPolygonF of ``points`` (N, 2), filled through a numpy view of its storage
+    (no Python per point)."""
+    polygon = QPolygonF()
+    polygon.resize(len(points))
+    storage = shiboken6.VoidPtr(polygon.data(), 16 * len(points), True)
+    np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = points
+    return polygon
 
 
 def _polylines(pixels: np.ndarray, counts: np.ndarray) -> list[QPolygonF]:
     """One QPolygonF per polyline of ``counts`` consecutive points of ``pixels`` (N, 2),
-    filled through numpy views of their storage (no Python per point), built once per
-    camera change, not per paint."""
-    polygons = []
+    built once per camera change, not per paint."""
     ends = np.cumsum(counts)
-    for start, end in zip(ends - counts, ends, strict=True):
-        if end - start < 2:
-            continue
-        polygon = QPolygonF()
-        polygon.resize(int(end - start))
-        storage = shiboken6.VoidPtr(polygon.data(), 16 * int(end - start), True)
-        np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = pixels[start:end]
-        polygons.append(polygon)
-    return polygons
+    return [
+        _qpolygon(pixels[start:end])
+        for start, end in zip(ends - counts, ends, strict=True)
+        if end - start >= 2
+    ]
+
+
+def _segment_pairs(pixels: np.ndarray, counts: np.ndarray) -> QPolygonF:
+    """Every segment of the polylines of ``counts`` consecutive points of ``pixels``
+    (N, 2) as a pair of points, all in one QPolygonF for one ``drawLines`` call: a
+    dense groom's thousands of curves without a Python step (or a QPolygonF) each."""
+    last = np.zeros(len(pixels), bool)
+    last[np.cumsum(counts)[counts > 0] - 1] = True  # a polyline's last point starts no segment
+    start = np.flatnonzero(~last)
+    return _qpolygon(np.stack([pixels[start], pixels[start + 1]], axis=1).reshape(-1, 2))
 
 
 class SessionCommand(QUndoCommand):
@@ -240,6 +255,10 @@ class Viewport(QWidget):
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
         painter.setPen(QPen(CURVE, 0 if nodes.dense else 1.2))  # width 0: Qt's fast cosmetic lines
+        if nodes.segments is not None:
+            # data(): the pairs' own storage, so Qt reads them all in place (a curve's inner
+            # points blend twice where its segments meet, as crossing curves do)
+            painter.drawLines(nodes.segments.data(), nodes.segments.size() // 2)
         for polyline in nodes.polylines:
             painter.drawPolyline(polyline)
         painter.setBrush(Qt.NoBrush)
@@ -845,15 +864,17 @@ class EditorWindow(QMainWindow):
         depth = view_depth(camera, g["world"])
         pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
         line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
+        dense = len(g["refs"]) > DENSE_NODES
         self.nodes = OverlayNodes(
             g["refs"],
             g["world"],
             pixels,
             (0.5 * h / camera.tan_y) * g["radius"] / np.maximum(depth, 1e-9),
             depth,
-            _polylines(line_pixels, g["counts"]),
+            [] if dense else _polylines(line_pixels, g["counts"]),
+            dense=dense,
+            segments=_segment_pairs(line_pixels, g["counts"]) if dense else None,
         )
-        self.nodes.dense = len(g["refs"]) > DENSE_NODES
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""

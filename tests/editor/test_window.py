@@ -208,6 +208,35 @@ def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, windo
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
+def _alpha(image) -> np.ndarray:
+    """The alpha channel of an ARGB32 QImage, (height, width)."""
+    view = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine() // 4, 4)
+    return view[:, : image.width(), 3]
+
+
+def test_a_dense_groom_draws_every_curve_segment_in_the_overlay(qtbot, window, monkeypatch):
+    """Past DENSE_NODES the overlay draws each curve's node polyline as point pairs in one
+    call: every segment is on the overlay image (a pixel at its middle)."""
+    from celhair.editor import window as window_module
+
+    monkeypatch.setattr(window_module, "DENSE_NODES", 10)
+    window._overlay_world = None  # the geometry is read again, dense this time
+    window.changed(camera_only=True)
+    nodes = window.nodes
+    assert nodes.dense and nodes.polylines == []
+    counts = np.concatenate([window.session.skeletons(p).counts for p in window.session.skeleton_paths()])
+    assert nodes.segments.size() == 2 * int((counts - 1).sum())
+    window.viewport.repaint()
+    alpha = _alpha(window.viewport._overlay[1])
+    pairs = np.array([(p.x(), p.y()) for p in nodes.segments]).reshape(-1, 2, 2)
+    middle = np.round(pairs.mean(axis=1)).astype(int)
+    inside = ((middle >= 1) & (middle < np.array(SIZE) - 1)).all(axis=1)
+    assert inside.sum() > 10
+    for x, y in middle[inside]:
+        assert alpha[y - 1 : y + 2, x - 1 : x + 2].max() > 0, (x, y)
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
 def test_ctrl_wheel_scales_the_selected_radius(qtbot, window):
     ref = _clickable(window, 0)
     pos = _node_pixel(window, ref)
