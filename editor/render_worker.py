@@ -113,6 +113,7 @@ class RenderJob:
     options: RenderOptions
     submitted: float = dataclasses.field(default_factory=time.perf_counter)
     clock: StageClock = dataclasses.field(default_factory=StageClock)  # stages so far (window, worker)
+    display_size: tuple[int, int] | None = None  # the size the window shows the frame at (None: its own)
 
 
 @dataclasses.dataclass
@@ -122,6 +123,7 @@ class RenderResult:
     rgba: np.ndarray  # (H, W, 4) uint8, display-encoded, straight alpha
     seconds: float  # from submission to the finished image
     image_seconds: float = 0.0  # march, finishing and display: the part that grows with the pixels
+    display: object = None  # the frame as the window paints it (its QImage, made on this thread)
 
 
 class RenderWorker:

@@ -140,6 +140,24 @@ class OverlayNodes:
     segments: QPolygonF | None = None  # dense: every curve's segments as point pairs, one drawLines
 
 
+def display_image(rgba: np.ndarray, size: tuple[int, int] | None = None) -> QImage:
+    """A frame (H, W, 4 display-encoded uint8, straight alpha) over the viewport's
+    background at ``size`` (a coarse pass scaled up smoothly), opaque: the viewport
+    paints it 1:1, with no scaling or blending per paint. The render thread makes it
+    (QImage and QPainter on an image are safe off the UI thread)."""
+    h, w = rgba.shape[:2]
+    width, height = size or (w, h)
+    rgba = np.ascontiguousarray(rgba)
+    source = QImage(rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
+    image = QImage(width, height, QImage.Format_RGB32)
+    image.fill(BACKGROUND)
+    painter = QPainter(image)
+    painter.setRenderHint(QPainter.SmoothPixmapTransform, (w, h) != (width, height))
+    painter.drawImage(QRectF(0, 0, width, height), source)
+    painter.end()
+    return image
+
+
 def _qpolygon(points: np.ndarray) -> QPolygonF:
     """A QPolygonF of ``points`` (N, 2), filled through a numpy view of its storage
     (no Python per point)."""
@@ -205,10 +223,14 @@ class Viewport(QWidget):
     def paintEvent(self, _event) -> None:
         w = self.window_
         painter = QPainter(self)
-        painter.fillRect(self.rect(), BACKGROUND)
-        if w.image is not None:
-            painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
-            painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
+        if w.image is not None and w.image.size() == self.size():
+            painter.setRenderHint(QPainter.SmoothPixmapTransform, self.devicePixelRatioF() != 1.0)
+            painter.drawImage(0, 0, w.image)  # opaque, the viewport's size: a copy
+        else:  # none yet, or made for the size before a resize
+            painter.fillRect(self.rect(), BACKGROUND)
+            if w.image is not None:
+                painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
+                painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
         painter.setRenderHint(QPainter.Antialiasing, True)
         if w.show_overlay and w.nodes is not None and w.view_frame is None:
             painter.drawImage(0, 0, self._overlay_image(w.nodes, tuple(w.session.selection)))
@@ -378,7 +400,7 @@ class EditorWindow(QMainWindow):
         self.rendered.connect(self._on_rendered, Qt.QueuedConnection)
         self.render_failed.connect(self._on_render_failed, Qt.QueuedConnection)
         self.gc_pacing = CollectorPacing(self)  # full collections in the user's pauses
-        self.worker = RenderWorker(self.rendered.emit, lambda job, exc: self.render_failed.emit(str(exc)))
+        self.worker = RenderWorker(self._deliver, lambda job, exc: self.render_failed.emit(str(exc)))
         self.changed()
 
     # ---- set-up -----------------------------------------------------------------
@@ -606,7 +628,10 @@ class EditorWindow(QMainWindow):
             else:
                 scene = coarse_scene(scene)
             clock.mark("scene")
-            self.worker.submit(RenderJob(self.generation, kind, scene, self._options(), clock=clock))
+            job = RenderJob(
+                self.generation, kind, scene, self._options(), clock=clock, display_size=self._size()
+            )
+            self.worker.submit(job)
             self._update_overlay()  # while the worker renders
         except CelHairError as exc:
             self.report(exc)
@@ -621,6 +646,9 @@ class EditorWindow(QMainWindow):
             return False
         predicted = self._refined_seconds_per_pixel * scene.width * scene.height
         return predicted <= self.direct_refine_seconds
+
+    def _size(self) -> tuple[int, int]:
+        return self.viewport.width(), self.viewport.height()
 
     def _options(self) -> RenderOptions:
         # The viewport shows no Cryptomatte: its march writes no id coverage for it.
@@ -673,10 +701,23 @@ class EditorWindow(QMainWindow):
         clock = coarse.job.clock.follow("coarse ") if coarse is not None else StageClock()
         try:
             self.worker.submit(
-                RenderJob(self.generation, "refined", self._scene(), self._options(), clock=clock)
+                RenderJob(
+                    self.generation,
+                    "refined",
+                    self._scene(),
+                    self._options(),
+                    clock=clock,
+                    display_size=self._size(),
+                )
             )
         except CelHairError as exc:
             self.report(exc)
+
+    def _deliver(self, result: RenderResult) -> None:
+        """On the render thread: the frame as the viewport paints it, then the signal
+        that hands it to the UI thread."""
+        result.display = display_image(result.rgba, result.job.display_size)
+        self.rendered.emit(result)
 
     def _on_rendered(self, result: RenderResult) -> None:
         if result.job.generation != self.generation:
@@ -684,8 +725,9 @@ class EditorWindow(QMainWindow):
         result.job.clock.mark("delivery")  # the worker's signal through the UI thread's queue
         self._unpainted = result
         h, w = result.rgba.shape[:2]
-        self._rgba = np.ascontiguousarray(result.rgba)
-        self.image = QImage(self._rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
+        if result.display is None:  # delivered by other means than the worker
+            result.display = display_image(result.rgba, result.job.display_size)
+        self.image = result.display
         self.render_seconds[result.job.kind] = result.seconds
         if result.job.kind == "refined":
             self.last_refined = result

@@ -208,6 +208,46 @@ def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, windo
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
+def _rgb(image) -> np.ndarray:
+    """The RGB channels of a 32-bit QImage, (height, width, 3) as ints."""
+    view = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine() // 4, 4)
+    return view[:, : image.width(), 2::-1].astype(int)  # B, G, R, A in memory
+
+
+def test_frames_are_made_ready_to_paint_on_the_render_thread(qtbot, window, monkeypatch):
+    """Each frame reaches the UI thread as an opaque image of the viewport's size, made on
+    the render thread: the coarse pass scaled up, every frame over the background, so a
+    paint copies it 1:1."""
+    import threading
+
+    from PySide6.QtGui import QImage
+
+    from celhair.editor import window as window_module
+
+    made_on = []
+    make = window_module.display_image
+    monkeypatch.setattr(
+        window_module, "display_image", lambda *a: (made_on.append(threading.current_thread()), make(*a))[1]
+    )
+    window.direct_refine_seconds = 0.0  # the coarse pass first
+    shown = {}
+    window.rendered.connect(lambda result: shown.setdefault(result.job.kind, result))
+    window.edit("radius", lambda: (window.session.select(TAIL, 0, 3), window.session.scale_radius(1.02)))
+    qtbot.waitUntil(lambda: window.refined_ready() and "refined" in shown, timeout=WAIT_MS)
+    assert set(shown) == {"coarse", "refined"}
+    assert made_on and threading.main_thread() not in made_on
+    background = np.array(window_module.BACKGROUND.getRgb()[:3])
+    for kind, result in shown.items():
+        image = result.display
+        assert (image.width(), image.height()) == SIZE and image.format() == QImage.Format_RGB32, kind
+    refined = shown["refined"]
+    rgba = refined.rgba.astype(float)
+    alpha = rgba[..., 3:] / 255.0
+    expected = rgba[..., :3] * alpha + background * (1.0 - alpha)
+    assert np.abs(_rgb(refined.display) - expected).max() <= 1.0
+    assert window.image is refined.display
+
+
 def _alpha(image) -> np.ndarray:
     """The alpha channel of an ARGB32 QImage, (height, width)."""
     view = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine() // 4, 4)
