@@ -49,7 +49,7 @@ from pxr import Usd
 
 from celhair._core import procedurals as _core
 from celhair.errors import CelHairError
-from celhair.schemas.skeleton import Skeletons, read_skeletons
+from celhair.schemas.skeleton import Skeletons, column_bounds, read_skeletons
 
 MODES = {"default": ("exact", "curve"), "paper": ("paper", "span")}
 
@@ -80,7 +80,11 @@ def check_skeletons(sk: Skeletons, file: str | None = None) -> None:
             prim=sk.path,
             fix="move the skeleton near the origin or fix its units (metersPerUnit)",
         )
-    extent = float(np.ptp(sk.points, axis=0).max(initial=0.0)) if sk.points.size else 0.0
+    if sk.points.size:
+        lo, hi = column_bounds(sk.points)
+        extent = float((hi - lo).max(initial=0.0))
+    else:
+        extent = 0.0
     smallest = float(sk.radius.min(initial=np.inf))
     if smallest < MIN_RADIUS_FRACTION * max(extent, float(sk.radius.max(initial=0.0))):
         raise CelHairError(
@@ -101,7 +105,8 @@ def check_skeletons(sk: Skeletons, file: str | None = None) -> None:
     # A curve of several nodes has zero length when every node equals its first
     # (whole arrays at once: a full head has thousands of curves).
     curve_of_node = np.repeat(np.arange(counts.size), counts)
-    moves = np.any(np.abs(sk.points - sk.points[sk.offsets[:-1][curve_of_node]]) > 0, axis=1)
+    away = np.abs(sk.points - sk.points[sk.offsets[:-1][curve_of_node]]) > 0
+    moves = away[:, 0] | away[:, 1] | away[:, 2]  # any(axis=1), a column at a time: ~4x faster
     still = (counts > 1) & (np.bincount(curve_of_node, weights=moves, minlength=counts.size) == 0)
     if still.any():
         c = int(np.argmax(still))

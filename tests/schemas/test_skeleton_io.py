@@ -9,6 +9,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 from celhair.errors import CelHairError
 from celhair.schemas.skeleton import (
     Skeletons,
+    column_bounds,
+    points_extent,
     read_skeletons,
     write_point_samples,
     write_skeletons,
@@ -110,3 +112,21 @@ def test_bulk_extents_match_per_prim_extents():
     for sk in many:
         got = np.array(layer.GetAttributeAtPath(f"{sk.path}.extent").default)
         np.testing.assert_allclose(got, sk.extent(), rtol=1e-6)
+
+
+def test_column_bounds_and_extent_equal_numpy_axis_reductions():
+    """column_bounds is min/max(axis=0) exactly (NaN and signed zeros included), and
+    points_extent the bounds grown by each radius."""
+    rng = np.random.default_rng(3)
+    points = rng.normal(0.0, 10.0, (1000, 3))
+    points[17, 1], points[400, 0] = np.nan, -0.0
+    for values in (points, points[:1], points.astype(np.float32), points[:, :2]):
+        lo, hi = column_bounds(values)
+        for got, want in ((lo, values.min(axis=0)), (hi, values.max(axis=0))):
+            assert got.dtype == want.dtype
+            np.testing.assert_array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+    finite, radius = points[np.isfinite(points).all(axis=1)], rng.uniform(0.0, 1.0, 999)
+    np.testing.assert_array_equal(
+        points_extent(finite, radius), [(finite - radius[:, None]).min(0), (finite + radius[:, None]).max(0)]
+    )
