@@ -179,14 +179,14 @@ def _polylines(pixels: np.ndarray, counts: np.ndarray) -> list[QPolygonF]:
     ]
 
 
-def _segment_pairs(pixels: np.ndarray, counts: np.ndarray) -> QPolygonF:
-    """Every segment of the polylines of ``counts`` consecutive points of ``pixels``
-    (N, 2) as a pair of points, all in one QPolygonF for one ``drawLines`` call: a
-    dense groom's thousands of curves without a Python step (or a QPolygonF) each."""
-    last = np.zeros(len(pixels), bool)
+def _segment_ends(counts: np.ndarray) -> np.ndarray:
+    """For polylines of ``counts`` consecutive points, the indices of every segment's two
+    points in turn (2 S,): the points gathered by them are the pairs of one ``drawLines``
+    call, a dense groom's thousands of curves without a Python step (or a QPolygonF) each."""
+    last = np.zeros(int(counts.sum()), bool)
     last[np.cumsum(counts)[counts > 0] - 1] = True  # a polyline's last point starts no segment
     start = np.flatnonzero(~last)
-    return _qpolygon(np.stack([pixels[start], pixels[start + 1]], axis=1).reshape(-1, 2))
+    return np.stack([start, start + 1], axis=1).reshape(-1)
 
 
 class SessionCommand(QUndoCommand):
@@ -604,16 +604,18 @@ class EditorWindow(QMainWindow):
 
     # ---- state changes ----------------------------------------------------------
 
-    def changed(self, *, camera_only: bool = False) -> None:
+    def changed(self, *, camera_only: bool = False, panel: bool = True) -> None:
         """Something the picture depends on changed: new overlay, coarse pass now,
-        refined pass when idle (the render in flight is cancelled)."""
+        refined pass when idle (the render in flight is cancelled). ``panel`` False: the
+        panel shows nothing that changed, or the caller synced it (a drag's steps)."""
         if not hasattr(self, "worker"):
             return
         clock, self._edit_clock = self._edit_clock or StageClock(), None
         self.gc_pacing.activity()
         if not camera_only:
             self._content_generation += 1
-            self._sync_panel()
+            if panel:
+                self._sync_panel()
             clock.mark("panel")
         # The change before this one was not refined yet: changes are streaming in.
         self._streaming = self.generation > 0 and self._refined_generation != self.generation
@@ -800,13 +802,14 @@ class EditorWindow(QMainWindow):
         self._updating_panel = True
         try:
             paths = self.session.skeleton_paths()
-            if paths:
-                self._spin["threshold"].setValue(self.session.skeletons(paths[0]).threshold)
+            first = self.session.skeletons(paths[0]) if paths else None
+            if first is not None:
+                self._spin["threshold"].setValue(first.threshold)
             for name in ("radius", "weight"):
                 self._spin[name].setEnabled(bool(self.session.selection))
             if self.session.selection:
                 ref = self.session.selection[0]
-                sk = self.session.skeletons(ref[0])
+                sk = first if first is not None and first.path == ref[0] else self.session.skeletons(ref[0])
                 index = sk.offsets[ref[1]] + ref[2]
                 self._spin["radius"].setValue(float(sk.radius[index]))
                 self._spin["weight"].setValue(float(sk.weight[index]))
@@ -820,7 +823,9 @@ class EditorWindow(QMainWindow):
             for name, button in self._colour_buttons.items():
                 if name in values:
                     r, g, b = (int(round(255 * min(max(v, 0.0), 1.0))) for v in values[name])
-                    button.setStyleSheet(f"background-color: rgb({r}, {g}, {b});")
+                    style = f"background-color: rgb({r}, {g}, {b});"
+                    if button.styleSheet() != style:  # setting one re-polishes the button
+                        button.setStyleSheet(style)
             if "outline" in values:
                 self._outline_box.setChecked(bool(values["outline"]))
         finally:
@@ -875,7 +880,8 @@ class EditorWindow(QMainWindow):
 
         world, radius, lines, counts = [], [], [], []
         skeletons = self.session.read_skeletons()
-        samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
+        dense = sum(sk.node_count for sk in skeletons) > DENSE_NODES
+        samples = 1 if dense else SPLINE_SAMPLES
         for sk in skeletons:
             wp = sk.world_points()
             world.append(wp)
@@ -888,12 +894,17 @@ class EditorWindow(QMainWindow):
                     frame = None
             lines.append(wp if frame is None else frame.points)
             counts.append(sk.counts if frame is None else frame.counts)
+        world = np.concatenate(world) if world else np.zeros((0, 3))
+        counts = np.concatenate(counts).astype(np.int64) if counts else np.zeros(0, np.int64)
         geometry = {
             "refs": NodeRefs([sk.path for sk in skeletons], [sk.counts for sk in skeletons]),
-            "world": np.concatenate(world) if world else np.zeros((0, 3)),
+            "world": world,
             "radius": np.concatenate(radius) if radius else np.zeros(0),
-            "lines": np.concatenate(lines) if lines else np.zeros((0, 3)),
-            "counts": np.concatenate(counts).astype(np.int64) if counts else np.zeros(0, np.int64),
+            # one spline point a node: the node polylines themselves, projected once
+            "lines": world if samples == 1 or not lines else np.concatenate(lines),
+            "counts": counts,
+            "dense": dense,
+            "segment_ends": _segment_ends(counts) if dense else None,
         }
         self._overlay_world = (self._content_generation, geometry)
         return geometry
@@ -905,8 +916,11 @@ class EditorWindow(QMainWindow):
         w, h = self.viewport.width(), self.viewport.height()
         depth = view_depth(camera, g["world"])
         pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
-        line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
-        dense = len(g["refs"]) > DENSE_NODES
+        if g["lines"] is g["world"]:
+            line_pixels = pixels
+        else:
+            line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
+        dense = g["dense"]
         self.nodes = OverlayNodes(
             g["refs"],
             g["world"],
@@ -915,7 +929,7 @@ class EditorWindow(QMainWindow):
             depth,
             [] if dense else _polylines(line_pixels, g["counts"]),
             dense=dense,
-            segments=_segment_pairs(line_pixels, g["counts"]) if dense else None,
+            segments=_qpolygon(line_pixels[g["segment_ends"]]) if dense else None,
         )
 
     def pick(self, x: float, y: float) -> int | None:
@@ -1018,7 +1032,7 @@ class EditorWindow(QMainWindow):
             self.report(exc)
         clock.mark("edit")
         self._edit_clock = clock
-        self.changed()
+        self.changed(panel=False)  # a move changes no value the panel shows
 
     def _drag_weight(self, pos: QPointF) -> None:
         """Scale the selected weights by 2 per WEIGHT_DRAG_PIXELS moved up since the press."""
@@ -1037,7 +1051,7 @@ class EditorWindow(QMainWindow):
         self._sync_panel()
         clock.mark("edit")
         self._edit_clock = clock
-        self.changed()
+        self.changed(panel=False)  # synced just now
 
     def mouse_release(self, event) -> None:
         pos = event.position()

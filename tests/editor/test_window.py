@@ -103,6 +103,30 @@ def test_drag_puts_the_node_under_the_cursor_and_undo_restores_the_layer(qtbot, 
     np.testing.assert_allclose(_edit_layer_points(window)[index], points[index])
 
 
+def test_a_drag_syncs_the_panel_at_its_press_and_release_not_each_step(qtbot, window):
+    """A move changes nothing the panel shows, so the drag's steps skip reading it back;
+    the press and the release (the undoable step) still do."""
+    ref = _clickable(window, 2)
+    start = _node_pixel(window, ref)
+    synced = []
+    sync = window._sync_panel
+    window._sync_panel = lambda: (synced.append(window.generation), sync())
+    viewport = window.viewport
+    qtbot.mousePress(viewport, Qt.LeftButton, pos=start)
+    pressed = len(synced)
+    assert pressed >= 1
+    generation = window.generation
+    for step in range(1, 4):
+        qtbot.mouseMove(viewport, pos=start + QPoint(6 * step, -3 * step))
+    assert window.generation > generation  # each step changed the picture
+    assert len(synced) == pressed  # and left the panel alone
+    qtbot.mouseRelease(viewport, Qt.LeftButton, pos=start + QPoint(18, -9))
+    assert len(synced) > pressed and window.undo_stack.count() == 1
+    sk = window.session.skeletons(ref[0])
+    assert window._spin["radius"].value() == pytest.approx(sk.radius[sk.offsets[ref[1]] + ref[2]], abs=1e-4)
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
 def _wheel(widget, pos: QPoint, notches: int, modifiers) -> None:
     event = QWheelEvent(
         QPointF(pos),
