@@ -137,23 +137,56 @@ class OverlayNodes:
     depth: np.ndarray  # (N,)
     polylines: list[QPolygonF]  # the skeletons' splines in pixels, ready to paint
     dense: bool = False  # too many nodes to draw each circle: dots, circles for the selection only
+    segments: QPolygonF | None = None  # dense: every curve's segments as point pairs, one drawLines
+
+
+def display_image(rgba: np.ndarray, size: tuple[int, int] | None = None) -> QImage:
+    """A frame (H, W, 4 display-encoded uint8, straight alpha) over the viewport's
+    background at ``size`` (a coarse pass scaled up smoothly), opaque: the viewport
+    paints it 1:1, with no scaling or blending per paint. The render thread makes it
+    (QImage and QPainter on an image are safe off the UI thread)."""
+    h, w = rgba.shape[:2]
+    width, height = size or (w, h)
+    rgba = np.ascontiguousarray(rgba)
+    source = QImage(rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
+    image = QImage(width, height, QImage.Format_RGB32)
+    image.fill(BACKGROUND)
+    painter = QPainter(image)
+    painter.setRenderHint(QPainter.SmoothPixmapTransform, (w, h) != (width, height))
+    painter.drawImage(QRectF(0, 0, width, height), source)
+    painter.end()
+    return image
+
+
+def _qpolygon(points: np.ndarray) -> QPolygonF:
+    """A QPolygonF of ``points`` (N, 2), filled through a numpy view of its storage
+    (no Python per point)."""
+    polygon = QPolygonF()
+    polygon.resize(len(points))
+    storage = shiboken6.VoidPtr(polygon.data(), 16 * len(points), True)
+    np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = points
+    return polygon
 
 
 def _polylines(pixels: np.ndarray, counts: np.ndarray) -> list[QPolygonF]:
     """One QPolygonF per polyline of ``counts`` consecutive points of ``pixels`` (N, 2),
-    filled through numpy views of their storage (no Python per point), built once per
-    camera change, not per paint."""
-    polygons = []
+    built once per camera change, not per paint."""
     ends = np.cumsum(counts)
-    for start, end in zip(ends - counts, ends, strict=True):
-        if end - start < 2:
-            continue
-        polygon = QPolygonF()
-        polygon.resize(int(end - start))
-        storage = shiboken6.VoidPtr(polygon.data(), 16 * int(end - start), True)
-        np.frombuffer(storage, np.float64).reshape(-1, 2)[:] = pixels[start:end]
-        polygons.append(polygon)
-    return polygons
+    return [
+        _qpolygon(pixels[start:end])
+        for start, end in zip(ends - counts, ends, strict=True)
+        if end - start >= 2
+    ]
+
+
+def _segment_ends(counts: np.ndarray) -> np.ndarray:
+    """For polylines of ``counts`` consecutive points, the indices of every segment's two
+    points in turn (2 S,): the points gathered by them are the pairs of one ``drawLines``
+    call, a dense groom's thousands of curves without a Python step (or a QPolygonF) each."""
+    last = np.zeros(int(counts.sum()), bool)
+    last[np.cumsum(counts)[counts > 0] - 1] = True  # a polyline's last point starts no segment
+    start = np.flatnonzero(~last)
+    return np.stack([start, start + 1], axis=1).reshape(-1)
 
 
 class SessionCommand(QUndoCommand):
@@ -190,10 +223,14 @@ class Viewport(QWidget):
     def paintEvent(self, _event) -> None:
         w = self.window_
         painter = QPainter(self)
-        painter.fillRect(self.rect(), BACKGROUND)
-        if w.image is not None:
-            painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
-            painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
+        if w.image is not None and w.image.size() == self.size():
+            painter.setRenderHint(QPainter.SmoothPixmapTransform, self.devicePixelRatioF() != 1.0)
+            painter.drawImage(0, 0, w.image)  # opaque, the viewport's size: a copy
+        else:  # none yet, or made for the size before a resize
+            painter.fillRect(self.rect(), BACKGROUND)
+            if w.image is not None:
+                painter.setRenderHint(QPainter.SmoothPixmapTransform, True)
+                painter.drawImage(QRectF(0, 0, self.width(), self.height()), w.image)
         painter.setRenderHint(QPainter.Antialiasing, True)
         if w.show_overlay and w.nodes is not None and w.view_frame is None:
             painter.drawImage(0, 0, self._overlay_image(w.nodes, tuple(w.session.selection)))
@@ -240,6 +277,10 @@ class Viewport(QWidget):
     def _paint_overlay(self, painter: QPainter, nodes: OverlayNodes, selected: set) -> None:
         painter.setRenderHint(QPainter.Antialiasing, not nodes.dense)
         painter.setPen(QPen(CURVE, 0 if nodes.dense else 1.2))  # width 0: Qt's fast cosmetic lines
+        if nodes.segments is not None:
+            # data(): the pairs' own storage, so Qt reads them all in place (a curve's inner
+            # points blend twice where its segments meet, as crossing curves do)
+            painter.drawLines(nodes.segments.data(), nodes.segments.size() // 2)
         for polyline in nodes.polylines:
             painter.drawPolyline(polyline)
         painter.setBrush(Qt.NoBrush)
@@ -359,7 +400,7 @@ class EditorWindow(QMainWindow):
         self.rendered.connect(self._on_rendered, Qt.QueuedConnection)
         self.render_failed.connect(self._on_render_failed, Qt.QueuedConnection)
         self.gc_pacing = CollectorPacing(self)  # full collections in the user's pauses
-        self.worker = RenderWorker(self.rendered.emit, lambda job, exc: self.render_failed.emit(str(exc)))
+        self.worker = RenderWorker(self._deliver, lambda job, exc: self.render_failed.emit(str(exc)))
         self.changed()
 
     # ---- set-up -----------------------------------------------------------------
@@ -563,16 +604,18 @@ class EditorWindow(QMainWindow):
 
     # ---- state changes ----------------------------------------------------------
 
-    def changed(self, *, camera_only: bool = False) -> None:
+    def changed(self, *, camera_only: bool = False, panel: bool = True) -> None:
         """Something the picture depends on changed: new overlay, coarse pass now,
-        refined pass when idle (the render in flight is cancelled)."""
+        refined pass when idle (the render in flight is cancelled). ``panel`` False: the
+        panel shows nothing that changed, or the caller synced it (a drag's steps)."""
         if not hasattr(self, "worker"):
             return
         clock, self._edit_clock = self._edit_clock or StageClock(), None
         self.gc_pacing.activity()
         if not camera_only:
             self._content_generation += 1
-            self._sync_panel()
+            if panel:
+                self._sync_panel()
             clock.mark("panel")
         # The change before this one was not refined yet: changes are streaming in.
         self._streaming = self.generation > 0 and self._refined_generation != self.generation
@@ -587,7 +630,10 @@ class EditorWindow(QMainWindow):
             else:
                 scene = coarse_scene(scene)
             clock.mark("scene")
-            self.worker.submit(RenderJob(self.generation, kind, scene, self._options(), clock=clock))
+            job = RenderJob(
+                self.generation, kind, scene, self._options(), clock=clock, display_size=self._size()
+            )
+            self.worker.submit(job)
             self._update_overlay()  # while the worker renders
         except CelHairError as exc:
             self.report(exc)
@@ -602,6 +648,9 @@ class EditorWindow(QMainWindow):
             return False
         predicted = self._refined_seconds_per_pixel * scene.width * scene.height
         return predicted <= self.direct_refine_seconds
+
+    def _size(self) -> tuple[int, int]:
+        return self.viewport.width(), self.viewport.height()
 
     def _options(self) -> RenderOptions:
         # The viewport shows no Cryptomatte: its march writes no id coverage for it.
@@ -654,10 +703,23 @@ class EditorWindow(QMainWindow):
         clock = coarse.job.clock.follow("coarse ") if coarse is not None else StageClock()
         try:
             self.worker.submit(
-                RenderJob(self.generation, "refined", self._scene(), self._options(), clock=clock)
+                RenderJob(
+                    self.generation,
+                    "refined",
+                    self._scene(),
+                    self._options(),
+                    clock=clock,
+                    display_size=self._size(),
+                )
             )
         except CelHairError as exc:
             self.report(exc)
+
+    def _deliver(self, result: RenderResult) -> None:
+        """On the render thread: the frame as the viewport paints it, then the signal
+        that hands it to the UI thread."""
+        result.display = display_image(result.rgba, result.job.display_size)
+        self.rendered.emit(result)
 
     def _on_rendered(self, result: RenderResult) -> None:
         if result.job.generation != self.generation:
@@ -665,8 +727,9 @@ class EditorWindow(QMainWindow):
         result.job.clock.mark("delivery")  # the worker's signal through the UI thread's queue
         self._unpainted = result
         h, w = result.rgba.shape[:2]
-        self._rgba = np.ascontiguousarray(result.rgba)
-        self.image = QImage(self._rgba.data, w, h, 4 * w, QImage.Format_RGBA8888)
+        if result.display is None:  # delivered by other means than the worker
+            result.display = display_image(result.rgba, result.job.display_size)
+        self.image = result.display
         self.render_seconds[result.job.kind] = result.seconds
         if result.job.kind == "refined":
             self.last_refined = result
@@ -739,13 +802,14 @@ class EditorWindow(QMainWindow):
         self._updating_panel = True
         try:
             paths = self.session.skeleton_paths()
-            if paths:
-                self._spin["threshold"].setValue(self.session.skeletons(paths[0]).threshold)
+            first = self.session.skeletons(paths[0]) if paths else None
+            if first is not None:
+                self._spin["threshold"].setValue(first.threshold)
             for name in ("radius", "weight"):
                 self._spin[name].setEnabled(bool(self.session.selection))
             if self.session.selection:
                 ref = self.session.selection[0]
-                sk = self.session.skeletons(ref[0])
+                sk = first if first is not None and first.path == ref[0] else self.session.skeletons(ref[0])
                 index = sk.offsets[ref[1]] + ref[2]
                 self._spin["radius"].setValue(float(sk.radius[index]))
                 self._spin["weight"].setValue(float(sk.weight[index]))
@@ -759,7 +823,9 @@ class EditorWindow(QMainWindow):
             for name, button in self._colour_buttons.items():
                 if name in values:
                     r, g, b = (int(round(255 * min(max(v, 0.0), 1.0))) for v in values[name])
-                    button.setStyleSheet(f"background-color: rgb({r}, {g}, {b});")
+                    style = f"background-color: rgb({r}, {g}, {b});"
+                    if button.styleSheet() != style:  # setting one re-polishes the button
+                        button.setStyleSheet(style)
             if "outline" in values:
                 self._outline_box.setChecked(bool(values["outline"]))
         finally:
@@ -814,7 +880,8 @@ class EditorWindow(QMainWindow):
 
         world, radius, lines, counts = [], [], [], []
         skeletons = self.session.read_skeletons()
-        samples = SPLINE_SAMPLES if sum(sk.node_count for sk in skeletons) <= DENSE_NODES else 1
+        dense = sum(sk.node_count for sk in skeletons) > DENSE_NODES
+        samples = 1 if dense else SPLINE_SAMPLES
         for sk in skeletons:
             wp = sk.world_points()
             world.append(wp)
@@ -827,12 +894,17 @@ class EditorWindow(QMainWindow):
                     frame = None
             lines.append(wp if frame is None else frame.points)
             counts.append(sk.counts if frame is None else frame.counts)
+        world = np.concatenate(world) if world else np.zeros((0, 3))
+        counts = np.concatenate(counts).astype(np.int64) if counts else np.zeros(0, np.int64)
         geometry = {
             "refs": NodeRefs([sk.path for sk in skeletons], [sk.counts for sk in skeletons]),
-            "world": np.concatenate(world) if world else np.zeros((0, 3)),
+            "world": world,
             "radius": np.concatenate(radius) if radius else np.zeros(0),
-            "lines": np.concatenate(lines) if lines else np.zeros((0, 3)),
-            "counts": np.concatenate(counts).astype(np.int64) if counts else np.zeros(0, np.int64),
+            # one spline point a node: the node polylines themselves, projected once
+            "lines": world if samples == 1 or not lines else np.concatenate(lines),
+            "counts": counts,
+            "dense": dense,
+            "segment_ends": _segment_ends(counts) if dense else None,
         }
         self._overlay_world = (self._content_generation, geometry)
         return geometry
@@ -844,16 +916,21 @@ class EditorWindow(QMainWindow):
         w, h = self.viewport.width(), self.viewport.height()
         depth = view_depth(camera, g["world"])
         pixels = camera.project(g["world"], w, h) if len(g["world"]) else np.zeros((0, 2))
-        line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
+        if g["lines"] is g["world"]:
+            line_pixels = pixels
+        else:
+            line_pixels = camera.project(g["lines"], w, h) if len(g["lines"]) else np.zeros((0, 2))
+        dense = g["dense"]
         self.nodes = OverlayNodes(
             g["refs"],
             g["world"],
             pixels,
             (0.5 * h / camera.tan_y) * g["radius"] / np.maximum(depth, 1e-9),
             depth,
-            _polylines(line_pixels, g["counts"]),
+            [] if dense else _polylines(line_pixels, g["counts"]),
+            dense=dense,
+            segments=_qpolygon(line_pixels[g["segment_ends"]]) if dense else None,
         )
-        self.nodes.dense = len(g["refs"]) > DENSE_NODES
 
     def pick(self, x: float, y: float) -> int | None:
         """Index into ``nodes`` of the nearest node drawn under (x, y), or None."""
@@ -955,7 +1032,7 @@ class EditorWindow(QMainWindow):
             self.report(exc)
         clock.mark("edit")
         self._edit_clock = clock
-        self.changed()
+        self.changed(panel=False)  # a move changes no value the panel shows
 
     def _drag_weight(self, pos: QPointF) -> None:
         """Scale the selected weights by 2 per WEIGHT_DRAG_PIXELS moved up since the press."""
@@ -974,7 +1051,7 @@ class EditorWindow(QMainWindow):
         self._sync_panel()
         clock.mark("edit")
         self._edit_clock = clock
-        self.changed()
+        self.changed(panel=False)  # synced just now
 
     def mouse_release(self, event) -> None:
         pos = event.position()

@@ -103,6 +103,30 @@ def test_drag_puts_the_node_under_the_cursor_and_undo_restores_the_layer(qtbot, 
     np.testing.assert_allclose(_edit_layer_points(window)[index], points[index])
 
 
+def test_a_drag_syncs_the_panel_at_its_press_and_release_not_each_step(qtbot, window):
+    """A move changes nothing the panel shows, so the drag's steps skip reading it back;
+    the press and the release (the undoable step) still do."""
+    ref = _clickable(window, 2)
+    start = _node_pixel(window, ref)
+    synced = []
+    sync = window._sync_panel
+    window._sync_panel = lambda: (synced.append(window.generation), sync())
+    viewport = window.viewport
+    qtbot.mousePress(viewport, Qt.LeftButton, pos=start)
+    pressed = len(synced)
+    assert pressed >= 1
+    generation = window.generation
+    for step in range(1, 4):
+        qtbot.mouseMove(viewport, pos=start + QPoint(6 * step, -3 * step))
+    assert window.generation > generation  # each step changed the picture
+    assert len(synced) == pressed  # and left the panel alone
+    qtbot.mouseRelease(viewport, Qt.LeftButton, pos=start + QPoint(18, -9))
+    assert len(synced) > pressed and window.undo_stack.count() == 1
+    sk = window.session.skeletons(ref[0])
+    assert window._spin["radius"].value() == pytest.approx(sk.radius[sk.offsets[ref[1]] + ref[2]], abs=1e-4)
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
 def _wheel(widget, pos: QPoint, notches: int, modifiers) -> None:
     event = QWheelEvent(
         QPointF(pos),
@@ -205,6 +229,75 @@ def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, windo
     window.edit("move", lambda: window.session.move((0.0, 0.01, 0.0)))
     viewport.repaint()
     assert viewport._overlay[1] is not redrawn
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+
+
+def _rgb(image) -> np.ndarray:
+    """The RGB channels of a 32-bit QImage, (height, width, 3) as ints."""
+    view = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine() // 4, 4)
+    return view[:, : image.width(), 2::-1].astype(int)  # B, G, R, A in memory
+
+
+def test_frames_are_made_ready_to_paint_on_the_render_thread(qtbot, window, monkeypatch):
+    """Each frame reaches the UI thread as an opaque image of the viewport's size, made on
+    the render thread: the coarse pass scaled up, every frame over the background, so a
+    paint copies it 1:1."""
+    import threading
+
+    from PySide6.QtGui import QImage
+
+    from celhair.editor import window as window_module
+
+    made_on = []
+    make = window_module.display_image
+    monkeypatch.setattr(
+        window_module, "display_image", lambda *a: (made_on.append(threading.current_thread()), make(*a))[1]
+    )
+    window.direct_refine_seconds = 0.0  # the coarse pass first
+    shown = {}
+    window.rendered.connect(lambda result: shown.setdefault(result.job.kind, result))
+    window.edit("radius", lambda: (window.session.select(TAIL, 0, 3), window.session.scale_radius(1.02)))
+    qtbot.waitUntil(lambda: window.refined_ready() and "refined" in shown, timeout=WAIT_MS)
+    assert set(shown) == {"coarse", "refined"}
+    assert made_on and threading.main_thread() not in made_on
+    background = np.array(window_module.BACKGROUND.getRgb()[:3])
+    for kind, result in shown.items():
+        image = result.display
+        assert (image.width(), image.height()) == SIZE and image.format() == QImage.Format_RGB32, kind
+    refined = shown["refined"]
+    rgba = refined.rgba.astype(float)
+    alpha = rgba[..., 3:] / 255.0
+    expected = rgba[..., :3] * alpha + background * (1.0 - alpha)
+    assert np.abs(_rgb(refined.display) - expected).max() <= 1.0
+    assert window.image is refined.display
+
+
+def _alpha(image) -> np.ndarray:
+    """The alpha channel of an ARGB32 QImage, (height, width)."""
+    view = np.frombuffer(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine() // 4, 4)
+    return view[:, : image.width(), 3]
+
+
+def test_a_dense_groom_draws_every_curve_segment_in_the_overlay(qtbot, window, monkeypatch):
+    """Past DENSE_NODES the overlay draws each curve's node polyline as point pairs in one
+    call: every segment is on the overlay image (a pixel at its middle)."""
+    from celhair.editor import window as window_module
+
+    monkeypatch.setattr(window_module, "DENSE_NODES", 10)
+    window._overlay_world = None  # the geometry is read again, dense this time
+    window.changed(camera_only=True)
+    nodes = window.nodes
+    assert nodes.dense and nodes.polylines == []
+    counts = np.concatenate([window.session.skeletons(p).counts for p in window.session.skeleton_paths()])
+    assert nodes.segments.size() == 2 * int((counts - 1).sum())
+    window.viewport.repaint()
+    alpha = _alpha(window.viewport._overlay[1])
+    pairs = np.array([(p.x(), p.y()) for p in nodes.segments]).reshape(-1, 2, 2)
+    middle = np.round(pairs.mean(axis=1)).astype(int)
+    inside = ((middle >= 1) & (middle < np.array(SIZE) - 1)).all(axis=1)
+    assert inside.sum() > 10
+    for x, y in middle[inside]:
+        assert alpha[y - 1 : y + 2, x - 1 : x + 2].max() > 0, (x, y)
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
