@@ -213,11 +213,13 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
   // before, 70 % of the full head's build) at a small part of the cost. The cells
   // passing on an axis form one run: both bounds of the test rise with the cell
   // index, up to the padding's change across one cell (under 1e-8), far below a
-  // cell. runs[6 * e + 2 * k .. + 1] is that run [first, last) on axis k.
-  auto cell_runs = [&](const SpanBoxScene& scene, std::vector<int>& runs) {
+  // cell. runs[6 * e + 2 * k .. + 1] is that run [first, last) on axis k, for every
+  // span or, with a kept grid, for the changed ones (the only ones placed).
+  auto cell_runs = [&](const SpanBoxScene& scene, std::vector<int>& runs, bool changed_only) {
     runs.resize(6 * m);
     parallel_for(m, build_threads_, 1024, [&](size_t begin, size_t end) {
       for (size_t e = begin; e < end; ++e) {
+        if (changed_only && !changed[e]) continue;
         const Box& b = scene.box(e);
         for (int k = 0; k < 3; ++k) {
           const int n = grid_n_[k];
@@ -235,22 +237,26 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
     });
   };
   std::vector<int> span_cells;
-  cell_runs(*boxes_, span_cells);
+  cell_runs(*boxes_, span_cells, previous != nullptr);
   // The spans to place afresh (every span, or the changed ones), and with a kept
-  // grid the cells their old or new boxes meet (recomputed; the rest are copied).
-  std::vector<uint8_t> affected;
+  // grid the cells their old or new boxes meet (recomputed; the rest are copied),
+  // and the x slabs holding any of those (a slab with none is copied whole).
+  std::vector<uint8_t> affected, slab_affected;
   std::vector<uint32_t> placed;
   if (previous) {
     std::vector<int> old_cells;
-    cell_runs(*previous->boxes_, old_cells);
+    cell_runs(*previous->boxes_, old_cells, true);
     affected.assign(cells, 0);
+    slab_affected.assign(grid_n_[0], 0);
     for (size_t e = 0; e < m; ++e) {
       if (!changed[e]) continue;
       placed.push_back(uint32_t(e));
       for (const int* r : {span_cells.data() + 6 * e, old_cells.data() + 6 * e})
-        for (int x = r[0]; x < r[1]; ++x)
+        for (int x = r[0]; x < r[1]; ++x) {
+          if (r[2] < r[3] && r[4] < r[5]) slab_affected[x] = 1;
           for (int y = r[2]; y < r[3]; ++y)
             for (int z = r[4]; z < r[5]; ++z) affected[(size_t(x) * grid_n_[1] + y) * grid_n_[2] + z] = 1;
+        }
     }
   } else {
     placed.resize(m);
@@ -270,7 +276,7 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
   // One x slab of cells at a time, each into arrays of its own (no vector per cell),
   // joined in cell order afterwards: the result does not depend on the threads. With
   // a kept grid, runs of cells no changed span meets are not listed again: the join
-  // copies them (lists, groups, reach lists, packed boxes) straight from `previous`.
+  // copies them (lists, groups, reach lists) straight from `previous`.
   struct Segment {
     uint32_t begin, end;  // cells of the slab (y * n_z + z), [begin, end)
     bool kept;            // copied from `previous` (else listed in the slab's arrays)
@@ -284,10 +290,22 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
     size_t kept_ids = 0, kept_groups = 0, kept_reach = 0;  // what the kept segments hold
   };
   std::vector<Slab> slabs(grid_n_[0]);
+  // Cells [begin, end) of the slab whose first cell is c0, copied from `previous` by the join.
+  auto keep_run = [&](Slab& slab, size_t c0, size_t begin, size_t end) {
+    const uint32_t g0 = previous->group_start_[c0 + begin], g1 = previous->group_start_[c0 + end];
+    slab.kept_ids += previous->cell_start_[c0 + end] - previous->cell_start_[c0 + begin];
+    slab.kept_groups += g1 - g0;
+    slab.kept_reach += previous->reach_start_[g1] - previous->reach_start_[g0];
+    slab.segments.push_back({uint32_t(begin), uint32_t(end), true});
+  };
   parallel_for(size_t(grid_n_[0]), build_threads_, 1, [&](size_t x_begin, size_t x_end) {
     std::vector<uint32_t> raw_start, raw_ids, merged, near;
     for (size_t x = x_begin; x < x_end; ++x) {
       Slab& slab = slabs[x];
+      if (previous && !slab_affected[x]) {
+        keep_run(slab, x * slab_cells, 0, slab_cells);
+        continue;
+      }
       // The placed spans of each cell of the slab, ascending ids per cell.
       raw_start.assign(slab_cells + 1, 0);
       for (uint32_t s = slab_start[x]; s < slab_start[x + 1]; ++s) {
@@ -313,12 +331,7 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
           // A run of cells no changed span meets: the join copies it from the previous field.
           size_t run_end = yz + 1;
           while (run_end < slab_cells && !affected[x * slab_cells + run_end]) ++run_end;
-          const size_t c_end = x * slab_cells + run_end;
-          const uint32_t g0 = previous->group_start_[c], g1 = previous->group_start_[c_end];
-          slab.kept_ids += previous->cell_start_[c_end] - previous->cell_start_[c];
-          slab.kept_groups += g1 - g0;
-          slab.kept_reach += previous->reach_start_[g1] - previous->reach_start_[g0];
-          slab.segments.push_back({uint32_t(yz), uint32_t(run_end), true});
+          keep_run(slab, x * slab_cells, yz, run_end);
           yz = run_end - 1;
           continue;
         }
@@ -395,9 +408,8 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
       padded_boxes_[6 * i + 3 + k] = b.hi[k] + SpanBoxScene::bounds_pad(b.hi[k]);
     }
   }
-  // Join the slabs: offsets first, then each slab copied in parallel, with each list
-  // entry's packed box {lo x, y, z, -inf, hi x, y, z, +inf} (the fourth lane always
-  // passes): a listed entry's from padded_boxes_, a kept one's copied from `previous`.
+  // Join the slabs: offsets first, then each slab copied in parallel (a kept run's
+  // from `previous`).
   std::vector<size_t> ids_at(grid_n_[0] + 1, 0), groups_at(grid_n_[0] + 1, 0), reach_at(grid_n_[0] + 1, 0);
   for (int x = 0; x < grid_n_[0]; ++x) {
     ids_at[x + 1] = ids_at[x] + slabs[x].ids.size() + slabs[x].kept_ids;
@@ -408,7 +420,6 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
   cell_start_.resize(cells + 1);
   group_start_.resize(cells + 1);
   cell_ids_.resize(ids_at[grid_n_[0]]);
-  cell_boxes_.resize(8 * cell_ids_.size());
   group_curve_.resize(n_groups);
   group_first_.resize(n_groups + 1);
   reach_start_.resize(n_groups + 1);
@@ -430,8 +441,6 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
           const uint32_t g0 = p.group_start_[a], g1 = p.group_start_[b];
           const uint32_t r0 = p.reach_start_[g0], r1 = p.reach_start_[g1];
           std::copy(p.cell_ids_.begin() + id0, p.cell_ids_.begin() + id1, cell_ids_.begin() + ids);
-          std::copy(p.cell_boxes_.begin() + 8 * size_t(id0), p.cell_boxes_.begin() + 8 * size_t(id1),
-                    cell_boxes_.begin() + 8 * size_t(ids));
           std::copy(p.group_curve_.begin() + g0, p.group_curve_.begin() + g1, group_curve_.begin() + groups);
           std::copy(p.reach_ids_.begin() + r0, p.reach_ids_.begin() + r1, reach_ids_.begin() + reach);
           // Offsets shifted to where the run lands (modulo 2^32, as the sums here).
@@ -463,16 +472,6 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
         std::copy(slab.ids.begin() + ids_from, slab.ids.begin() + own_ids, cell_ids_.begin() + ids_to);
         std::copy(slab.reach_ids.begin() + reach_from, slab.reach_ids.begin() + own_reach,
                   reach_ids_.begin() + reach_to);
-        for (size_t i = ids_to; i < ids; ++i) {
-          const float* box = padded_boxes_.data() + 6 * cell_ids_[i];
-          float* o = cell_boxes_.data() + 8 * i;
-          for (int k = 0; k < 3; ++k) {
-            o[k] = box[k];
-            o[4 + k] = box[3 + k];
-          }
-          o[3] = -INFINITY;
-          o[7] = INFINITY;
-        }
       }
     }
   });
@@ -825,6 +824,25 @@ uint32_t BlobbyField::dominant_curve(const float p[3], const uint32_t* spans, si
   return best;
 }
 
+const float* BlobbyField::cell_boxes() const {
+  std::call_once(cell_boxes_once_, [this] {
+    cell_boxes_.resize(8 * cell_ids_.size());
+    parallel_for(cell_ids_.size(), build_threads_, size_t(1) << 16, [&](size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        const float* box = padded_boxes_.data() + 6 * cell_ids_[i];
+        float* o = cell_boxes_.data() + 8 * i;
+        for (int k = 0; k < 3; ++k) {
+          o[k] = box[k];
+          o[4 + k] = box[3 + k];
+        }
+        o[3] = -INFINITY;
+        o[7] = INFINITY;
+      }
+    });
+  });
+  return cell_boxes_.data();
+}
+
 float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch,
                              float* grad) const {
   // What candidates() + value() do, walking the cell's curve groups directly: the
@@ -838,7 +856,7 @@ float BlobbyField::eval_cell(const float p[3], size_t cell, std::vector<uint32_t
   const size_t listed = cell_start_[cell + 1] - cell_start_[cell];
   if (scratch.size() < listed) scratch.resize(listed);
   uint32_t* ids = scratch.data();
-  const float* boxes = cell_boxes_.data();
+  const float* boxes = cell_boxes();
 #if defined(__SSE2__)
   const __m128 pv = _mm_set_ps(0.0f, p[2], p[1], p[0]);
 #endif

@@ -27,6 +27,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <new>
 #include <utility>
 #include <vector>
@@ -175,6 +176,8 @@ class BlobbyField {
   // Curve mode, p in grid cell `cell` (cell_of): f (and grad f where grad is not
   // null) from the cell's curve groups, the same value as candidates() + value().
   float eval_cell(const float p[3], size_t cell, std::vector<uint32_t>& scratch, float* grad) const;
+  // cell_boxes_, built on the first call (thread-safe).
+  const float* cell_boxes() const;
   // f (and grad f where grad is not null) from p's contributions.
   float sum_contributions(const double q[3], const std::vector<Contribution>& found, float* grad) const;
   Contribution from_closest(uint32_t span, const ClosestPoint& cp) const;
@@ -210,9 +213,12 @@ class BlobbyField {
   std::vector<uint32_t> group_start_, group_curve_, reach_start_, reach_ids_;
   // Group g's spans in the cell list: cell_ids_[group_first_[g] .. group_first_[g + 1]).
   std::vector<uint32_t> group_first_;
-  std::vector<float, CachedBlockAllocator<float>>
-      cell_boxes_;                   // padded box (8 floats, see build_cell_grid) of every cell_ids_ entry
-  std::vector<float> padded_boxes_;  // 6 per span
+  // The padded box of every cell_ids_ entry, packed {lo x, y, z, -inf, hi x, y, z, +inf}
+  // for eval_cell's containment test, built at its first call (cell_boxes()): a render
+  // never reads them (40 MB for the full head, which an edit's rebuild copied whole).
+  mutable std::once_flag cell_boxes_once_;
+  mutable std::vector<float, CachedBlockAllocator<float>> cell_boxes_;
+  std::vector<float> padded_boxes_;                      // 6 per span
   double grid_origin_[3] = {0, 0, 0}, grid_cell_ = 0.0;  // grid_lo_ and the cell size in double
   // Boxes, cell grid and per-span terms of spans_; with `previous`, the cell lists
   // of cells no changed span meets (old or new box) are taken from it.

@@ -117,6 +117,34 @@ def test_a_field_rebuilt_for_changed_curves_evaluates_as_one_built_afresh(curves
     assert rebuilt.threshold == np.float32(0.3)
 
 
+def test_an_edit_rebuilt_and_undone_lists_every_cell_as_the_field_before_it():
+    # A rebuild keeps the previous grid, copying whole x slabs and runs of cells that no
+    # changed span meets and listing the rest again: undoing the edit by a second
+    # rebuild gives back the first field's cell lists exactly, so every copied and
+    # relisted cell is what a build on that grid lists.
+    sk = _head_like_groom()
+    counts, weight = sk.counts.astype(np.int32), sk.weight.astype(np.float32)
+    before = _core_field(sk, threads=0)
+    points, radius = _edited(sk, [3, 50], 0.004, 1.6)
+    changed = np.array([3, 50], dtype=np.uint32)
+    edited = before.with_changed_curves(points, counts, radius, weight, sk.threshold, changed)
+    undone = edited.with_changed_curves(
+        sk.points.astype(np.float32), counts, sk.radius.astype(np.float32), weight, sk.threshold, changed
+    )
+    rng = np.random.default_rng(5)
+    near = points[np.isin(np.repeat(np.arange(len(counts)), counts), [3, 50])]
+    near = near[rng.integers(0, len(near), 5000)] + rng.normal(0, 0.01, (5000, 3))
+    test_points = np.concatenate([grooms.sample_points(sk, 5000, seed=8), near.astype(np.float32)])
+    want_offsets, want_ids = before.candidates(test_points)
+    offsets, ids = edited.candidates(test_points)
+    # the edit moved spans
+    assert not (np.array_equal(offsets, want_offsets) and np.array_equal(ids, want_ids))
+    offsets, ids = undone.candidates(test_points)
+    np.testing.assert_array_equal(offsets, want_offsets)
+    np.testing.assert_array_equal(ids, want_ids)
+    np.testing.assert_array_equal(undone.value(test_points), before.value(test_points))
+
+
 def test_a_rebuild_with_other_node_counts_is_a_field_built_afresh():
     sk = _head_like_groom()
     before = _core_field(sk, threads=0)
