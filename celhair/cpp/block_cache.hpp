@@ -1,7 +1,7 @@
 // BlockCache: large buffers kept for reuse once freed, and an allocator drawing on it.
 //
 // The editor rebuilds a field on every drag step and renders a frame per change. The
-// largest arrays (the full head's packed cell boxes, ~40 MB; a 960x540 frame's nine
+// largest arrays (a cooked full head's packed cell boxes, ~40 MB; a 960x540 frame's nine
 // buffers, ~60 MB) are freed back to the system by glibc (past its mmap threshold, or
 // trimmed off the top of the heap), so each build or frame got fresh pages that the
 // kernel faulted in and zeroed: 10-20k page faults, most of the incremental cell
