@@ -27,6 +27,11 @@ struct PacketContext {
   float origin[16][3];
   float dir[16][3];
   float inv_dir[16][3];
+  // The ray's tfar as the query began: query_first clips every box to it, not to the
+  // ray's tfar as closer entries shorten it, so each entry (whose capsule padding
+  // grows with the interval's ends) and their minimum do not depend on the order in
+  // which Embree visits the boxes, and so not on the BVH (a re-render relies on it).
+  float tfar[16];
 };
 
 // Lane `lane` (slot i of the callback's rays) crosses the box, clipped to its
@@ -58,8 +63,9 @@ inline void record_crossing(PacketContext* ctx, const RTCIntersectFunctionNArgum
 // theirs; Embree hands the callback 8 rays at a time with most of them valid, so
 // the divisions and the square root run four at a time. Returns the mask of valid
 // lanes with an interval left, their [t0, t1] in t0s, t1s.
+// `tfar`, where not null, replaces the slots' tfar.
 int clip_four(const float* rays, unsigned n, unsigned l, __m128 valid, const Box& box, const Capsule* cap,
-              float t0s[4], float t1s[4]) {
+              const float* tfar, float t0s[4], float t1s[4]) {
   const __m128 inf = _mm_set1_ps(INFINITY), zero = _mm_setzero_ps();
   const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
   const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32(static_cast<int>(0x80000000u)));
@@ -67,7 +73,7 @@ int clip_four(const float* rays, unsigned n, unsigned l, __m128 valid, const Box
   const auto select = [](__m128 mask, __m128 a, __m128 b) {  // mask ? a : b
     return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
   };
-  __m128 t0 = _mm_loadu_ps(rays + 3 * n + l), t1 = _mm_loadu_ps(rays + 8 * n + l);
+  __m128 t0 = _mm_loadu_ps(rays + 3 * n + l), t1 = _mm_loadu_ps(tfar ? tfar : rays + 8 * n + l);
   __m128 ok = valid;
   __m128 o[3], d[3];
   for (int k = 0; k < 3; ++k) {
@@ -145,8 +151,10 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
       const __m128 valid =
           _mm_castsi128_ps(_mm_andnot_si128(_mm_cmpeq_epi32(slots, _mm_setzero_si128()), _mm_set1_epi32(-1)));
       if (!_mm_movemask_ps(valid)) continue;
-      alignas(16) float t0[4], t1[4];
-      const int ok = clip_four(soa, n, l, valid, box, cap, t0, t1);
+      alignas(16) float t0[4], t1[4], tfar[4];
+      if (ctx->first)
+        for (unsigned j = 0; j < 4; ++j) tfar[j] = ctx->tfar[RTCRayN_id(rays, n, l + j) & 15u];
+      const int ok = clip_four(soa, n, l, valid, box, cap, ctx->first ? tfar : nullptr, t0, t1);
       for (unsigned j = 0; j < 4; ++j)
         if (ok & (1 << j)) record_crossing(ctx, args, l + j, RTCRayN_id(rays, n, l + j), t0[j], t1[j]);
     }
@@ -157,8 +165,9 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
     if (!args->valid[i]) continue;
     const unsigned lane = RTCRayN_id(rays, n, i);
     float t0, t1;
+    const float tfar = ctx->first ? ctx->tfar[lane] : RTCRayN_tfar(rays, n, i);
     if (ctx->boxes->clip_ray(args->primID, ctx->origin[lane], ctx->inv_dir[lane], RTCRayN_tnear(rays, n, i),
-                             RTCRayN_tfar(rays, n, i), t0, t1) &&
+                             tfar, t0, t1) &&
         (!ctx->capsules ||
          clip_capsule(ctx->capsules[args->primID], ctx->origin[lane], ctx->dir[lane], t0, t1)))
       record_crossing(ctx, args, i, lane, t0, t1);
@@ -174,6 +183,7 @@ void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
       ctx.dir[i][k] = d[k];
       ctx.inv_dir[i][k] = 1.0f / d[k];
     }
+    ctx.tfar[i] = rays.ray.tfar[i];
   }
 }
 

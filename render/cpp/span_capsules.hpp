@@ -288,11 +288,14 @@ inline std::vector<Capsule> span_capsules(const BlobbyField& field, int threads 
 // renderer gathers at a time (doubling while no surface is found), since most
 // rays stop within a tube of their first box. Measured on the benchmark's full
 // head (960x540): twice the diameter gathered 15.5 boxes per chunk; this gathers
-// 1.8x fewer boxes for 1.25x more chunks, 6 % less time.
+// 1.8x fewer boxes for 1.25x more chunks, 6 % less time. Rounded down to a quarter
+// octave (2^(k/4)), so that an edit moving or resizing a few skeletons keeps it, and
+// with it the march of every ray that does not reach the edit (render/rerender.py).
 inline float march_chunk(const std::vector<Capsule>& caps) {
   double sum = 0.0;
   for (const Capsule& c : caps) sum += c.radius;
-  return caps.empty() ? 0.0f : static_cast<float>(1.5 * sum / caps.size());
+  if (caps.empty() || !(sum > 0.0)) return 0.0f;
+  return static_cast<float>(std::exp2(std::floor(4.0 * std::log2(1.5 * sum / caps.size())) / 4.0));
 }
 
 // Clips [t0, t1] of ray o + t d (d unit) to the capsule's capped cylinder;
