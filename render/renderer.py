@@ -95,6 +95,9 @@ class FrameImage:
     coverage_ids: np.ndarray | None = None
     coverage: np.ndarray | None = None
     lit: np.ndarray | None = None  # (H, W) bool, the lit class of eq. 26 as the beauty shows it
+    # The march's own buffers before the finishing passes (render_frame's keep_march),
+    # from which a re-render copies the tiles an edit cannot reach (render/rerender.py).
+    march: dict | None = None
 
     @property
     def alpha(self) -> np.ndarray:
@@ -257,6 +260,9 @@ class _PassClock:
         stats["finishing_seconds"], stats["finishing_cpu_seconds"] = dict(self.wall), dict(self.cpu)
 
 
+MARCH_BUFFERS = ("beauty", "normal", "position", "depth", "ids", "intensity", "material")
+
+
 def render_frame(
     scene: RenderScene,
     options: RenderOptions = RenderOptions(),
@@ -265,6 +271,8 @@ def render_frame(
     layers=None,
     surfaces=None,
     cancel=None,
+    reuse: tuple[dict, np.ndarray] | None = None,
+    keep_march: bool = False,
 ) -> FrameImage:
     """Render ``scene`` into a FrameImage. ``layers``/``surfaces`` may be passed
     prebuilt (build_layers, build_surfaces) to time the marching alone. A
@@ -274,7 +282,10 @@ def render_frame(
     wall time into march and finishing; ``stats["finishing_seconds"]`` (wall) and
     ``stats["finishing_cpu_seconds"]`` (all threads) split the finishing by pass:
     shade (clean-up and lit classes), outline_inputs (object per pixel, line
-    colours), outlines, fold (into the Cryptomatte slots)."""
+    colours), outlines, fold (into the Cryptomatte slots). ``reuse`` (a frame's
+    ``march`` buffers, the (tiles_y, tiles_x) tiles to march: rerender.plan) marches
+    those tiles alone and copies the rest (1 spp, no id coverage); ``keep_march``
+    keeps this frame's march buffers in ``FrameImage.march`` for that."""
     from celhair._core import render as core
 
     started = time.perf_counter()
@@ -306,10 +317,14 @@ def render_frame(
         objects=[first for first, _, _ in scene.ids],
         coverage=options.cryptomatte or (options.outlines and options.spp > 1),  # thin outlines read it
         cancel=cancel,
+        previous=None if reuse is None else reuse[0],
+        tiles=None if reuse is None else np.ascontiguousarray(reuse[1], dtype=np.uint8),
     )
     marched = time.perf_counter()
     beauty, normal, position, depth = out["beauty"], out["normal"], out["position"], out["depth"]
     ids, intensity, material, stats = out["ids"], out["intensity"], out["material"], out["stats"]
+    # (the finishing passes write into the beauty alone)
+    march = {k: out[k] for k in MARCH_BUFFERS} | {"beauty": beauty.copy()} if keep_march else None
     coverage_ids, coverage = out.get("coverage_ids"), out.get("coverage")
     outline = np.zeros((h, w), np.float32)
     clock = _PassClock()
@@ -377,5 +392,17 @@ def render_frame(
     if not options.cryptomatte:
         coverage_ids = coverage = None
     return FrameImage(
-        beauty, normal, position, depth, ids, intensity, material, outline, stats, coverage_ids, coverage, lit
+        beauty,
+        normal,
+        position,
+        depth,
+        ids,
+        intensity,
+        material,
+        outline,
+        stats,
+        coverage_ids,
+        coverage,
+        lit,
+        march,
     )

@@ -181,11 +181,28 @@ nb::tuple round_bezier(const HairLayer& layer) {
                         to_numpy(std::move(curve)));
 }
 
+// Buffer `name` of a previous render's dict, checked to be an H x W image of
+// `channels` (1: a plane); `held` keeps it alive. Read only (RenderOutputs is the
+// writable struct the previous render filled).
+template <class T>
+T* previous_buffer(const nb::dict& buffers, const char* name, size_t H, size_t W, size_t channels,
+                   std::vector<nb::object>& held) {
+  if (!buffers.contains(name)) throw nb::value_error("previous lacks a buffer of the render");
+  const nb::object array = buffers[name];
+  const auto a = nb::cast<nb::ndarray<const T, nb::c_contig, nb::device::cpu>>(array);
+  const bool shaped = a.ndim() == (channels > 1 ? 3u : 2u) && a.shape(0) == H && a.shape(1) == W &&
+                      (channels == 1 || a.shape(2) == channels);
+  if (!shaped) throw nb::value_error("previous buffers must be those of an image of this size");
+  held.push_back(array);
+  return const_cast<T*>(a.data());
+}
+
 // One image: the buffers (row 0 at the top) and the march statistics.
 nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* surfaces, const Camera& camera,
                 const MarchSettings& march, int width, int height, int spp, In<float, -1, 3> lights,
                 In<float, 3, 3> head, const std::vector<ToonMaterial>& materials, int threads, uint32_t seed,
-                bool coverage, bool adaptive, const std::vector<uint32_t>& objects, CancelToken* cancel) {
+                bool coverage, bool adaptive, const std::vector<uint32_t>& objects, CancelToken* cancel,
+                nb::object previous, nb::object tiles) {
   if (width <= 0 || height <= 0) throw nb::value_error("image size must be positive");
   RenderInputs in;
   in.camera = camera;
@@ -223,6 +240,26 @@ nb::dict render(const std::vector<const HairLayer*>& hair, const SurfaceScene* s
   if (coverage) {
     out.coverage_ids = coverage_ids.data();
     out.coverage = coverage_share.data();
+  }
+  // A re-render: the tiles flagged marched again, the rest copied from `previous`.
+  RenderOutputs previous_out{};
+  std::vector<nb::object> held;  // the previous buffers, alive through the render
+  if (!previous.is_none() || !tiles.is_none()) {
+    if (previous.is_none() || tiles.is_none()) throw nb::value_error("previous and tiles go together");
+    const size_t tiles_y = (H + kTile - 1) / kTile, tiles_x = (W + kTile - 1) / kTile;
+    const auto flags = nb::cast<In<uint8_t, -1, -1>>(tiles);
+    if (flags.shape(0) != tiles_y || flags.shape(1) != tiles_x)
+      throw nb::value_error("tiles must hold one flag per tile of the image");
+    in.tiles.assign(flags.data(), flags.data() + tiles_y * tiles_x);
+    const nb::dict buffers = nb::cast<nb::dict>(previous);
+    previous_out.beauty = previous_buffer<float>(buffers, "beauty", H, W, 4, held);
+    previous_out.normal = previous_buffer<float>(buffers, "normal", H, W, 3, held);
+    previous_out.position = previous_buffer<float>(buffers, "position", H, W, 3, held);
+    previous_out.depth = previous_buffer<float>(buffers, "depth", H, W, 1, held);
+    previous_out.id = previous_buffer<uint32_t>(buffers, "ids", H, W, 1, held);
+    previous_out.intensity = previous_buffer<float>(buffers, "intensity", H, W, 4, held);
+    previous_out.material = previous_buffer<int32_t>(buffers, "material", H, W, 1, held);
+    in.previous = &previous_out;
   }
   CancelToken own_token;
   in.cancel = cancel ? cancel : &own_token;
@@ -517,6 +554,33 @@ void bind_render(nb::module_& m) {
       .def_prop_ro("span_count", [](const HairLayer& l) { return l.field->span_count(); })
       .def_prop_ro("curve_count", [](const HairLayer& l) { return l.curve_material.size(); })
       .def_prop_ro("id_base", [](const HairLayer& l) { return l.id_base; })
+      .def_prop_ro(
+          "chunk", [](const HairLayer& l) { return l.chunk; },
+          "The length of ray whose boxes the march gathers first (it doubles on a miss).")
+      .def_prop_ro(
+          "span_bounds",
+          [](const HairLayer& l) {
+            const size_t n = l.field->span_count();
+            std::vector<float> out(6 * n);
+            for (size_t i = 0; i < n; ++i) {
+              RTCBounds b;
+              l.field->boxes().padded_bounds(i, &b);
+              const float v[6] = {b.lower_x, b.lower_y, b.lower_z, b.upper_x, b.upper_y, b.upper_z};
+              std::copy(v, v + 6, out.data() + 6 * i);
+            }
+            return to_numpy(std::move(out), {n, 2, 3});
+          },
+          nb::rv_policy::move,
+          "(S, 2, 3) each span's box (lo, hi) as the march's Embree scene bounds it: a ray that misses "
+          "it never marches the span.")
+      .def_prop_ro(
+          "span_curves",
+          [](const HairLayer& l) {
+            std::vector<uint32_t> out(l.field->span_count());
+            for (size_t i = 0; i < out.size(); ++i) out[i] = l.field->span_curve(uint32_t(i));
+            return to_numpy(std::move(out));
+          },
+          nb::rv_policy::move, "(S,) the curve (within the layer) of each span.")
       .def("march", &march_rays, nb::arg("origins"), nb::arg("directions"), nb::arg("tfar"), nb::arg("march"),
            "March rays (origins, directions (N, 3)) over [0, tfar] as the renderer does: (hit (N,) uint8, "
            "t (N,), dominant curve (N,), within the layer) at the first surface crossing.")
@@ -574,11 +638,14 @@ void bind_render(nb::module_& m) {
         nb::arg("width"), nb::arg("height"), nb::arg("spp"), nb::arg("lights"), nb::arg("head"),
         nb::arg("materials"), nb::arg("threads") = 0, nb::arg("seed") = 0, nb::arg("coverage") = false,
         nb::arg("adaptive") = false, nb::arg("objects") = std::vector<uint32_t>(),
-        nb::arg("cancel").none() = nb::none(),
+        nb::arg("cancel").none() = nb::none(), nb::arg("previous").none() = nb::none(),
+        nb::arg("tiles").none() = nb::none(),
         "Render one image (GIL released, tiles across threads): a dict of the buffers beauty (H, W, 4), "
         "normal, position (H, W, 3), depth, ids, material (H, W), intensity (H, W, 4) and the march stats. "
         "adaptive: spp samples only where a pixel's centre differs from a neighbour's (objects: the "
-        "ascending first id of each object, which tells objects apart).");
+        "ascending first id of each object, which tells objects apart). previous (such a dict of an "
+        "image of this size) and tiles (uint8, one flag per 4x4 tile, row-major): a re-render at 1 spp "
+        "with no coverage, marching the flagged tiles and copying the others from previous.");
 }
 
 }  // namespace celhair::render

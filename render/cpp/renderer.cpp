@@ -441,6 +441,21 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
   CancelToken uncancellable;
   CancelToken& token = in.cancel ? *in.cancel : uncancellable;
   const size_t tiles = static_cast<size_t>(tiles_x) * tiles_y;
+  if (in.previous) {
+    if (in.spp != 1 || out.coverage_ids) throw std::invalid_argument("a re-render is 1 spp with no coverage");
+    if (in.tiles.size() != tiles) throw std::invalid_argument("a re-render needs one flag per tile");
+    // Whole buffers at once (a tile's rows are 4 pixels: copied tile by tile, this took
+    // 10x longer); the flagged tiles are then marched over them.
+    const size_t n = static_cast<size_t>(in.width) * in.height;
+    const RenderOutputs& p = *in.previous;
+    std::copy(p.beauty, p.beauty + 4 * n, out.beauty);
+    std::copy(p.normal, p.normal + 3 * n, out.normal);
+    std::copy(p.position, p.position + 3 * n, out.position);
+    std::copy(p.depth, p.depth + n, out.depth);
+    std::copy(p.id, p.id + n, out.id);
+    std::copy(p.intensity, p.intensity + 4 * n, out.intensity);
+    std::copy(p.material, p.material + n, out.material);
+  }
   parallel_for(tiles, in.threads, 8, [&](size_t begin, size_t end) {
     TileRenderer renderer(in, out);
     for (size_t t = begin; t < end; ++t) {
@@ -448,6 +463,10 @@ MarchStats render_image(const RenderInputs& in, const RenderOutputs& out) {
       if (token.is_cancelled()) {
         renderer.clear_tile(x0, y0, true);  // a cancelled frame's tiles not rendered are empty
         continue;
+      }
+      if (in.previous && !in.tiles[t]) {
+        token.tiles_done.fetch_add(1, std::memory_order_relaxed);
+        continue;  // its pixels are the previous frame's, copied already
       }
       renderer.tile(x0, y0);
       token.tiles_done.fetch_add(1, std::memory_order_relaxed);

@@ -59,6 +59,8 @@ struct HairLayer {
   double packets_seconds = 0.0, capsules_seconds = 0.0;  // how long their builds took
 };
 
+struct RenderOutputs;
+
 struct RenderInputs {
   Camera camera;
   int width = 0, height = 0, spp = 1;
@@ -75,6 +77,11 @@ struct RenderInputs {
   // where a pixel's centre sample differs from a neighbour's (renderer.cpp).
   bool adaptive = false;
   std::vector<uint32_t> object_firsts;  // ascending first id of each object (for adaptive sampling)
+  // A re-render (1 spp, no coverage): the tiles (row-major, 1 = march) marched again,
+  // every other tile's pixels copied from `previous`, a render of the same image
+  // whose march those tiles alone can change (render/rerender.py).
+  const RenderOutputs* previous = nullptr;
+  std::vector<uint8_t> tiles;
 };
 
 constexpr int kCoverageSlots = 6;
