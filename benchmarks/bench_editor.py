@@ -27,7 +27,7 @@
   thread) and paint (the frame and the overlay on screen); a refined frame's stages
   follow its coarse one's (``coarse ...``). Medians in seconds and as shares of the
   median whole.
-- ``orbit``: the same window orbiting the camera 4 degrees at a time, each move
+- ``orbit``: the same window orbiting its orbit camera 4 degrees at a time, each move
   until its coarse frame is on screen (the field is re-marched, not rebuilt), as
   updates per second, at the viewport's coarse pass and at 480x270.
 - ``longest_ui_stall_ms``: the real window (Qt's offscreen platform) while it
@@ -242,6 +242,7 @@ def _orbit(shot: Path, moves: int = 12, coarse_divisor: int | None = None) -> di
     try:
         app, session, window = _open_window(shot)
         _wait(app, window.refined_ready)
+        window.use_shot_camera = False  # the orbit camera (through the shot's, orbiting moves nothing)
         coarse = []
         for _ in range(moves):
             start = time.perf_counter()
@@ -290,6 +291,7 @@ def _longest_stall(shot: Path, seconds: float = 4.0, orbit: bool = True, until_r
     mover = QTimer()
     mover.timeout.connect(lambda: (window.orbit.orbit(4.0, 0.0), window.changed(camera_only=True)))
     if orbit:
+        window.use_shot_camera = False  # the orbit camera (through the shot's, orbiting moves nothing)
         mover.start(100)
     QTimer.singleShot(int(1000 * (120.0 if until_refined and not orbit else seconds)), app.quit)
     app.exec()
