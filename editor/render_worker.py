@@ -15,6 +15,11 @@ passes and camera moves reuse them all.
 
 Passes: ``coarse`` renders at 1/``COARSE_DIVISOR`` of the resolution (drawn
 scaled up), ``refined`` at full resolution, asked for once the user is idle.
+
+Each pass keeps its last frame's march (render/rerender.py): where the next frame of
+that pass differs from it in the hair alone (an edit; not a camera move), only the
+tiles whose rays may reach the changed skeletons are marched again, the rest copied,
+and the frame is the whole render's bit for bit.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from celhair.render.renderer import (
     rebuild_layer,
     render_frame,
 )
+from celhair.render.rerender import MarchRecord, plan
 from celhair.render.scene import HairField, RenderScene, SurfacePiece
 
 COARSE_DIVISOR = 4
@@ -124,6 +130,7 @@ class RenderResult:
     seconds: float  # from submission to the finished image
     image_seconds: float = 0.0  # march, finishing and display: the part that grows with the pixels
     display: object = None  # the frame as the window paints it (its QImage, made on this thread)
+    marched_share: float = 1.0  # the share of the frame's tiles marched (below 1: a re-render)
 
 
 class RenderWorker:
@@ -151,6 +158,8 @@ class RenderWorker:
         self._previous_keys: set = set()
         self.rebuilt_curves: list[int] = []  # per field rebuilt in part so far: its changed curves
         self.built_parts: list[str] = []  # what the last job had to build ("hair", "surfaces")
+        self._records: dict[str, MarchRecord] = {}  # per pass, its last frame's march
+        self.marched_shares: list[float] = []  # per finished frame, the share of its tiles marched
         self._thread = threading.Thread(target=self._run, name="celhair-viewport-render", daemon=True)
         self._thread.start()
 
@@ -183,6 +192,7 @@ class RenderWorker:
         self._thread.join(timeout)
         self._parts = {}  # free the Embree scenes now, not at interpreter exit
         self._sources = {}
+        self._records = {}
 
     def _geometry(self, job: RenderJob):
         """The Embree scenes of the job's hair fields and surfaces. Each part is kept by
@@ -245,8 +255,17 @@ class RenderWorker:
                 job.clock.mark("queue")  # waiting for the worker (a cancelled render to stop)
                 layers, surfaces = self._geometry(job)
                 image_start = time.perf_counter()
+                record = self._records.get(job.kind)
+                tiles = plan(record, job.scene, job.options, layers, surfaces)
                 frame = render_frame(
-                    job.scene, job.options, self._colour, layers=layers, surfaces=surfaces, cancel=token
+                    job.scene,
+                    job.options,
+                    self._colour,
+                    layers=layers,
+                    surfaces=surfaces,
+                    cancel=token,
+                    reuse=None if tiles is None else (record.buffers, tiles),
+                    keep_march=True,
                 )
                 job.clock.mark("render")
                 job.clock.split("render", frame.stats["seconds"])
@@ -263,5 +282,11 @@ class RenderWorker:
             if rgba is None:
                 self.cancelled_stats.append(dict(frame.stats, cancelled=True))
                 continue
+            if frame.march is not None:
+                self._records[job.kind] = MarchRecord(frame.march, job.scene, job.options, layers, surfaces)
+            share = 1.0 if tiles is None else float(tiles.mean())
+            self.marched_shares.append(share)
             now = time.perf_counter()
-            self._on_done(RenderResult(job, frame, rgba, now - job.submitted, now - image_start))
+            self._on_done(
+                RenderResult(job, frame, rgba, now - job.submitted, now - image_start, marched_share=share)
+            )

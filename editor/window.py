@@ -734,7 +734,8 @@ class EditorWindow(QMainWindow):
         if result.job.kind == "refined":
             self.last_refined = result
             self._refined_generation = result.job.generation
-            self._refined_seconds_per_pixel = result.image_seconds / (w * h)
+            if result.marched_share == 1.0:  # a re-render's cost says nothing of a whole frame's
+                self._refined_seconds_per_pixel = result.image_seconds / (w * h)
         else:
             self._coarse_shown = result.job.generation
             if self._streaming:  # refine once no change follows for a while

@@ -207,6 +207,36 @@ def test_a_cheap_refined_frame_skips_the_coarse_pass_and_equals_a_fresh_render(q
     qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
 
 
+def test_an_edit_marches_only_the_tiles_it_can_reach_and_equals_a_fresh_render(qtbot, window):
+    """A move of a node re-renders: the frame's tiles that its skeleton's boxes (before
+    and after) cannot reach are copied from the last frame of the pass, and the refined
+    frame is a from-scratch render of the edited stage bit for bit; a camera move
+    renders the whole frame."""
+    from celhair.render.renderer import RenderOptions, render_frame
+    from celhair.render.scene import read_scene
+
+    window.session.select(TAIL, 0, 5)
+    window.edit("move", lambda: window.session.move((0.0, 0.0, 0.01)))
+    qtbot.waitUntil(window.refined_ready, timeout=WAIT_MS)
+    assert 0.0 < window.worker.marched_shares[-1] < 0.5
+    assert window.last_refined.marched_share == window.worker.marched_shares[-1]
+    fresh = render_frame(
+        read_scene(window.session.stage, 1.0, file=str(window.session.path), resolution=SIZE),
+        RenderOptions(outlines=window.show_outlines, cryptomatte=False),
+    )
+    shown = window.last_refined.frame
+    for name in ("beauty", "depth", "ids", "normal", "intensity", "material", "outline"):
+        assert np.array_equal(getattr(shown, name), getattr(fresh, name)), name
+    window.use_shot_camera = False  # the orbit camera, moved
+    window.orbit.orbit(4.0, 0.0)
+    window.changed(camera_only=True)
+    generation = window.generation
+    qtbot.waitUntil(
+        lambda: window.refined_ready() and window.last_refined.job.generation == generation, timeout=WAIT_MS
+    )
+    assert window.last_refined.marched_share == 1.0
+
+
 def test_the_overlay_is_drawn_again_only_when_what_it_shows_changes(qtbot, window):
     """A new frame from the worker paints over the overlay drawn before; a selection or
     an edit (new node positions) draws it again, with the selected node highlighted."""
