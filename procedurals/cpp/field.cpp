@@ -98,7 +98,10 @@ void BlobbyField::finish_build(const BlobbyField* previous, const std::vector<ui
   build_seconds_.spans += clock.lap();
   boxes_ = std::make_unique<SpanBoxScene>(boxes.data(), spans_.size());
   build_seconds_.span_boxes = clock.lap();
-  build_cell_grid(previous, changed_span);
+  bool grid = options_.cell_grid == CellGrid::Always;
+  for (size_t i = 0; !grid && i < spans_.size(); i += std::max<uint32_t>(spans_[i].span_count, 1))
+    grid = spans_[i].span_count > kGridCurveSpans;
+  if (grid) build_cell_grid(previous, changed_span);
   build_seconds_.cell_grid = clock.lap();
   span_r_max_.resize(spans_.size());
   for (size_t i = 0; i < spans_.size(); ++i) span_r_max_[i] = spans_[i].r_max;
@@ -485,7 +488,10 @@ void BlobbyField::build_cell_grid(const BlobbyField* previous, const std::vector
 
 void BlobbyField::candidates(const float p[3], std::vector<uint32_t>& out) const {
   out.clear();
-  if (cell_start_.empty()) return;
+  if (cell_start_.empty()) {  // no grid (CellGrid::LongCurves, or no spans)
+    boxes_->query_point(p, out);
+    return;
+  }
   int idx[3];
   for (int k = 0; k < 3; ++k) {
     const float u = (p[k] - grid_lo_[k]) * grid_inv_cell_;

@@ -45,10 +45,22 @@ enum class Primitive {
   Curve
 };  // Span: eq. 9 read literally (paper mode);
     // Curve: one primitive per skeleton (default)
+// Whether a field builds its cell grid (per cell, the spans that may reach it and, per
+// curve, the spans curve_closest's second stage may visit there). Point queries
+// (eval_point, candidates, cook's lattice) need it to be fast; a render hands the
+// field its candidate spans itself and reads only the second stage's lists, which
+// spare little on short curves (where the stage scans the curve, visiting exactly the
+// spans the lists would), so it builds the grid only where a curve is long.
+enum class CellGrid { Always = 0, LongCurves = 1 };
+
 struct FieldOptions {
   DistanceMethod distance = DistanceMethod::Exact;
   Primitive primitive = Primitive::Curve;
+  CellGrid cell_grid = CellGrid::Always;
 };
+
+// CellGrid::LongCurves builds the grid where some curve has more spans than this.
+constexpr uint32_t kGridCurveSpans = 16;
 
 // One primitive's share of the field at a point.
 struct Contribution {
@@ -86,6 +98,7 @@ class BlobbyField {
 
   const SpanBoxScene& boxes() const { return *boxes_; }  // one box per span; box id == span id
   const BuildSeconds& build_seconds() const { return build_seconds_; }
+  bool has_cell_grid() const { return !cell_start_.empty(); }
   size_t span_count() const { return spans_.size(); }
   uint32_t span_curve(uint32_t span) const { return spans_[span].curve; }  // global curve index of a span
   float threshold() const { return threshold_; }

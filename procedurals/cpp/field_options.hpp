@@ -28,4 +28,11 @@ inline FieldOptions field_options(const std::string& distance, const std::string
   return o;
 }
 
+// "always" | "long-curves" (CellGrid); std::invalid_argument on another token.
+inline CellGrid cell_grid_policy(const std::string& token) {
+  if (token == "always") return CellGrid::Always;
+  if (token == "long-curves") return CellGrid::LongCurves;
+  throw std::invalid_argument("unknown cell grid " + token + "; use always or long-curves");
+}
+
 }  // namespace celhair::procedurals

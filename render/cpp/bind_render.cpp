@@ -121,11 +121,12 @@ void check_layer_arrays(In<float, -1, 3> points, In<int32_t, -1> counts, In<floa
 void new_hair_layer(HairLayer* self, In<float, -1, 3> points, In<int32_t, -1> counts, In<float, -1> radius,
                     In<float, -1> weight, float threshold, const std::string& spline,
                     const std::string& distance, const std::string& primitive, In<int32_t, -1> curve_material,
-                    uint32_t id_base) {
+                    uint32_t id_base, const std::string& cell_grid) {
   check_layer_arrays(points, counts, radius, weight, curve_material);
   // Either distance method with either field: "curve" (one primitive per skeleton,
   // render --field skeleton) or "span" (eq. 9 read literally, --field span).
-  const procedurals::FieldOptions options = procedurals::field_options(distance, primitive);
+  procedurals::FieldOptions options = procedurals::field_options(distance, primitive);
+  options.cell_grid = procedurals::cell_grid_policy(cell_grid);
   const procedurals::SplineKind kind = spline_kind(spline);
   HairLayer layer;
   {
@@ -540,8 +541,12 @@ void bind_render(nb::module_& m) {
       .def("__init__", &new_hair_layer, nb::arg("points"), nb::arg("counts"), nb::arg("radius"),
            nb::arg("weight"), nb::arg("threshold"), nb::arg("spline"), nb::arg("distance"),
            nb::arg("primitive"), nb::arg("curve_material"), nb::arg("id_base"),
+           nb::arg("cell_grid") = "long-curves",
            "World-space skeleton arrays; distance 'exact' or 'paper' (the paper's distance, section 6.2.1); "
-           "primitive 'curve' (one per skeleton curve) or 'span' (one per span: eq. 9 read literally).")
+           "primitive 'curve' (one per skeleton curve) or 'span' (one per span: eq. 9 read literally); "
+           "cell_grid 'long-curves' (the field's cell grid only where a curve has over 16 spans: the march "
+           "reads it alone, to bound the closest point's search along long curves) or 'always'.")
+      .def_prop_ro("has_cell_grid", [](const HairLayer& l) { return l.field->has_cell_grid(); })
       .def("with_changed_curves", &changed_hair_layer, nb::arg("points"), nb::arg("counts"),
            nb::arg("radius"), nb::arg("weight"), nb::arg("threshold"), nb::arg("changed"),
            nb::arg("curve_material"), nb::arg("id_base"), nb::rv_policy::take_ownership,

@@ -58,3 +58,35 @@ def test_a_layer_rebuilt_for_changed_curves_marches_as_one_built_afresh(curves, 
     assert not np.array_equal(want[1], old[1])  # the edit moved the surface
     for a, b in zip(got, want, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("nodes", [12, 30])
+def test_a_layer_marches_the_same_with_its_cell_grid_or_without(nodes):
+    # A render layer builds its field's cell grid only where a curve has more than 16
+    # spans: on shorter curves the closest point's second stage scans the curve and
+    # visits exactly the spans the grid's lists would, so every ray marches bit for bit
+    # as with the grid.
+    sk = grooms.random_groom(5, curves=60, nodes=nodes, radius=0.012)
+    arrays = (
+        sk.points.astype(np.float32),
+        sk.counts.astype(np.int32),
+        sk.radius.astype(np.float32),
+        sk.weight.astype(np.float32),
+        sk.threshold,
+        "naturalCubic",
+        "exact",
+        "curve",
+        np.zeros(len(sk.counts), np.int32),
+        1,
+    )
+    default = core.HairLayer(*arrays)
+    gridded = core.HairLayer(*arrays, cell_grid="always")
+    assert gridded.has_cell_grid and default.has_cell_grid == (nodes - 1 > 16)
+    origins, directions = _rays(sk, 4000, seed=2)
+    march = core.MarchSettings(**SETTINGS)
+    got, want = default.march(origins, directions, 1.0, march), gridded.march(origins, directions, 1.0, march)
+    assert want[0].sum() > 500
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="cell grid"):
+        core.HairLayer(*arrays, cell_grid="sometimes")
