@@ -369,6 +369,27 @@ void bind_values(nb::module_& m) {
       .def_ro("tolerance", &MarchSettings::tolerance);
 }
 
+// Rays start .. start + 15 of (origins, directions) as one 16-ray packet over [0, tfar]
+// (`unit`: each direction normalised), its lanes' origins and directions in o and d;
+// lanes past the last ray are invalid.
+void load_packet(const In<float, -1, 3>& origins, const In<float, -1, 3>& directions, size_t start,
+                 float tfar, bool unit, int valid[16], RTCRayHit16& rays, float o[16][3], float d[16][3]) {
+  const size_t n = origins.shape(0);
+  for (int i = 0; i < 16; ++i) {
+    const size_t r = start + i;
+    valid[i] = r < n ? -1 : 0;
+    float len2 = 0.0f;
+    for (int k = 0; k < 3; ++k) {
+      o[i][k] = r < n ? origins(r, k) : 0.0f;
+      d[i][k] = r < n ? directions(r, k) : (k == 0 ? 1.0f : 0.0f);
+      len2 += d[i][k] * d[i][k];
+    }
+    if (unit)
+      for (int k = 0; k < 3; ++k) d[i][k] /= std::sqrt(len2);
+    set_lane(rays, i, o[i], d[i], 0.0f, tfar);
+  }
+}
+
 // Every span box each ray crosses within [0, tfar] (clipped to the span's capsule
 // where `capsules`), twice: as the packet query's Embree callback records them and
 // as SpanBoxScene::clip_ray and clip_capsule give them box by box. Each is (ray,
@@ -393,15 +414,7 @@ nb::tuple box_crossings(const HairLayer& layer, In<float, -1, 3> origins, In<flo
       alignas(64) int valid[16];
       alignas(64) RTCRayHit16 rays;
       float o[16][3], d[16][3];
-      for (int i = 0; i < 16; ++i) {
-        const size_t r = start + i;
-        valid[i] = r < n ? -1 : 0;
-        for (int k = 0; k < 3; ++k) {
-          o[i][k] = r < n ? origins(r, k) : 0.0f;
-          d[i][k] = r < n ? directions(r, k) : (k == 0 ? 1.0f : 0.0f);
-        }
-        set_lane(rays, i, o[i], d[i], 0.0f, tfar);
-      }
+      load_packet(origins, directions, start, tfar, false, valid, rays, o, d);
       layer.packets->query_packet(valid, rays, lanes, false, caps);
       float first[16];
       for (int i = 0; i < 16; ++i) set_lane(rays, i, o[i], d[i], 0.0f, tfar);
@@ -461,18 +474,7 @@ nb::tuple march_rays(const HairLayer& layer, In<float, -1, 3> origins, In<float,
       alignas(64) int valid[16];
       alignas(64) RTCRayHit16 rays;
       float o[16][3], d[16][3];
-      for (int i = 0; i < 16; ++i) {
-        const size_t r = first + i;
-        valid[i] = r < n ? -1 : 0;
-        float len2 = 0.0f;
-        for (int k = 0; k < 3; ++k) {
-          o[i][k] = r < n ? origins(r, k) : 0.0f;
-          d[i][k] = r < n ? directions(r, k) : (k == 0 ? 1.0f : 0.0f);
-          len2 += d[i][k] * d[i][k];
-        }
-        for (int k = 0; k < 3; ++k) d[i][k] /= std::sqrt(len2);
-        set_lane(rays, i, o[i], d[i], 0.0f, tfar);
-      }
+      load_packet(origins, directions, first, tfar, true, valid, rays, o, d);
       layer.packets->query_packet(valid, rays, lanes, false, lipschitz ? &layer.capsules : nullptr);
       for (int i = 0; i < 16; ++i) {
         if (!valid[i] || lanes[i].empty()) continue;
