@@ -212,8 +212,11 @@ inline float term_reaches(const ReachTerm& r, float limit) {
   return std::max(first, r.dc - reach);
 }
 
-float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
-                   const std::vector<uint32_t>& active, const std::vector<ReachTerm>& reach, float s_max,
+// s_past >= s_max: where the terms also bound the field up to s_past (the spans active
+// now are the only ones until the next box entry: a span leaving keeps its term, which
+// only loosens the bound), a step proved safe to s_past is taken whole, past the
+// exits before it; otherwise the step stops at s_max as before.
+float kernel_solve(const BlobbyField& field, const std::vector<ReachTerm>& reach, float s_max, float s_past,
                    std::vector<uint32_t>& reaching, float& bound0) {
   const bool per_curve = field.options().primitive == Primitive::Curve;
   // Summed in float: a few terms' rounding is far inside the 1e-5 margin.
@@ -249,13 +252,20 @@ float kernel_solve(const BlobbyField& field, const std::vector<Capsule>& caps,
   // so a term that is 0 at s_max is 0 over the whole step, and G(0) and the search
   // skip it. G is nondecreasing: where G(s_max) is below the limit, so is G(0).
   reaching.clear();
-  const float g_max = bound(s_max, nullptr, reach.size(), &reaching);
+  float g_max = bound(s_past, nullptr, reach.size(), &reaching);
   if (g_max < limit) {
     bound0 = g_max;
-    return s_max;
+    return s_past;
   }
   const uint32_t* index = reaching.data();
   const size_t n = reaching.size();
+  if (s_past > s_max) {  // (the terms not 0 at s_max are among those at s_past)
+    g_max = bound(s_max, index, n);
+    if (g_max < limit) {
+      bound0 = g_max;
+      return s_max;
+    }
+  }
   bound0 = bound(0.0f, index, n);
   if (!(bound0 < limit)) {
     bound0 = INFINITY;
@@ -558,7 +568,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       const bool reach_here = capsules && !lipschitz_phase;  // scratch.reach holds the lines at t
       if (reach_here) {
         kernel_reach(*capsules, active, pa, dir, scratch.reach);
-        shape = kernel_solve(field, *capsules, active, scratch.reach, b - t, scratch.reaching, bound0);
+        // past the exits up to the next entry (or the last exit)
+        float past = b;
+        if (next < pending.size()) {
+          past = pending[next].t_enter;
+        } else {
+          for (const float x : active_exit) past = std::max(past, x);
+        }
+        shape = kernel_solve(field, scratch.reach, b - t, past - t, scratch.reaching, bound0);
       }
       const bool proved_outside = bound0 < field.threshold();
       bool known = false;
@@ -586,14 +603,14 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         if (capsules && !lipschitz_phase && shape < b - t) {
           kernel_raise(field, active, scratch.found, scratch.lower, scratch.reach);
           float ignored;
-          shape = std::max(
-              shape, kernel_solve(field, *capsules, active, scratch.reach, b - t, scratch.reaching, ignored));
+          shape =
+              std::max(shape, kernel_solve(field, scratch.reach, b - t, b - t, scratch.reaching, ignored));
         }
       }
       float next;
       lipschitz_phase = false;
       if (shape >= b - t) {
-        next = b;
+        next = std::max(b, t + shape);  // past b: the sweep below takes the exits stepped over
       } else if (shape > 8.0f * eps) {
         next = t + shape;
       } else {
@@ -679,11 +696,11 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
       prev_known = known;
       t_prev = t;
       f_prev = f;
-      t = std::min(next, b);
+      t = shape >= b - t ? next : std::min(next, b);  // only the kernel step goes past b
       ++stats.steps;
       if (stats.steps > step_limit) return false;
     }
-    a = b;
+    a = t;
   }
 }
 

@@ -18,13 +18,17 @@
 //   kernel_step in marcher.cpp): each curve's contribution after moving s is at
 //   most w_max f_density(max(0, D_lo - s) / r_max), with D_lo a lower bound of
 //   its distance (span_capsules.hpp); the largest s keeping the sum of those
-//   bounds below the threshold is safe too. Near the edge of a kernel's support
-//   the kernel is flat (slope 0 at x = 1), where the Lipschitz bound (slope 2)
-//   is very pessimistic; the march takes the longer of the two safe steps. The
-//   kernel step bounds each span's distance along the ray by the supporting lines
-//   of its four pieces' convex lower bounds (span_capsules.hpp) and by the distance
-//   the last evaluation found, so a ray running along a tube keeps long steps,
-//   and the local bounds below take over where it fails. A step
+//   bounds below the threshold is safe too. Until the next box entry no other
+//   span reaches the ray, so where the sum stays below the threshold that far
+//   the step goes on past the exits before it (a span that leaves keeps its
+//   term, which only loosens the bound) instead of stopping at each. Near the
+//   edge of a kernel's support the kernel is flat (slope 0 at x = 1), where the
+//   Lipschitz bound (slope 2) is very pessimistic; the march takes the longer of
+//   the two safe steps. The kernel step bounds each span's distance along the
+//   ray by the supporting lines of its four pieces' convex lower bounds
+//   (span_capsules.hpp) and by the distance the last evaluation found, so a ray
+//   running along a tube keeps long steps, and the local bounds below take over
+//   where it fails. A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
 //   on a surface, where the kernel bound fails again: the next step skips it.
 //   There the Lipschitz bound narrows each primitive's distance range on the
