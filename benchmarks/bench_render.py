@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import best_of, ratio
+from benchmarks.common import ratio
 
 RESOLUTION = (1920, 1080)
 COARSE = (480, 270)
@@ -47,6 +47,7 @@ REFINED = (960, 540)  # the editor's refined viewport
 PAPER_SCALE = 8
 HEAD_SKELETONS = 1200
 HEAD_NODES = 12
+REPEAT = 3  # frames per mode at 1080p, the best taken
 
 
 def full_head_groom(path: Path) -> Path:
@@ -115,60 +116,107 @@ def _native_surfaces(scene, layers):
     return surfaces
 
 
+class _Timed:
+    """One mode's frames (``native``: Embree's round curves), timed warm, as a sequence
+    or the editor renders them: each frame is dropped before the next renders, so its
+    buffers come from the ones the last frame freed. Fresh memory is costly here (a
+    1080p frame's first touch of its buffers took ~0.25 CPU s on this machine's VM);
+    before, the first mode measured of a groom paid it on every timed frame while the
+    next mode reused the freed buffers."""
+
+    def __init__(self, scene, mode: str, **render_options):
+        from celhair.render.renderer import RenderOptions, build_layers, build_surfaces
+
+        start = time.perf_counter()
+        layers = build_layers(scene, "paper" if mode == "paper" else "lipschitz")
+        if mode == "native":
+            self.surfaces, self.hair = _native_surfaces(scene, layers), []
+        else:
+            self.surfaces, self.hair = build_surfaces(scene), layers
+        self.build = time.perf_counter() - start
+        self.scene, self.mode = scene, mode
+        self.options = RenderOptions(
+            mode="lipschitz" if mode == "native" else mode, outlines=False, **render_options
+        )
+        self.frame, self.wall, self.cpu = None, [], []
+
+    def render(self) -> None:
+        from celhair.render.renderer import render_frame
+
+        self.frame = None  # its buffers freed for this frame's
+        w0, c0 = time.perf_counter(), time.process_time()
+        self.frame = render_frame(self.scene, self.options, layers=self.hair, surfaces=self.surfaces)
+        self.cpu.append(time.process_time() - c0)
+        self.wall.append(time.perf_counter() - w0)
+
+    def warm_up(self) -> None:
+        """One untimed frame (paper mode's small frames are all march: none)."""
+        if self.mode != "paper":
+            self.render()
+            self.wall.clear()
+            self.cpu.clear()
+
+    def result(self, keep: list | None = None) -> dict:
+        frame, scene = self.frame, self.scene
+        if keep is not None:
+            keep.append(frame)
+        st = frame.stats
+        rays = max(st["rays"], 1)
+        seconds = min(self.wall)
+        hair_pixels = int(((frame.ids > 0) & (frame.ids <= scene.hair_curve_count)).sum())
+        return {
+            "seconds": seconds,
+            "cpu_seconds": min(self.cpu),  # all threads; steadier than wall time on a shared machine
+            "build_seconds": self.build,
+            "pixels": st["pixels"],
+            "hair_pixels": hair_pixels,
+            "marched_rays": st["rays"],
+            "camera_rays_per_second": st["samples"] / seconds,
+            "field_evaluations_per_ray": st["evaluations"] / rays,
+            "lipschitz_bounds_per_ray": st["lipschitz"] / rays,
+            "steps_per_ray": st["steps"] / rays,
+            "spans_per_evaluation": st["span_visits"] / max(st["evaluations"], 1),
+            "marched_rays_per_second": st["rays"] / seconds if st["rays"] else None,
+            "refined_pixels": st.get("refined_pixels", 0),
+        }
+
+
 def _measure(scene, mode: str, repeat: int, keep: list | None = None, **render_options) -> dict:
-    """Times one mode (``native``: Embree's round curves); ``keep`` receives the last frame."""
-    from celhair.render.renderer import RenderOptions, build_layers, build_surfaces, render_frame
-
-    start = time.perf_counter()
-    layers = build_layers(scene, "paper" if mode == "paper" else "lipschitz")
-    if mode == "native":
-        surfaces, hair = _native_surfaces(scene, layers), []
-    else:
-        surfaces, hair = build_surfaces(scene), layers
-    build = time.perf_counter() - start
-    options = RenderOptions(mode="lipschitz" if mode == "native" else mode, outlines=False, **render_options)
-    frames, cpu = [], []
-
-    def once():
-        c0 = time.process_time()
-        frames.append(render_frame(scene, options, layers=hair, surfaces=surfaces))
-        cpu.append(time.process_time() - c0)
-
-    seconds = best_of(once, repeat)
-    frame = frames[-1]
-    if keep is not None:
-        keep.append(frame)
-    st = frame.stats
-    rays = max(st["rays"], 1)
-    hair_pixels = int(((frame.ids > 0) & (frame.ids <= scene.hair_curve_count)).sum())
-    return {
-        "seconds": seconds,
-        "cpu_seconds": min(cpu),  # all threads; steadier than wall time on a shared machine
-        "build_seconds": build,
-        "pixels": st["pixels"],
-        "hair_pixels": hair_pixels,
-        "marched_rays": st["rays"],
-        "camera_rays_per_second": st["samples"] / seconds,
-        "field_evaluations_per_ray": st["evaluations"] / rays,
-        "lipschitz_bounds_per_ray": st["lipschitz"] / rays,
-        "steps_per_ray": st["steps"] / rays,
-        "spans_per_evaluation": st["span_visits"] / max(st["evaluations"], 1),
-        "marched_rays_per_second": st["rays"] / seconds if st["rays"] else None,
-        "refined_pixels": st.get("refined_pixels", 0),
-    }
+    """Times one mode, best of ``repeat`` warm frames; ``keep`` receives the last frame."""
+    timed = _Timed(scene, mode, **render_options)
+    timed.warm_up()
+    for _ in range(repeat):
+        timed.render()
+    return timed.result(keep)
 
 
-def _adaptive(full, lip: dict) -> dict:
-    """--spp 4 --adaptive against 1 spp (cost) and against uniform 4 spp (quality)."""
-    uniform, adaptive = [], []
+def _alternate(timed: list[_Timed], repeat: int, keep: list | None = None) -> list[dict]:
+    """Times several runs (modes, options) of one scene, their frames in turn (each the
+    best of ``repeat``), so that the machine's drift over the run falls on each alike;
+    ``keep`` receives each run's last frame."""
+    for t in timed:
+        t.warm_up()
+    for _ in range(repeat):
+        for t in timed:
+            t.render()
+    return [t.result(keep) for t in timed]
+
+
+def _adaptive(full) -> dict:
+    """--spp 4 --adaptive against 1 spp (cost, their frames in turn) and against uniform
+    4 spp (quality)."""
+    uniform, frames = [], []
     uni = _measure(full, "lipschitz", 1, uniform, spp=4)
-    ada = _measure(full, "lipschitz", 2, adaptive, spp=4, adaptive=True)
-    off = np.abs(adaptive[0].beauty - uniform[0].beauty).max(axis=-1)
+    one, ada = _alternate(
+        [_Timed(full, "lipschitz"), _Timed(full, "lipschitz", spp=4, adaptive=True)], 2, frames
+    )
+    off = np.abs(frames[1].beauty - uniform[0].beauty).max(axis=-1)
     return {
         "uniform_4spp": uni,
         "adaptive_4spp": ada,
-        "adaptive_vs_1spp_cpu": ada["cpu_seconds"] / lip["cpu_seconds"],
-        "uniform_4spp_vs_1spp_cpu": uni["cpu_seconds"] / lip["cpu_seconds"],
+        "spp1_beside_adaptive": one,
+        "adaptive_vs_1spp_cpu": ada["cpu_seconds"] / one["cpu_seconds"],
+        "uniform_4spp_vs_1spp_cpu": uni["cpu_seconds"] / one["cpu_seconds"],
         "refined_percent": 100.0 * ada["refined_pixels"] / ada["pixels"],
         "percent_off_uniform_by_0.004": 100.0 * float((off > 0.004).mean()),
         "percent_off_uniform_at_all": 100.0 * float((off > 0.0).mean()),
@@ -185,10 +233,8 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
         stage, 1.0, file=str(shot), resolution=(RESOLUTION[0] // PAPER_SCALE, RESOLUTION[1] // PAPER_SCALE)
     )
     out = {"skeletons": full.hair_curve_count, "nodes": int(sum(h.points.shape[0] for h in full.hair))}
-    lip = _measure(full, "lipschitz", 2)
-    native = _measure(full, "native", 2)
-    paper_small = _measure(small, "paper", 1)
-    lip_small = _measure(small, "lipschitz", 1)
+    lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT)
+    paper_small, lip_small = _alternate([_Timed(small, "paper"), _Timed(small, "lipschitz")], 2)
     # paper at 1080p, extrapolated from its marched rays per second
     paper_seconds = lip["marched_rays"] / paper_small["marched_rays_per_second"] + native["seconds"]
     out["lipschitz"] = lip
@@ -219,7 +265,7 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
         "lipschitz_at_least_0.6x_native": ratios["lipschitz_vs_native_round_bezier_cpu"] >= 0.6,
     }
     if extras:
-        out["adaptive"] = _adaptive(full, lip)
+        out["adaptive"] = _adaptive(full)
         out["targets"]["adaptive_at_most_1.5x_1spp"] = out["adaptive"]["adaptive_vs_1spp_cpu"] <= 1.5
         out["targets"]["adaptive_within_diff_ci_tolerance"] = (
             out["adaptive"]["percent_off_uniform_by_0.004"] <= 0.5
