@@ -16,10 +16,12 @@ namespace {
 constexpr size_t kRefineTiles = 64;  // tiles per chunk of the refine pass
 // How far past the midpoint between two pixel centres a class boundary may lie and
 // still have the nearer pixel's neighbour sampled too (in pixels): the intensities
-// are not quite linear between the centres. 0.1 refines 3.5 % of the full head's
-// 1080p pixels against 5.1 % for both sides, 0.25 % of pixels off uniform sampling
-// by more than 0.004 (0.5 % allowed).
-constexpr float kClassMargin = 0.1f;
+// are not quite linear between the centres. On the full head at 1080p (--spp 4
+// --adaptive against a uniform 4 spp render; 0.5 % of pixels may be off by more than
+// 0.004): 0.05 refines 3.26 % of the pixels, 0.29 % off, at 1.34x the 1 spp CPU time;
+// 0.1 3.48 %, 0.25 % off, 1.42x; 0 3.06 %, 0.33 % off, 1.31x; both sides of every
+// class boundary 5.1 %.
+constexpr float kClassMargin = 0.05f;
 
 uint32_t hash32(uint32_t x) {
   x ^= x >> 16;
