@@ -358,7 +358,8 @@ class TileRenderer {
     layer.packets->query_first(valid, rays, &layer.capsules, first);
     alignas(64) int live[16];
     float lo[16], len[16];
-    bool counted[16] = {};  // stats count a ray once, however many chunks it takes
+    bool counted[16] = {};     // stats count a ray once, however many chunks it takes
+    alignas(64) int gone[16];  // live lanes whose last chunk held no box
     bool any = false;
     for (int i = 0; i < 16; ++i) {
       live[i] = valid[i] && first[i] < tfar[i] ? -1 : 0;
@@ -395,10 +396,51 @@ class TileRenderer {
           lo[i] = hi;
           len[i] *= 2.0f;
         }
+        gone[i] = live[i] && lanes_[i].empty() ? -1 : 0;
         any = any || live[i];
       }
+      if (any) skip_empty_chunks(layer, gone, rays, tfar, live, lo, len);
     }
     for (int i = 0; i < 16; ++i) rays.ray.tnear[i] = start[i];
+  }
+
+  // A lane whose last chunk held no box (it has left the hair, or crosses a gap) would
+  // gather empty chunks, doubling, up to its next box or its end (ten or more packet
+  // traversals for a ray that passes through the hair): its next capsule entry (one
+  // closest-hit query over the rest of the lane) says which of them are empty, and
+  // those are skipped; the chunks the lane still gathers and marches are the ones it
+  // gathered before. Both queries clip a box by the same operations but for the
+  // capsule's padding, 1e-6 (|t0| + |t1| + 1) with the interval's own ends
+  // (clip_capsule), so an entry found by either is within 2e-6 (2 tfar + 1) of the
+  // other's, and a chunk is skipped only where it ends that much before the entry
+  // (an interval thinner than that, which one may keep and the other drop, lies on
+  // its capsule's surface, where the span's kernel is 0).
+  void skip_empty_chunks(const HairLayer& layer, const int* gone, RTCRayHit16& rays, const float* tfar,
+                         int* live, float* lo, float* len) {
+    bool some = false;
+    for (int i = 0; i < 16; ++i) {
+      some = some || gone[i];
+      rays.ray.tnear[i] = lo[i];
+      rays.ray.tfar[i] = tfar[i];
+      rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    }
+    if (!some) return;
+    float next[16];
+    layer.packets->query_first(gone, rays, &layer.capsules, next);
+    for (int i = 0; i < 16; ++i) {
+      if (!gone[i]) continue;
+      const float margin = 2e-6f * (2.0f * tfar[i] + 1.0f);
+      for (;;) {
+        const float hi = std::min(lo[i] + len[i], tfar[i]);
+        if (!(hi < next[i] - margin)) break;  // this chunk may hold the entry: gathered as before
+        if (!(hi < tfar[i])) {
+          live[i] = 0;  // no box left before the lane's end
+          break;
+        }
+        lo[i] = hi;
+        len[i] *= 2.0f;
+      }
+    }
   }
 
   // The samples replace the centre sample, in the beauty and the coverage.
