@@ -115,13 +115,6 @@ NODE = QColor(120, 200, 255, 70)
 CURVE = QColor(255, 255, 255, 150)
 
 
-def unproject(camera: PinholeCamera, x: float, y: float, depth: float, width: int, height: int) -> np.ndarray:
-    """The world point at view depth ``depth`` under pixel (x, y) (the inverse of project)."""
-    a = ((x / width) * 2.0 - 1.0) * camera.tan_x + camera.offset_x
-    b = (1.0 - (y / height) * 2.0) * camera.tan_y + camera.offset_y
-    return camera.origin + depth * (a * camera.right + b * camera.up - camera.back)
-
-
 def view_depth(camera: PinholeCamera, points: np.ndarray) -> np.ndarray:
     return -((np.asarray(points, float).reshape(-1, 3) - camera.origin) @ camera.back)
 
@@ -1020,7 +1013,7 @@ class EditorWindow(QMainWindow):
         drag = self._drag
         camera = self.camera()
         w, h = self.viewport.width(), self.viewport.height()
-        target = unproject(camera, pos.x(), pos.y(), drag["depth"], w, h)
+        target = camera.unproject(pos.x(), pos.y(), drag["depth"], w, h)
         delta = target - self.session.node_position(drag["ref"])
         if self._axis_lock is not None:
             keep = np.zeros(3)
@@ -1200,7 +1193,7 @@ class EditorWindow(QMainWindow):
             origin, _ = self.session.head_frame()
             depth = float(view_depth(self.camera(), origin)[0])
             w, h = self.viewport.width(), self.viewport.height()
-            point = unproject(self.camera(), pos.x(), pos.y(), depth, w, h)
+            point = self.camera().unproject(pos.x(), pos.y(), depth, w, h)
         self.drawing.append(point)
         self.viewport.update()
 

@@ -59,6 +59,16 @@ class PinholeCamera:
         v = b / self.tan_y
         return np.stack([(u + 1.0) * 0.5 * width, (1.0 - v) * 0.5 * height], axis=1)
 
+    def unproject(self, x, y, depth, width: int, height: int) -> np.ndarray:
+        """The world points at view depth ``depth`` under pixels (x, y) (scalars or
+        arrays of one shape; the inverse of project): shape (..., 3)."""
+        a = ((np.asarray(x, np.float64) / width) * 2.0 - 1.0) * self.tan_x + self.offset_x
+        b = (1.0 - (np.asarray(y, np.float64) / height) * 2.0) * self.tan_y + self.offset_y
+        depth = np.asarray(depth, np.float64)
+        return self.origin + depth[..., None] * (
+            a[..., None] * self.right + b[..., None] * self.up - self.back
+        )
+
 
 def read_camera(
     prim: Usd.Prim,

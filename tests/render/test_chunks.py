@@ -28,9 +28,7 @@ def wisp(y: float, z: float, nodes: int = 7) -> dict:
 def pixel_rays(camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Unit directions through the pixel centres (row-major) and their cosines to the view axis."""
     px, py = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
-    a = (px / width * 2.0 - 1.0) * camera.tan_x + camera.offset_x
-    b = (1.0 - py / height * 2.0) * camera.tan_y + camera.offset_y
-    d = -camera.back + a.reshape(-1, 1) * camera.right + b.reshape(-1, 1) * camera.up
+    d = camera.unproject(px.reshape(-1), py.reshape(-1), np.ones(px.size), width, height) - camera.origin
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     return d, -(d @ camera.back)
 
