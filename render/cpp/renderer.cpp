@@ -417,14 +417,12 @@ class TileRenderer {
   // its capsule's surface, where the span's kernel is 0).
   void skip_empty_chunks(const HairLayer& layer, const int* gone, RTCRayHit16& rays, const float* tfar,
                          int* live, float* lo, float* len) {
-    bool some = false;
+    if (std::none_of(gone, gone + 16, [](int g) { return g != 0; })) return;
     for (int i = 0; i < 16; ++i) {
-      some = some || gone[i];
       rays.ray.tnear[i] = lo[i];
       rays.ray.tfar[i] = tfar[i];
       rays.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
     }
-    if (!some) return;
     float next[16];
     layer.packets->query_first(gone, rays, &layer.capsules, next);
     for (int i = 0; i < 16; ++i) {
