@@ -142,9 +142,9 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
 // Every curve's contribution at p + s' d, 0 <= s' <= s, is at most its term of
 // G(s): its distance there is at least D_i(s), its radius at most r_max, its
 // weight at most w_max, and f_density decreases. Spans not active here do not
-// reach any point of the current sub-interval. bound0 receives G(0), or G(s_max) >=
-// G(0) where the whole step is safe (INFINITY and 0 returned when G(0) reaches the
-// threshold: p is not proved outside).
+// reach any point of the current sub-interval. bound0 receives G(0), or G at the
+// step's end (>= G(0)) where the whole step is safe (INFINITY and 0 returned when
+// G(0) reaches the threshold: p is not proved outside).
 void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
                   const float d[3], std::vector<ReachTerm>& reach) {
   const size_t n = active.size();
@@ -248,9 +248,10 @@ float kernel_solve(const BlobbyField& field, const std::vector<ReachTerm>& reach
     }
     return total + curve_max;
   };
-  // G(s_max) first, keeping the terms that are not 0 there: D_i never grows with s,
-  // so a term that is 0 at s_max is 0 over the whole step, and G(0) and the search
-  // skip it. G is nondecreasing: where G(s_max) is below the limit, so is G(0).
+  // G(s_past) first, keeping the terms that are not 0 there: D_i never grows with s,
+  // so a term that is 0 at s_past is 0 over the whole step, and G(s_max), G(0) and
+  // the search skip it. G is nondecreasing: where G(s_past) is below the limit, so is
+  // G(0).
   reaching.clear();
   float g_max = bound(s_past, nullptr, reach.size(), &reaching);
   if (g_max < limit) {
