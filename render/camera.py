@@ -69,6 +69,18 @@ class PinholeCamera:
             a[..., None] * self.right + b[..., None] * self.up - self.back
         )
 
+    def crop(self, x0: int, y0: int, w: int, h: int, width: int, height: int) -> PinholeCamera:
+        """The camera whose w x h image is the window of pixels [x0, x0 + w) x [y0, y0 + h)
+        of this camera's width x height image (the same rays, pixel for pixel): a
+        region rendered at the full frame's pixel density."""
+        return dataclasses.replace(
+            self,
+            tan_x=self.tan_x * w / width,
+            tan_y=self.tan_y * h / height,
+            offset_x=self.offset_x + ((x0 + 0.5 * w) / width * 2.0 - 1.0) * self.tan_x,
+            offset_y=self.offset_y + (1.0 - (y0 + 0.5 * h) / height * 2.0) * self.tan_y,
+        )
+
 
 def read_camera(
     prim: Usd.Prim,
