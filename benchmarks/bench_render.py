@@ -12,7 +12,9 @@ blending: the speed of plain tubes) with the same toon shading, at 1920x1080,
 Paper mode is too slow to run at 1080p within a benchmark on a small machine:
 it renders the same camera at 1/``PAPER_SCALE`` of the resolution in each axis
 and its seconds per 1080p frame are extrapolated from its rays per second over
-the hair rays of the 1080p frame (marked ``extrapolated``). Figures are ratios
+the hair rays of the 1080p frame (marked ``extrapolated``); it is also timed
+beside lipschitz on ``CROPS`` windows of the 1080p frame at its own pixel density
+(``paper_on_1080p_crops``: the same rays as the 1080p frame's). Figures are ratios
 against paper mode and against the native curves, measured in this run; times
 exclude building the fields (reported separately). Wall and CPU seconds are both
 given: on a shared machine CPU seconds (all threads) are the steadier figure, and
@@ -32,6 +34,7 @@ full head at 1080p and the side tail at the editor's refined 960x540.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 import time
@@ -45,6 +48,7 @@ RESOLUTION = (1920, 1080)
 COARSE = (480, 270)
 REFINED = (960, 540)  # the editor's refined viewport
 PAPER_SCALE = 8
+CROPS, CROP = 4, (160, 90)  # paper mode on windows of the 1080p frame, at its pixel density
 HEAD_SKELETONS = 1200
 HEAD_NODES = 12
 REPEAT = 3  # frames per mode at 1080p, the best taken
@@ -223,6 +227,44 @@ def _adaptive(full) -> dict:
     }
 
 
+def _paper_on_crops(full, small, frame) -> dict:
+    """Paper mode and lipschitz, their frames in turn, on ``CROPS`` windows of ``CROP``
+    pixels of the 1080p frame (PinholeCamera.crop: the same rays), each centred on a
+    hair pixel of ``frame`` drawn with a fixed seed. The same-resolution ratio above is
+    taken at 1/``PAPER_SCALE`` of the resolution, where a packet's rays spread over
+    ``PAPER_SCALE``^2 times the area and lipschitz pays more a ray than at 1080p (paper
+    mode's fixed steps hardly notice): this one is the ratio on 1080p's own rays."""
+    width, height = RESOLUTION
+    w, h = CROP
+    ys, xs = np.nonzero((frame.ids > 0) & (frame.ids <= full.hair_curve_count))
+    picks = np.random.default_rng(12).choice(len(xs), CROPS, replace=False)
+    windows, paper, lip = [], [], []
+    for k in picks:
+        x0 = int(np.clip(xs[k] - w // 2, 0, width - w))
+        y0 = int(np.clip(ys[k] - h // 2, 0, height - h))
+        part = dataclasses.replace(
+            small, width=w, height=h, camera=full.camera.crop(x0, y0, w, h, width, height)
+        )
+        p, q = _alternate([_Timed(part, "paper"), _Timed(part, "lipschitz")], 2)
+        windows.append([x0, y0, w, h])
+        paper.append(p)
+        lip.append(q)
+    total = {
+        mode: {key: sum(r[key] for r in runs) for key in ("seconds", "cpu_seconds", "marched_rays")}
+        for mode, runs in (("paper", paper), ("lipschitz", lip))
+    }
+    return {
+        "windows": windows,
+        "paper": total["paper"],
+        "lipschitz": total["lipschitz"],
+        "lipschitz_vs_paper": ratio(total["paper"]["seconds"], total["lipschitz"]["seconds"]),
+        "lipschitz_vs_paper_cpu": ratio(total["paper"]["cpu_seconds"], total["lipschitz"]["cpu_seconds"]),
+        "per_window_cpu": [
+            ratio(p["cpu_seconds"], q["cpu_seconds"]) for p, q in zip(paper, lip, strict=True)
+        ],
+    }
+
+
 def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     from celhair.fileio import open_stage
     from celhair.render.scene import read_scene
@@ -233,8 +275,10 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
         stage, 1.0, file=str(shot), resolution=(RESOLUTION[0] // PAPER_SCALE, RESOLUTION[1] // PAPER_SCALE)
     )
     out = {"skeletons": full.hair_curve_count, "nodes": int(sum(h.points.shape[0] for h in full.hair))}
-    lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT)
+    frames: list = []
+    lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT, frames)
     paper_small, lip_small = _alternate([_Timed(small, "paper"), _Timed(small, "lipschitz")], 2)
+    out["paper_on_1080p_crops"] = _paper_on_crops(full, small, frames[0])
     # paper at 1080p, extrapolated from its marched rays per second
     paper_seconds = lip["marched_rays"] / paper_small["marched_rays_per_second"] + native["seconds"]
     out["lipschitz"] = lip
@@ -245,6 +289,8 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     out["ratios"] = {
         "lipschitz_vs_paper_same_resolution": ratio(paper_small["seconds"], lip_small["seconds"]),
         "lipschitz_vs_paper_same_resolution_cpu": ratio(paper_small["cpu_seconds"], lip_small["cpu_seconds"]),
+        "lipschitz_vs_paper_1080p_crops": out["paper_on_1080p_crops"]["lipschitz_vs_paper"],
+        "lipschitz_vs_paper_1080p_crops_cpu": out["paper_on_1080p_crops"]["lipschitz_vs_paper_cpu"],
         "lipschitz_vs_native_round_bezier_cpu": ratio(native["cpu_seconds"], lip["cpu_seconds"]),
         "lipschitz_vs_paper_marched_rays_per_second": lip["marched_rays_per_second"]
         / paper_small["marched_rays_per_second"],
