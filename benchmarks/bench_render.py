@@ -227,7 +227,7 @@ def _adaptive(full) -> dict:
     }
 
 
-def _paper_on_crops(full, small, frame) -> dict:
+def _paper_on_crops(full, frame) -> dict:
     """Paper mode and lipschitz, their frames in turn, on ``CROPS`` windows of ``CROP``
     pixels of the 1080p frame (PinholeCamera.crop: the same rays), each centred on a
     hair pixel of ``frame`` drawn with a fixed seed. The same-resolution ratio above is
@@ -243,7 +243,7 @@ def _paper_on_crops(full, small, frame) -> dict:
         x0 = int(np.clip(xs[k] - w // 2, 0, width - w))
         y0 = int(np.clip(ys[k] - h // 2, 0, height - h))
         part = dataclasses.replace(
-            small, width=w, height=h, camera=full.camera.crop(x0, y0, w, h, width, height)
+            full, width=w, height=h, camera=full.camera.crop(x0, y0, w, h, width, height)
         )
         p, q = _alternate([_Timed(part, "paper"), _Timed(part, "lipschitz")], 2)
         windows.append([x0, y0, w, h])
@@ -278,7 +278,7 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     frames: list = []
     lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT, frames)
     paper_small, lip_small = _alternate([_Timed(small, "paper"), _Timed(small, "lipschitz")], 2)
-    out["paper_on_1080p_crops"] = _paper_on_crops(full, small, frames[0])
+    out["paper_on_1080p_crops"] = _paper_on_crops(full, frames[0])
     # paper at 1080p, extrapolated from its marched rays per second
     paper_seconds = lip["marched_rays"] / paper_small["marched_rays_per_second"] + native["seconds"]
     out["lipschitz"] = lip
