@@ -29,15 +29,12 @@ def test_a_cropped_camera_renders_that_window_of_the_frame(tmp_path, window):
     # Three wisps, two merging, across the view: silhouettes, a blend and the background.
     curves = [straight(z, r, 1.0) for z, r in ((-0.012, 0.006), (0.0, 0.005), (0.006, 0.004))]
     path = write_stage(tmp_path / "wisps.usda", curves, 0.5, resolution=RESOLUTION)
-    stage = open_stage(path)
-    scene = read_scene(stage, 1.0, file=str(path), resolution=RESOLUTION)
-    frame = render_frame(
-        scene, OPTIONS, layers=build_layers(scene, "lipschitz"), surfaces=build_surfaces(scene)
-    )
+    scene = read_scene(open_stage(path), 1.0, file=str(path), resolution=RESOLUTION)
+    frame = render(scene)
     x0, y0, w, h = window
-    part = read_scene(stage, 1.0, file=str(path), resolution=(w, h))
-    part = dataclasses.replace(part, camera=scene.camera.crop(x0, y0, w, h, *RESOLUTION))
-    crop = render_frame(part, OPTIONS, layers=build_layers(part, "lipschitz"), surfaces=build_surfaces(part))
+    crop = render(
+        dataclasses.replace(scene, width=w, height=h, camera=scene.camera.crop(x0, y0, w, h, *RESOLUTION))
+    )
 
     ids = frame.ids[y0 : y0 + h, x0 : x0 + w]
     assert (ids > 0).any() and (ids == 0).any()  # the window holds hair and background
