@@ -11,7 +11,8 @@ on its scale):
 - ``paper`` mode: fixed step = ``PAPER_STEP`` x the thinnest iso radius of the
   groom, ``BISECTION_STEPS`` halvings, forward
   differences of ``NORMAL_DELTA`` x the thinnest iso radius (eq. 17).
-- ``lipschitz`` mode (default): hits refined to ``TOLERANCE_PX`` of a pixel.
+- ``lipschitz`` mode (default): each hit within ``TOLERANCE_PX`` of a pixel of the
+  first surface crossing along its ray (its normal the field's gradient there).
 
 Which field is marched is a separate choice, ``field`` (``--field``), the same in
 both modes:

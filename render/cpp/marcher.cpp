@@ -95,6 +95,34 @@ uint32_t dominant(const BlobbyField& field, const std::vector<Contribution>& fou
   return best;
 }
 
+// N = -g / |g| (f grows inwards), the reversed ray where g vanishes.
+void set_normal(const float g[3], const float dir[3], MarchHit& out) {
+  const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -dir[k];
+}
+
+// The first root of f + slope s - M s^2 / 2 (f < 0, M >= 0; the lower second-order
+// bound: the first crossing lies before it), f taken a little lower against rounding;
+// +inf where it has none.
+double lower_root(float f, double slope, float curvature) {
+  const double q = -static_cast<double>(f) * (1.0 + 1e-6);
+  const double disc = slope * slope - 2.0 * curvature * q;
+  if (!(slope > 0.0 && disc >= 0.0)) return INFINITY;
+  return 2.0 * q / (slope + std::sqrt(disc));
+}
+
+// The hit at t where the march has evaluated f: the dominant curve of that
+// evaluation's contributions and its analytic gradient `grad` at t, as finish
+// takes them (no evaluation more).
+bool hit_evaluated(const BlobbyField& field, float t, const std::vector<Contribution>& found,
+                   const double grad[3], const float dir[3], MarchHit& out) {
+  out.curve = dominant(field, found);
+  const float g[3] = {static_cast<float>(grad[0]), static_cast<float>(grad[1]), static_cast<float>(grad[2])};
+  set_normal(g, dir, out);
+  out.t = t;
+  return true;
+}
+
 // The hit at t: normal and dominant curve from one evaluation of the contributions
 // (lipschitz: analytic gradient; paper: eq. 17's forward differences around it).
 void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::vector<Contribution>& found,
@@ -122,8 +150,7 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
     for (const Contribution& c : found) ray.field.add_gradient(q, c, gd);
     for (int k = 0; k < 3; ++k) g[k] = static_cast<float>(gd[k]);
   }
-  const float len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-  for (int k = 0; k < 3; ++k) out.normal[k] = len > 0.0f ? -g[k] / len : -ray.dir[k];
+  set_normal(g, ray.dir, out);
   out.t = t;
 }
 
@@ -483,6 +510,15 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
     return static_cast<float>(sum);
   };
 
+  // grad f at p from the contributions found there; `along` = grad f . dir.
+  auto gradient = [&](const float p[3], const std::vector<Contribution>& found, double g[3], double& along,
+                      double& len) {
+    const double q[3] = {p[0], p[1], p[2]};
+    for (const Contribution& c : found) field.add_gradient(q, c, g);
+    along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
+    len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  };
+
   // Sweep the entry and exit events in t: between consecutive events [a, b] the
   // active set (ids ascending, with their exits) is constant.
   std::vector<uint32_t>& active = scratch.active;
@@ -621,14 +657,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         // just past it (see the header).
         const float hit_tol = settings.tolerance * std::max(t, 1e-3f);
         window = std::min(window, b - t);
-        double along = 0.0, grad_len = 0.0;
-        if (known) {
-          const double q[3] = {pa[0], pa[1], pa[2]};
-          double g[3] = {0.0, 0.0, 0.0};
-          for (const Contribution& c : scratch.found) field.add_gradient(q, c, g);
-          along = g[0] * dir[0] + g[1] * dir[1] + g[2] * dir[2];
-          grad_len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-        }
+        double grad[3] = {0.0, 0.0, 0.0}, along = 0.0, grad_len = 0.0;
+        if (known) gradient(pa, scratch.found, grad, along, grad_len);
         ray.at(t + window, pb);
         float curvature = INFINITY, kink = 0.0f;
         const float lip =
@@ -637,22 +667,23 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
                      : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
         float safe = lip > 0.0f ? -f / lip : b - t;
+        // Second order: on the window f' = grad f . d (widened a little against
+        // rounding and by the kinks) and M bound f(t + s) between f + f' s - M s^2 / 2
+        // and f + f' s + M s^2 / 2. The upper one's first root `root` is a safe step;
+        // the first crossing lies before the lower one's first root `reached`.
+        double root = -1.0, reached = INFINITY;  // -1: no second-order bound here
         if (known && curvature < INFINITY) {
-          // Second order: on the window f' = grad f . d (widened a little against
-          // rounding) and M bound f(t + s) between f + f' s - M s^2 / 2 and
-          // f + f' s + M s^2 / 2. The upper one's first root is a safe step; where
-          // the lower one reaches 0 within the hit tolerance of it, the first
-          // crossing lies between the two roots: the hit, with no probe.
           const double slack = 1e-6 * grad_len + 1e-9 + kink;
           const double slope_hi = along + slack, slope_lo = along - slack;
           const double q = -static_cast<double>(f) * (1.0 - 1e-6);
-          const double root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));
+          root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));
           safe = std::max(safe, static_cast<float>(std::min(root, static_cast<double>(window))));
-          const double q_hi = -static_cast<double>(f) * (1.0 + 1e-6);
-          const double disc = slope_lo * slope_lo - 2.0 * curvature * q_hi;
-          if (slope_lo > 0.0 && disc >= 0.0) {
-            const double reached = 2.0 * q_hi / (slope_lo + std::sqrt(disc));  // the lower bound's root
-            if (reached <= window && reached - root <= hit_tol) {
+          reached = lower_root(f, slope_lo, curvature);
+          if (reached <= window) {
+            // Within the tolerance of t: t is the hit, with this evaluation's normal.
+            if (reached <= hit_tol) return hit_evaluated(field, t, scratch.found, grad, dir, out);
+            // Within the tolerance of the safe step: the hit between, evaluated there.
+            if (reached - root <= hit_tol) {
               const double newton = std::clamp(-static_cast<double>(f) / along, root, reached);
               ++stats.steps;
               return hit_at(t + static_cast<float>(newton));
@@ -660,23 +691,61 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
           }
         }
         float probe = 0.0f;
+        bool probe_proven = false;  // the second-order bound at the probe proved [t + root, probe] outside
+        bool probed_newton = false;
         const double reach = known ? -f / along : INFINITY;  // first-order distance to the crossing
-        if (known && along > 0.0 && reach < hit_tol) {
+        if (root >= 0.0 && along > 0.0) {
+          // A probe at the first-order estimate of the crossing, no nearer than the
+          // safe step and no farther than the tolerance past it (nor than `reached`).
+          const float h =
+              static_cast<float>(std::min(std::min(std::max(reach, root), root + hit_tol), reached));
+          if (h > 0.0f && h <= window && t + h < b) {
+            probed_newton = true;
+            float pp[3];
+            ray.at(t + h, pp);
+            ++stats.steps;
+            const float fp = evaluate(pp, scratch.probe_found, scratch.probe_lower);
+            double gp[3] = {0.0, 0.0, 0.0}, along_p, len_p;
+            gradient(pp, scratch.probe_found, gp, along_p, len_p);
+            // Inside: the first crossing lies in [t + root, t + h], within the tolerance.
+            if (fp >= 0.0f) return hit_evaluated(field, t + h, scratch.probe_found, gp, dir, out);
+            // Outside: M and the kinks hold on the window, so back from the probe f stays
+            // below fp - f'_p u + M u^2 / 2 (f'_p narrowed as above), convex in u; where
+            // that is below 0 at u = h - root, [t + root, t + h] is outside too.
+            const double slope_p = along_p - (1e-6 * len_p + 1e-9 + kink), u = h - root;
+            if (static_cast<double>(fp) * (1.0 - 1e-6) - slope_p * u + 0.5 * curvature * u * u < 0.0) {
+              const double reached_p = lower_root(fp, slope_p, curvature);
+              if (reached_p <= hit_tol && h + reached_p <= window)
+                return hit_evaluated(field, t + h, scratch.probe_found, gp, dir, out);
+              probe = h;
+              f_probe = fp;
+              probe_proven = true;
+            }
+          }
+        }
+        if (!probed_newton && known && along > 0.0 && reach < hit_tol) {
+          // No second-order probe: one just past the first-order estimate.
           const float h = std::min(hit_tol, std::max(static_cast<float>(1.5 * reach), 2.0f * eps));
           if (t + h < b) {
             float pp[3];
             ray.at(t + h, pp);
             ++stats.steps;
             const float fp = evaluate(pp, scratch.probe_found, scratch.probe_lower);
-            if (fp >= 0.0f) return hit_between(t, f, t + h, fp, hit_tol);
+            if (fp >= 0.0f) {
+              // The first crossing lies in [t, t + h], within the tolerance.
+              double gp[3] = {0.0, 0.0, 0.0}, along_p, len_p;
+              gradient(pp, scratch.probe_found, gp, along_p, len_p);
+              return hit_evaluated(field, t + h, scratch.probe_found, gp, dir, out);
+            }
             probe = h;
             f_probe = fp;
           }
         }
         if (probe > 0.0f) {
-          // The probe, outside, is kept where its Lipschitz ball covers the gap
-          // [t + safe, t + probe] (L holds on the window); else it was wasted.
-          if (probe <= window && -f_probe >= lip * (probe - safe)) {
+          // The probe, outside, is kept where its second-order bound proved the gap back
+          // to t + root outside, or its Lipschitz ball covers the gap [t + safe, t + probe]
+          // (L holds on the window); else it was wasted.
+          if (probe_proven || (probe <= window && -f_probe >= lip * (probe - safe))) {
             probed = true;
             next = t + probe;
           } else {

@@ -38,17 +38,25 @@
 //   along the ray is bounded on the window (M, marcher.cpp, local_lipschitz), the
 //   step is at least the first root of f + f' s + M s^2 / 2 (f' = grad f . d): a
 //   second-order step, close to exact where a ray meets a tube and long where it
-//   grazes one (f' near 0, where the Lipschitz step crawls); where the lower
-//   bound f + f' s - M s^2 / 2 reaches 0 within the hit tolerance of that root,
-//   the first crossing lies between the two and is the hit. Otherwise, where
-//   f's slope along the ray at t puts the crossing within the hit tolerance
-//   `tolerance * t`, a probe evaluates f just past it: a probe inside brackets a crossing no
-//   farther than the tolerance from the first one (every point before t is proven
-//   outside); a probe outside is kept where its Lipschitz ball covers the gap back
-//   to the proven step, so the geometric crawl of safe steps towards the surface
-//   ends in one or two evaluations. Once f >= 0
-//   the bracket [outside, inside] is refined by the Illinois variant of regula
-//   falsi to `tolerance * t` (its secant point is the hit), and the normal is the
+//   grazes one (f' near 0, where the Lipschitz step crawls); the first crossing
+//   lies before the first root of the lower bound f + f' s - M s^2 / 2. A hit is
+//   any point within the hit tolerance `tolerance * t` of the first crossing, and
+//   where the march has evaluated f there its normal and curve come from that
+//   evaluation: where the lower bound's root is within the tolerance of t, t is
+//   the hit; where it is within the tolerance of the upper one's root, the hit is
+//   the Newton point between them, evaluated. Otherwise a probe evaluates f at
+//   the first-order estimate of the crossing, clamped to [root, root + tolerance]:
+//   inside, the first crossing lies between the root and the probe, which is the
+//   hit; outside, the second-order bound at the probe (M holds on the window)
+//   proves the gap back to the root outside, and the probe is the hit where its
+//   own lower bound reaches 0 within the tolerance, else the march's next point.
+//   Where no second-order bound holds and f's slope along the ray at t puts the
+//   crossing within the tolerance, a probe just past it (inside: the hit) is kept
+//   where its Lipschitz ball covers the gap back to the proven step, so the
+//   geometric crawl of safe steps towards the surface ends in one or two
+//   evaluations. A step that lands inside brackets [outside, inside], refined by
+//   the Illinois variant of regula falsi to the tolerance (its secant point is
+//   the hit, evaluated). Normals are the
 //   analytic gradient, N = -grad f / |grad f| (f grows inwards).
 #pragma once
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from celhair.fileio import open_stage
-from celhair.render.renderer import RenderOptions, render_frame
+from celhair.render.renderer import RenderOptions, march_settings, render_frame
 from celhair.render.scene import read_scene
-from tests.render.stages import pixel_half_width, straight, write_stage
+from tests.render.stages import CAMERA_DISTANCE, pixel_half_width, straight, write_stage
 
 
 def iso_fraction(weight: float, threshold: float) -> float:
@@ -69,3 +69,27 @@ def test_figure5_two_tubes_far_apart_one_surface_close(tmp_path):
     assert near_runs[0][1] >= expected + offset_px - 1.0
     # Both curves are in the id AOV of the merged surface (the dominant curve changes).
     assert set(np.unique(near_frame.ids[near_frame.ids > 0])) == {1, 2}
+
+
+def test_tube_hits_within_tolerance_with_exact_normals(tmp_path):
+    """Away from its ends the field of a straight skeleton of constant radius and
+    weight depends on the distance to it alone: the iso surface is a cylinder of the
+    iso radius, and the field's gradient is radial everywhere. So each hit lies
+    within the march's hit tolerance (``tolerance`` x its distance) of that
+    cylinder, and its normal is the radial direction at the hit itself, whether the
+    hit is a point the march evaluated or one it refined to."""
+    r, w, threshold = 0.02, 1.0, 0.35
+    path = write_stage(tmp_path / "tube.usda", [straight(0.0, r, w)], threshold, resolution=(96, 96))
+    scene = read_scene(open_stage(path), 1.0, file=str(path))
+    frame = render_frame(scene, RenderOptions(outlines=False))
+    middle = np.s_[:, 24:72]  # well inside the skeleton's ends (x within +-0.15 of +-0.3)
+    hit = frame.alpha[middle] > 0.5
+    position, normal = frame.position[middle][hit], frame.normal[middle][hit]
+    assert len(position) > 1000
+    rho = np.hypot(position[:, 1], position[:, 2])
+    distance = np.linalg.norm(position - np.array([0.0, -CAMERA_DISTANCE, 0.0]), axis=1)
+    tolerance = march_settings(scene, "lipschitz").tolerance * distance
+    iso = r * iso_fraction(w, threshold)
+    assert np.all(np.abs(rho - iso) <= 1.001 * tolerance), float(np.max(np.abs(rho - iso) / tolerance))
+    radial = np.stack([np.zeros(len(rho)), position[:, 1] / rho, position[:, 2] / rho], axis=1)
+    np.testing.assert_allclose(normal, radial, atol=1e-5)

@@ -2,9 +2,9 @@
 seeded random rays through the test grooms (rays aimed through the tubes, rays
 grazing along a tube near its iso surface and where neighbouring wisps merge,
 rays across a tube's edge through a thin sliver of it or just past it),
-every hit it returns lies at or before the first inside sample of a dense
-reference march (within the hit tolerance), and every ray it calls a miss has no
-inside sample at all. The one allowance is the marcher's stated smallest step
+every hit it returns lies within the hit tolerance of the first inside sample of a
+dense reference march (neither past it nor short of it by more), and every ray it
+calls a miss has no inside sample at all. The one allowance is the marcher's stated smallest step
 (1/8 of the tolerance, marcher.hpp): an inside run no longer than that may be
 stepped over, and the test counts those to show they stay rare."""
 
@@ -127,6 +127,10 @@ def check_first_hits(layer, field, settings, points, radius, weight, counts, thr
             continue
         first = int(np.argmax(inside))
         t_ref = ts[first]
+        # Nor short of it by more than the tolerance: the first crossing lies in
+        # (t_ref - h, t_ref], and a hit may be any point within the tolerance of it.
+        if hit[r] and first > 0:
+            assert t_hit[r] >= ts[first - 1] - settings.tolerance * t_ref * 1.001, (r, t_hit[r], t_ref)
         if hit[r] and t_hit[r] <= t_ref + settings.tolerance * t_ref:
             continue
         # Past the reference's first crossing: allowed only over an inside run no
