@@ -155,14 +155,11 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
 }
 
 // Kernel-shape safe step along the ray. For each active span i, reach holds
-// (D0_j, k_j, D_c, r_max, w_max): the distance from p + s d to the span is at least
-// D_i(s) = max(min_j (D0_j + k_j s), D_c - s), with D0_j + k_j s the supporting
-// line of piece j's convex distance lower bound (span_lower_bounds_along; k_j <= 0,
-// the smallest over [0, s], so D_i never grows with s) and D_c a lower bound of the
-// span's distance at p: its exact distance where the field computed it, the distance
-// the field's box test proved it beyond, or its curve's exact distance where the
-// field found the curve reaching (else 0; distance is 1-Lipschitz). Where the curve's
-// closest point at p + s d is on span i, the curve's distance there is span i's.
+// (D0_j, k_j, r_max, w_max): the distance from p + s d to the span is at least
+// D_i(s) = min_j (D0_j + k_j s), with D0_j + k_j s the supporting line of piece j's
+// convex distance lower bound (span_lower_bounds_along; k_j <= 0, the smallest over
+// [0, s], so D_i never grows with s). Where the curve's closest point at p + s d is
+// on span i, the curve's distance there is span i's.
 // kernel_solve returns the largest s <= s_max such that
 //   G(s) = sum over curves of max over its active spans of w_max f_density(max(0, D_i(s)) / r_max)
 // stays below the threshold (per span instead of per curve for span primitives).
@@ -171,7 +168,9 @@ void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::ve
 // weight at most w_max, and f_density decreases. Spans not active here do not
 // reach any point of the current sub-interval. bound0 receives G(0), or G at the
 // step's end (>= G(0)) where the whole step is safe (INFINITY and 0 returned when
-// G(0) reaches the threshold: p is not proved outside).
+// G(0) reaches the threshold: p is not proved outside). (Raising D_i after an
+// evaluation to the exact distances it found, for a longer kernel step from the
+// same point, was measured and dropped: render/README.md, eighth note.)
 void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>& active, const float p[3],
                   const float d[3], std::vector<ReachTerm>& reach) {
   const size_t n = active.size();
@@ -180,29 +179,9 @@ void kernel_reach(const std::vector<Capsule>& caps, const std::vector<uint32_t>&
     const Capsule& c = caps[active[i]];
     ReachTerm& r = reach[i];
     span_lower_lines_falling(c, p, d, r.d0, r.k);
-    r.dc = 0.0f;
     r.inv_r_max = c.kernel_inv_r;
     r.w_max = c.w_max;
     r.curve = c.curve;
-  }
-}
-
-// Raises each span's D_c to the distance bound the field's evaluation at p gave it
-// (`lower`, BlobbyField::contributions) and, Curve primitives, to its curve's exact
-// distance where the field found the curve reaching (its closest point over all
-// its spans).
-void kernel_raise(const BlobbyField& field, const std::vector<uint32_t>& active,
-                  const std::vector<Contribution>& found, const std::vector<double>& lower,
-                  std::vector<ReachTerm>& reach) {
-  for (size_t i = 0; i < active.size(); ++i)
-    reach[i].dc = std::max(reach[i].dc, static_cast<float>(lower[i]) * (1.0f - 1e-5f));
-  if (field.options().primitive != Primitive::Curve) return;
-  for (const Contribution& c : found) {
-    const uint32_t curve = field.span_curve(c.span);
-    const float d = static_cast<float>(c.distance) * (1.0f - 1e-5f);
-    for (size_t i = 0; i < active.size(); ++i) {
-      if (reach[i].curve == curve) reach[i].dc = std::max(reach[i].dc, d);
-    }
   }
 }
 
@@ -221,8 +200,8 @@ inline float min_line(const ReachTerm& r, float s) {
 
 // The first s at which one term w_max f_density(D_i(s) / r_max) reaches `limit`:
 // f_density decreases, so where D_i(s) <= x r_max with w_max f_density(x) = limit
-// (iso_fraction), and D_i(s) <= x r_max once every line of the max in D_i is, i.e.
-// from max(min_j (D0_j - x r_max) / -k_j, D_c - x r_max) on. +inf where it never does.
+// (iso_fraction), and D_i(s) <= x r_max once one line of the min in D_i is, i.e.
+// from min_j (D0_j - x r_max) / -k_j on. +inf where it never does.
 inline float term_reaches(const ReachTerm& r, float limit) {
   const float x = procedurals::iso_fraction(r.w_max, limit);
   if (!(x > 0.0f)) return INFINITY;
@@ -236,7 +215,7 @@ inline float term_reaches(const ReachTerm& r, float limit) {
       first = std::min(first, gap / -r.k[j]);
     }
   }
-  return std::max(first, r.dc - reach);
+  return first;
 }
 
 // s_past >= s_max: where the terms also bound the field up to s_past (the spans active
@@ -249,7 +228,7 @@ float kernel_solve(const BlobbyField& field, const std::vector<ReachTerm>& reach
   // Summed in float: a few terms' rounding is far inside the 1e-5 margin.
   const float limit = field.threshold() * (1.0f - 1e-5f);
   const auto term = [&](const ReachTerm& r, float s) {
-    const float d = std::max(std::max(0.0f, min_line(r, s)), r.dc - s);
+    const float d = std::max(0.0f, min_line(r, s));
     return r.w_max * density(d * r.inv_r_max);
   };
   // G(s) over the terms `index` lists (all active spans where null); `nonzero`, where
@@ -584,9 +563,8 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
 
     // Lipschitz: segment tracing over [a, b] with the spans active there. Where
     // the kernel bound proves the point outside (G(0) < threshold) and gives a
-    // useful step, f is not evaluated; otherwise f is, the bound is tightened with
-    // the exact distances of the curves found reaching, and the longer of the
-    // kernel and Lipschitz steps is taken.
+    // useful step, f is not evaluated; otherwise f is, and the longer of the
+    // kernel step and the local bounds' step is taken.
     float t = a;
     float window = b - a;
     bool lipschitz_phase = false;
@@ -636,12 +614,6 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             f_prev = ray.value(t_prev, bracket);
           }
           return hit_between(t_prev, f_prev, t, f, settings.tolerance * std::max(t, 1e-3f));
-        }
-        if (capsules && !lipschitz_phase && shape < b - t) {
-          kernel_raise(field, active, scratch.found, scratch.lower, scratch.reach);
-          float ignored;
-          shape =
-              std::max(shape, kernel_solve(field, scratch.reach, b - t, b - t, scratch.reaching, ignored));
         }
       }
       float next;

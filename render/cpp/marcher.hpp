@@ -26,9 +26,8 @@
 //   Lipschitz bound (slope 2) is very pessimistic; the march takes the longer of
 //   the two safe steps. The kernel step bounds each span's distance along the
 //   ray by the supporting lines of its four pieces' convex lower bounds
-//   (span_capsules.hpp) and by the distance the last evaluation found, so a ray
-//   running along a tube keeps long steps, and the local bounds below take over
-//   where it fails. A step
+//   (span_capsules.hpp), so a ray running along a tube outside its reach keeps
+//   long steps, and the local bounds below take over where it fails. A step
 //   that the Lipschitz bound limited after an evaluation means the ray is closing
 //   on a surface, where the kernel bound fails again: the next step skips it.
 //   There the Lipschitz bound narrows each primitive's distance range on the
@@ -110,7 +109,6 @@ struct MarchHit {
 struct ReachTerm {
   alignas(16) float d0[4];  // supporting lines D0 + k s of its pieces' convex distance lower
   alignas(16) float k[4];   // bounds (span_capsules.hpp), k <= 0
-  float dc;                 // a lower bound of its distance at the march's point (0 where none)
   float inv_r_max;          // 1 / r_max, rounded down
   float w_max;
   uint32_t curve;
