@@ -124,32 +124,34 @@ bool hit_evaluated(const BlobbyField& field, float t, const std::vector<Contribu
 }
 
 // The hit at t: normal and dominant curve from one evaluation of the contributions
-// (lipschitz: analytic gradient; paper: eq. 17's forward differences around it).
+// (lipschitz: analytic gradient, as hit_evaluated takes it; paper: eq. 17's forward
+// differences around it).
 void finish(const Ray& ray, float t, const std::vector<uint32_t>& spans, std::vector<Contribution>& found,
             MarchHit& out) {
-  float p[3], g[3];
+  float p[3];
   ray.at(t, p);
   const double q[3] = {p[0], p[1], p[2]};
   ray.field.contributions(q, spans.data(), spans.size(), found);
   ++ray.stats.evaluations;
-  out.curve = dominant(ray.field, found);
-  if (ray.settings.mode == MarchMode::Paper) {
-    // eq. 17: forward differences
-    const float h = ray.settings.normal_delta;
-    double f0d = -static_cast<double>(ray.field.threshold());
-    for (const Contribution& c : found) f0d += c.value;
-    const float f0 = static_cast<float>(f0d);
-    for (int k = 0; k < 3; ++k) {
-      float r[3] = {p[0], p[1], p[2]};
-      r[k] += h;
-      g[k] = (ray.field.value(r, spans.data(), spans.size()) - f0) / h;
-    }
-    ray.stats.evaluations += 3;
-  } else {
+  if (ray.settings.mode != MarchMode::Paper) {
     double gd[3] = {0.0, 0.0, 0.0};
     for (const Contribution& c : found) ray.field.add_gradient(q, c, gd);
-    for (int k = 0; k < 3; ++k) g[k] = static_cast<float>(gd[k]);
+    hit_evaluated(ray.field, t, found, gd, ray.dir, out);
+    return;
   }
+  // eq. 17: forward differences
+  out.curve = dominant(ray.field, found);
+  const float h = ray.settings.normal_delta;
+  double f0d = -static_cast<double>(ray.field.threshold());
+  for (const Contribution& c : found) f0d += c.value;
+  const float f0 = static_cast<float>(f0d);
+  float g[3];
+  for (int k = 0; k < 3; ++k) {
+    float r[3] = {p[0], p[1], p[2]};
+    r[k] += h;
+    g[k] = (ray.field.value(r, spans.data(), spans.size()) - f0) / h;
+  }
+  ray.stats.evaluations += 3;
   set_normal(g, ray.dir, out);
   out.t = t;
 }
@@ -638,6 +640,9 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
                                        window, curvature, kink, reach_here ? &scratch.reach : nullptr)
                      : field.lipschitz(pa, pb, active.data(), active.size());
         ++stats.lipschitz;
+        // f' = grad f . d at a point of the window is known to within this (its
+        // rounding, and the kinks of f' the window holds).
+        const auto slope_slack = [kink](double grad_len) { return 1e-6 * grad_len + 1e-9 + kink; };
         float safe = lip > 0.0f ? -f / lip : b - t;
         // Second order: on the window f' = grad f . d (widened a little against
         // rounding and by the kinks) and M bound f(t + s) between f + f' s - M s^2 / 2
@@ -645,7 +650,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
         // the first crossing lies before the lower one's first root `reached`.
         double root = -1.0, reached = INFINITY;  // -1: no second-order bound here
         if (known && curvature < INFINITY) {
-          const double slack = 1e-6 * grad_len + 1e-9 + kink;
+          const double slack = slope_slack(grad_len);
           const double slope_hi = along + slack, slope_lo = along - slack;
           const double q = -static_cast<double>(f) * (1.0 - 1e-6);
           root = 2.0 * q / (slope_hi + std::sqrt(slope_hi * slope_hi + 2.0 * curvature * q));
@@ -684,7 +689,7 @@ bool march_ray(const BlobbyField& field, const std::vector<Capsule>* capsules,
             // Outside: M and the kinks hold on the window, so back from the probe f stays
             // below fp - f'_p u + M u^2 / 2 (f'_p narrowed as above), convex in u; where
             // that is below 0 at u = h - root, [t + root, t + h] is outside too.
-            const double slope_p = along_p - (1e-6 * len_p + 1e-9 + kink), u = h - root;
+            const double slope_p = along_p - slope_slack(len_p), u = h - root;
             if (static_cast<double>(fp) * (1.0 - 1e-6) - slope_p * u + 0.5 * curvature * u * u < 0.0) {
               const double reached_p = lower_root(fp, slope_p, curvature);
               if (reached_p <= hit_tol && h + reached_p <= window)
