@@ -23,7 +23,12 @@ namespace celhair {
 
 class BlockCache {
  public:
-  static constexpr size_t kMinBytes = size_t(1) << 20;  // smaller blocks glibc recycles itself
+  // From glibc's default mmap threshold on (128 KiB): such a block may be mapped for
+  // itself and unmapped when freed, or trimmed off the top of the heap, depending on the
+  // process's history (glibc raises the threshold as blocks are freed). At 1 MB a
+  // 240x135 frame of the side tail still faulted in 1,206 fresh pages a frame (its
+  // buffers are 130-520 KB each), 3 with its blocks kept here.
+  static constexpr size_t kMinBytes = size_t(1) << 17;
   // Freed bytes kept at most (512 MB): a 1080p frame's buffers with their Cryptomatte
   // coverage and finishing passes come to ~290 MB, so the next frame of a sequence
   // reuses them (at 256 MB some were returned and faulted in again: 3 % of a frame).

@@ -88,7 +88,7 @@ def test_a_cancel_during_a_finishing_pass_skips_the_passes_after_it(tmp_path, mo
 
 
 def test_a_frame_cancelled_before_its_tiles_shows_nothing_of_the_frame_before(tmp_path):
-    """Buffers past the BlockCache's 1 MB reuse the blocks the frame before freed: a
+    """Buffers past the BlockCache's smallest block reuse the blocks the frame before freed: a
     frame cancelled before any tile shows only empty pixels, none of that frame."""
     from celhair._core import render as core
 
