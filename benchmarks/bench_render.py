@@ -25,6 +25,12 @@ beauty against a uniform 4 spp render: the share of pixels off by more than
 ``celhair diff``'s CI threshold 0.004, allowed 0.5 %) and the editor's coarse
 pass (480x270, 1 spp) in frames per second.
 
+``surfaces_at_1/PAPER_SCALE``: the small frame without its hair (camera rays, the
+surfaces, shading), timed with paper and lipschitz: both frames pay it, so paper's
+frame over it is the most any marcher could reach against paper mode there
+(``paper_vs_frame_without_hair_same_resolution``), and each frame less it is the
+hair's part (``lipschitz_hair_vs_paper_hair_same_resolution``: the marchers alone).
+
 ``finishing``: the passes after the march (shade clean-up, outline inputs,
 outlines, their fold into the Cryptomatte slots; render_frame's
 ``stats["finishing_seconds"]`` and ``["finishing_cpu_seconds"]``), wall and CPU
@@ -121,7 +127,8 @@ def _native_surfaces(scene, layers):
 
 
 class _Timed:
-    """One mode's frames (``native``: Embree's round curves), timed warm, as a sequence
+    """One mode's frames (``native``: Embree's round curves; ``surfaces``: the frame
+    without its hair), timed warm, as a sequence
     or the editor renders them: each frame is dropped before the next renders, so its
     buffers come from the ones the last frame freed. Fresh memory is costly here (a
     1080p frame's first touch of its buffers took ~0.25 CPU s on this machine's VM);
@@ -132,15 +139,17 @@ class _Timed:
         from celhair.render.renderer import RenderOptions, build_layers, build_surfaces
 
         start = time.perf_counter()
-        layers = build_layers(scene, "paper" if mode == "paper" else "lipschitz")
-        if mode == "native":
-            self.surfaces, self.hair = _native_surfaces(scene, layers), []
+        if mode == "surfaces":
+            self.surfaces, self.hair = build_surfaces(scene), []
         else:
-            self.surfaces, self.hair = build_surfaces(scene), layers
+            layers = build_layers(scene, "paper" if mode == "paper" else "lipschitz")
+            native = mode == "native"
+            self.surfaces = _native_surfaces(scene, layers) if native else build_surfaces(scene)
+            self.hair = [] if native else layers
         self.build = time.perf_counter() - start
         self.scene, self.mode = scene, mode
         self.options = RenderOptions(
-            mode="lipschitz" if mode == "native" else mode, outlines=False, **render_options
+            mode="paper" if mode == "paper" else "lipschitz", outlines=False, **render_options
         )
         self.frame, self.wall, self.cpu = None, [], []
 
@@ -277,7 +286,9 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     out = {"skeletons": full.hair_curve_count, "nodes": int(sum(h.points.shape[0] for h in full.hair))}
     frames: list = []
     lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT, frames)
-    paper_small, lip_small = _alternate([_Timed(small, "paper"), _Timed(small, "lipschitz")], 2)
+    paper_small, lip_small, bare_small = _alternate(
+        [_Timed(small, "paper"), _Timed(small, "lipschitz"), _Timed(small, "surfaces")], 2
+    )
     out["paper_on_1080p_crops"] = _paper_on_crops(full, frames[0])
     # paper at 1080p, extrapolated from its marched rays per second
     paper_seconds = lip["marched_rays"] / paper_small["marched_rays_per_second"] + native["seconds"]
@@ -285,10 +296,15 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     out["native_round_bezier"] = native
     out[f"paper_at_1/{PAPER_SCALE}"] = paper_small
     out[f"lipschitz_at_1/{PAPER_SCALE}"] = lip_small
+    out[f"surfaces_at_1/{PAPER_SCALE}"] = bare_small
     out["paper_seconds_per_1080p_frame_extrapolated"] = paper_seconds
     out["ratios"] = {
         "lipschitz_vs_paper_same_resolution": ratio(paper_small["seconds"], lip_small["seconds"]),
         "lipschitz_vs_paper_same_resolution_cpu": ratio(paper_small["cpu_seconds"], lip_small["cpu_seconds"]),
+        "paper_vs_frame_without_hair_same_resolution": ratio(paper_small["seconds"], bare_small["seconds"]),
+        "lipschitz_hair_vs_paper_hair_same_resolution": ratio(
+            paper_small["seconds"] - bare_small["seconds"], lip_small["seconds"] - bare_small["seconds"]
+        ),
         "lipschitz_vs_paper_1080p_crops": out["paper_on_1080p_crops"]["lipschitz_vs_paper"],
         "lipschitz_vs_paper_1080p_crops_cpu": out["paper_on_1080p_crops"]["lipschitz_vs_paper_cpu"],
         "lipschitz_vs_native_round_bezier_cpu": ratio(native["cpu_seconds"], lip["cpu_seconds"]),
