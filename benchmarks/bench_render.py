@@ -128,12 +128,11 @@ def _native_surfaces(scene, layers):
 
 class _Timed:
     """One mode's frames (``native``: Embree's round curves; ``surfaces``: the frame
-    without its hair), timed warm, as a sequence
-    or the editor renders them: each frame is dropped before the next renders, so its
-    buffers come from the ones the last frame freed. Fresh memory is costly here (a
-    1080p frame's first touch of its buffers took ~0.25 CPU s on this machine's VM);
-    before, the first mode measured of a groom paid it on every timed frame while the
-    next mode reused the freed buffers."""
+    without its hair), timed warm, as a sequence or the editor renders them: each
+    frame is dropped before the next renders, so its buffers come from the ones the
+    last frame freed. Fresh memory is costly here (a 1080p frame's first touch of its
+    buffers took ~0.25 CPU s on this machine's VM); before, the first mode measured of
+    a groom paid it on every timed frame while the next mode reused the freed buffers."""
 
     def __init__(self, scene, mode: str, **render_options):
         from celhair.render.renderer import RenderOptions, build_layers, build_surfaces

@@ -32,4 +32,4 @@ def test_a_small_frame_reuses_the_pages_of_the_frame_before(examples_dir):
         frame = render_frame(scene, options, layers=layers, surfaces=surfaces)
         faults.append(_minor_faults() - before)
     # each frame's buffers came from the last one's (a handful of pages faulted in at most)
-    assert min(faults) < pages // 10, (faults, pages)
+    assert max(faults) < pages // 10, (faults, pages)
