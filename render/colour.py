@@ -194,3 +194,16 @@ class ColourPipeline:
 
     def describe(self) -> str:
         return f"{self.name} ({self.linear} -> {self.display} / {self.view})"
+
+
+@functools.lru_cache(maxsize=8)
+def _shared(name: str) -> ColourPipeline:
+    return ColourPipeline(name)
+
+
+def shared_pipeline(name: str | None = None) -> ColourPipeline:
+    """The process's pipeline for the config ``name`` resolves to (``config_name``, so
+    $OCIO as it is at the call): built once, where a new one builds its OCIO
+    processors again (~0.3 ms, a twentieth of a small frame's render). Its
+    processors are immutable and may be applied from several threads at once."""
+    return _shared(config_name(name))

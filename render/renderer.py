@@ -45,7 +45,7 @@ import numpy as np
 
 from celhair.errors import CelHairError
 from celhair.render.camera import PinholeCamera
-from celhair.render.colour import ColourPipeline
+from celhair.render.colour import ColourPipeline, shared_pipeline
 from celhair.render.cryptomatte import fold_outlines
 from celhair.render.outlines import apply_outlines
 from celhair.render.scene import HairField, RenderScene
@@ -296,7 +296,7 @@ def render_frame(
         raise CelHairError(f"unknown field {options.field!r}", fix=f"choose one of: {', '.join(FIELDS)}")
     if not 1 <= options.spp <= MAX_SPP:
         raise CelHairError(f"--spp {options.spp} must be 1 to {MAX_SPP}", fix=f"pass --spp 1 to {MAX_SPP}")
-    colour = colour or ColourPipeline()
+    colour = colour or shared_pipeline()
     h, w = scene.height, scene.width
     materials = core_materials(scene, colour)
     layers = build_layers(scene, options.mode, options.field) if layers is None else layers

@@ -124,6 +124,38 @@ def test_display_transform_in_slices_equals_one_ocio_call():
         assert np.array_equal(sliced, whole)
 
 
+def test_render_frame_builds_one_colour_pipeline_per_config(tmp_path, monkeypatch):
+    # render_frame with no pipeline passed takes the process's one for the config
+    # $OCIO names at the call, instead of building OCIO processors every frame.
+    from celhair.fileio import open_stage
+    from celhair.render import colour
+    from celhair.render.renderer import RenderOptions, render_frame
+    from celhair.render.scene import read_scene
+
+    built = []
+    init = colour.ColourPipeline.__init__
+
+    def counted(self, name=None):
+        built.append(name)
+        init(self, name)
+
+    monkeypatch.setattr(colour.ColourPipeline, "__init__", counted)
+    colour._shared.cache_clear()
+    monkeypatch.delenv("OCIO", raising=False)
+    stage = write_stage(tmp_path / "s.usda", [straight(0.0, 0.03, 1.0)], 0.35, resolution=(32, 32))
+    scene = read_scene(open_stage(stage), 1.0, file=str(stage))
+    first = render_frame(scene, RenderOptions(outlines=False)).beauty
+    again = render_frame(scene, RenderOptions(outlines=False)).beauty
+    assert built == [colour.DEFAULT_CONFIG]
+    assert np.array_equal(first, again) and (first[..., 3] > 0).any()
+    monkeypatch.setenv("OCIO", "ocio://cg-config-latest")
+    assert colour.shared_pipeline().name == "ocio://cg-config-latest"
+    assert colour.shared_pipeline() is colour.shared_pipeline()
+    assert colour.shared_pipeline() is not colour.shared_pipeline(colour.DEFAULT_CONFIG)
+    assert built == [colour.DEFAULT_CONFIG, "ocio://cg-config-latest"]
+    colour._shared.cache_clear()  # later tests build theirs with the real class
+
+
 def test_frame_range_skips_overwrites_and_goes_on_after_a_failure(tmp_path):
     stage_path = write_stage(tmp_path / "tube.usda", [straight(0.0, 0.02, 1.0)], 0.35, resolution=(32, 32))
     stage = Usd.Stage.Open(str(stage_path))
