@@ -58,6 +58,10 @@ CROPS, CROP = 4, (160, 90)  # paper mode on windows of the 1080p frame, at its p
 HEAD_SKELETONS = 1200
 HEAD_NODES = 12
 REPEAT = 3  # frames per mode at 1080p, the best taken
+# The same for the small frames (1/PAPER_SCALE, the crops, the coarse pass): a 5 ms
+# frame on this 2-core VM took 5 to 9 ms from one run to the next, where paper
+# mode's 85 ms frame hardly varied, so the best of two often caught no calm one.
+SMALL_REPEAT = 5
 
 
 def full_head_groom(path: Path) -> Path:
@@ -220,7 +224,7 @@ def _adaptive(full) -> dict:
     uniform, frames = [], []
     uni = _measure(full, "lipschitz", 1, uniform, spp=4)
     one, ada = _alternate(
-        [_Timed(full, "lipschitz"), _Timed(full, "lipschitz", spp=4, adaptive=True)], 2, frames
+        [_Timed(full, "lipschitz"), _Timed(full, "lipschitz", spp=4, adaptive=True)], REPEAT, frames
     )
     off = np.abs(frames[1].beauty - uniform[0].beauty).max(axis=-1)
     return {
@@ -253,7 +257,7 @@ def _paper_on_crops(full, frame) -> dict:
         part = dataclasses.replace(
             full, width=w, height=h, camera=full.camera.crop(x0, y0, w, h, width, height)
         )
-        p, q = _alternate([_Timed(part, "paper"), _Timed(part, "lipschitz")], 2)
+        p, q = _alternate([_Timed(part, "paper"), _Timed(part, "lipschitz")], SMALL_REPEAT)
         windows.append([x0, y0, w, h])
         paper.append(p)
         lip.append(q)
@@ -286,7 +290,7 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
     frames: list = []
     lip, native = _alternate([_Timed(full, "lipschitz"), _Timed(full, "native")], REPEAT, frames)
     paper_small, lip_small, bare_small = _alternate(
-        [_Timed(small, "paper"), _Timed(small, "lipschitz"), _Timed(small, "surfaces")], 2
+        [_Timed(small, "paper"), _Timed(small, "lipschitz"), _Timed(small, "surfaces")], SMALL_REPEAT
     )
     out["paper_on_1080p_crops"] = _paper_on_crops(full, frames[0])
     # paper at 1080p, extrapolated from its marched rays per second
@@ -332,7 +336,7 @@ def _groom(shot: Path, name: str, extras: bool = False) -> dict:
             out["adaptive"]["percent_off_uniform_by_0.004"] <= 0.5
         )
         coarse = read_scene(stage, 1.0, file=str(shot), resolution=COARSE)
-        out["coarse_480x270"] = _measure(coarse, "lipschitz", 3)
+        out["coarse_480x270"] = _measure(coarse, "lipschitz", SMALL_REPEAT)
         out["coarse_frames_per_second"] = 1.0 / out["coarse_480x270"]["seconds"]
         out["targets"]["coarse_at_least_10_fps"] = out["coarse_frames_per_second"] >= 10.0
     print(
