@@ -39,4 +39,11 @@ target_link_libraries(_core PRIVATE embree Threads::Threads)
 # (sim/cpp/lane_batch.hpp) never cross a call, so GCC's ABI note about them does not apply.
 set_source_files_properties("${CMAKE_SOURCE_DIR}/sim/cpp/system.cpp" "${CMAKE_SOURCE_DIR}/sim/cpp/bind_sim.cpp" PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-Wno-psabi")
 
+# The packet box query's eight-lane clip, run only where the CPU has AVX2 (the rest of
+# the module stays baseline x86-64, so it loads on any farm worker); this file defines
+# that one function and nothing else (render/cpp/box_clip_lanes.hpp).
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  set_source_files_properties("${CMAKE_SOURCE_DIR}/render/cpp/box_clip_avx2.cpp" PROPERTIES COMPILE_OPTIONS "-mavx2")
+endif()
+
 install(TARGETS _core LIBRARY DESTINATION celhair)

@@ -653,6 +653,10 @@ void bind_render(nb::module_& m) {
         "ascending first id of each object, which tells objects apart). previous (such a dict of an "
         "image of this size) and tiles (uint8, one flag per 4x4 tile, row-major): a re-render at 1 spp "
         "with no coverage, marching the flagged tiles and copying the others from previous.");
+  m.def("set_box_clip_width", &set_box_clip_width, nb::arg("width") = 0,
+        "How many rays the hair's box queries clip at a time: 0 the widest this CPU runs (8 with AVX2, "
+        "else 4), or at most 8, 4 or 1; returns the width now in use. Every width gives the same "
+        "frames, bit for bit (for tests and benchmarks).");
 }
 
 }  // namespace celhair::render

@@ -1,11 +1,13 @@
 #include "render/cpp/packet_boxes.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
 #include "celhair/cpp/embree_device.hpp"
+#include "render/cpp/box_clip_lanes.hpp"
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -57,109 +59,103 @@ inline void record_crossing(PacketContext* ctx, const RTCIntersectFunctionNArgum
 }
 
 #if defined(__SSE2__)
-// SpanBoxScene::clip_ray then clip_capsule for four slots l..l+3 of the callback's
-// rays (`rays`: RTCRayN of width n, read in place), each lane by the same float
-// operations in the same order as those, so each interval is bit-identical to
-// theirs; Embree hands the callback 8 rays at a time with most of them valid, so
-// the divisions and the square root run four at a time. Returns the mask of valid
-// lanes with an interval left, their [t0, t1] in t0s, t1s.
-// `tfar`, where not null, replaces the slots' tfar.
-int clip_four(const float* rays, unsigned n, unsigned l, __m128 valid, const Box& box, const Capsule* cap,
-              const float* tfar, float t0s[4], float t1s[4]) {
-  const __m128 inf = _mm_set1_ps(INFINITY), zero = _mm_setzero_ps();
-  const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-  const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32(static_cast<int>(0x80000000u)));
-  const __m128 all = _mm_castsi128_ps(_mm_set1_epi32(-1));
-  const auto select = [](__m128 mask, __m128 a, __m128 b) {  // mask ? a : b
-    return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
-  };
-  __m128 t0 = _mm_loadu_ps(rays + 3 * n + l), t1 = _mm_loadu_ps(tfar ? tfar : rays + 8 * n + l);
-  __m128 ok = valid;
-  __m128 o[3], d[3];
-  for (int k = 0; k < 3; ++k) {
-    o[k] = _mm_loadu_ps(rays + k * n + l);
-    d[k] = _mm_loadu_ps(rays + (4 + k) * n + l);
-    const __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), d[k]);
-    const __m128 lo = _mm_set1_ps(box.lo[k]), hi = _mm_set1_ps(box.hi[k]);
-    // A ray parallel to this slab passes where its origin is within it.
-    const __m128 parallel = _mm_cmpeq_ps(_mm_and_ps(inv, abs_mask), inf);
-    ok = _mm_andnot_ps(_mm_and_ps(parallel, _mm_or_ps(_mm_cmplt_ps(o[k], lo), _mm_cmpgt_ps(o[k], hi))), ok);
-    const __m128 ta = _mm_mul_ps(_mm_sub_ps(lo, o[k]), inv), tb = _mm_mul_ps(_mm_sub_ps(hi, o[k]), inv);
-    t0 = select(parallel, t0, _mm_max_ps(_mm_min_ps(ta, tb), t0));
-    t1 = select(parallel, t1, _mm_min_ps(_mm_max_ps(ta, tb), t1));
+// SSE2's four lanes for clip_lanes (box_clip_lanes.hpp).
+struct Sse4 {
+  using F = __m128;
+  static F load(const float* p) { return _mm_loadu_ps(p); }
+  static void store(float* p, F v) { _mm_storeu_ps(p, v); }
+  static F set1(float x) { return _mm_set1_ps(x); }
+  static F bits(uint32_t x) { return _mm_castsi128_ps(_mm_set1_epi32(static_cast<int>(x))); }
+  static F valid(const int* slots) {  // lanes whose slot is not 0
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(slots));
+    return _mm_castsi128_ps(_mm_andnot_si128(_mm_cmpeq_epi32(v, _mm_setzero_si128()), _mm_set1_epi32(-1)));
   }
-  ok = _mm_and_ps(ok, _mm_cmple_ps(t0, t1));
-  if (cap && _mm_movemask_ps(ok)) {
-    const __m128 r = _mm_set1_ps(cap->radius), length = _mm_set1_ps(cap->length);
-    __m128 w[3], axis[3];
-    for (int k = 0; k < 3; ++k) {
-      axis[k] = _mm_set1_ps(cap->axis[k]);
-      w[k] = _mm_sub_ps(o[k], _mm_set1_ps(cap->a[k]));
-    }
-    const auto dot = [](const __m128* x, const __m128* y) {
-      return _mm_add_ps(_mm_add_ps(_mm_mul_ps(x[0], y[0]), _mm_mul_ps(x[1], y[1])), _mm_mul_ps(x[2], y[2]));
-    };
-    const __m128 du = dot(d, axis), wu = dot(w, axis);
-    // Slab along the axis: -R <= (p - a).u <= length + R.
-    const __m128 oblique = _mm_cmpgt_ps(_mm_and_ps(du, abs_mask), _mm_set1_ps(1e-12f));
-    const __m128 neg_r = _mm_xor_ps(r, sign), far_end = _mm_add_ps(length, r);
-    const __m128 ta = _mm_div_ps(_mm_sub_ps(neg_r, wu), du), tb = _mm_div_ps(_mm_sub_ps(far_end, wu), du);
-    t0 = select(oblique, _mm_max_ps(_mm_min_ps(ta, tb), t0), t0);
-    t1 = select(oblique, _mm_min_ps(_mm_max_ps(ta, tb), t1), t1);
-    const __m128 within = _mm_xor_ps(_mm_or_ps(_mm_cmplt_ps(wu, neg_r), _mm_cmpgt_ps(wu, far_end)), all);
-    ok = _mm_and_ps(ok, select(oblique, _mm_cmple_ps(t0, t1), within));
-    // Infinite cylinder: |w_perp + t d_perp|^2 <= R^2.
-    __m128 dp[3], wp[3];
-    for (int k = 0; k < 3; ++k) {
-      dp[k] = _mm_sub_ps(d[k], _mm_mul_ps(du, axis[k]));
-      wp[k] = _mm_sub_ps(w[k], _mm_mul_ps(wu, axis[k]));
-    }
-    const __m128 A = dot(dp, dp), B = dot(wp, dp), C = _mm_sub_ps(dot(wp, wp), _mm_mul_ps(r, r));
-    const __m128 along_axis = _mm_cmplt_ps(A, _mm_set1_ps(1e-12f));  // inside the cylinder or not at all
-    const __m128 disc = _mm_sub_ps(_mm_mul_ps(B, B), _mm_mul_ps(A, C));
-    const __m128 root = _mm_sqrt_ps(_mm_max_ps(disc, zero));
-    const __m128 pad = _mm_mul_ps(
-        _mm_set1_ps(1e-6f),
-        _mm_add_ps(_mm_add_ps(_mm_and_ps(t0, abs_mask), _mm_and_ps(t1, abs_mask)), _mm_set1_ps(1.0f)));
-    const __m128 neg_b = _mm_xor_ps(B, sign);
-    const __m128 c0 = _mm_max_ps(_mm_sub_ps(_mm_div_ps(_mm_sub_ps(neg_b, root), A), pad), t0);
-    const __m128 c1 = _mm_min_ps(_mm_add_ps(_mm_div_ps(_mm_add_ps(neg_b, root), A), pad), t1);
-    const __m128 crosses = _mm_and_ps(_mm_cmpge_ps(disc, zero), _mm_cmple_ps(c0, c1));
-    ok = _mm_and_ps(ok, select(along_axis, _mm_cmple_ps(C, zero), crosses));
-    t0 = select(along_axis, t0, c0);
-    t1 = select(along_axis, t1, c1);
-  }
-  _mm_storeu_ps(t0s, t0);
-  _mm_storeu_ps(t1s, t1);
-  return _mm_movemask_ps(ok);
-}
+  static F add(F a, F b) { return _mm_add_ps(a, b); }
+  static F sub(F a, F b) { return _mm_sub_ps(a, b); }
+  static F mul(F a, F b) { return _mm_mul_ps(a, b); }
+  static F div(F a, F b) { return _mm_div_ps(a, b); }
+  static F min(F a, F b) { return _mm_min_ps(a, b); }
+  static F max(F a, F b) { return _mm_max_ps(a, b); }
+  static F sqrt(F a) { return _mm_sqrt_ps(a); }
+  static F band(F a, F b) { return _mm_and_ps(a, b); }
+  static F bor(F a, F b) { return _mm_or_ps(a, b); }
+  static F bandnot(F a, F b) { return _mm_andnot_ps(a, b); }  // ~a & b
+  static F bxor(F a, F b) { return _mm_xor_ps(a, b); }
+  static F cmpeq(F a, F b) { return _mm_cmpeq_ps(a, b); }
+  static F cmplt(F a, F b) { return _mm_cmplt_ps(a, b); }
+  static F cmpgt(F a, F b) { return _mm_cmpgt_ps(a, b); }
+  static F cmple(F a, F b) { return _mm_cmple_ps(a, b); }
+  static F cmpge(F a, F b) { return _mm_cmpge_ps(a, b); }
+  static int movemask(F a) { return _mm_movemask_ps(a); }
+};
 #endif
 
 // ---- packet queries of the span box scene's user geometry ----------------------
+
+// The widest clip this CPU runs: 8 lanes where box_clip_avx2.cpp was built for AVX2
+// and the CPU has it, else SSE2's 4, else 1 (clip_ray and clip_capsule, a lane at a time).
+int widest_clip() {
+#if defined(__x86_64__)
+  if (box_clip_avx2_built() && __builtin_cpu_supports("avx2")) return 8;
+#endif
+#if defined(__SSE2__)
+  return 4;
+#else
+  return 1;
+#endif
+}
+
+std::atomic<int> g_clip_width{0};  // 0: widest_clip(), chosen at the first query
+
+int clip_width() {
+  int width = g_clip_width.load(std::memory_order_relaxed);
+  if (width == 0) {
+    width = widest_clip();
+    g_clip_width.store(width, std::memory_order_relaxed);
+  }
+  return width;
+}
+
+#if defined(__SSE2__)
+// The callback's rays W at a time (Embree hands it 8 with most of them valid on CPUs
+// with AVX2, 4 or 16 on others), so the divisions and the square root run a group at
+// once: clip(rays, n, l, valid, box, capsule, tfar, t0s, t1s) -> the mask of lanes
+// crossing, as clip_lanes.
+template <unsigned W, class Clip>
+void clip_groups(PacketContext* ctx, const RTCIntersectFunctionNArguments* args, Clip clip) {
+  RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
+  const unsigned n = args->N;
+  const Box& box = ctx->boxes->box(args->primID);
+  const Capsule* cap = ctx->capsules ? &ctx->capsules[args->primID] : nullptr;
+  const float* soa = reinterpret_cast<const float*>(rays);
+  for (unsigned l = 0; l < n; l += W) {
+    const int* valid = args->valid + l;
+    bool any = false;
+    for (unsigned j = 0; j < W; ++j) any |= valid[j] != 0;
+    if (!any) continue;
+    alignas(32) float t0[W], t1[W], tfar[W];
+    if (ctx->first)
+      for (unsigned j = 0; j < W; ++j) tfar[j] = ctx->tfar[RTCRayN_id(rays, n, l + j) & 15u];
+    const int ok = clip(soa, n, l, valid, box, cap, ctx->first ? tfar : nullptr, t0, t1);
+    for (unsigned j = 0; j < W; ++j)
+      if (ok & (1 << j)) record_crossing(ctx, args, l + j, RTCRayN_id(rays, n, l + j), t0[j], t1[j]);
+  }
+}
+
+int clip_four(const float* rays, unsigned n, unsigned l, const int* valid, const Box& box, const Capsule* cap,
+              const float* tfar, float* t0s, float* t1s) {
+  return clip_lanes<Sse4>(rays, n, l, valid, box, cap, tfar, t0s, t1s);
+}
+#endif
 
 void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   auto* ctx = reinterpret_cast<PacketContext*>(args->context);
   RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
   const unsigned n = args->N;
 #if defined(__SSE2__)
-  if (n % 4 == 0) {
-    const Box& box = ctx->boxes->box(args->primID);
-    const Capsule* cap = ctx->capsules ? &ctx->capsules[args->primID] : nullptr;
-    const float* soa = reinterpret_cast<const float*>(rays);
-    for (unsigned l = 0; l < n; l += 4) {
-      const __m128i slots = _mm_loadu_si128(reinterpret_cast<const __m128i*>(args->valid + l));
-      const __m128 valid =
-          _mm_castsi128_ps(_mm_andnot_si128(_mm_cmpeq_epi32(slots, _mm_setzero_si128()), _mm_set1_epi32(-1)));
-      if (!_mm_movemask_ps(valid)) continue;
-      alignas(16) float t0[4], t1[4], tfar[4];
-      if (ctx->first)
-        for (unsigned j = 0; j < 4; ++j) tfar[j] = ctx->tfar[RTCRayN_id(rays, n, l + j) & 15u];
-      const int ok = clip_four(soa, n, l, valid, box, cap, ctx->first ? tfar : nullptr, t0, t1);
-      for (unsigned j = 0; j < 4; ++j)
-        if (ok & (1 << j)) record_crossing(ctx, args, l + j, RTCRayN_id(rays, n, l + j), t0[j], t1[j]);
-    }
-    return;
-  }
+  const int width = clip_width();
+  if (width == 8 && n % 8 == 0) return clip_groups<8>(ctx, args, clip_eight_avx2);
+  if (width >= 4 && n % 4 == 0) return clip_groups<4>(ctx, args, clip_four);
 #endif
   for (unsigned i = 0; i < n; ++i) {
     if (!args->valid[i]) continue;
@@ -188,6 +184,16 @@ void set_lanes(PacketContext& ctx, const RTCRayHit16& rays) {
 }
 
 }  // namespace
+
+int set_box_clip_width(int width) {
+  const int widest = widest_clip();
+  const int chosen = width <= 0   ? widest
+                     : width >= 8 ? std::min(8, widest)
+                     : width >= 4 ? std::min(4, widest)
+                                  : 1;
+  g_clip_width.store(chosen, std::memory_order_relaxed);
+  return chosen;
+}
 
 PacketBoxScene::PacketBoxScene(const SpanBoxScene& boxes) : boxes_(boxes) {}
 

@@ -34,6 +34,11 @@ inline void set_lane(RTCRayHit16& rays, int i, const float o[3], const float d[3
   rays.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
 }
 
+// How many rays the packet queries clip at a time: 0 the widest this CPU runs (8 with
+// AVX2, else 4 with SSE2), or at most 8, 4 or 1 (one ray at a time); returns the width
+// now in use. Every width gives the same intervals, bit for bit: tests compare them.
+int set_box_clip_width(int width);
+
 class PacketBoxScene {
  public:
   // `boxes` must outlive this scene (the field's SpanBoxScene).

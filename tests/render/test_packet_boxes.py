@@ -1,17 +1,22 @@
 """The renderer's packet box query (render/cpp/packet_boxes.cpp: Embree hands its
-callback several rays at once, clipped four at a time) records exactly the box
-intervals that clipping each ray against each span box and capsule one by one gives,
-bit for bit, and its closest-entry query finds each ray's first of them (exactly, or
-within the capsule clip's padding): on seeded
+callback several rays at once, clipped eight at a time with AVX2, four with SSE2, or
+one by one) records exactly the box intervals that clipping each ray against each
+span box and capsule one by one gives, bit for bit, at every width, and its
+closest-entry query finds each ray's first of them (exactly, or within the capsule
+clip's padding): on seeded
 random grooms, with rays from every side, rays parallel to the coordinate planes and
 axes (infinite slopes in the slab test) and rays along a span's chord (the capsule's
 axis, where the cylinder test degenerates)."""
 
 from __future__ import annotations
 
+import platform
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from celhair._core import render as core
 from tests.procedurals.grooms import random_groom
 from tests.render.stages import groom_layer_and_field
 
@@ -63,9 +68,29 @@ def assert_same_crossings(layer, origins, directions, capsules: bool) -> int:
     return len(packet[0])
 
 
+def cpu_has_avx2() -> bool:
+    flags = [line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")]
+    return bool(flags) and "avx2" in flags[0].split()
+
+
+@pytest.fixture(params=[8, 4, 1], ids=lambda w: f"{w}-lanes")
+def clip_width(request):
+    """The box queries clip `param` rays at a time for the test, the widest after it."""
+    if core.set_box_clip_width(request.param) != request.param:
+        core.set_box_clip_width(0)
+        pytest.skip("this CPU has no AVX2: no eight-lane clip")
+    yield request.param
+    core.set_box_clip_width(0)
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="the clip's lane widths are x86-64's")
+def test_box_queries_clip_as_wide_as_the_cpu_allows():
+    assert core.set_box_clip_width(0) == (8 if cpu_has_avx2() else 4)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("capsules", [False, True])
-def test_packet_query_equals_box_by_box(seed, capsules):
+def test_packet_query_equals_box_by_box(seed, capsules, clip_width):
     sk = random_groom(seed, curves=8, nodes=7)
     (points, counts, *_), layer, _ = groom_layer_and_field(sk)
     rng = np.random.default_rng(seed)
