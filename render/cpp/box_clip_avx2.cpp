@@ -53,7 +53,7 @@ int clip_eight_avx2(const float* rays, unsigned n, unsigned l, const int* valid,
   // Back to the baseline code with the upper halves of the vector registers clean:
   // its SSE instructions would otherwise wait on them (a build where GCC had left
   // them dirty, turning a call with a vector argument into a jump, rendered a
-  // 240x135 frame 1.13x slower than the four-lane clip).
+  // 240x135 frame 1.07x slower than the four-lane clip).
   _mm256_zeroupper();
   return crossing;
 }
