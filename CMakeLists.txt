@@ -41,7 +41,9 @@ set_source_files_properties("${CMAKE_SOURCE_DIR}/sim/cpp/system.cpp" "${CMAKE_SO
 
 # The packet box query's eight-lane clip, run only where the CPU has AVX2 (the rest of
 # the module stays baseline x86-64, so it loads on any farm worker); this file defines
-# that one function and nothing else (render/cpp/box_clip_lanes.hpp).
+# that one function and nothing else (render/cpp/box_clip_lanes.hpp). -mavx2 alone, not
+# -mfma: with FMA, GCC would contract a * b + c and its intervals would no longer match the
+# four-lane clip's bit for bit (tests/render/test_packet_boxes.py).
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   set_source_files_properties("${CMAKE_SOURCE_DIR}/render/cpp/box_clip_avx2.cpp" PROPERTIES COMPILE_OPTIONS "-mavx2")
 endif()
