@@ -96,6 +96,7 @@ struct Sse4 {
 // and the CPU has it, else SSE2's 4, else 1 (clip_ray and clip_capsule, a lane at a time).
 int widest_clip() {
 #if defined(__x86_64__)
+  __builtin_cpu_init();  // (called while the module loads, maybe before libgcc's own init)
   if (box_clip_avx2_built() && __builtin_cpu_supports("avx2")) return 8;
 #endif
 #if defined(__SSE2__)
@@ -105,16 +106,7 @@ int widest_clip() {
 #endif
 }
 
-std::atomic<int> g_clip_width{0};  // 0: widest_clip(), chosen at the first query
-
-int clip_width() {
-  int width = g_clip_width.load(std::memory_order_relaxed);
-  if (width == 0) {
-    width = widest_clip();
-    g_clip_width.store(width, std::memory_order_relaxed);
-  }
-  return width;
-}
+std::atomic<int> g_clip_width{widest_clip()};  // set_box_clip_width may narrow it
 
 #if defined(__SSE2__)
 // The callback's rays W at a time (Embree hands it 8 with most of them valid on CPUs
@@ -153,7 +145,7 @@ void packet_box_intersect(const RTCIntersectFunctionNArguments* args) {
   RTCRayN* rays = RTCRayHitN_RayN(args->rayhit, args->N);
   const unsigned n = args->N;
 #if defined(__SSE2__)
-  const int width = clip_width();
+  const int width = g_clip_width.load(std::memory_order_relaxed);
   if (width == 8 && n % 8 == 0) return clip_groups<8>(ctx, args, clip_eight_avx2);
   if (width >= 4 && n % 4 == 0) return clip_groups<4>(ctx, args, clip_four);
 #endif
